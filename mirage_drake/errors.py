@@ -1,0 +1,17 @@
+"""Errors a user should read: each says what was wrong and what to do."""
+
+
+class MirageError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+
+class ScenarioError(MirageError, ValueError):
+    """A scenario file or value is malformed (unknown field, wrong type, bad value)."""
+
+
+class ModelError(MirageError, RuntimeError):
+    """A robot or scene model could not be built (missing assets, unwritable cache)."""
+
+
+class PlacementError(MirageError, RuntimeError):
+    """The cubes could not be placed in the configured region with the required spacing."""

@@ -1,0 +1,256 @@
+"""The scenario: every setting of a station, as dataclasses loaded from YAML.
+
+A scenario file holds one mapping whose keys are the fields of ``Scenario``; every field has a
+default, so a file only names what it changes. ``LoadScenario()`` with no argument gives the
+default scenario shipped in the package (``mirage_drake/scenarios/default.yaml``).
+"""
+
+# No "from __future__ import annotations": yaml_load_typed reads the real field types.
+
+import dataclasses
+import re
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+from pydrake.common.yaml import yaml_load_typed
+
+from mirage_drake.errors import ScenarioError
+
+DEFAULT_SCENARIO_FILE = "default.yaml"
+
+
+@dataclass(kw_only=True)
+class ArmConfig:
+    """The simulated UR5e and its servo loop."""
+
+    # Start joint positions (rad), 6 values: the paper's folded pose facing the table.
+    initial_positions: list[float] = field(
+        default_factory=lambda: [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
+    )
+    # Joint PD gains of the simulated servo loop: kp (N m/rad) and kd (N m s/rad), 6 each.
+    # With gravity feedforward these track a command to under 1 mm at the TCP.
+    kp: list[float] = field(default_factory=lambda: [4000.0] * 3 + [1000.0] * 3)
+    kd: list[float] = field(default_factory=lambda: [400.0] * 3 + [100.0] * 3)
+
+
+@dataclass(kw_only=True)
+class GripperConfig:
+    """The simulated Robotiq 2F-85."""
+
+    initial_opening: float = 0.085  # m, 0 to 0.085.
+    pad_friction: float = 1.0  # Coulomb coefficient of the finger pads, > 0.
+    kp: float = 2000.0  # N/m, each finger's PD position gain.
+    kd: float = 50.0  # N s/m, each finger's PD damping.
+
+
+@dataclass(kw_only=True)
+class TableConfig:
+    """The grey table the robot stands on; its top is the plane z = 0 of the base frame."""
+
+    # Table top extent (m) in the robot base frame: [x_min, x_max, y_min, y_max].
+    extent: list[float] = field(default_factory=lambda: [-0.55, 0.55, -0.25, 0.95])
+    height: float = 0.75  # m, floor to table top.
+    friction: float = 0.5  # Coulomb coefficient of the table top.
+
+
+@dataclass(kw_only=True)
+class CubeConfig:
+    """One cube: its name (used in prompts and logs) and colour."""
+
+    name: str = "red"
+    rgba: list[float] = field(default_factory=lambda: [0.85, 0.1, 0.1, 1.0])  # 0..1 each.
+
+
+def _default_cubes() -> list[CubeConfig]:
+    return [
+        CubeConfig(name="red", rgba=[0.85, 0.10, 0.10, 1.0]),
+        CubeConfig(name="green", rgba=[0.10, 0.70, 0.20, 1.0]),
+        CubeConfig(name="blue", rgba=[0.10, 0.25, 0.90, 1.0]),
+        CubeConfig(name="yellow", rgba=[0.95, 0.85, 0.10, 1.0]),
+    ]
+
+
+@dataclass(kw_only=True)
+class PlacementConfig:
+    """Where cubes are placed at random: a rectangle cut to a ring around the base."""
+
+    # Region (m) in the base frame: [x_min, x_max, y_min, y_max].
+    region: list[float] = field(default_factory=lambda: [-0.40, 0.40, 0.30, 0.65])
+    min_radius: float = 0.30  # m, horizontal distance from the base axis (clear of the base).
+    max_radius: float = 0.70  # m, horizontal reach for a grasp from above.
+    min_separation: float = 0.11  # m, between cube centres (room for the open fingers).
+    random_yaw: bool = True  # Turn each cube about z at random.
+
+
+@dataclass(kw_only=True)
+class CubesConfig:
+    """The cubes on the table: free bodies."""
+
+    size: float = 0.05  # m, edge length.
+    mass: float = 0.1  # kg.
+    friction: float = 1.0  # Coulomb coefficient.
+    hydroelastic_modulus: float = 1.0e7  # Pa: compliant, so contact patches form.
+    cubes: list[CubeConfig] = field(default_factory=_default_cubes)
+    placement: PlacementConfig = field(default_factory=PlacementConfig)
+
+
+@dataclass(kw_only=True)
+class CameraConfig:
+    """The operator's view: a perspective camera where a standing operator's eyes are."""
+
+    width: int = 160  # pixels
+    height: int = 160  # pixels
+    fov_y_deg: float = 60.0  # vertical field of view (degrees).
+    # Eye position (m, base frame): standing beside the table, the table on the right, eyes
+    # about 1.6 m above the floor.
+    eye_position: list[float] = field(default_factory=lambda: [-0.75, -0.15, 0.85])
+    # The point the view is centred on (m, base frame): the middle of the workspace.
+    target_position: list[float] = field(default_factory=lambda: [0.0, 0.45, 0.0])
+    near: float = 0.05  # m, clipping.
+    far: float = 5.0  # m, clipping.
+
+
+@dataclass(kw_only=True)
+class VisualizationConfig:
+    """Meshcat drawing (used only when a Meshcat is given to the station)."""
+
+    publish_period: float = 1.0 / 32  # s, between Meshcat updates.
+    show_collision_geometry: bool = False  # Adds the proximity layer (hidden by default).
+    show_contact_forces: bool = True  # Arrows for contact forces.
+
+
+@dataclass(kw_only=True)
+class Scenario:
+    """Everything a station is built from."""
+
+    seed: int = 0  # One seed for all randomness (cube placement).
+    time_step: float = 0.002  # s, the plant step: the UR e-Series 500 Hz control period.
+    arm: ArmConfig = field(default_factory=ArmConfig)
+    gripper: GripperConfig = field(default_factory=GripperConfig)
+    table: TableConfig = field(default_factory=TableConfig)
+    cubes: CubesConfig = field(default_factory=CubesConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    visualization: VisualizationConfig = field(default_factory=VisualizationConfig)
+
+
+def LoadScenario(*, filename: str | Path | None = None, data: str | None = None) -> Scenario:
+    """Loads a scenario from a YAML file or a YAML string, over the defaults.
+
+    Args:
+        filename: A YAML file. With neither argument, the default scenario of the package.
+        data: YAML text (for tests and ``--scenario-text``). Applied after ``filename``.
+
+    Raises:
+        ScenarioError: The file is missing, a field is unknown or has the wrong type, or a
+            value is out of range. The message names the field.
+    """
+    if filename is None and data is None:
+        text = resources.files("mirage_drake.scenarios").joinpath(DEFAULT_SCENARIO_FILE)
+        filename = Path(str(text))
+    scenario = Scenario()
+    for source, kwargs in (
+        (filename, {"filename": str(filename)} if filename is not None else None),
+        ("<data>", {"data": data} if data is not None else None),
+    ):
+        if kwargs is None:
+            continue
+        if "filename" in kwargs and not Path(kwargs["filename"]).is_file():
+            raise ScenarioError(f"Scenario file {source} does not exist.")
+        try:
+            scenario = yaml_load_typed(schema=Scenario, defaults=scenario, **kwargs)
+        except Exception as e:  # Drake raises RuntimeError or TypeError without the path.
+            raise ScenarioError(f"Invalid scenario {source}: {_explain_yaml_error(e, kwargs)}") from e
+    ValidateScenario(scenario)
+    return scenario
+
+
+def _explain_yaml_error(error: Exception, kwargs: dict) -> str:
+    """Adds the path of the offending field to Drake's YAML error where it omits it."""
+    message = str(error)
+    match = re.search(r"fields \[(.*?)\] were unknown", message)
+    if match:
+        names = [n.strip(" '\"") for n in match.group(1).split(",")]
+        paths = [p for n in names for p in _paths_of_key(n, kwargs)]
+        return (
+            f"unknown field(s) {', '.join(paths) or ', '.join(names)}. "
+            f"Known top-level fields: {', '.join(f.name for f in dataclasses.fields(Scenario))}."
+        )
+    return message
+
+
+def _paths_of_key(key: str, kwargs: dict) -> list[str]:
+    """Dotted paths where ``key`` appears in the YAML document (for error messages)."""
+    import yaml  # PyYAML comes with Drake's Python dependencies.
+
+    text = kwargs.get("data") or Path(kwargs["filename"]).read_text()
+    try:
+        document = yaml.safe_load(text)
+    except yaml.YAMLError:
+        return []
+    found = []
+
+    def visit(node, prefix):
+        if isinstance(node, dict):
+            for k, v in node.items():
+                path = f"{prefix}.{k}" if prefix else str(k)
+                if k == key:
+                    found.append(path)
+                visit(v, path)
+        elif isinstance(node, list):
+            for i, v in enumerate(node):
+                visit(v, f"{prefix}[{i}]")
+
+    visit(document, "")
+    return found
+
+
+def ValidateScenario(scenario: Scenario) -> None:
+    """Checks values that YAML types cannot; raises ScenarioError naming the field."""
+
+    def check(ok: bool, field_path: str, requirement: str, value) -> None:
+        if not ok:
+            raise ScenarioError(f"Invalid scenario: {field_path} = {value!r}: {requirement}.")
+
+    check(0 < scenario.time_step <= 0.01, "time_step", "must be in (0, 0.01] s", scenario.time_step)
+    check(len(scenario.arm.initial_positions) == 6, "arm.initial_positions", "needs 6 values",
+          scenario.arm.initial_positions)
+    for name in ("kp", "kd"):
+        values = getattr(scenario.arm, name)
+        check(len(values) == 6 and all(v >= 0 for v in values), f"arm.{name}",
+              "needs 6 non-negative values", values)
+    g = scenario.gripper
+    check(0 <= g.initial_opening <= 0.085, "gripper.initial_opening", "must be in [0, 0.085] m",
+          g.initial_opening)
+    check(g.pad_friction > 0, "gripper.pad_friction", "must be > 0", g.pad_friction)
+    t = scenario.table
+    check(len(t.extent) == 4 and t.extent[0] < t.extent[1] and t.extent[2] < t.extent[3],
+          "table.extent", "needs [x_min, x_max, y_min, y_max] with min < max", t.extent)
+    check(t.height > 0, "table.height", "must be > 0 m", t.height)
+    c = scenario.cubes
+    check(0.01 <= c.size <= 0.08, "cubes.size", "must be in [0.01, 0.08] m (the gripper opens "
+          "to 0.085 m)", c.size)
+    check(c.mass > 0, "cubes.mass", "must be > 0 kg", c.mass)
+    check(len(c.cubes) >= 1, "cubes.cubes", "needs at least one cube", c.cubes)
+    names = [cube.name for cube in c.cubes]
+    check(len(set(names)) == len(names), "cubes.cubes", "names must be unique", names)
+    for i, cube in enumerate(c.cubes):
+        check(len(cube.rgba) == 4 and all(0 <= v <= 1 for v in cube.rgba),
+              f"cubes.cubes[{i}].rgba", "needs 4 values in [0, 1]", cube.rgba)
+    p = c.placement
+    check(len(p.region) == 4 and p.region[0] < p.region[1] and p.region[2] < p.region[3],
+          "cubes.placement.region", "needs [x_min, x_max, y_min, y_max] with min < max", p.region)
+    check(0 <= p.min_radius < p.max_radius, "cubes.placement.min_radius",
+          "must be >= 0 and below max_radius", p.min_radius)
+    check(p.min_separation >= c.size * 2**0.5, "cubes.placement.min_separation",
+          f"must be at least the cube diagonal {c.size * 2**0.5:.3f} m so cubes never overlap",
+          p.min_separation)
+    cam = scenario.camera
+    check(cam.width > 0 and cam.height > 0, "camera.width/height", "must be > 0 pixels",
+          (cam.width, cam.height))
+    check(0 < cam.fov_y_deg < 180, "camera.fov_y_deg", "must be in (0, 180)", cam.fov_y_deg)
+    check(len(cam.eye_position) == 3 and len(cam.target_position) == 3
+          and cam.eye_position != cam.target_position, "camera.eye_position/target_position",
+          "need 3 values each and must differ", (cam.eye_position, cam.target_position))
+    check(scenario.visualization.publish_period > 0, "visualization.publish_period",
+          "must be > 0 s", scenario.visualization.publish_period)

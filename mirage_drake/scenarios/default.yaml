@@ -1,0 +1,33 @@
+# The default MIRAGE scenario: a UR5e with a Robotiq 2F-85 on a grey table, four 5 cm cubes
+# placed at random, and the operator's perspective view from beside the table.
+# Every field is optional; see mirage_drake/scenario.py for units and ranges.
+seed: 0
+time_step: 0.002            # s (UR e-Series control period, 500 Hz)
+arm:
+  initial_positions: [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]   # rad
+gripper:
+  initial_opening: 0.085    # m
+table:
+  extent: [-0.55, 0.55, -0.25, 0.95]   # m, [x_min, x_max, y_min, y_max] in the base frame
+  height: 0.75              # m
+cubes:
+  size: 0.05                # m
+  mass: 0.1                 # kg
+  cubes:
+    - {name: red,    rgba: [0.85, 0.10, 0.10, 1.0]}
+    - {name: green,  rgba: [0.10, 0.70, 0.20, 1.0]}
+    - {name: blue,   rgba: [0.10, 0.25, 0.90, 1.0]}
+    - {name: yellow, rgba: [0.95, 0.85, 0.10, 1.0]}
+  placement:
+    region: [-0.40, 0.40, 0.30, 0.65]  # m, [x_min, x_max, y_min, y_max]
+    min_radius: 0.30        # m from the base axis
+    max_radius: 0.70        # m
+    min_separation: 0.11    # m between cube centres
+camera:
+  width: 160
+  height: 160
+  fov_y_deg: 60.0
+  eye_position: [-0.75, -0.15, 0.85]    # m: a standing operator's eyes beside the table
+  target_position: [0.0, 0.45, 0.0]     # m: the middle of the workspace
+visualization:
+  publish_period: 0.03125   # s

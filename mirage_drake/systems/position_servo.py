@@ -1,0 +1,82 @@
+"""PositionServo: samples a position command like a robot controller's servo loop.
+
+The UR controller's servoJ takes one joint target per 2 ms cycle and tracks it; the Robotiq
+gripper takes a target opening. This system plays that part for the simulated station: it
+samples the command at the control period, refuses what the robot would refuse, and hands the
+plant's PD actuators a desired state.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+class PositionServo(LeafSystem):
+    """Samples, validates and rate-limits a position command; outputs a desired state.
+
+    Each period the command is latched if it is finite; a non-finite command is ignored (the
+    last valid one is held) and counted. The latched target is clipped to the position limits,
+    and the servo target moves toward it no faster than the speed limit, so the plant never
+    sees a jump. The desired velocity is the servo target's rate of change.
+
+    Ports:
+        input ``position_commanded`` (n): the command (rad or m).
+        output ``state_desired`` (2n): [position, velocity] for the PD actuators (discrete
+            state, so there is no direct feedthrough).
+        output ``commands_rejected`` (1): how many non-finite commands were ignored.
+    """
+
+    def __init__(
+        self,
+        *,
+        initial_position: np.ndarray,
+        lower: np.ndarray,
+        upper: np.ndarray,
+        max_speed: np.ndarray,
+        period: float,
+    ):
+        super().__init__()
+        self._lower = np.asarray(lower, dtype=float)
+        self._upper = np.asarray(upper, dtype=float)
+        self._max_step = np.asarray(max_speed, dtype=float) * period
+        self._period = period
+        n = self._lower.size
+        self._n = n
+        initial = np.clip(np.asarray(initial_position, dtype=float), self._lower, self._upper)
+        self.DeclareVectorInputPort("position_commanded", n)
+        # State: [servo target (n), previous servo target (n), rejected count (1)].
+        self._state = self.DeclareDiscreteState(np.concatenate([initial, initial, [0.0]]))
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
+        self.DeclareVectorOutputPort("state_desired", 2 * n, self._CalcStateDesired,
+                                     prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort("commands_rejected", 1, self._CalcRejected,
+                                     prerequisites_of_calc={self.xd_ticket()})
+
+    def SetPosition(self, context, position: np.ndarray) -> None:
+        """Sets the servo to hold ``position`` (e.g. the measured position at start)."""
+        position = np.clip(np.asarray(position, dtype=float), self._lower, self._upper)
+        state = context.get_mutable_discrete_state(self._state)
+        values = state.get_value().copy()
+        values[: 2 * self._n] = np.concatenate([position, position])
+        state.set_value(values)
+
+    def _Update(self, context, discrete_state) -> None:
+        x = context.get_discrete_state(self._state).get_value()
+        target, rejected = x[: self._n], x[2 * self._n]
+        command = self.get_input_port(0).Eval(context)
+        if np.all(np.isfinite(command)):
+            goal = np.clip(command, self._lower, self._upper)
+            new_target = target + np.clip(goal - target, -self._max_step, self._max_step)
+        else:
+            new_target, rejected = target, rejected + 1
+        discrete_state.get_mutable_vector(self._state).set_value(
+            np.concatenate([new_target, target, [rejected]]))
+
+    def _CalcStateDesired(self, context, output: BasicVector) -> None:
+        x = context.get_discrete_state(self._state).get_value()
+        target, previous = x[: self._n], x[self._n : 2 * self._n]
+        output.SetFromVector(np.concatenate([target, (target - previous) / self._period]))
+
+    def _CalcRejected(self, context, output: BasicVector) -> None:
+        output.SetAtIndex(0, context.get_discrete_state(self._state).get_value()[2 * self._n])
