@@ -160,7 +160,8 @@ def LoadScenario(*, filename: str | Path | None = None, data: str | None = None)
         try:
             scenario = yaml_load_typed(schema=Scenario, defaults=scenario, **kwargs)
         except Exception as e:  # Drake raises RuntimeError or TypeError without the path.
-            raise ScenarioError(f"Invalid scenario {source}: {_explain_yaml_error(e, kwargs)}") from e
+            reason = _explain_yaml_error(e, kwargs)
+            raise ScenarioError(f"Invalid scenario {source}: {reason}") from e
     ValidateScenario(scenario)
     return scenario
 

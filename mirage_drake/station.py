@@ -223,6 +223,12 @@ def _MakeCamera(config: CameraConfig, scene_graph) -> RgbdSensor:
 
 def _AddMeshcat(builder, plant, scene_graph, meshcat, scenario) -> None:
     vis = scenario.visualization
+    # Meshcat's grid is its floor: put it at the floor, not at the table top (z = 0).
+    meshcat.SetTransform("/Grid", RigidTransform([0, 0, -scenario.table.height]))
+    # Open the page on the operator's view, a little behind the eyes to see the whole robot.
+    eye = np.asarray(scenario.camera.eye_position, dtype=float)
+    target = np.asarray(scenario.camera.target_position, dtype=float)
+    meshcat.SetCameraPose(eye + 0.4 * (eye - target), target)
     MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
         publish_period=vis.publish_period, role=Role.kIllustration, prefix="illustration"))
     if vis.show_collision_geometry:

@@ -7,8 +7,12 @@ hydroelastic cube, Hunt-Crossley dissipation 10 s/m.
 
 from __future__ import annotations
 
-from pydrake.geometry import AddCompliantHydroelasticProperties, AddContactMaterial
-from pydrake.geometry import AddRigidHydroelasticProperties, ProximityProperties
+from pydrake.geometry import (
+    AddCompliantHydroelasticProperties,
+    AddContactMaterial,
+    AddRigidHydroelasticProperties,
+    ProximityProperties,
+)
 from pydrake.multibody.plant import CoulombFriction
 
 HUNT_CROSSLEY_DISSIPATION = 10.0  # s/m

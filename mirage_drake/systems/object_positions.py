@@ -22,10 +22,11 @@ class ObjectPositions(LeafSystem):
     """
 
     def __init__(self, plant: MultibodyPlant, bodies: list[Body],
-                 X_WR: RigidTransform = RigidTransform()):
+                 X_WR: RigidTransform | None = None):
+        """X_WR is the robot base in the world; the station's world is the base frame."""
         super().__init__()
         self._indices = [int(b.index()) for b in bodies]
-        self._X_RW = X_WR.inverse()
+        self._X_RW = X_WR.inverse() if X_WR is not None else RigidTransform()
         self.DeclareAbstractInputPort(
             "body_poses", AbstractValue.Make([RigidTransform()] * plant.num_bodies()))
         self.DeclareAbstractOutputPort(
