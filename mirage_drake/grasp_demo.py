@@ -88,9 +88,12 @@ def _cube_yaw(plant, plant_context, body) -> float:
 
 def RunGraspDemo(
     scenario: Scenario, cube: str | None = None, meshcat: Meshcat | None = None,
-    hold_seconds: float = 1.0,
+    hold_seconds: float = 1.0, close_opening: float = 0.0,
 ) -> GraspDemoReport:
     """Holds the start pose, then grasps ``cube`` (default: the first) and lifts it 10 cm.
+
+    ``close_opening`` (m) is the opening commanded to grasp: 0 squeezes the cube; the open
+    width (0.085) makes the same motion without grasping.
 
     The commands come from a planned trajectory (straight TCP lines, analytic IK), not from an
     operator: the teleoperation pipeline replaces that source.
@@ -138,7 +141,7 @@ def RunGraspDemo(
         PiecewisePolynomial.FirstOrderHold(times, np.array(points).T)))
     grip = builder.AddNamedSystem("gripper_trajectory", TrajectorySource(
         PiecewisePolynomial.ZeroOrderHold([0.0, t_close, t_end + 1],
-                                          [[GRIPPER_MAX_OPENING, 0.0, 0.0]])))
+                                          [[GRIPPER_MAX_OPENING, close_opening, close_opening]])))
     builder.Connect(arm.get_output_port(), station.GetInputPort("ur5e.position"))
     builder.Connect(grip.get_output_port(), station.GetInputPort("gripper.command"))
     diagram = builder.Build()

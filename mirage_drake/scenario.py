@@ -8,11 +8,13 @@ default scenario shipped in the package (``mirage_drake/scenarios/default.yaml``
 # No "from __future__ import annotations": yaml_load_typed reads the real field types.
 
 import dataclasses
-import re
+import types
+import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
+import yaml  # PyYAML, a dependency of Drake's Python package.
 from pydrake.common.yaml import yaml_load_typed
 
 from mirage_drake.errors import ScenarioError
@@ -142,68 +144,89 @@ def LoadScenario(*, filename: str | Path | None = None, data: str | None = None)
         data: YAML text (for tests and ``--scenario-text``). Applied after ``filename``.
 
     Raises:
-        ScenarioError: The file is missing, a field is unknown or has the wrong type, or a
-            value is out of range. The message names the field.
+        ScenarioError: The file is missing or not YAML, a field is unknown or has the wrong
+            type, or a value is out of range. The message names the field by its full path.
     """
     if filename is None and data is None:
-        text = resources.files("mirage_drake.scenarios").joinpath(DEFAULT_SCENARIO_FILE)
-        filename = Path(str(text))
+        filename = Path(str(resources.files("mirage_drake.scenarios") / DEFAULT_SCENARIO_FILE))
     scenario = Scenario()
-    for source, kwargs in (
-        (filename, {"filename": str(filename)} if filename is not None else None),
-        ("<data>", {"data": data} if data is not None else None),
-    ):
-        if kwargs is None:
-            continue
-        if "filename" in kwargs and not Path(kwargs["filename"]).is_file():
-            raise ScenarioError(f"Scenario file {source} does not exist.")
+    sources = []
+    if filename is not None:
+        if not Path(filename).is_file():
+            raise ScenarioError(f"Scenario file {filename} does not exist.")
+        sources.append((str(filename), Path(filename).read_text()))
+    if data is not None:
+        sources.append(("<data>", data))
+    for name, text in sources:
         try:
-            scenario = yaml_load_typed(schema=Scenario, defaults=scenario, **kwargs)
-        except Exception as e:  # Drake raises RuntimeError or TypeError without the path.
-            reason = _explain_yaml_error(e, kwargs)
-            raise ScenarioError(f"Invalid scenario {source}: {reason}") from e
+            document = yaml.safe_load(text)
+        except yaml.YAMLError as e:
+            raise ScenarioError(f"Scenario {name} is not valid YAML: {e}") from e
+        if document is None:
+            continue
+        # Drake's loader names neither the path of an unknown field nor that of a badly typed
+        # one, so the document is checked against the schema first.
+        problem = _SchemaProblem(document, Scenario, "")
+        if problem:
+            raise ScenarioError(f"Invalid scenario {name}: {problem}")
+        scenario = yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
     ValidateScenario(scenario)
     return scenario
 
 
-def _explain_yaml_error(error: Exception, kwargs: dict) -> str:
-    """Adds the path of the offending field to Drake's YAML error where it omits it."""
-    message = str(error)
-    match = re.search(r"fields \[(.*?)\] were unknown", message)
-    if match:
-        names = [n.strip(" '\"") for n in match.group(1).split(",")]
-        paths = [p for n in names for p in _paths_of_key(n, kwargs)]
-        return (
-            f"unknown field(s) {', '.join(paths) or ', '.join(names)}. "
-            f"Known top-level fields: {', '.join(f.name for f in dataclasses.fields(Scenario))}."
-        )
-    return message
+def _SchemaProblem(node, schema, path: str) -> str | None:
+    """Describes the first place where ``node`` does not fit ``schema``, or returns None."""
+    where = path or "the top level"
+    if dataclasses.is_dataclass(schema):
+        if not isinstance(node, dict):
+            return f"{where} must be a mapping of fields, not {node!r}."
+        hints = typing.get_type_hints(schema)
+        for key, value in node.items():
+            if key not in hints:
+                known = ", ".join(hints)
+                return f"unknown field '{_join(path, key)}' (fields here: {known})."
+            problem = _SchemaProblem(value, hints[key], _join(path, key))
+            if problem:
+                return problem
+        return None
+    origin, args = typing.get_origin(schema), typing.get_args(schema)
+    if origin in (typing.Union, types.UnionType):
+        if any(_SchemaProblem(node, arg, path) is None for arg in args):
+            return None
+        return f"{where} = {node!r} has the wrong type; expected {schema}."
+    if origin is list:
+        if not isinstance(node, list):
+            return f"{where} = {node!r} must be a list."
+        for i, item in enumerate(node):
+            problem = _SchemaProblem(item, args[0], f"{path}[{i}]")
+            if problem:
+                return problem
+        return None
+    if origin is dict:
+        if not isinstance(node, dict):
+            return f"{where} = {node!r} must be a mapping."
+        for key, item in node.items():
+            problem = _SchemaProblem(item, args[1], _join(path, key))
+            if problem:
+                return problem
+        return None
+    accepted = {float: (int, float), int: (int,), bool: (bool,), str: (str,),
+                type(None): (type(None),)}.get(schema)
+    if accepted is None:
+        return None  # A type this check does not know: Drake's loader decides.
+    if schema is float and isinstance(node, str):
+        try:  # PyYAML reads 1e7 as a string; Drake's loader reads it as a number.
+            float(node)
+            return None
+        except ValueError:
+            pass
+    if isinstance(node, bool) and schema is not bool or not isinstance(node, accepted):
+        return f"{where} = {node!r} must be of type {schema.__name__}."
+    return None
 
 
-def _paths_of_key(key: str, kwargs: dict) -> list[str]:
-    """Dotted paths where ``key`` appears in the YAML document (for error messages)."""
-    import yaml  # PyYAML comes with Drake's Python dependencies.
-
-    text = kwargs.get("data") or Path(kwargs["filename"]).read_text()
-    try:
-        document = yaml.safe_load(text)
-    except yaml.YAMLError:
-        return []
-    found = []
-
-    def visit(node, prefix):
-        if isinstance(node, dict):
-            for k, v in node.items():
-                path = f"{prefix}.{k}" if prefix else str(k)
-                if k == key:
-                    found.append(path)
-                visit(v, path)
-        elif isinstance(node, list):
-            for i, v in enumerate(node):
-                visit(v, f"{prefix}[{i}]")
-
-    visit(document, "")
-    return found
+def _join(path: str, key) -> str:
+    return f"{path}.{key}" if path else str(key)
 
 
 def ValidateScenario(scenario: Scenario) -> None:

@@ -125,7 +125,7 @@ def AddUr5e(plant: MultibodyPlant, arm_pd_gains: tuple[np.ndarray, np.ndarray]) 
         arm_pd_gains: (kp (N m/rad), kd (N m s/rad)), 6 values each, for Drake's built-in joint
             PD controllers, which play the part of the UR controller's servo loop.
     """
-    (model_instance,) = Parser(plant, "ur5e").AddModels(str(patched_ur5e_mjcf()))
+    (model_instance,) = Parser(plant).AddModels(str(patched_ur5e_mjcf()))
     kp, kd = (np.asarray(g, dtype=float) for g in arm_pd_gains)
     for i, name in enumerate(UR5E_JOINT_NAMES):
         joint = plant.GetJointByName(name, model_instance)

@@ -1,0 +1,119 @@
+"""The scenario schema: defaults, YAML loading and errors that name the field."""
+
+import numpy as np
+import pytest
+
+from mirage_drake.errors import PlacementError, ScenarioError
+from mirage_drake.models.scene import sample_cube_poses
+from mirage_drake.scenario import LoadScenario, Scenario
+
+
+def test_default_scenario_is_shipped_and_matches_the_dataclass_defaults():
+    """The packaged default.yaml loads and describes the paper's scene."""
+    scenario = LoadScenario()
+    assert scenario.time_step == 0.002
+    assert [c.name for c in scenario.cubes.cubes] == ["red", "green", "blue", "yellow"]
+    assert scenario.cubes.size == 0.05
+    assert (scenario.camera.width, scenario.camera.height) == (160, 160)
+    assert scenario.arm.initial_positions == Scenario().arm.initial_positions
+
+
+def test_data_overrides_only_the_fields_it_names(tmp_path):
+    """A file and inline data apply over the defaults, data last."""
+    path = tmp_path / "s.yaml"
+    path.write_text("seed: 3\ncamera: {fov_y_deg: 50}\n")
+    scenario = LoadScenario(filename=path, data="seed: 9\ncubes: {hydroelastic_modulus: 1e6}")
+    assert scenario.seed == 9
+    assert scenario.camera.fov_y_deg == 50
+    assert scenario.cubes.hydroelastic_modulus == 1e6
+    assert scenario.camera.width == 160
+
+
+@pytest.mark.parametrize(
+    "data, named",
+    [
+        ("cubes: {placement: {bogus: 3}}", "cubes.placement.bogus"),
+        ("cubes: {cubes: [{name: red}, {colour: [1, 0, 0, 1]}]}", "cubes.cubes[1].colour"),
+        ("tiem_step: 0.002", "tiem_step"),
+    ],
+)
+def test_unknown_field_is_named_by_its_path(data, named):
+    """An unknown key fails with its full dotted path."""
+    with pytest.raises(ScenarioError, match=r"unknown field '" + named.replace("[", r"\[")):
+        LoadScenario(data=data)
+
+
+@pytest.mark.parametrize(
+    "data, named",
+    [
+        ("time_step: fast", "time_step"),
+        ("camera: {width: 1.5}", "camera.width"),
+        ("cubes: {placement: {region: 3}}", "cubes.placement.region"),
+        ("seed: true", "seed"),
+        ("arm: {initial_positions: [0, 0, a, 0, 0, 0]}", r"arm.initial_positions\[2\]"),
+    ],
+)
+def test_badly_typed_field_is_named(data, named):
+    """A value of the wrong type fails with the field's path."""
+    with pytest.raises(ScenarioError, match=named):
+        LoadScenario(data=data)
+
+
+@pytest.mark.parametrize(
+    "data, named",
+    [
+        ("time_step: -1", "time_step"),
+        ("arm: {initial_positions: [0, 0]}", "arm.initial_positions"),
+        ("cubes: {size: 0.2}", "cubes.size"),
+        ("cubes: {placement: {min_separation: 0.01}}", "cubes.placement.min_separation"),
+        ("gripper: {initial_opening: 0.2}", "gripper.initial_opening"),
+    ],
+)
+def test_out_of_range_value_is_named(data, named):
+    """Values that type-check but make no sense fail with the field's path."""
+    with pytest.raises(ScenarioError, match=named):
+        LoadScenario(data=data)
+
+
+def test_missing_file_and_bad_yaml_fail_clearly(tmp_path):
+    """A missing file or broken YAML raises ScenarioError saying so."""
+    with pytest.raises(ScenarioError, match="does not exist"):
+        LoadScenario(filename=tmp_path / "nope.yaml")
+    with pytest.raises(ScenarioError, match="not valid YAML"):
+        LoadScenario(data="seed: [1, 2")
+
+
+def test_same_seed_gives_same_placement_and_seeds_differ():
+    """Placement is a function of the seed alone."""
+    config = LoadScenario().cubes
+
+    def positions(seed):
+        return np.array([X.translation() for X in
+                         sample_cube_poses(config, np.random.default_rng(seed))])
+
+    np.testing.assert_array_equal(positions(7), positions(7))
+    assert not np.allclose(positions(7), positions(8))
+
+
+def test_cubes_never_overlap_and_stay_reachable_over_many_seeds():
+    """Over 500 seeds: cubes apart by min_separation (> their diagonal), in region and ring."""
+    config = LoadScenario().cubes
+    p = config.placement
+    for seed in range(500):
+        xyz = np.array([X.translation() for X in
+                        sample_cube_poses(config, np.random.default_rng(seed))])
+        xy = xyz[:, :2]
+        gaps = np.linalg.norm(xy[:, None] - xy[None], axis=2)[np.triu_indices(len(xy), 1)]
+        assert gaps.min() >= p.min_separation > config.size * np.sqrt(2)
+        radius = np.linalg.norm(xy, axis=1)
+        assert np.all((radius >= p.min_radius) & (radius <= p.max_radius))
+        assert np.all((xy[:, 0] >= p.region[0]) & (xy[:, 0] <= p.region[1]))
+        assert np.all((xy[:, 1] >= p.region[2]) & (xy[:, 1] <= p.region[3]))
+        np.testing.assert_allclose(xyz[:, 2], config.size / 2)
+
+
+def test_impossible_placement_raises_with_advice():
+    """A region too small for the cubes gives PlacementError, not an endless loop."""
+    config = LoadScenario(data="cubes: {placement: {region: [0.0, 0.05, 0.4, 0.45]}}").cubes
+    with pytest.raises(PlacementError, match="Enlarge cubes.placement.region"):
+        sample_cube_poses(config, np.random.default_rng(0), max_tries=200)
