@@ -86,98 +86,110 @@ def _cube_yaw(plant, plant_context, body) -> float:
     return float(np.arctan2(R[1, 0], R[0, 0]))
 
 
-def RunGraspDemo(
-    scenario: Scenario, cube: str | None = None, meshcat: Meshcat | None = None,
-    hold_seconds: float = 1.0, close_opening: float = 0.0,
-) -> GraspDemoReport:
-    """Holds the start pose, then grasps ``cube`` (default: the first) and lifts it 10 cm.
-
-    ``close_opening`` (m) is the opening commanded to grasp: 0 squeezes the cube; the open
-    width (0.085) makes the same motion without grasping.
+class GraspDemo:
+    """The demo's diagram: the station driven by a planned grasp-and-lift trajectory.
 
     The commands come from a planned trajectory (straight TCP lines, analytic IK), not from an
-    operator: the teleoperation pipeline replaces that source.
+    operator: the teleoperation pipeline replaces that source. ``simulator`` is exposed so a
+    caller (the benchmark) can add a monitor before ``Run()``.
     """
-    names = [c.name for c in scenario.cubes.cubes]
-    cube = cube or names[0]
-    if cube not in names:
-        raise MirageError(f"No cube named '{cube}'; the scenario has {names}.")
-    builder = DiagramBuilder()
-    station = builder.AddNamedSystem("station", MakeStation(scenario, meshcat))
-    plant = station.GetSubsystemByName("plant")
-    plant_context = plant.CreateDefaultContext()
-    body = plant.GetBodyByName(f"cube_{cube}")
-    p_cube = plant.EvalBodyPoseInWorld(plant_context, body).translation()
-    yaw = _cube_yaw(plant, plant_context, body)
 
-    q0 = np.asarray(scenario.arm.initial_positions, dtype=float)
-    above = top_grasp_tcp_pose(p_cube, yaw, _APPROACH_HEIGHT)
-    at_cube = top_grasp_tcp_pose(p_cube, yaw)
-    lifted = top_grasp_tcp_pose(p_cube, yaw, _LIFT_HEIGHT)
-    # Segment times (s): hold, approach, descend, close, lift, hold.
-    t_hold = hold_seconds
-    durations = [2.0, 1.5, 1.0, 1.5, 1.5]
-    q_approach = plan_joint_path([above], q0)
-    q_descend = plan_joint_path([at_cube], q_approach[-1])
-    q_lift = plan_joint_path([lifted], q_descend[-1])
-    times, points = [0.0, t_hold], [q0, q0]
-    t = t_hold
-    for path, duration in ((q_approach, durations[0]), (q_descend, durations[1])):
-        ts = t + np.linspace(0, duration, len(path))
-        times += list(ts[1:])
-        points += list(path[1:])
-        t = ts[-1]
-    t_close = t
-    t += durations[2]
-    times.append(t)
-    points.append(points[-1])
-    ts = t + np.linspace(0, durations[3], len(q_lift))
-    times += list(ts[1:])
-    points += list(q_lift[1:])
-    t_end = ts[-1] + durations[4]
-    times.append(t_end)
-    points.append(points[-1])
-    arm = builder.AddNamedSystem("arm_trajectory", TrajectorySource(
-        PiecewisePolynomial.FirstOrderHold(times, np.array(points).T)))
-    grip = builder.AddNamedSystem("gripper_trajectory", TrajectorySource(
-        PiecewisePolynomial.ZeroOrderHold([0.0, t_close, t_end + 1],
-                                          [[GRIPPER_MAX_OPENING, close_opening, close_opening]])))
-    builder.Connect(arm.get_output_port(), station.GetInputPort("ur5e.position"))
-    builder.Connect(grip.get_output_port(), station.GetInputPort("gripper.command"))
-    diagram = builder.Build()
+    # Segment durations (s) after the hold: approach, descend, close, lift, hold lifted.
+    SEGMENT_SECONDS = (2.0, 1.5, 1.0, 1.5, 1.5)
 
-    simulator = Simulator(diagram)
-    context = simulator.get_mutable_context()
-    station_context = station.GetMyContextFromRoot(context)
-    plant_context = plant.GetMyContextFromRoot(context)
-    flange = plant.GetFrameByName("flange")
-    if meshcat is not None:
-        meshcat.StartRecording()
+    def __init__(self, scenario: Scenario, cube: str | None = None,
+                 meshcat: Meshcat | None = None, hold_seconds: float = 1.0,
+                 close_opening: float = 0.0):
+        """Builds the diagram; ``close_opening`` (m) is the opening commanded to grasp (0
+        squeezes the cube; 0.085 makes the same motion without grasping)."""
+        names = [c.name for c in scenario.cubes.cubes]
+        self.cube = cube or names[0]
+        if self.cube not in names:
+            raise MirageError(f"No cube named '{self.cube}'; the scenario has {names}.")
+        self._scenario, self._meshcat, self._hold = scenario, meshcat, hold_seconds
+        builder = DiagramBuilder()
+        self.station = builder.AddNamedSystem("station", MakeStation(scenario, meshcat))
+        self._plant = self.station.GetSubsystemByName("plant")
+        self._body = self._plant.GetBodyByName(f"cube_{self.cube}")
+        default_context = self._plant.CreateDefaultContext()
+        p_cube = self._plant.EvalBodyPoseInWorld(default_context, self._body).translation()
+        yaw = _cube_yaw(self._plant, default_context, self._body)
 
-    def tcp_position():
-        return (flange.CalcPoseInWorld(plant_context) @ X_FLANGE_TCP).translation()
+        q0 = np.asarray(scenario.arm.initial_positions, dtype=float)
+        q_approach = plan_joint_path([top_grasp_tcp_pose(p_cube, yaw, _APPROACH_HEIGHT)], q0)
+        q_descend = plan_joint_path([top_grasp_tcp_pose(p_cube, yaw)], q_approach[-1])
+        q_lift = plan_joint_path([top_grasp_tcp_pose(p_cube, yaw, _LIFT_HEIGHT)],
+                                 q_descend[-1])
+        approach, descend, close, lift, hold_lifted = self.SEGMENT_SECONDS
+        times, points = _timed_path(
+            q0, [([q0], hold_seconds), (q_approach, approach), (q_descend, descend),
+                 ([q_descend[-1]], close), (q_lift, lift), ([q_lift[-1]], hold_lifted)])
+        t_close = hold_seconds + approach + descend
+        self.end_time = times[-1]
+        self._q_final = points[-1]
+        arm = builder.AddNamedSystem("arm_trajectory", TrajectorySource(
+            PiecewisePolynomial.FirstOrderHold(times, np.array(points).T)))
+        grip = builder.AddNamedSystem("gripper_trajectory", TrajectorySource(
+            PiecewisePolynomial.ZeroOrderHold(
+                [0.0, t_close, self.end_time + 1],
+                [[GRIPPER_MAX_OPENING, close_opening, close_opening]])))
+        builder.Connect(arm.get_output_port(), self.station.GetInputPort("ur5e.position"))
+        builder.Connect(grip.get_output_port(), self.station.GetInputPort("gripper.command"))
+        self.diagram = builder.Build()
+        self.simulator = Simulator(self.diagram)
 
-    p_start = tcp_position()
-    simulator.AdvanceTo(t_hold)
-    drift = np.linalg.norm(tcp_position() - p_start)
-    z_rest = plant.EvalBodyPoseInWorld(plant_context, body).translation()[2]
-    simulator.AdvanceTo(t_end)
-    q_cmd = points[-1]
-    X_cmd = RigidTransform(ur5e_forward_kinematics(q_cmd)) @ X_FLANGE_TCP
-    tracking = np.linalg.norm(tcp_position() - X_cmd.translation())
-    p_cube_end = plant.EvalBodyPoseInWorld(plant_context, body).translation()
-    opening = float(station.GetOutputPort("gripper.position_measured").Eval(station_context)[0])
-    between = np.linalg.norm(p_cube_end - tcp_position()) < scenario.cubes.size
-    lift = float(p_cube_end[2] - z_rest)
-    if meshcat is not None:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
-    return GraspDemoReport(
-        cube=cube,
-        hold_tcp_drift_mm=1000 * drift,
-        tracking_error_mm=1000 * tracking,
-        cube_lift_m=lift,
-        gripper_opening_m=opening,
-        held=bool(between and lift > 0.9 * _LIFT_HEIGHT),
-        simulated_time_s=float(context.get_time()),
-    )
+    def Run(self) -> GraspDemoReport:
+        """Simulates the whole demo and measures it."""
+        context = self.simulator.get_mutable_context()
+        station_context = self.station.GetMyContextFromRoot(context)
+        plant_context = self._plant.GetMyContextFromRoot(context)
+        flange = self._plant.GetFrameByName("flange")
+
+        def tcp_position():
+            return (flange.CalcPoseInWorld(plant_context) @ X_FLANGE_TCP).translation()
+
+        def cube_position():
+            return self._plant.EvalBodyPoseInWorld(plant_context, self._body).translation()
+
+        if self._meshcat is not None:
+            self._meshcat.StartRecording()
+        p_start = tcp_position()
+        self.simulator.AdvanceTo(self._hold)
+        drift = np.linalg.norm(tcp_position() - p_start)
+        z_rest = cube_position()[2]
+        self.simulator.AdvanceTo(self.end_time)
+        X_cmd = RigidTransform(ur5e_forward_kinematics(self._q_final)) @ X_FLANGE_TCP
+        tracking = np.linalg.norm(tcp_position() - X_cmd.translation())
+        opening = self.station.GetOutputPort("gripper.position_measured").Eval(station_context)
+        between = np.linalg.norm(cube_position() - tcp_position()) < self._scenario.cubes.size
+        lift = float(cube_position()[2] - z_rest)
+        if self._meshcat is not None:
+            self._meshcat.StopRecording()
+            self._meshcat.PublishRecording()
+        return GraspDemoReport(
+            cube=self.cube,
+            hold_tcp_drift_mm=float(1000 * drift),
+            tracking_error_mm=float(1000 * tracking),
+            cube_lift_m=lift,
+            gripper_opening_m=float(opening[0]),
+            held=bool(between and lift > 0.9 * _LIFT_HEIGHT),
+            simulated_time_s=float(context.get_time()),
+        )
+
+
+def _timed_path(q_start, segments):
+    """Knot times and joint positions: each (path, duration) segment spreads its points evenly
+    over its duration, after the previous segment's end."""
+    times, points, t = [0.0], [np.asarray(q_start)], 0.0
+    for path, duration in segments:
+        ts = t + np.linspace(0.0, duration, len(path) + 1)[1:]
+        times += list(ts)
+        points += list(path)
+        t += duration
+    return times, points
+
+
+def RunGraspDemo(scenario: Scenario, cube: str | None = None, meshcat: Meshcat | None = None,
+                 hold_seconds: float = 1.0, close_opening: float = 0.0) -> GraspDemoReport:
+    """Holds the start pose, then grasps ``cube`` (default: the first) and lifts it 10 cm."""
+    return GraspDemo(scenario, cube, meshcat, hold_seconds, close_opening).Run()

@@ -2,11 +2,11 @@
 
 import numpy as np
 import pytest
+from image_colors import count_pixels_of_color, count_robot_blue_pixels
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgb8U
 
-from image_colors import count_pixels_of_color, count_robot_blue_pixels
 from mirage_drake.grasp_demo import X_FLANGE_TCP, RunGraspDemo
 from mirage_drake.kinematics import ur5e_forward_kinematics
 from mirage_drake.scenario import LoadScenario

@@ -1,0 +1,39 @@
+"""The ``mirage`` command line: the demo's JSON report, errors without tracebacks."""
+
+import json
+import shutil
+import subprocess
+import sys
+
+from mirage_drake.cli import main
+
+
+def test_demo_json_reports_a_held_cube(capsys):
+    """`mirage demo --json` prints exactly one JSON object saying the cube was held."""
+    assert main(["demo", "--cube", "blue", "--json"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    assert len(out) == 1
+    report = json.loads(out[0])
+    assert report["cube"] == "blue" and report["held"] is True
+    assert report["cube_lift_m"] > 0.095
+    assert report["hold_tcp_drift_mm"] < 1.0 and report["tracking_error_mm"] < 1.0
+    assert report["simulated_time_s"] > 0 and report["wall_time_s"] > 0
+
+
+def test_unknown_cube_and_bad_scenario_give_a_message_not_a_traceback(tmp_path, capsys):
+    """User mistakes exit with status 2 and one readable line."""
+    assert main(["demo", "--cube", "purple"]) == 2
+    assert "No cube named 'purple'" in capsys.readouterr().err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("cubes: {placement: {bogus: 1}}\n")
+    assert main(["demo", "--scenario", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "cubes.placement.bogus" in err and "Traceback" not in err
+
+
+def test_console_script_and_module_entry_points_exist():
+    """The installed `mirage` script and `python -m mirage_drake` both answer --help."""
+    for command in ([shutil.which("mirage") or "mirage"], [sys.executable, "-m", "mirage_drake"]):
+        result = subprocess.run([*command, "--help"], capture_output=True, text=True, timeout=60)
+        assert result.returncode == 0, result.stderr
+        assert "demo" in result.stdout and "view" in result.stdout
