@@ -1,9 +1,9 @@
 """The ``mirage`` command line: the demo's JSON report, errors without tracebacks."""
 
 import json
-import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 from mirage_drake.cli import main
 
@@ -33,7 +33,9 @@ def test_unknown_cube_and_bad_scenario_give_a_message_not_a_traceback(tmp_path, 
 
 def test_console_script_and_module_entry_points_exist():
     """The installed `mirage` script and `python -m mirage_drake` both answer --help."""
-    for command in ([shutil.which("mirage") or "mirage"], [sys.executable, "-m", "mirage_drake"]):
+    script = Path(sys.executable).parent / "mirage"  # Installed beside the venv's python.
+    assert script.exists(), f"{script} missing: is the package installed (pip install -e .)?"
+    for command in ([str(script)], [sys.executable, "-m", "mirage_drake"]):
         result = subprocess.run([*command, "--help"], capture_output=True, text=True, timeout=60)
         assert result.returncode == 0, result.stderr
         assert "demo" in result.stdout and "view" in result.stdout
