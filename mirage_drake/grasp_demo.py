@@ -18,14 +18,11 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from mirage_drake.errors import MirageError
 from mirage_drake.kinematics import closest_ik_solution, ur5e_forward_kinematics
-from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING, X_FLANGE_GRIPPERBASE
-from mirage_drake.models.robotiq_2f85 import X_GRIPPERBASE_TCP as _X_BASE_TCP
+from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING, X_FLANGE_TCP
 from mirage_drake.models.ur5e import UR5E_POSITION_LOWER, UR5E_POSITION_UPPER
 from mirage_drake.scenario import Scenario
 from mirage_drake.station import MakeStation
 
-# The gripper TCP (pinch point between the pad tips) in the flange frame.
-X_FLANGE_TCP = X_FLANGE_GRIPPERBASE @ _X_BASE_TCP
 # How far below the cube's centre the pinch point goes, so the pads' middles meet the cube's.
 _GRASP_DEPTH_BELOW_CENTER = 0.012  # m
 _APPROACH_HEIGHT = 0.10  # m above the grasp pose.

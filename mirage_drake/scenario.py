@@ -123,6 +123,76 @@ class VisualizationConfig:
 
 
 @dataclass(kw_only=True)
+class MappingConfig:
+    """The paper's incremental mapping (eq. 1): x_r = x_r(t0) + clutch * k_m * A * dp_hand."""
+
+    k_m: float = 0.3  # Motion scale, robot metres per hand metre (paper: 0.3), > 0.
+    # Headset {H} (Unity, left-handed) to robot base {R}: a mirror, row-major 3x3 (det -1).
+    # Default: the operator faces robot +y (frames.OPERATOR_FACING_ROBOT_Y): hand forward ->
+    # robot +y, hand right -> robot +x, hand up -> robot +z. The Unity -> ROS convention
+    # (x, y, z) -> (z, -x, y) is [0, 0, 1, -1, 0, 0, 0, 1, 0].
+    headset_to_robot: list[float] = field(
+        default_factory=lambda: [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0])
+    follow_orientation: bool = True  # The gripper turns with the hand's rotation increments.
+
+
+@dataclass(kw_only=True)
+class AdmittanceConfig:
+    """Virtual admittance M e'' + C e' + K e = F_APF (per axis, on the TCP position)."""
+
+    mass: float = 1.0  # kg, M > 0.
+    damping: float = 16.0  # N s/m, C >= 0 (about critical for M and K below).
+    stiffness: float = 60.0  # N/m, K > 0: how far the attraction can pull (F / K).
+    attraction_gain: float = 0.1  # N m, k_i of every object (paper: 0.1).
+    # m: below this distance the attraction stops growing (the paper's 1/r is unbounded).
+    min_distance: float = 0.05
+    max_offset: float = 0.05  # m, the largest pull |e| allowed, whatever the forces.
+
+
+@dataclass(kw_only=True)
+class GuardConfig:
+    """Limits every command passes before the robot (see CommandGuard)."""
+
+    # Workspace box of the TCP target (m, base frame): [x_min, x_max, y_min, y_max, z_min, z_max].
+    workspace: list[float] = field(
+        default_factory=lambda: [-0.55, 0.55, 0.15, 0.85, 0.005, 0.65])
+    max_tcp_speed: float = 0.5  # m/s, per-tick translation limit of the TCP target.
+    max_tcp_angular_speed: float = 1.5  # rad/s, per-tick rotation limit of the TCP target.
+    # rad/s, the joint speed limit of teleoperation commands (stricter than the UR5e's pi).
+    max_joint_speed: float = 1.5
+
+
+@dataclass(kw_only=True)
+class SupervisedGraspConfig:
+    """The supervised grasp the grasp button starts (the executor's motion)."""
+
+    speed: float = 0.12  # m/s, TCP speed of the planned motions.
+    open_seconds: float = 0.4  # s, to open the gripper before descending.
+    close_seconds: float = 1.0  # s, to close on the object.
+    lift_height: float = 0.10  # m, lifted above the grasp pose before control returns.
+    # m, the pinch point's height above the table at the grasp: the pads' middles meet the
+    # middle of a 5 cm cube.
+    grasp_height: float = 0.013
+
+
+@dataclass(kw_only=True)
+class TeleopConfig:
+    """The teleoperation pipeline and the paper's condition."""
+
+    # One of the paper's four conditions: baseline, va (virtual admittance), mmipn, mirage
+    # (both). It switches VA on or off and picks the grasp planner.
+    condition: str = "baseline"
+    headset_rate: float = 90.0  # Hz, how often the operator input is sampled (72-90 on a Quest).
+    mapping: MappingConfig = field(default_factory=MappingConfig)
+    admittance: AdmittanceConfig = field(default_factory=AdmittanceConfig)
+    guard: GuardConfig = field(default_factory=GuardConfig)
+    grasp: SupervisedGraspConfig = field(default_factory=SupervisedGraspConfig)
+
+
+CONDITIONS = ("baseline", "va", "mmipn", "mirage")
+
+
+@dataclass(kw_only=True)
 class Scenario:
     """Everything a station is built from."""
 
@@ -134,6 +204,7 @@ class Scenario:
     cubes: CubesConfig = field(default_factory=CubesConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     visualization: VisualizationConfig = field(default_factory=VisualizationConfig)
+    teleop: TeleopConfig = field(default_factory=TeleopConfig)
 
 
 def LoadScenario(*, filename: str | Path | None = None, data: str | None = None) -> Scenario:
@@ -276,5 +347,26 @@ def ValidateScenario(scenario: Scenario) -> None:
     check(len(cam.eye_position) == 3 and len(cam.target_position) == 3
           and cam.eye_position != cam.target_position, "camera.eye_position/target_position",
           "need 3 values each and must differ", (cam.eye_position, cam.target_position))
+    tele = scenario.teleop
+    check(tele.condition in CONDITIONS, "teleop.condition", f"must be one of {CONDITIONS}",
+          tele.condition)
+    check(tele.headset_rate > 0, "teleop.headset_rate", "must be > 0 Hz", tele.headset_rate)
+    check(tele.mapping.k_m > 0, "teleop.mapping.k_m", "must be > 0", tele.mapping.k_m)
+    check(len(tele.mapping.headset_to_robot) == 9, "teleop.mapping.headset_to_robot",
+          "needs 9 values (a row-major 3x3 mirror)", tele.mapping.headset_to_robot)
+    adm = tele.admittance
+    check(adm.mass > 0 and adm.damping >= 0 and adm.stiffness > 0, "teleop.admittance",
+          "needs mass > 0, damping >= 0, stiffness > 0", (adm.mass, adm.damping, adm.stiffness))
+    check(adm.min_distance > 0, "teleop.admittance.min_distance", "must be > 0 m",
+          adm.min_distance)
+    box = tele.guard.workspace
+    check(len(box) == 6 and box[0] < box[1] and box[2] < box[3] and box[4] < box[5],
+          "teleop.guard.workspace", "needs [x_min, x_max, y_min, y_max, z_min, z_max]", box)
+    for name in ("max_tcp_speed", "max_tcp_angular_speed", "max_joint_speed"):
+        check(getattr(tele.guard, name) > 0, f"teleop.guard.{name}", "must be > 0",
+              getattr(tele.guard, name))
+    check(tele.guard.max_joint_speed <= 3.1416, "teleop.guard.max_joint_speed",
+          "must not exceed the UR5e's 180 deg/s (3.1416 rad/s)", tele.guard.max_joint_speed)
+    check(tele.grasp.speed > 0, "teleop.grasp.speed", "must be > 0 m/s", tele.grasp.speed)
     check(scenario.visualization.publish_period > 0, "visualization.publish_period",
           "must be > 0 s", scenario.visualization.publish_period)

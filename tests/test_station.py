@@ -7,8 +7,9 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgb8U
 
-from mirage_drake.grasp_demo import X_FLANGE_TCP, RunGraspDemo
+from mirage_drake.grasp_demo import RunGraspDemo
 from mirage_drake.kinematics import ur5e_forward_kinematics
+from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.scenario import LoadScenario
 from mirage_drake.station import MakeStation, SetArmPositions
 

@@ -41,6 +41,8 @@ FINGER_EFFORT_LIMIT = 40.0  # N, per finger.
 X_FLANGE_GRIPPERBASE = RigidTransform(RotationMatrix.MakeZRotation(-np.pi / 2), [0, 0, 0.0108])
 X_FLANGE_BASEMOUNT = RigidTransform([0, 0, 0.007])
 X_GRIPPERBASE_TCP = RigidTransform([0, 0, 0.145])
+# The TCP in the flange frame: z along the fingers, 155.8 mm out; fingers close along x.
+X_FLANGE_TCP = X_FLANGE_GRIPPERBASE @ X_GRIPPERBASE_TCP
 
 # Menagerie materials (rgba).
 _BLACK = [0.149, 0.149, 0.149, 1.0]

@@ -20,8 +20,13 @@ class PositionServo(LeafSystem):
     and the servo target moves toward it no faster than the speed limit, so the plant never
     sees a jump. The desired velocity is the servo target's rate of change.
 
+    With ``initial_position=None`` the servo starts at the measured position, read from the
+    ``position_measured`` input at initialization (so the first command equals the robot's
+    position); otherwise it starts at ``initial_position``.
+
     Ports:
         input ``position_commanded`` (n): the command (rad or m).
+        input ``position_measured`` (n): only with ``initial_position=None``.
         output ``state_desired`` (2n): [position, velocity] for the PD actuators (discrete
             state, so there is no direct feedthrough).
         output ``commands_rejected`` (1): how many non-finite commands were ignored.
@@ -30,7 +35,7 @@ class PositionServo(LeafSystem):
     def __init__(
         self,
         *,
-        initial_position: np.ndarray,
+        initial_position: np.ndarray | None,
         lower: np.ndarray,
         upper: np.ndarray,
         max_speed: np.ndarray,
@@ -43,8 +48,12 @@ class PositionServo(LeafSystem):
         self._period = period
         n = self._lower.size
         self._n = n
-        initial = np.clip(np.asarray(initial_position, dtype=float), self._lower, self._upper)
         self.DeclareVectorInputPort("position_commanded", n)
+        if initial_position is None:
+            initial_position = (self._lower + self._upper) / 2  # Replaced at initialization.
+            self.DeclareVectorInputPort("position_measured", n)
+            self.DeclareInitializationDiscreteUpdateEvent(self._Initialize)
+        initial = np.clip(np.asarray(initial_position, dtype=float), self._lower, self._upper)
         # State: [servo target (n), previous servo target (n), rejected count (1)].
         self._state = self.DeclareDiscreteState(np.concatenate([initial, initial, [0.0]]))
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
@@ -61,10 +70,15 @@ class PositionServo(LeafSystem):
         values[: 2 * self._n] = np.concatenate([position, position])
         state.set_value(values)
 
+    def _Initialize(self, context, discrete_state) -> None:
+        q = self.GetInputPort("position_measured").Eval(context)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(
+            np.concatenate([q, q, [0.0]]))
+
     def _Update(self, context, discrete_state) -> None:
         x = context.get_discrete_state(self._state).get_value()
         target, rejected = x[: self._n], x[2 * self._n]
-        command = self.get_input_port(0).Eval(context)
+        command = self.GetInputPort("position_commanded").Eval(context)
         if np.all(np.isfinite(command)):
             goal = np.clip(command, self._lower, self._upper)
             new_target = target + np.clip(goal - target, -self._max_step, self._max_step)

@@ -1,0 +1,56 @@
+"""The grasp-planner interface of the supervised mode, and the vertical planner.
+
+At a grasp request the ModeSwitcher gathers a ``GraspRequest`` and asks its planner for the
+grasp position. The vertical planner grasps straight below the gripper: the paper's condition
+without MMIPN. The MMIPN planner implements the same interface.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+
+@dataclass
+class GraspRequest:
+    """What a planner may use, all in the robot base frame unless said otherwise.
+
+    Attributes:
+        time: When the grasp button was pressed (s).
+        X_RT: The TCP pose then.
+        objects_positions: (n, 3) object centres (m).
+        robot_positions: (T, 3) recent TCP positions (m), oldest first, at the headset rate.
+        gaze: (T, 12) recent binocular gaze (headset frame), oldest first.
+        camera_image: Returns the operator's view as an (H, W, 3) uint8 array; it renders on
+            call, so only planners that need the image pay for it.
+    """
+
+    time: float
+    X_RT: RigidTransform
+    objects_positions: np.ndarray
+    robot_positions: np.ndarray
+    gaze: np.ndarray
+    camera_image: Callable[[], np.ndarray] | None = None
+
+
+class GraspPlanner(abc.ABC):
+    """Turns a grasp request into the TCP position to grasp at (m, base frame)."""
+
+    @abc.abstractmethod
+    def Plan(self, request: GraspRequest) -> np.ndarray:
+        """Returns the grasp position (3,)."""
+
+
+class VerticalGraspPlanner(GraspPlanner):
+    """Straight below the gripper, at ``grasp_height`` (m) above the table."""
+
+    def __init__(self, grasp_height: float):
+        self._grasp_height = grasp_height
+
+    def Plan(self, request: GraspRequest) -> np.ndarray:
+        p = request.X_RT.translation()
+        return np.array([p[0], p[1], self._grasp_height])

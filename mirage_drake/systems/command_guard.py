@@ -1,0 +1,101 @@
+"""CommandGuard: keeps every TCP target finite, inside the workspace, and free of jumps."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+
+
+@dataclass(frozen=True)
+class _GuardState:
+    X_RT: RigidTransform  # The last guarded target (the output).
+    rejected: int = 0  # Non-finite or malformed targets ignored.
+    limited: int = 0  # Ticks where the box or a speed limit changed the target.
+
+
+def _is_valid_pose(X: RigidTransform) -> bool:
+    M = X.GetAsMatrix4()
+    if not np.all(np.isfinite(M)):
+        return False
+    R = M[:3, :3]
+    return bool(np.allclose(R @ R.T, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0)
+
+
+class CommandGuard(LeafSystem):
+    """The last line in TCP space before the IK: finite, in the box, speed-limited.
+
+    Each period the incoming target is checked: a non-finite or non-rigid pose is ignored (the
+    last guarded target holds); the position is clipped to the workspace box; the step from
+    the last guarded target is limited to ``max_speed * period`` in translation and
+    ``max_angular_speed * period`` in rotation. The guard starts at the measured TCP, so the
+    first command equals where the robot is.
+
+    Ports:
+        input ``X_RT_desired`` (RigidTransform), ``X_RT_measured`` (RigidTransform, read at
+            initialization).
+        output ``X_RT_guarded`` (RigidTransform, state), ``rejected`` (1), ``limited`` (1).
+    """
+
+    def __init__(self, *, workspace: np.ndarray, max_speed: float = 0.5,
+                 max_angular_speed: float = 1.5, period: float = 0.002):
+        super().__init__()
+        box = np.asarray(workspace, dtype=float).reshape(3, 2)
+        self._lower, self._upper = box[:, 0], box[:, 1]
+        self._max_step = max_speed * period
+        self._max_turn = max_angular_speed * period
+        self.DeclareAbstractInputPort("X_RT_desired", AbstractValue.Make(RigidTransform()))
+        self.DeclareAbstractInputPort("X_RT_measured", AbstractValue.Make(RigidTransform()))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(_GuardState(RigidTransform())))
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._Initialize)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
+        deps = {self.abstract_state_ticket(self._state)}
+        self.DeclareAbstractOutputPort(
+            "X_RT_guarded", lambda: AbstractValue.Make(RigidTransform()),
+            lambda c, o: o.set_value(self._get(c).X_RT), prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("rejected", 1,
+                                     lambda c, o: o.SetAtIndex(0, self._get(c).rejected),
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("limited", 1,
+                                     lambda c, o: o.SetAtIndex(0, self._get(c).limited),
+                                     prerequisites_of_calc=deps)
+
+    def _get(self, context) -> _GuardState:
+        return context.get_abstract_state(int(self._state)).get_value()
+
+    def _Initialize(self, context, state) -> None:
+        X = self.GetInputPort("X_RT_measured").Eval(context)
+        state.get_mutable_abstract_state(int(self._state)).set_value(_GuardState(X))
+
+    def _Update(self, context, state) -> None:
+        current = self._get(context)
+        X_in = self.GetInputPort("X_RT_desired").Eval(context)
+        if not _is_valid_pose(X_in):
+            new = replace(current, rejected=current.rejected + 1)
+        else:
+            X_out, limited = self.Limit(current.X_RT, X_in)
+            new = replace(current, X_RT=X_out, limited=current.limited + int(limited))
+        state.get_mutable_abstract_state(int(self._state)).set_value(new)
+
+    def Limit(self, X_last: RigidTransform, X_in: RigidTransform) -> tuple[RigidTransform, bool]:
+        """The guarded target one tick after ``X_last`` toward ``X_in``, and whether a limit
+        changed it."""
+        p_goal = np.clip(X_in.translation(), self._lower, self._upper)
+        step = p_goal - X_last.translation()
+        norm = np.linalg.norm(step)
+        limited = not np.allclose(p_goal, X_in.translation())
+        if norm > self._max_step:
+            step *= self._max_step / norm
+            limited = True
+        R_last = X_last.rotation()
+        turn = AngleAxis((R_last.inverse() @ X_in.rotation()).ToQuaternion())
+        angle = turn.angle()
+        if angle > self._max_turn:
+            turn = AngleAxis(self._max_turn, turn.axis())
+            limited = True
+        R = R_last @ RotationMatrix(turn.rotation())
+        return RigidTransform(R, X_last.translation() + step), limited

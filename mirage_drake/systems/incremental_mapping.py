@@ -1,0 +1,112 @@
+"""IncrementalMapping: the paper's clutched incremental mapping from hand to robot (eq. 1)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+
+from mirage_drake.frames import HeadsetToRobot
+from mirage_drake.operator_input import OperatorInput
+
+
+@dataclass(frozen=True)
+class _MappingState:
+    X_RT_desired: RigidTransform  # The output: where the robot TCP should be.
+    clutched: bool = False
+    X_RT_anchor: RigidTransform = RigidTransform()  # Robot pose when the clutch engaged.
+    p_hand_anchor: np.ndarray = field(default_factory=lambda: np.zeros(3))  # H frame.
+    R_hand_anchor: RotationMatrix = RotationMatrix()  # Hand orientation then (robot frame).
+    ignored_frames: int = 0  # Non-finite or untracked frames ignored.
+
+
+class IncrementalMapping(LeafSystem):
+    """x_r(t) = x_r(t0) + clutch * k_m * A (p_hand(t) - p_hand(t0)), sampled every ``period``.
+
+    While the clutch (grip) is held, hand displacements since the clutch engaged, mirrored into
+    the robot frame and scaled by k_m, move the TCP target from where it was at engagement;
+    hand rotations turn it (if ``follow_orientation``). Releasing the clutch freezes the target
+    so the operator can re-centre the hand; engaging again continues from the frozen target,
+    so neither edge makes a jump. Integrating positions rather than velocities means no drift.
+
+    The target is anchored on the measured TCP at start and whenever ``reanchor`` is 1 (while
+    the robot runs a supervised grasp), so control returns to the operator without a jump.
+    Frames that are non-finite or flagged untracked are ignored (the target holds).
+
+    Ports:
+        input ``operator_input`` (OperatorInput), ``X_RT_measured`` (RigidTransform),
+            ``reanchor`` (1).
+        output ``X_RT_desired`` (RigidTransform, state: no feedthrough), ``clutch_engaged``
+            (1), ``ignored_frames`` (1).
+    """
+
+    def __init__(self, *, k_m: float = 0.3, calibration: HeadsetToRobot | None = None,
+                 follow_orientation: bool = True, period: float = 0.002):
+        super().__init__()
+        self._k_m = k_m
+        self._calibration = calibration or HeadsetToRobot()
+        self._follow_orientation = follow_orientation
+        self.DeclareAbstractInputPort("operator_input", AbstractValue.Make(OperatorInput()))
+        self.DeclareAbstractInputPort("X_RT_measured", AbstractValue.Make(RigidTransform()))
+        self.DeclareVectorInputPort("reanchor", 1)
+        self._state = self.DeclareAbstractState(
+            AbstractValue.Make(_MappingState(RigidTransform())))
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._Anchor)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
+        self.DeclareAbstractOutputPort(
+            "X_RT_desired", lambda: AbstractValue.Make(RigidTransform()),
+            lambda c, o: o.set_value(self._get(c).X_RT_desired),
+            prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+        self.DeclareVectorOutputPort(
+            "clutch_engaged", 1, lambda c, o: o.SetAtIndex(0, float(self._get(c).clutched)),
+            prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+        self.DeclareVectorOutputPort(
+            "ignored_frames", 1, lambda c, o: o.SetAtIndex(0, self._get(c).ignored_frames),
+            prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+
+    def _get(self, context) -> _MappingState:
+        return context.get_abstract_state(int(self._state)).get_value()
+
+    def _set(self, state, value: _MappingState) -> None:
+        state.get_mutable_abstract_state(int(self._state)).set_value(value)
+
+    def _Anchor(self, context, state) -> None:
+        X = self.GetInputPort("X_RT_measured").Eval(context)
+        self._set(state, _MappingState(X_RT_desired=X,
+                                       ignored_frames=self._get(context).ignored_frames))
+
+    def _Update(self, context, state) -> None:
+        current = self._get(context)
+        if self.GetInputPort("reanchor").Eval(context)[0] > 0.5:
+            self._Anchor(context, state)
+            return
+        message: OperatorInput = self.GetInputPort("operator_input").Eval(context)
+        if not (message.tracking_valid and message.is_finite()):
+            # Hold; engaging again afterwards starts from the held target.
+            self._set(state, replace(current, clutched=False,
+                                     ignored_frames=current.ignored_frames + 1))
+            return
+        if not message.grip:
+            if current.clutched:
+                self._set(state, replace(current, clutched=False))
+            return
+        R_hand = self._calibration.rotation_matrix(message.controller_orientation)
+        if not current.clutched:
+            self._set(state, replace(
+                current, clutched=True, X_RT_anchor=current.X_RT_desired,
+                p_hand_anchor=np.asarray(message.controller_position, dtype=float).copy(),
+                R_hand_anchor=R_hand))
+            return
+        displacement = self._calibration.vector(
+            np.asarray(message.controller_position) - current.p_hand_anchor)
+        p = current.X_RT_anchor.translation() + self._k_m * displacement
+        R = current.X_RT_anchor.rotation()
+        if self._follow_orientation:
+            # The hand's rotation since engagement, in the robot frame, applied to the anchor.
+            R = R_hand @ current.R_hand_anchor.inverse() @ R
+            R = RotationMatrix(Quaternion(R.ToQuaternion().wxyz()))  # Keep it orthonormal.
+        self._set(state, replace(current, X_RT_desired=RigidTransform(R, p)))

@@ -1,0 +1,204 @@
+"""ModeSwitcher: direct shared control, and the supervised grasp the grasp button starts."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import LeafSystem
+from pydrake.systems.sensors import ImageRgb8U
+
+from mirage_drake.grasp_planning import GraspPlanner, GraspRequest
+from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING
+from mirage_drake.operator_input import OperatorInput
+
+DIRECT, SUPERVISED = 0, 1
+HISTORY_LENGTH = 3  # Frames of robot motion and gaze kept for the planner (MMIPN's T = 3).
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One move of the supervised grasp: from X_start to X_end with a minimum-jerk profile."""
+
+    name: str
+    duration: float  # s
+    X_start: RigidTransform
+    X_end: RigidTransform
+    gripper: float  # m, the opening commanded during the segment.
+
+
+@dataclass(frozen=True)
+class _ModeState:
+    mode: int = DIRECT
+    start_time: float = 0.0  # When the supervised grasp began.
+    segments: tuple[Segment, ...] = ()
+    gripper: float = GRIPPER_MAX_OPENING  # m, the opening commanded in direct mode.
+    button_a_was_down: bool = False
+    last_history_time: float = -np.inf
+    robot_history: tuple = ()  # Recent TCP positions.
+    gaze_history: tuple = ()  # Recent 12-value gaze vectors.
+    grasp_target: np.ndarray = field(default_factory=lambda: np.full(3, np.nan))
+    grasps_started: int = 0
+
+
+def min_jerk(s: float) -> float:
+    """The minimum-jerk profile 10 s^3 - 15 s^4 + 6 s^5 on [0, 1] (human-like, no jerk at the
+    ends)."""
+    s = min(max(s, 0.0), 1.0)
+    return s**3 * (10 - 15 * s + 6 * s * s)
+
+
+def interpolate(X_a: RigidTransform, X_b: RigidTransform, s: float) -> RigidTransform:
+    """Straight line in position and slerp in orientation, at fraction ``s``."""
+    p = (1 - s) * X_a.translation() + s * X_b.translation()
+    q = X_a.rotation().ToQuaternion().slerp(s, X_b.rotation().ToQuaternion())
+    return RigidTransform(RotationMatrix(q), p)
+
+
+class ModeSwitcher(LeafSystem):
+    """Switches between direct shared control and the supervised grasp.
+
+    Direct: the TCP target is the admittance output x_r; the gripper stays as it was. A press
+    of the grasp button (rising edge of A) while the gripper is open asks the planner for a
+    grasp position (in the event, never in an output) and starts the supervised grasp: open,
+    move above the target (if the planner chose one off to the side), descend to it, close,
+    lift, then hand control back holding the object. A press while holding opens the gripper.
+    ``supervised`` is 1 during the grasp: the mapping re-anchors on the measured TCP and the
+    admittance rests, so control returns without a jump.
+
+    Ports:
+        input ``operator_input`` (OperatorInput), ``X_RT_commanded`` (RigidTransform, the
+            direct-control target), ``X_RT_measured`` (RigidTransform), ``objects_positions``
+            ((n, 3)), ``camera_image`` (ImageRgb8U; optional, evaluated only at a grasp
+            request when the planner asks for it).
+        output ``X_RT_desired`` (RigidTransform), ``gripper_command`` (1, m), ``supervised``
+            (1), ``grasp_target`` (3, m; NaN before the first grasp).
+    """
+
+    def __init__(self, planner: GraspPlanner, *, speed: float = 0.12, open_seconds: float = 0.4,
+                 close_seconds: float = 1.0, lift_height: float = 0.10,
+                 history_rate: float = 90.0, period: float = 0.002):
+        super().__init__()
+        self._planner = planner
+        self._speed, self._open_seconds = speed, open_seconds
+        self._close_seconds, self._lift_height = close_seconds, lift_height
+        self._history_period = 1.0 / history_rate
+        self.DeclareAbstractInputPort("operator_input", AbstractValue.Make(OperatorInput()))
+        self.DeclareAbstractInputPort("X_RT_commanded", AbstractValue.Make(RigidTransform()))
+        self.DeclareAbstractInputPort("X_RT_measured", AbstractValue.Make(RigidTransform()))
+        self.DeclareAbstractInputPort("objects_positions", AbstractValue.Make(np.zeros((0, 3))))
+        self.DeclareAbstractInputPort("camera_image", AbstractValue.Make(ImageRgb8U()))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(_ModeState()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
+        ticket = {self.abstract_state_ticket(self._state), self.time_ticket(),
+                  self.input_port_ticket(self.GetInputPort("X_RT_commanded").get_index())}
+        self.DeclareAbstractOutputPort(
+            "X_RT_desired", lambda: AbstractValue.Make(RigidTransform()), self._CalcTarget,
+            prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort("gripper_command", 1, self._CalcGripper,
+                                     prerequisites_of_calc=ticket)
+        self.DeclareVectorOutputPort(
+            "supervised", 1, lambda c, o: o.SetAtIndex(0, float(self._get(c).mode == SUPERVISED)),
+            prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+        self.DeclareVectorOutputPort(
+            "grasp_target", 3, lambda c, o: o.SetFromVector(self._get(c).grasp_target),
+            prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+
+    def _get(self, context) -> _ModeState:
+        return context.get_abstract_state(int(self._state)).get_value()
+
+    def _active_segment(self, context) -> tuple[Segment, float] | None:
+        """The segment running now and its progress in [0, 1], or None when it is done."""
+        state = self._get(context)
+        t = context.get_time() - state.start_time
+        for segment in state.segments:
+            if t < segment.duration:
+                return segment, t / segment.duration
+            t -= segment.duration
+        return None
+
+    def _Update(self, context, state_out) -> None:
+        state = self._get(context)
+        message: OperatorInput = self.GetInputPort("operator_input").Eval(context)
+        X_measured = self.GetInputPort("X_RT_measured").Eval(context)
+        now = context.get_time()
+        if now - state.last_history_time >= self._history_period - 1e-9:
+            gaze = message.gaze_vector() if message.is_finite() else None
+            state = replace(
+                state, last_history_time=now,
+                robot_history=(state.robot_history + (X_measured.translation(),))[
+                    -HISTORY_LENGTH:],
+                gaze_history=(state.gaze_history + ((gaze,) if gaze is not None else
+                                                    state.gaze_history[-1:]))[-HISTORY_LENGTH:])
+        pressed = bool(message.button_a) and message.is_finite()
+        rising = pressed and not state.button_a_was_down
+        state = replace(state, button_a_was_down=pressed)
+        if state.mode == SUPERVISED:
+            if self._active_segment(context) is None:
+                last = state.segments[-1]
+                state = replace(state, mode=DIRECT, segments=(), gripper=last.gripper)
+        elif rising:
+            if state.gripper < GRIPPER_MAX_OPENING - 1e-6:
+                state = replace(state, gripper=GRIPPER_MAX_OPENING)  # Release what it holds.
+            else:
+                state = self._StartGrasp(context, state, X_measured)
+        state_out.get_mutable_abstract_state(int(self._state)).set_value(state)
+
+    def _StartGrasp(self, context, state: _ModeState, X_now: RigidTransform) -> _ModeState:
+        image_port = self.GetInputPort("camera_image")
+
+        def camera_image():
+            return np.array(image_port.Eval(context).data[:, :, :3])
+
+        request = GraspRequest(
+            time=context.get_time(), X_RT=X_now,
+            objects_positions=np.asarray(self.GetInputPort("objects_positions").Eval(context)),
+            robot_positions=np.array(state.robot_history).reshape(-1, 3),
+            gaze=np.array([g for g in state.gaze_history if g is not None]).reshape(-1, 12),
+            camera_image=camera_image if image_port.HasValue(context) else None)
+        target = np.asarray(self._planner.Plan(request), dtype=float)
+        if target.shape != (3,) or not np.all(np.isfinite(target)):
+            return state  # A planner that cannot answer leaves the operator in control.
+        R = X_now.rotation()
+        X_above = RigidTransform(R, [target[0], target[1], X_now.translation()[2]])
+        X_grasp = RigidTransform(R, target)
+        X_lifted = RigidTransform(R, target + [0, 0, self._lift_height])
+        open_, closed = GRIPPER_MAX_OPENING, 0.0
+        segments = (
+            Segment("open", self._open_seconds, X_now, X_now, open_),
+            Segment("align", self._travel_time(X_now, X_above), X_now, X_above, open_),
+            Segment("descend", self._travel_time(X_above, X_grasp), X_above, X_grasp, open_),
+            Segment("close", self._close_seconds, X_grasp, X_grasp, closed),
+            Segment("lift", self._travel_time(X_grasp, X_lifted), X_grasp, X_lifted, closed),
+        )
+        return replace(state, mode=SUPERVISED, start_time=context.get_time(), segments=segments,
+                       grasp_target=target, grasps_started=state.grasps_started + 1)
+
+    def _travel_time(self, X_a: RigidTransform, X_b: RigidTransform) -> float:
+        # A minimum-jerk move peaks at 1.875 times its mean speed: keep the peak at `speed`.
+        distance = np.linalg.norm(X_b.translation() - X_a.translation())
+        return max(1.875 * distance / self._speed, 0.05)
+
+    def _CalcTarget(self, context, output) -> None:
+        active = self._active_segment(context) if self._get(context).mode == SUPERVISED else None
+        if active is None:
+            state = self._get(context)
+            if state.mode == SUPERVISED:  # Finished, not yet switched back: hold the end.
+                output.set_value(state.segments[-1].X_end)
+            else:
+                output.set_value(self.GetInputPort("X_RT_commanded").Eval(context))
+            return
+        segment, s = active
+        output.set_value(interpolate(segment.X_start, segment.X_end, min_jerk(s)))
+
+    def _CalcGripper(self, context, output) -> None:
+        state = self._get(context)
+        active = self._active_segment(context) if state.mode == SUPERVISED else None
+        if active is not None:
+            output.SetAtIndex(0, active[0].gripper)
+        elif state.mode == SUPERVISED:
+            output.SetAtIndex(0, state.segments[-1].gripper)
+        else:
+            output.SetAtIndex(0, state.gripper)

@@ -1,0 +1,84 @@
+"""UrAnalyticIK: TCP target to UR5e joint command by closed-form IK (the paper's method)."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+
+from mirage_drake.kinematics import closest_ik_solution
+from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
+from mirage_drake.models.ur5e import UR5E_POSITION_LOWER, UR5E_POSITION_UPPER
+
+IK_OK, IK_UNREACHABLE, IK_BRANCH_JUMP = 0, 1, 2
+
+
+class UrAnalyticIK(LeafSystem):
+    """Solves all (up to 8) IK solutions and keeps the one closest to the last command.
+
+    The closest-solution rule (shortest joint distance, after shifting each joint by 2 pi to
+    the copy nearest the last command) keeps the command continuous across joint wrap and
+    through the wrist singularity. If the target is unreachable, or the closest solution is
+    still more than ``max_joint_step`` away (a branch change would swing the arm), the last
+    valid command holds and ``status`` says why. The output is never NaN.
+
+    Ports:
+        input ``X_RT_desired`` (RigidTransform, TCP), ``position_measured`` (6, rad; the
+            command starts there).
+        output ``position_commanded`` (6, rad, state), ``status`` (1: 0 ok, 1 unreachable,
+            2 branch jump refused), ``failures`` (1: ticks that held).
+    """
+
+    def __init__(self, *, X_FT: RigidTransform = X_FLANGE_TCP, max_joint_step: float = 0.2,
+                 lower: np.ndarray = UR5E_POSITION_LOWER,
+                 upper: np.ndarray = UR5E_POSITION_UPPER, period: float = 0.002):
+        super().__init__()
+        self._X_TF = X_FT.inverse()
+        self._max_joint_step = max_joint_step
+        self._lower, self._upper = np.asarray(lower), np.asarray(upper)
+        self.DeclareAbstractInputPort("X_RT_desired", AbstractValue.Make(RigidTransform()))
+        self.DeclareVectorInputPort("position_measured", 6)
+        self._state = self.DeclareDiscreteState(8)  # [q (6), status, failures]
+        self.DeclareInitializationDiscreteUpdateEvent(self._Initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
+        self.DeclareVectorOutputPort(
+            "position_commanded", 6,
+            lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).get_value()[:6]),
+            prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "status", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._state)[6]),
+            prerequisites_of_calc={self.xd_ticket()})
+        self.DeclareVectorOutputPort(
+            "failures", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._state)[7]),
+            prerequisites_of_calc={self.xd_ticket()})
+
+    def _Initialize(self, context, discrete_state) -> None:
+        q = self.GetInputPort("position_measured").Eval(context)
+        discrete_state.get_mutable_vector(self._state).SetFromVector(
+            np.concatenate([q, [IK_OK, 0.0]]))
+
+    def _Update(self, context, discrete_state) -> None:
+        x = context.get_discrete_state(self._state).get_value()
+        q_last, failures = x[:6], x[7]
+        X_RT = self.GetInputPort("X_RT_desired").Eval(context)
+        q, status = self.Solve(X_RT, q_last)
+        if status != IK_OK:
+            q, failures = q_last, failures + 1
+        discrete_state.get_mutable_vector(self._state).SetFromVector(
+            np.concatenate([q, [status, failures]]))
+
+    def Solve(self, X_RT: RigidTransform, q_reference: np.ndarray) -> tuple[np.ndarray, int]:
+        """The closest solution for a TCP pose and its status (q_reference if it failed)."""
+        M = (X_RT @ self._X_TF).GetAsMatrix4()
+        if not np.all(np.isfinite(M)):
+            return q_reference, IK_UNREACHABLE
+        try:
+            q = closest_ik_solution(M, q_reference, self._lower, self._upper)
+        except ValueError:  # A malformed pose: treat as unreachable, hold.
+            return q_reference, IK_UNREACHABLE
+        if q is None:
+            return q_reference, IK_UNREACHABLE
+        if np.max(np.abs(q - q_reference)) > self._max_joint_step:
+            return q_reference, IK_BRANCH_JUMP
+        return q, IK_OK

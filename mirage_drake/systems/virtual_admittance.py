@@ -1,0 +1,115 @@
+"""VirtualAdmittance: the paper's virtual admittance with attractive potential fields."""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+
+def attraction_force(p_robot: np.ndarray, p_objects: np.ndarray, gain: float,
+                     min_distance: float) -> np.ndarray:
+    """The summed APF force (N) pulling the TCP at ``p_robot`` toward every object.
+
+    The paper names the force attractive but writes k_i (P_r - P_oi) / |P_r - P_oi|^2, which
+    points from the object to the robot (repulsion). The text and the study describe
+    attraction, so the sign here is the attractive one: F_i = k_i (P_oi - P_r) / r^2, of
+    magnitude k_i / r. Its 1/r growth is bounded: within ``min_distance`` the force falls
+    linearly to zero at the object, F_i = k_i (P_oi - P_r) / min_distance^2, which meets the
+    1/r law at r = min_distance, never exceeds k_i / min_distance, and does not chatter.
+    """
+    p_objects = np.asarray(p_objects, dtype=float).reshape(-1, 3)
+    if p_objects.size == 0:
+        return np.zeros(3)
+    d = p_objects - np.asarray(p_robot, dtype=float)
+    r = np.linalg.norm(d, axis=1)
+    scale = gain / np.maximum(r, min_distance) ** 2
+    return (scale[:, None] * d).sum(axis=0)
+
+
+def backward_euler_matrices(mass: float, damping: float, stiffness: float, dt: float):
+    """The discrete update [e, e'](k+1) = Phi [e, e'](k) + Gamma F of M e'' + C e' + K e = F.
+
+    Backward (implicit) Euler: stable for any positive M, C, K and step, so the admittance
+    stays stable whatever gains a user picks.
+    """
+    denominator = mass + damping * dt + stiffness * dt * dt
+    # e'(k+1) = (M e'(k) - K dt e(k) + dt F) / (M + C dt + K dt^2); e(k+1) = e(k) + dt e'(k+1).
+    a_v = np.array([-stiffness * dt, mass]) / denominator
+    Phi = np.array([[1 + dt * a_v[0], dt * a_v[1]], a_v])
+    Gamma = np.array([dt * dt, dt]) / denominator
+    return Phi, Gamma
+
+
+class VirtualAdmittance(LeafSystem):
+    """M e'' + C e' + K e = F_APF, with e = x_r - x_d, on the TCP position (per axis).
+
+    Each period the pull e is advanced by backward Euler under the attraction of every object
+    at the current commanded position x_r = x_d + e; |e| is capped at ``max_offset``. While
+    ``suspended`` is 1 (a supervised grasp runs) e is held at zero, so x_r = x_d and control
+    returns without a jump. With VA off the diagram leaves this system out: x_r = x_d. The
+    orientation passes through.
+
+    Ports:
+        input ``X_RT_desired`` (RigidTransform, x_d), ``objects_positions`` ((n, 3) array, m),
+            ``suspended`` (1).
+        output ``X_RT_commanded`` (RigidTransform, x_r; direct feedthrough of x_d plus the
+            state e), ``force`` (3, N: the APF force at x_r), ``offset`` (3, m: e).
+    """
+
+    def __init__(self, *, mass: float = 1.0, damping: float = 16.0, stiffness: float = 60.0,
+                 attraction_gain: float = 0.1, min_distance: float = 0.05,
+                 max_offset: float = 0.05, period: float = 0.002):
+        super().__init__()
+        self._gain, self._min_distance, self._max_offset = attraction_gain, min_distance, max_offset
+        self._Phi, self._Gamma = backward_euler_matrices(mass, damping, stiffness, period)
+        self.DeclareAbstractInputPort("X_RT_desired", AbstractValue.Make(RigidTransform()))
+        self.DeclareAbstractInputPort("objects_positions", AbstractValue.Make(np.zeros((0, 3))))
+        self.DeclareVectorInputPort("suspended", 1)
+        self._state = self.DeclareDiscreteState(6)  # [e (3), e' (3)]
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
+        self.DeclareAbstractOutputPort(
+            "X_RT_commanded", lambda: AbstractValue.Make(RigidTransform()), self._CalcCommanded)
+        self.DeclareVectorOutputPort("force", 3, self._CalcForce)
+        self.DeclareVectorOutputPort(
+            "offset", 3, lambda c, o: o.SetFromVector(c.get_discrete_state(self._state)
+                                                      .get_value()[:3]),
+            prerequisites_of_calc={self.xd_ticket()})
+
+    def _objects(self, context) -> np.ndarray:
+        return np.asarray(self.GetInputPort("objects_positions").Eval(context), dtype=float)
+
+    def _force(self, context, e: np.ndarray) -> np.ndarray:
+        p_d = self.GetInputPort("X_RT_desired").Eval(context).translation()
+        objects = self._objects(context)
+        objects = objects[np.all(np.isfinite(objects.reshape(-1, 3)), axis=1)]
+        return attraction_force(p_d + e, objects, self._gain, self._min_distance)
+
+    def _Update(self, context, discrete_state) -> None:
+        x = context.get_discrete_state(self._state).get_value()
+        if self.GetInputPort("suspended").Eval(context)[0] > 0.5:
+            discrete_state.get_mutable_vector(self._state).SetZero()
+            return
+        e, e_dot = x[:3], x[3:]
+        F = self._force(context, e)
+        if not np.all(np.isfinite(F)):
+            F = np.zeros(3)
+        e_next = self._Phi[0, 0] * e + self._Phi[0, 1] * e_dot + self._Gamma[0] * F
+        e_dot_next = self._Phi[1, 0] * e + self._Phi[1, 1] * e_dot + self._Gamma[1] * F
+        norm = np.linalg.norm(e_next)
+        if norm > self._max_offset:  # Cap the pull; stop moving outward at the cap.
+            e_next *= self._max_offset / norm
+            u = e_next / self._max_offset
+            e_dot_next -= max(0.0, float(e_dot_next @ u)) * u
+        discrete_state.get_mutable_vector(self._state).SetFromVector(
+            np.concatenate([e_next, e_dot_next]))
+
+    def _CalcCommanded(self, context, output) -> None:
+        X_d = self.GetInputPort("X_RT_desired").Eval(context)
+        e = context.get_discrete_state(self._state).get_value()[:3]
+        output.set_value(RigidTransform(X_d.rotation(), X_d.translation() + e))
+
+    def _CalcForce(self, context, output: BasicVector) -> None:
+        e = context.get_discrete_state(self._state).get_value()[:3]
+        output.SetFromVector(self._force(context, e))

@@ -1,0 +1,145 @@
+"""MakeTeleopDiagram: the MIRAGE pipeline from the operator's hand to the robot's joints.
+
+    source -> IncrementalMapping -> VirtualAdmittance (va, mirage) -> ModeSwitcher
+           -> CommandGuard -> UrAnalyticIK -> joint limiter -> station
+
+The scenario's ``teleop.condition`` picks one of the paper's four conditions: ``baseline`` (no
+assistance), ``va`` (virtual admittance), ``mmipn`` (MMIPN grasp planner), ``mirage`` (both).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import Demultiplexer
+
+from mirage_drake.errors import MirageError
+from mirage_drake.frames import HeadsetToRobot
+from mirage_drake.grasp_planning import GraspPlanner, VerticalGraspPlanner
+from mirage_drake.models.ur5e import UR5E_POSITION_LOWER, UR5E_POSITION_UPPER
+from mirage_drake.scenario import Scenario
+from mirage_drake.station import MakeStation
+from mirage_drake.systems.command_guard import CommandGuard
+from mirage_drake.systems.incremental_mapping import IncrementalMapping
+from mirage_drake.systems.mode_switcher import ModeSwitcher
+from mirage_drake.systems.position_servo import PositionServo
+from mirage_drake.systems.tcp_pose_from_joints import TcpPoseFromJoints
+from mirage_drake.systems.ur_analytic_ik import UrAnalyticIK
+from mirage_drake.systems.virtual_admittance import VirtualAdmittance
+
+VA_CONDITIONS = ("va", "mirage")
+MMIPN_CONDITIONS = ("mmipn", "mirage")
+
+
+def MakeTeleopDiagram(
+    scenario: Scenario,
+    meshcat: Meshcat | None = None,
+    source: LeafSystem | Diagram | None = None,
+    *,
+    grasp_planner: GraspPlanner | None = None,
+    station: Diagram | None = None,
+) -> Diagram:
+    """Builds the teleoperation diagram for ``scenario.teleop.condition``.
+
+    Args:
+        scenario: From ``LoadScenario``.
+        meshcat: Drawn into by the station; also the default source's page.
+        source: A system with an ``operator_input`` output (OperatorInput). Default: the
+            Meshcat keyboard/gamepad source when ``meshcat`` is given.
+        grasp_planner: Overrides the condition's planner (vertical for baseline and va).
+        station: Overrides the simulated station (e.g. a hardware one with the same ports).
+
+    Returns:
+        A Diagram with the subsystems named "station", "operator_source", "mapping",
+        "admittance" (va, mirage), "mode_switcher", "command_guard", "ik", "joint_limiter",
+        and the exported outputs ``supervised``, ``grasp_target``, ``ik_status``,
+        ``X_RT_guarded`` and ``clutch_engaged``.
+    """
+    teleop = scenario.teleop
+    dt = scenario.time_step
+    if grasp_planner is None:
+        if teleop.condition in MMIPN_CONDITIONS:
+            raise MirageError(
+                f"Condition '{teleop.condition}' needs the MMIPN grasp planner, which is not "
+                "part of this version yet; pass grasp_planner=..., or use condition baseline "
+                "or va.")
+        grasp_planner = VerticalGraspPlanner(teleop.grasp.grasp_height)
+    if source is None:
+        if meshcat is None:
+            raise MirageError("MakeTeleopDiagram needs an operator source: pass source=... "
+                              "(e.g. a ScriptedOperatorSource) or a meshcat for the keyboard.")
+        from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
+
+        source = MeshcatTeleopSource(meshcat)
+
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", station or MakeStation(scenario, meshcat))
+    source = builder.AddNamedSystem("operator_source", source)
+    operator = source.GetOutputPort("operator_input")
+    tcp = builder.AddNamedSystem("tcp_pose", TcpPoseFromJoints())
+    builder.Connect(station.GetOutputPort("ur5e.position_measured"), tcp.get_input_port())
+    X_measured = tcp.GetOutputPort("X_RT_measured")
+
+    mapping = builder.AddNamedSystem("mapping", IncrementalMapping(
+        k_m=teleop.mapping.k_m,
+        calibration=HeadsetToRobot(np.reshape(teleop.mapping.headset_to_robot, (3, 3))),
+        follow_orientation=teleop.mapping.follow_orientation, period=dt))
+    builder.Connect(operator, mapping.GetInputPort("operator_input"))
+    builder.Connect(X_measured, mapping.GetInputPort("X_RT_measured"))
+    direct_target = mapping.GetOutputPort("X_RT_desired")
+
+    mode = builder.AddNamedSystem("mode_switcher", ModeSwitcher(
+        grasp_planner, speed=teleop.grasp.speed, open_seconds=teleop.grasp.open_seconds,
+        close_seconds=teleop.grasp.close_seconds, lift_height=teleop.grasp.lift_height,
+        history_rate=teleop.headset_rate, period=dt))
+    if teleop.condition in VA_CONDITIONS:
+        adm = teleop.admittance
+        admittance = builder.AddNamedSystem("admittance", VirtualAdmittance(
+            mass=adm.mass, damping=adm.damping, stiffness=adm.stiffness,
+            attraction_gain=adm.attraction_gain, min_distance=adm.min_distance,
+            max_offset=adm.max_offset, period=dt))
+        builder.Connect(direct_target, admittance.GetInputPort("X_RT_desired"))
+        builder.Connect(station.GetOutputPort("objects.positions"),
+                        admittance.GetInputPort("objects_positions"))
+        builder.Connect(mode.GetOutputPort("supervised"), admittance.GetInputPort("suspended"))
+        direct_target = admittance.GetOutputPort("X_RT_commanded")
+    builder.Connect(mode.GetOutputPort("supervised"), mapping.GetInputPort("reanchor"))
+    builder.Connect(operator, mode.GetInputPort("operator_input"))
+    builder.Connect(direct_target, mode.GetInputPort("X_RT_commanded"))
+    builder.Connect(X_measured, mode.GetInputPort("X_RT_measured"))
+    builder.Connect(station.GetOutputPort("objects.positions"),
+                    mode.GetInputPort("objects_positions"))
+    builder.Connect(station.GetOutputPort("camera.rgb_image"), mode.GetInputPort("camera_image"))
+
+    guard = builder.AddNamedSystem("command_guard", CommandGuard(
+        workspace=teleop.guard.workspace, max_speed=teleop.guard.max_tcp_speed,
+        max_angular_speed=teleop.guard.max_tcp_angular_speed, period=dt))
+    builder.Connect(mode.GetOutputPort("X_RT_desired"), guard.GetInputPort("X_RT_desired"))
+    builder.Connect(X_measured, guard.GetInputPort("X_RT_measured"))
+    ik = builder.AddNamedSystem("ik", UrAnalyticIK(period=dt))
+    builder.Connect(guard.GetOutputPort("X_RT_guarded"), ik.GetInputPort("X_RT_desired"))
+    builder.Connect(station.GetOutputPort("ur5e.position_measured"),
+                    ik.GetInputPort("position_measured"))
+    # Joint-side guard: limits, the teleop joint speed, and no NaN reach the robot.
+    limiter = builder.AddNamedSystem("joint_limiter", PositionServo(
+        initial_position=None, lower=UR5E_POSITION_LOWER, upper=UR5E_POSITION_UPPER,
+        max_speed=np.full(6, teleop.guard.max_joint_speed), period=dt))
+    builder.Connect(ik.GetOutputPort("position_commanded"),
+                    limiter.GetInputPort("position_commanded"))
+    builder.Connect(station.GetOutputPort("ur5e.position_measured"),
+                    limiter.GetInputPort("position_measured"))
+    # The limiter's desired state is [q, v]: the station takes q.
+    split = builder.AddNamedSystem("joint_limiter_split", Demultiplexer([6, 6]))
+    builder.Connect(limiter.GetOutputPort("state_desired"), split.get_input_port())
+    builder.Connect(split.get_output_port(0), station.GetInputPort("ur5e.position"))
+    builder.Connect(mode.GetOutputPort("gripper_command"), station.GetInputPort("gripper.command"))
+
+    builder.ExportOutput(mode.GetOutputPort("supervised"), "supervised")
+    builder.ExportOutput(mode.GetOutputPort("grasp_target"), "grasp_target")
+    builder.ExportOutput(ik.GetOutputPort("status"), "ik_status")
+    builder.ExportOutput(guard.GetOutputPort("X_RT_guarded"), "X_RT_guarded")
+    builder.ExportOutput(mapping.GetOutputPort("clutch_engaged"), "clutch_engaged")
+    diagram = builder.Build()
+    diagram.set_name(f"mirage_teleop_{teleop.condition}")
+    return diagram
