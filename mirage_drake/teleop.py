@@ -53,8 +53,9 @@ def MakeTeleopDiagram(
     Returns:
         A Diagram with the subsystems named "station", "operator_source", "mapping",
         "admittance" (va, mirage), "mode_switcher", "command_guard", "ik", "joint_limiter",
-        and the exported outputs ``supervised``, ``grasp_target``, ``ik_status``,
-        ``X_RT_guarded`` and ``clutch_engaged``.
+        and the exported outputs ``ur5e.position_commanded`` (what the station receives),
+        ``supervised``, ``grasp_target``, ``ik_status``, ``X_RT_guarded`` and
+        ``clutch_engaged``.
     """
     teleop = scenario.teleop
     dt = scenario.time_step
@@ -135,6 +136,7 @@ def MakeTeleopDiagram(
     builder.Connect(split.get_output_port(0), station.GetInputPort("ur5e.position"))
     builder.Connect(mode.GetOutputPort("gripper_command"), station.GetInputPort("gripper.command"))
 
+    builder.ExportOutput(split.get_output_port(0), "ur5e.position_commanded")
     builder.ExportOutput(mode.GetOutputPort("supervised"), "supervised")
     builder.ExportOutput(mode.GetOutputPort("grasp_target"), "grasp_target")
     builder.ExportOutput(ik.GetOutputPort("status"), "ik_status")

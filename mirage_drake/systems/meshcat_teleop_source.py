@@ -96,18 +96,22 @@ class MeshcatTeleopSource(LeafSystem):
 
     Keyboard (Meshcat buttons with key codes; each keydown, the browser's auto-repeat included,
     is one click). Each click moves the hand one ``step`` along the operator's fixed axes in {H}
-    (not the hand's own axes); the robot directions in the button labels follow ``calibration``:
+    (not the hand's own axes):
 
-    ===== ============================= =========================================
-    Key   Hand motion in {H}            Robot base frame (default calibration)
-    ===== ============================= =========================================
-    W/S   forward/back, Unity +z/-z     +x/-x
-    A/D   left/right, Unity -x/+x       +y/-y
-    R/F   up/down, Unity +y/-y          +z/-z
-    Q/E   yaw left/right by yaw_step    about +z/-z
+    ===== ====================================== ===============================
+    Key   Hand motion in {H}                     Robot, Unity -> ROS calibration
+    ===== ====================================== ===============================
+    W/S   forward/back, Unity +z/-z              +x/-x
+    A/D   left/right, Unity -x/+x                +y/-y
+    R/F   up/down, Unity +y/-y                   +z/-z
+    Q/E   yaw left/right by yaw_step, Unity y    about +z/-z
     G     toggle grip (the clutch)
     Space grasp request (button A)
-    ===== ============================= =========================================
+    ===== ====================================== ===============================
+
+    Each button's label names its key and the robot-frame direction it gives under
+    ``calibration`` (the last column is for ``frames.UNITY_TO_ROBOT``, (x, y, z) -> (z, -x, y)),
+    e.g. "W: hand forward (robot +x)".
 
     A browser button cannot be held, so G toggles the grip, and the clutch starts engaged
     (``initial_grip=True``): the keys move the robot at once. Press G to release the clutch and
@@ -167,8 +171,8 @@ class MeshcatTeleopSource(LeafSystem):
                 operator's eye height above the {H} origin.
             ipd: Interpupillary distance (m), >= 0.
             initial_grip: The clutch state at start (True: engaged, keys move the robot).
-            calibration: Only used to label the buttons with robot directions; the default is
-                ``HeadsetToRobot()`` (Unity (x, y, z) to robot (z, -x, y)).
+            calibration: The headset-to-robot calibration the rest of the diagram uses; only
+                used to label the buttons with robot directions. None: ``HeadsetToRobot()``.
 
         Raises:
             MirageError: A parameter is out of its range.
@@ -220,7 +224,9 @@ class MeshcatTeleopSource(LeafSystem):
                 robot = _RobotDirectionLabel(calibration.vector(direction))
                 names.append(f"{key}: hand {action} (robot {robot})")
             else:
-                names.append(f"{key}: hand {action}")
+                # A rotation axis is a pseudovector: it maps to det(A) A axis.
+                axis = yaw_sign * np.linalg.det(calibration.A) * calibration.vector([0, 1, 0])
+                names.append(f"{key}: hand {action} (about robot {_RobotDirectionLabel(axis)})")
             self._steps.append((self._step * direction, yaw_sign * self._yaw_step))
         names.append("G: grip (clutch) on/off")
         names.append("Space: grasp (button A)")

@@ -17,8 +17,9 @@ class PositionServo(LeafSystem):
 
     Each period the command is latched if it is finite; a non-finite command is ignored (the
     last valid one is held) and counted. The latched target is clipped to the position limits,
-    and the servo target moves toward it no faster than the speed limit, so the plant never
-    sees a jump. The desired velocity is the servo target's rate of change.
+    and the servo target moves toward it no faster than the speed limit (the whole step is
+    scaled, keeping its direction), so the plant never sees a jump. The desired velocity is
+    the servo target's rate of change.
 
     With ``initial_position=None`` the servo starts at the measured position, read from the
     ``position_measured`` input at initialization (so the first command equals the robot's
@@ -81,7 +82,11 @@ class PositionServo(LeafSystem):
         command = self.GetInputPort("position_commanded").Eval(context)
         if np.all(np.isfinite(command)):
             goal = np.clip(command, self._lower, self._upper)
-            new_target = target + np.clip(goal - target, -self._max_step, self._max_step)
+            step = goal - target
+            # Scale the whole step (not each joint on its own), so a limited move keeps its
+            # direction and the TCP stays on its path.
+            ratio = np.max(np.abs(step) / self._max_step)
+            new_target = target + (step / ratio if ratio > 1.0 else step)
         else:
             new_target, rejected = target, rejected + 1
         discrete_state.get_mutable_vector(self._state).set_value(

@@ -1,0 +1,402 @@
+"""Each teleoperation system on its own: FixValue the inputs, run its events, check outputs."""
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.systems.analysis import Simulator
+
+from mirage_drake.grasp_planning import GraspPlanner, VerticalGraspPlanner
+from mirage_drake.kinematics import ur5e_forward_kinematics
+from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
+from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS
+from mirage_drake.operator_input import OperatorInput
+from mirage_drake.systems.command_guard import CommandGuard
+from mirage_drake.systems.incremental_mapping import IncrementalMapping
+from mirage_drake.systems.mode_switcher import ModeSwitcher
+from mirage_drake.systems.position_servo import PositionServo
+from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
+from mirage_drake.systems.ur_analytic_ik import IK_BRANCH_JUMP, IK_OK, IK_UNREACHABLE, UrAnalyticIK
+from mirage_drake.systems.virtual_admittance import (
+    VirtualAdmittance,
+    attraction_force,
+    backward_euler_matrices,
+)
+
+DOWN = RotationMatrix.MakeXRotation(np.pi)  # TCP z pointing at the table.
+X_START = RigidTransform(DOWN, [0.0, 0.45, 0.20])
+
+
+def _fix(port, context, value):
+    if isinstance(value, (RigidTransform, OperatorInput, np.ndarray)) and port.get_data_type() \
+            .name == "kAbstractValued":
+        port.FixValue(context, AbstractValue.Make(value))
+    else:
+        port.FixValue(context, value)
+
+
+def _hand(position, grip=True, yaw=0.0, button_a=False) -> OperatorInput:
+    q = RotationMatrix.MakeYRotation(yaw).ToQuaternion().wxyz()
+    return OperatorInput(controller_position=np.asarray(position, dtype=float),
+                         controller_orientation=q, grip=grip, button_a=button_a)
+
+
+class _MappingRig:
+    """An IncrementalMapping with fixed inputs, advanced by a Simulator."""
+
+    def __init__(self):
+        self.dut = IncrementalMapping(k_m=0.3)
+        self.simulator = Simulator(self.dut)
+        self.context = self.simulator.get_mutable_context()
+        _fix(self.dut.GetInputPort("X_RT_measured"), self.context, X_START)
+        self.dut.GetInputPort("reanchor").FixValue(self.context, [0.0])
+        self.hand([0, 1.2, 0.3], grip=False)
+        self.simulator.Initialize()
+
+    def hand(self, position, **kwargs):
+        _fix(self.dut.GetInputPort("operator_input"), self.context, _hand(position, **kwargs))
+
+    def step(self, seconds=0.01):
+        self.simulator.AdvanceTo(self.context.get_time() + seconds)
+        return self.dut.GetOutputPort("X_RT_desired").Eval(self.context)
+
+
+def test_mapping_scales_hand_motion_by_k_m_along_the_mirrored_axis():
+    """Clutch held, hand 10 cm forward (Unity +z): TCP target 3 cm along robot +y."""
+    rig = _MappingRig()
+    rig.hand([0, 1.2, 0.3], grip=True)
+    rig.step()
+    rig.hand([0, 1.2, 0.4], grip=True)
+    X = rig.step()
+    np.testing.assert_allclose(X.translation() - X_START.translation(), [0, 0.03, 0], atol=1e-12)
+    rig.hand([0.1, 1.3, 0.4], grip=True)  # Right and up.
+    X = rig.step()
+    np.testing.assert_allclose(X.translation() - X_START.translation(), [0.03, 0.03, 0.03],
+                               atol=1e-12)
+
+
+def test_mapping_holds_without_clutch_and_reengages_without_a_jump():
+    """Release: the target freezes while the hand moves; engage: no jump, then increments."""
+    rig = _MappingRig()
+    rig.hand([0, 1.2, 0.3], grip=True)
+    rig.step()
+    rig.hand([0, 1.2, 0.4], grip=True)
+    held = rig.step().translation().copy()
+    rig.hand([0, 1.2, 0.2], grip=False)  # The hand re-centres with the clutch released.
+    np.testing.assert_allclose(rig.step().translation(), held)
+    rig.hand([0, 1.2, 0.2], grip=True)
+    np.testing.assert_allclose(rig.step().translation(), held)  # No jump on engagement.
+    rig.hand([0, 1.2, 0.25], grip=True)
+    np.testing.assert_allclose(rig.step().translation(), held + [0, 0.015, 0], atol=1e-12)
+    assert rig.dut.GetOutputPort("clutch_engaged").Eval(rig.context)[0] == 1.0
+
+
+def test_mapping_turns_the_gripper_with_the_hand():
+    """A hand yaw increment turns the TCP target by the same angle about robot z."""
+    rig = _MappingRig()
+    rig.hand([0, 1.2, 0.3], grip=True, yaw=0.1)
+    rig.step()
+    rig.hand([0, 1.2, 0.3], grip=True, yaw=0.3)
+    R = rig.step().rotation()
+    relative = RollPitchYaw(DOWN.inverse() @ R)
+    assert abs(relative.yaw_angle()) == pytest.approx(0.2, abs=1e-9)
+
+
+def test_mapping_ignores_non_finite_and_untracked_frames():
+    """NaN or tracking-lost frames hold the target and are counted."""
+    rig = _MappingRig()
+    rig.hand([0, 1.2, 0.3], grip=True)
+    before = rig.step().translation().copy()
+    rig.hand([np.nan, 1.2, 0.3], grip=True)
+    np.testing.assert_allclose(rig.step().translation(), before)
+    lost = _hand([0, 1.5, 0.9])
+    lost.tracking_valid = False
+    _fix(rig.dut.GetInputPort("operator_input"), rig.context, lost)
+    np.testing.assert_allclose(rig.step().translation(), before)
+    assert rig.dut.GetOutputPort("ignored_frames").Eval(rig.context)[0] >= 2
+    rig.hand([0, 1.2, 0.3], grip=True)  # Tracking back: no jump, it re-engages where it is.
+    np.testing.assert_allclose(rig.step().translation(), before)
+
+
+def test_mapping_reanchors_on_the_measured_tcp():
+    """With reanchor = 1 the target follows the measured TCP (the robot ran a grasp)."""
+    rig = _MappingRig()
+    X_moved = RigidTransform(DOWN, [0.1, 0.5, 0.12])
+    _fix(rig.dut.GetInputPort("X_RT_measured"), rig.context, X_moved)
+    rig.dut.GetInputPort("reanchor").FixValue(rig.context, [1.0])
+    np.testing.assert_allclose(rig.step().translation(), X_moved.translation())
+
+
+def test_apf_force_attracts_toward_objects_and_is_bounded():
+    """F points from the TCP to the object with magnitude k/r; near r = 0 it stays bounded."""
+    k, r_min = 0.1, 0.05
+    F = attraction_force([0, 0, 0], [[0.2, 0, 0]], k, r_min)
+    np.testing.assert_allclose(F, [k / 0.2, 0, 0])  # Attractive: toward +x, where it is.
+    for r in (1e-9, 1e-4, 0.01, 0.049, 0.05, 0.051):
+        magnitude = np.linalg.norm(attraction_force([0, 0, 0], [[r, 0, 0]], k, r_min))
+        assert magnitude <= k / r_min + 1e-12
+    assert np.linalg.norm(attraction_force([0, 0, 0], [[0, 0, 0]], k, r_min)) == 0.0
+    below = np.linalg.norm(attraction_force([0, 0, 0], [[r_min - 1e-9, 0, 0]], k, r_min))
+    above = np.linalg.norm(attraction_force([0, 0, 0], [[r_min + 1e-9, 0, 0]], k, r_min))
+    assert below == pytest.approx(above, rel=1e-6)  # Continuous at the bound.
+    # The nearest of two objects dominates the direction.
+    F = attraction_force([0, 0, 0], [[0.1, 0, 0], [0, -0.4, 0]], k, r_min)
+    assert F[0] > 3 * abs(F[1])
+
+
+def test_admittance_discretisation_is_stable_at_2_ms_for_default_and_extreme_gains():
+    """The backward-Euler update has spectral radius < 1, even for stiff, undamped gains."""
+    for mass, damping, stiffness in ((1.0, 16.0, 60.0), (1.0, 0.0, 1e6), (1e-3, 0.0, 1e3)):
+        Phi, _ = backward_euler_matrices(mass, damping, stiffness, 0.002)
+        assert max(abs(np.linalg.eigvals(Phi))) < 1.0
+
+
+def _admittance_rig(x_d, objects, suspended=0.0, **kwargs):
+    dut = VirtualAdmittance(**kwargs)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    _fix(dut.GetInputPort("X_RT_desired"), context, RigidTransform(DOWN, x_d))
+    _fix(dut.GetInputPort("objects_positions"), context, np.asarray(objects, dtype=float))
+    dut.GetInputPort("suspended").FixValue(context, [suspended])
+    return dut, simulator, context
+
+
+def test_admittance_pulls_the_command_toward_the_cube_and_settles():
+    """Near one cube, x_r moves toward it and settles at e = F/K without oscillating away."""
+    cube = np.array([0.0, 0.45, 0.025])
+    x_d = cube + [0.08, 0.0, 0.10]
+    dut, simulator, context = _admittance_rig(x_d, [cube])
+    simulator.AdvanceTo(3.0)
+    x_r = dut.GetOutputPort("X_RT_commanded").Eval(context).translation()
+    e = x_r - x_d
+    assert np.linalg.norm(x_r - cube) < np.linalg.norm(x_d - cube)
+    direction = (cube - x_d) / np.linalg.norm(cube - x_d)
+    assert e @ direction / np.linalg.norm(e) > 0.99
+    F = dut.GetOutputPort("force").Eval(context)
+    np.testing.assert_allclose(e, F / 60.0, rtol=1e-3)  # Equilibrium K e = F.
+
+
+def test_admittance_is_the_identity_when_suspended_and_capped_otherwise():
+    """suspended = 1 gives x_r = x_d; a huge gain is capped at max_offset."""
+    x_d = np.array([0.0, 0.45, 0.2])
+    dut, simulator, context = _admittance_rig(x_d, [[0.0, 0.45, 0.025]], suspended=1.0)
+    simulator.AdvanceTo(1.0)
+    np.testing.assert_allclose(dut.GetOutputPort("X_RT_commanded").Eval(context).translation(),
+                               x_d)
+    dut, simulator, context = _admittance_rig(x_d, [[0.0, 0.45, 0.025]], attraction_gain=100.0,
+                                              max_offset=0.02)
+    simulator.AdvanceTo(1.0)
+    assert np.linalg.norm(dut.GetOutputPort("offset").Eval(context)) <= 0.02 + 1e-12
+
+
+def test_admittance_ignores_non_finite_object_positions():
+    """A NaN object row is skipped; the rest still attract and the output stays finite."""
+    x_d = np.array([0.0, 0.45, 0.2])
+    dut, simulator, context = _admittance_rig(x_d, [[np.nan, 0, 0], [0.0, 0.45, 0.025]])
+    simulator.AdvanceTo(0.5)
+    x_r = dut.GetOutputPort("X_RT_commanded").Eval(context).translation()
+    assert np.all(np.isfinite(x_r)) and x_r[2] < x_d[2]
+
+
+def _guard_rig(X_in):
+    dut = CommandGuard(workspace=[-0.5, 0.5, 0.15, 0.85, 0.005, 0.65], max_speed=0.5,
+                       max_angular_speed=1.5)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    _fix(dut.GetInputPort("X_RT_measured"), context, X_START)
+    _fix(dut.GetInputPort("X_RT_desired"), context, X_in)
+    simulator.Initialize()
+    return dut, simulator, context
+
+
+def test_guard_starts_at_the_measured_pose_and_limits_the_step():
+    """A 30 cm jump is followed at 0.5 m/s: 1 mm per 2 ms tick, never more."""
+    X_far = RigidTransform(DOWN, X_START.translation() + [0.3, 0, 0])
+    dut, simulator, context = _guard_rig(X_far)
+    port = dut.GetOutputPort("X_RT_guarded")
+    np.testing.assert_allclose(port.Eval(context).translation(), X_START.translation())
+    previous = X_START.translation()
+    for _ in range(20):
+        simulator.AdvanceTo(context.get_time() + 0.002)
+        p = port.Eval(context).translation()
+        assert np.linalg.norm(p - previous) <= 0.5 * 0.002 + 1e-12
+        previous = p
+    assert previous[0] > 0.01
+
+
+def test_guard_clips_to_the_workspace_and_limits_rotation():
+    """A target below the table ends on the box floor; a flip turns at the angular limit."""
+    X_low = RigidTransform(DOWN, [0.0, 0.45, -0.3])
+    dut, simulator, context = _guard_rig(X_low)
+    simulator.AdvanceTo(2.0)
+    p = dut.GetOutputPort("X_RT_guarded").Eval(context).translation()
+    np.testing.assert_allclose(p, [0.0, 0.45, 0.005], atol=1e-12)
+    X_flip = RigidTransform(RotationMatrix(), X_START.translation())
+    dut, simulator, context = _guard_rig(X_flip)
+    simulator.AdvanceTo(0.1)
+    R = dut.GetOutputPort("X_RT_guarded").Eval(context).rotation()
+    angle = np.arccos(np.clip((np.trace((DOWN.inverse() @ R).matrix()) - 1) / 2, -1, 1))
+    assert angle == pytest.approx(1.5 * 0.1, rel=0.03)
+
+
+def test_guard_holds_on_non_finite_targets():
+    """NaN in the target: the last guarded pose holds and the rejection is counted."""
+    bad = RigidTransform(DOWN, [np.nan, 0.4, 0.2])
+    dut, simulator, context = _guard_rig(bad)
+    simulator.AdvanceTo(0.1)
+    np.testing.assert_allclose(dut.GetOutputPort("X_RT_guarded").Eval(context).translation(),
+                               X_START.translation())
+    assert dut.GetOutputPort("rejected").Eval(context)[0] >= 40
+
+
+def _ik_rig(X_RT, q_measured=UR5E_HOME_POSITIONS):
+    dut = UrAnalyticIK()
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    _fix(dut.GetInputPort("X_RT_desired"), context, X_RT)
+    dut.GetInputPort("position_measured").FixValue(context, np.asarray(q_measured))
+    simulator.Initialize()
+    return dut, simulator, context
+
+
+def _tcp_of(q):
+    return RigidTransform(ur5e_forward_kinematics(q)) @ X_FLANGE_TCP
+
+
+def test_ik_tracks_a_reachable_pose_with_the_closest_solution():
+    """A pose near the current one gives joints whose FK is that pose, near the old joints."""
+    q_goal = UR5E_HOME_POSITIONS + [0.05, -0.04, 0.03, 0.02, -0.03, 0.05]
+    dut, simulator, context = _ik_rig(_tcp_of(q_goal))
+    simulator.AdvanceTo(0.004)
+    q = dut.GetOutputPort("position_commanded").Eval(context)
+    np.testing.assert_allclose(q, q_goal, atol=1e-9)
+    assert dut.GetOutputPort("status").Eval(context)[0] == IK_OK
+
+
+def test_ik_holds_and_reports_unreachable_and_branch_jumps():
+    """Unreachable, NaN, or a far solution: the last command holds, never NaN."""
+    for X, status in ((RigidTransform(DOWN, [1.5, 0, 0.2]), IK_UNREACHABLE),
+                      (RigidTransform(DOWN, [np.nan, 0.4, 0.2]), IK_UNREACHABLE),
+                      (_tcp_of(UR5E_HOME_POSITIONS + [1.0, 0, 0, 0, 0, 0]), IK_BRANCH_JUMP)):
+        dut, simulator, context = _ik_rig(X)
+        simulator.AdvanceTo(0.01)
+        q = dut.GetOutputPort("position_commanded").Eval(context)
+        np.testing.assert_allclose(q, UR5E_HOME_POSITIONS)
+        assert dut.GetOutputPort("status").Eval(context)[0] == status
+        assert dut.GetOutputPort("failures").Eval(context)[0] >= 4
+
+
+def test_ik_is_finite_and_continuous_at_the_wrist_singularity():
+    """With q5 = 0 the chosen solution is finite and reproduces the pose."""
+    q_singular = np.array([-1.5, -1.6, 1.5, -1.4, 0.0, 0.3])
+    dut, simulator, context = _ik_rig(_tcp_of(q_singular), q_measured=q_singular + 0.01)
+    simulator.AdvanceTo(0.004)
+    q = dut.GetOutputPort("position_commanded").Eval(context)
+    assert np.all(np.isfinite(q))
+    np.testing.assert_allclose(_tcp_of(q).GetAsMatrix4(), _tcp_of(q_singular).GetAsMatrix4(),
+                               atol=1e-7)
+
+
+def test_position_servo_starts_at_the_measured_position():
+    """With initial_position=None the first command equals the measured joints."""
+    dut = PositionServo(initial_position=None, lower=-np.ones(2), upper=np.ones(2),
+                        max_speed=np.ones(2), period=0.002)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    dut.GetInputPort("position_measured").FixValue(context, [0.3, -0.2])
+    dut.GetInputPort("position_commanded").FixValue(context, [0.9, 0.9])
+    simulator.Initialize()
+    np.testing.assert_allclose(dut.GetOutputPort("state_desired").Eval(context)[:2], [0.3, -0.2])
+
+
+class _CountingPlanner(GraspPlanner):
+    def __init__(self, target, wants_image=False):
+        self.target, self.wants_image, self.requests, self.images = target, wants_image, [], []
+
+    def Plan(self, request):
+        self.requests.append(request)
+        if self.wants_image:
+            self.images.append(request.camera_image())
+        return np.asarray(self.target, dtype=float)
+
+
+def _mode_rig(planner, gripper_opening=None):
+    from pydrake.systems.sensors import ImageRgb8U
+
+    dut = ModeSwitcher(planner, speed=0.2, open_seconds=0.2, close_seconds=0.3, lift_height=0.1)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    _fix(dut.GetInputPort("X_RT_commanded"), context, X_START)
+    _fix(dut.GetInputPort("X_RT_measured"), context, X_START)
+    _fix(dut.GetInputPort("objects_positions"), context, np.zeros((1, 3)))
+    dut.GetInputPort("camera_image").FixValue(context, AbstractValue.Make(ImageRgb8U(8, 6)))
+    _fix(dut.GetInputPort("operator_input"), context, _hand([0, 1, 0]))
+    return dut, simulator, context
+
+
+def test_grasp_button_runs_the_supervised_grasp_and_hands_back_holding():
+    """A press: one plan, open, descend to the target, close, lift; then direct, closed."""
+    target = [0.0, 0.45, 0.013]
+    planner = _CountingPlanner(target)
+    dut, simulator, context = _mode_rig(planner)
+    simulator.AdvanceTo(0.05)
+    assert dut.GetOutputPort("supervised").Eval(context)[0] == 0
+    _fix(dut.GetInputPort("operator_input"), context, _hand([0, 1, 0], button_a=True))
+    simulator.AdvanceTo(0.1)
+    assert len(planner.requests) == 1 and dut.GetOutputPort("supervised").Eval(context)[0] == 1
+    lowest, closed_seen = np.inf, False
+    while dut.GetOutputPort("supervised").Eval(context)[0] == 1 and context.get_time() < 10:
+        simulator.AdvanceTo(context.get_time() + 0.01)
+        p = dut.GetOutputPort("X_RT_desired").Eval(context).translation()
+        lowest = min(lowest, p[2])
+        closed_seen |= dut.GetOutputPort("gripper_command").Eval(context)[0] == 0.0
+    assert len(planner.requests) == 1  # Holding the button does not plan again.
+    assert lowest == pytest.approx(0.013, abs=1e-6) and closed_seen
+    assert dut.GetOutputPort("supervised").Eval(context)[0] == 0
+    assert dut.GetOutputPort("gripper_command").Eval(context)[0] == 0.0  # Still holding.
+    np.testing.assert_allclose(dut.GetOutputPort("grasp_target").Eval(context), target)
+    # Release the button, press again: the gripper opens (drop), no new plan.
+    _fix(dut.GetInputPort("operator_input"), context, _hand([0, 1, 0]))
+    simulator.AdvanceTo(context.get_time() + 0.02)
+    _fix(dut.GetInputPort("operator_input"), context, _hand([0, 1, 0], button_a=True))
+    simulator.AdvanceTo(context.get_time() + 0.02)
+    assert dut.GetOutputPort("gripper_command").Eval(context)[0] == pytest.approx(0.085)
+    assert len(planner.requests) == 1
+
+
+def test_request_carries_histories_and_renders_the_image_only_on_demand():
+    """The request has T = 3 robot and gaze frames; camera_image() returns the image."""
+    planner = _CountingPlanner([0.0, 0.45, 0.013], wants_image=True)
+    dut, simulator, context = _mode_rig(planner)
+    simulator.AdvanceTo(0.1)
+    _fix(dut.GetInputPort("operator_input"), context, _hand([0, 1, 0], button_a=True))
+    simulator.AdvanceTo(0.11)
+    request = planner.requests[0]
+    assert request.robot_positions.shape == (3, 3) and request.gaze.shape == (3, 12)
+    assert planner.images[0].shape == (6, 8, 3)
+
+
+def test_a_planner_without_an_answer_leaves_the_operator_in_control():
+    """A NaN plan starts no grasp."""
+    dut, simulator, context = _mode_rig(_CountingPlanner([np.nan, 0, 0]))
+    _fix(dut.GetInputPort("operator_input"), context, _hand([0, 1, 0], button_a=True))
+    simulator.AdvanceTo(0.1)
+    assert dut.GetOutputPort("supervised").Eval(context)[0] == 0
+
+
+def test_vertical_planner_grasps_straight_below_the_gripper():
+    """The baseline planner keeps x, y of the TCP and goes to the grasp height."""
+    from mirage_drake.grasp_planning import GraspRequest
+
+    request = GraspRequest(0.0, X_START, np.zeros((4, 3)), np.zeros((3, 3)), np.zeros((3, 12)))
+    np.testing.assert_allclose(VerticalGraspPlanner(0.013).Plan(request), [0.0, 0.45, 0.013])
+
+
+def test_scripted_source_samples_at_the_headset_rate():
+    """The scripted source holds each frame between samples and stamps its time."""
+    dut = ScriptedOperatorSource(lambda t: _hand([t, 0, 0]), rate=10.0)
+    simulator = Simulator(dut)
+    simulator.AdvanceTo(0.25)
+    message = dut.GetOutputPort("operator_input").Eval(simulator.get_context())
+    assert message.time == pytest.approx(0.2)
+    assert message.controller_position[0] == pytest.approx(0.2)
