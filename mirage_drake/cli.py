@@ -1,7 +1,8 @@
 """The ``mirage`` command line.
 
-    mirage demo   the station holding its pose, then a grasp-and-lift (headless by default)
-    mirage view   the station in Meshcat, holding its pose; prints the URL
+    mirage demo     the station holding its pose, then a grasp-and-lift (headless by default)
+    mirage view     the station in Meshcat, holding its pose; prints the URL
+    mirage teleop   drive the robot from the Meshcat page (keyboard or gamepad)
 """
 
 from __future__ import annotations
@@ -100,13 +101,48 @@ def _cmd_view(args) -> int:
           flush=True)
     if args.html:
         meshcat.StartRecording()
+    _run_in_real_time(simulator, args.duration)
+    if args.html:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+        _write_html(meshcat, args.html)
+    return 0
+
+
+def _run_in_real_time(simulator, duration) -> None:
+    """Advances in real time until ``duration`` simulated seconds (or forever) or Ctrl-C."""
     simulator.set_target_realtime_rate(1.0)
-    duration = args.duration if args.duration is not None else float("inf")
+    context = simulator.get_context()
+    end = duration if duration is not None else float("inf")
     try:
-        while context.get_time() < duration:
-            simulator.AdvanceTo(min(duration, context.get_time() + 0.1))
+        while context.get_time() < end:
+            simulator.AdvanceTo(min(end, context.get_time() + 0.1))
     except KeyboardInterrupt:
         pass
+
+
+def _cmd_teleop(args) -> int:
+    from pydrake.systems.analysis import Simulator
+
+    from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
+    from mirage_drake.teleop import HeadsetCalibration, MakeTeleopDiagram
+
+    scenario = _load_scenario(args)
+    scenario.teleop.condition = args.condition
+    meshcat = _make_meshcat(args)
+    source = MeshcatTeleopSource(meshcat, calibration=HeadsetCalibration(scenario))
+    diagram = MakeTeleopDiagram(scenario, meshcat, source)
+    simulator = Simulator(diagram)
+    simulator.Initialize()
+    print(f"Meshcat: {meshcat.web_url()}  (condition {args.condition}; Ctrl-C to stop)")
+    print("Open the page, click into it, and drive with the keys listed in its control panel:")
+    for name in source.button_names:
+        print(f"  {name}")
+    print("or a gamepad: left stick moves, right stick up/down and yaw, right bumper = clutch,"
+          " A = grasp.", flush=True)
+    if args.html:
+        meshcat.StartRecording()
+    _run_in_real_time(simulator, args.duration)
     if args.html:
         meshcat.StopRecording()
         meshcat.PublishRecording()
@@ -133,6 +169,15 @@ def build_parser() -> argparse.ArgumentParser:
     view.add_argument("--duration", type=float,
                       help="simulated seconds to run (default: until Ctrl-C)")
     view.set_defaults(run=_cmd_view)
+
+    teleop = commands.add_parser("teleop", help="drive the robot from the Meshcat page")
+    _add_scenario_arguments(teleop)
+    teleop.add_argument("--condition", choices=("baseline", "va"), default="baseline",
+                        help="assistance: none, or virtual admittance (MMIPN comes later)")
+    _add_meshcat_arguments(teleop)
+    teleop.add_argument("--duration", type=float,
+                        help="simulated seconds to run (default: until Ctrl-C)")
+    teleop.set_defaults(run=_cmd_teleop)
     return parser
 
 

@@ -11,6 +11,8 @@ from dataclasses import dataclass, field, fields
 
 import numpy as np
 
+from mirage_drake.immutable import Immutable
+
 
 def _zeros3() -> np.ndarray:
     return np.zeros(3)
@@ -24,8 +26,8 @@ def _forward() -> np.ndarray:
     return np.array([0.0, 0.0, 1.0])  # Unity's forward axis.
 
 
-@dataclass
-class OperatorInput:
+@dataclass(frozen=True)
+class OperatorInput(Immutable):
     """One frame of operator input (SI units, headset frame {H}).
 
     Attributes:
@@ -39,6 +41,9 @@ class OperatorInput:
         gaze_left_origin / gaze_right_origin: Eye positions (m), shape (3,).
         gaze_left_direction / gaze_right_direction: Unit gaze directions, shape (3,).
         tracking_valid: False when the headset lost tracking; systems then hold.
+
+    Frozen: a new frame is a new object (``dataclasses.replace``), so Drake can share it
+    between state copies instead of deep-copying it every tick.
     """
 
     time: float = 0.0

@@ -32,6 +32,11 @@ VA_CONDITIONS = ("va", "mirage")
 MMIPN_CONDITIONS = ("mmipn", "mirage")
 
 
+def HeadsetCalibration(scenario: Scenario) -> HeadsetToRobot:
+    """The scenario's headset-to-robot mirror (``teleop.mapping.headset_to_robot``)."""
+    return HeadsetToRobot(np.reshape(scenario.teleop.mapping.headset_to_robot, (3, 3)))
+
+
 def MakeTeleopDiagram(
     scenario: Scenario,
     meshcat: Meshcat | None = None,
@@ -72,7 +77,7 @@ def MakeTeleopDiagram(
                               "(e.g. a ScriptedOperatorSource) or a meshcat for the keyboard.")
         from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
 
-        source = MeshcatTeleopSource(meshcat)
+        source = MeshcatTeleopSource(meshcat, calibration=HeadsetCalibration(scenario))
 
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", station or MakeStation(scenario, meshcat))
@@ -84,7 +89,7 @@ def MakeTeleopDiagram(
 
     mapping = builder.AddNamedSystem("mapping", IncrementalMapping(
         k_m=teleop.mapping.k_m,
-        calibration=HeadsetToRobot(np.reshape(teleop.mapping.headset_to_robot, (3, 3))),
+        calibration=HeadsetCalibration(scenario),
         follow_orientation=teleop.mapping.follow_orientation, period=dt))
     builder.Connect(operator, mapping.GetInputPort("operator_input"))
     builder.Connect(X_measured, mapping.GetInputPort("X_RT_measured"))

@@ -39,3 +39,10 @@ def test_console_script_and_module_entry_points_exist():
         result = subprocess.run([*command, "--help"], capture_output=True, text=True, timeout=60)
         assert result.returncode == 0, result.stderr
         assert "demo" in result.stdout and "view" in result.stdout
+
+
+def test_teleop_command_starts_meshcat_and_lists_the_keys(capsys):
+    """`mirage teleop` prints the URL and the key map, then runs the diagram."""
+    assert main(["teleop", "--condition", "va", "--duration", "0.2"]) == 0
+    out = capsys.readouterr().out
+    assert "http://" in out and "G: grip (clutch) on/off" in out and "Space: grasp" in out

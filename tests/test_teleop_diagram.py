@@ -6,13 +6,12 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.primitives import VectorLogSink
 
 from mirage_drake.errors import MirageError
-from mirage_drake.frames import HeadsetToRobot
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.models.ur5e import UR5E_POSITION_LOWER, UR5E_POSITION_UPPER
 from mirage_drake.operator_input import OperatorInput
 from mirage_drake.scenario import LoadScenario
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-from mirage_drake.teleop import MakeTeleopDiagram
+from mirage_drake.teleop import HeadsetCalibration, MakeTeleopDiagram
 
 HAND_START = np.array([0.0, 1.2, 0.3])  # Unity: 1.2 m up, 0.3 m in front of the operator.
 
@@ -89,7 +88,7 @@ def test_released_clutch_holds_and_reengaging_does_not_jump():
 
 def _reach_toward(cube_xy, tcp_start, scenario, height=0.12, seconds=(0.3, 2.3)):
     """A script moving the hand so that the TCP would go above ``cube_xy`` (VA off)."""
-    calibration = HeadsetToRobot(np.reshape(scenario.teleop.mapping.headset_to_robot, (3, 3)))
+    calibration = HeadsetCalibration(scenario)
     delta_robot = np.array([cube_xy[0] - tcp_start[0], cube_xy[1] - tcp_start[1],
                             height - tcp_start[2]])
     delta_hand = np.linalg.solve(calibration.A, delta_robot) / scenario.teleop.mapping.k_m

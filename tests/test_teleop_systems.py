@@ -1,5 +1,7 @@
 """Each teleoperation system on its own: FixValue the inputs, run its events, check outputs."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
@@ -109,8 +111,7 @@ def test_mapping_ignores_non_finite_and_untracked_frames():
     before = rig.step().translation().copy()
     rig.hand([np.nan, 1.2, 0.3], grip=True)
     np.testing.assert_allclose(rig.step().translation(), before)
-    lost = _hand([0, 1.5, 0.9])
-    lost.tracking_valid = False
+    lost = dataclasses.replace(_hand([0, 1.5, 0.9]), tracking_valid=False)
     _fix(rig.dut.GetInputPort("operator_input"), rig.context, lost)
     np.testing.assert_allclose(rig.step().translation(), before)
     assert rig.dut.GetOutputPort("ignored_frames").Eval(rig.context)[0] >= 2

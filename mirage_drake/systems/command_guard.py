@@ -10,9 +10,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
+from mirage_drake.immutable import Immutable
+
 
 @dataclass(frozen=True)
-class _GuardState:
+class _GuardState(Immutable):
     X_RT: RigidTransform  # The last guarded target (the output).
     rejected: int = 0  # Non-finite or malformed targets ignored.
     limited: int = 0  # Ticks where the box or a speed limit changed the target.

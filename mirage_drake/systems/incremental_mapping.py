@@ -11,11 +11,12 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from mirage_drake.frames import HeadsetToRobot
+from mirage_drake.immutable import Immutable
 from mirage_drake.operator_input import OperatorInput
 
 
 @dataclass(frozen=True)
-class _MappingState:
+class _MappingState(Immutable):
     X_RT_desired: RigidTransform  # The output: where the robot TCP should be.
     clutched: bool = False
     X_RT_anchor: RigidTransform = RigidTransform()  # Robot pose when the clutch engaged.

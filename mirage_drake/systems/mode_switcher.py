@@ -11,6 +11,7 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgb8U
 
 from mirage_drake.grasp_planning import GraspPlanner, GraspRequest
+from mirage_drake.immutable import Immutable
 from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING
 from mirage_drake.operator_input import OperatorInput
 
@@ -30,7 +31,7 @@ class Segment:
 
 
 @dataclass(frozen=True)
-class _ModeState:
+class _ModeState(Immutable):
     mode: int = DIRECT
     start_time: float = 0.0  # When the supervised grasp began.
     segments: tuple[Segment, ...] = ()

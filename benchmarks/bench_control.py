@@ -1,0 +1,158 @@
+"""Cost of one 500 Hz control tick, and of the IK alone, beside the alternatives.
+
+Prints p50 and p99 (microseconds), all in one process on the same poses:
+  - one control tick of the MIRAGE chain: IncrementalMapping + VirtualAdmittance +
+    CommandGuard + UrAnalyticIK, advanced by Drake's Simulator (the real per-tick cost);
+  - our closed-form IK alone (`closest_ik_solution`), against `ur-analytic-ik` (C++, the
+    independent implementation) and Drake's numerical `InverseKinematics` (SNOPT/IPOPT, warm
+    started) on the same poses;
+  - the budget: the 2000 us control period.
+
+Run: python benchmarks/bench_control.py
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import ur_analytic_ik
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.solvers import Solve
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
+
+from mirage_drake.kinematics import closest_ik_solution, ur5e_forward_kinematics
+from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
+from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS, AddUr5e
+from mirage_drake.operator_input import OperatorInput
+from mirage_drake.systems.command_guard import CommandGuard
+from mirage_drake.systems.incremental_mapping import IncrementalMapping
+from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
+from mirage_drake.systems.ur_analytic_ik import UrAnalyticIK
+from mirage_drake.systems.virtual_admittance import VirtualAdmittance
+
+DT = 0.002
+TICKS = 3000
+
+
+def percentiles(samples_s) -> tuple[float, float]:
+    us = 1e6 * np.asarray(samples_s)
+    return float(np.percentile(us, 50)), float(np.percentile(us, 99))
+
+
+def control_chain_ticks() -> list[float]:
+    """Wall time of each 2 ms tick of the chain, the hand circling with the clutch held."""
+    builder = DiagramBuilder()
+
+    def hand(t):
+        return OperatorInput(controller_position=[0.05 * np.sin(t), 1.2, 0.3 + 0.05 * np.cos(t)],
+                             grip=True)
+
+    source = builder.AddSystem(ScriptedOperatorSource(hand, rate=1 / DT))
+    X0 = RigidTransform(ur5e_forward_kinematics(UR5E_HOME_POSITIONS)) @ X_FLANGE_TCP
+    measured = builder.AddSystem(ConstantValueSource(_value(X0)))
+    joints = builder.AddSystem(ConstantVectorSource(UR5E_HOME_POSITIONS))
+    zero = builder.AddSystem(ConstantVectorSource([0.0]))
+    objects = builder.AddSystem(ConstantValueSource(_value(np.array(
+        [[0.1, 0.45, 0.025], [-0.2, 0.5, 0.025], [0.0, 0.6, 0.025], [0.25, 0.4, 0.025]]))))
+    mapping = builder.AddSystem(IncrementalMapping())
+    admittance = builder.AddSystem(VirtualAdmittance())
+    guard = builder.AddSystem(CommandGuard(workspace=[-0.55, 0.55, 0.15, 0.85, 0.005, 0.65]))
+    ik = builder.AddSystem(UrAnalyticIK())
+    builder.Connect(source.get_output_port(), mapping.GetInputPort("operator_input"))
+    builder.Connect(measured.get_output_port(), mapping.GetInputPort("X_RT_measured"))
+    builder.Connect(zero.get_output_port(), mapping.GetInputPort("reanchor"))
+    builder.Connect(mapping.GetOutputPort("X_RT_desired"), admittance.GetInputPort("X_RT_desired"))
+    builder.Connect(objects.get_output_port(), admittance.GetInputPort("objects_positions"))
+    builder.Connect(zero.get_output_port(), admittance.GetInputPort("suspended"))
+    builder.Connect(admittance.GetOutputPort("X_RT_commanded"),
+                    guard.GetInputPort("X_RT_desired"))
+    builder.Connect(measured.get_output_port(), guard.GetInputPort("X_RT_measured"))
+    builder.Connect(guard.GetOutputPort("X_RT_guarded"), ik.GetInputPort("X_RT_desired"))
+    builder.Connect(joints.get_output_port(), ik.GetInputPort("position_measured"))
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    context = simulator.get_context()
+    ticks = []
+    for _ in range(TICKS):
+        start = time.perf_counter()
+        simulator.AdvanceTo(context.get_time() + DT)
+        ticks.append(time.perf_counter() - start)
+    assert ik.GetOutputPort("status").Eval(ik.GetMyContextFromRoot(context))[0] == 0
+    return ticks
+
+
+def _value(x):
+    from pydrake.common.value import AbstractValue
+
+    return AbstractValue.Make(x)
+
+
+def ik_poses(n=1000, seed=0):
+    """Reachable flange poses along a random walk from the home pose, with the previous joints
+    as the reference (what a control loop asks)."""
+    rng = np.random.default_rng(seed)
+    q = UR5E_HOME_POSITIONS.copy()
+    pairs = []
+    for _ in range(n):
+        q_next = q + rng.normal(scale=0.01, size=6)
+        pairs.append((ur5e_forward_kinematics(q_next), q))
+        q = q_next
+    return pairs
+
+
+def time_each(function, pairs) -> list[float]:
+    samples = []
+    for X, q in pairs:
+        start = time.perf_counter()
+        function(X, q)
+        samples.append(time.perf_counter() - start)
+    return samples
+
+
+def drake_numerical_ik():
+    plant = MultibodyPlant(0.0)
+    ur5e = AddUr5e(plant, (np.zeros(6), np.zeros(6)))
+    plant.Finalize()
+    context = plant.CreateDefaultContext()
+
+    def solve(X, q):
+        ik = InverseKinematics(plant, context)
+        X = RigidTransform(X)
+        ik.AddPositionConstraint(ur5e.flange_frame, [0, 0, 0], plant.world_frame(),
+                                 X.translation() - 1e-5, X.translation() + 1e-5)
+        ik.AddOrientationConstraint(ur5e.flange_frame, RotationMatrix(), plant.world_frame(),
+                                    X.rotation(), 1e-4)
+        result = Solve(ik.prog(), q)
+        return result.GetSolution(ik.q()) if result.is_success() else None
+
+    return solve
+
+
+def main() -> None:
+    pairs = ik_poses()
+    chain = percentiles(control_chain_ticks())
+    ours = percentiles(time_each(closest_ik_solution, pairs))
+    theirs = percentiles(time_each(
+        lambda X, q: ur_analytic_ik.ur5e.inverse_kinematics_closest(X, *q), pairs))
+    numerical_solve = drake_numerical_ik()
+    numerical = percentiles(time_each(numerical_solve, pairs[:200]))
+    print(f"control tick benchmark ({TICKS} ticks at 500 Hz; IK on {len(pairs)} poses)")
+    print(f"{'':58s} {'p50 us':>9s} {'p99 us':>9s}")
+    rows = [
+        ("one control tick: mapping + admittance + guard + IK", chain),
+        ("IK alone: mirage_drake closest_ik_solution (numpy)", ours),
+        ("compared: ur-analytic-ik inverse_kinematics_closest (C++)", theirs),
+        ("compared: Drake InverseKinematics, numerical, warm start", numerical),
+        ("budget: the control period", (2000.0, 2000.0)),
+    ]
+    for name, (p50, p99) in rows:
+        print(f"{name:58s} {p50:9.1f} {p99:9.1f}")
+
+
+if __name__ == "__main__":
+    main()
