@@ -55,8 +55,18 @@ _WRIST_SINGULAR_TOL = 1e-9
 # R^T R - I) and on the bottom row of the homogeneous matrix.
 _RIGID_TOL = 1e-6
 
+# Rotations closer than this to orthonormal (same measure) are used as given;
+# only worse ones are snapped onto SO(3) with an SVD. Poses from FK or from a
+# RigidTransform are orthonormal to ~1e-15, so the 500 Hz path skips the SVD.
+_SNAP_TOL = 1e-12
+
 # Solutions whose wrapped joint angles all agree to this are merged (rad).
 _DUPLICATE_TOL = 1e-9
+# Two wrapped angles whose difference lies strictly between these bounds
+# differ modulo 2*pi by more than _DUPLICATE_TOL; the 1e-12 margins exceed the
+# rounding of the exact modulo test by far.
+_DUPLICATE_LOW = _DUPLICATE_TOL + 1e-12
+_DUPLICATE_HIGH = 2.0 * math.pi - _DUPLICATE_TOL - 1e-12
 
 
 @dataclass(frozen=True)
@@ -106,9 +116,13 @@ UR5E_DH = UR5eDHParameters()
 """The standard UR5e DH parameters (``UR5eDHParameters`` defaults)."""
 
 
-def _wrap_angle(angle: np.ndarray | float) -> np.ndarray:
-    """Wraps angles (rad) to the interval (-pi, pi]."""
-    return math.pi - np.mod(math.pi - np.asarray(angle, dtype=float), _TWO_PI)
+def _wrap(angle: float) -> float:
+    """Wraps an angle (rad) to the interval (-pi, pi].
+
+    Python's float ``%`` takes the sign of the divisor exactly like ``np.mod``,
+    so this matches the array formula ``pi - mod(pi - angle, 2 pi)`` bit for bit.
+    """
+    return math.pi - (math.pi - angle) % _TWO_PI
 
 
 def _dh_transforms(theta: np.ndarray, joint: int) -> np.ndarray:
@@ -140,16 +154,6 @@ def _dh_transforms(theta: np.ndarray, joint: int) -> np.ndarray:
     return T
 
 
-def _inverse_transforms(T: np.ndarray) -> np.ndarray:
-    """Inverts a batch of rigid transforms, shape ``(..., 4, 4)``."""
-    R_T = np.swapaxes(T[..., :3, :3], -1, -2)
-    T_inv = np.zeros_like(T)
-    T_inv[..., :3, :3] = R_T
-    T_inv[..., :3, 3] = -np.einsum("...ij,...j->...i", R_T, T[..., :3, 3])
-    T_inv[..., 3, 3] = 1.0
-    return T_inv
-
-
 def ur5e_forward_kinematics(q: ArrayLike) -> np.ndarray:
     """Computes the flange pose X_BE of the UR5e.
 
@@ -172,8 +176,19 @@ def ur5e_forward_kinematics(q: ArrayLike) -> np.ndarray:
     return X
 
 
-def _as_pose_matrix(X_BE: np.ndarray | RigidTransform) -> np.ndarray:
-    """Validates a pose and returns it as a 4x4 matrix with R in SO(3).
+def _pose_entries(X_BE: np.ndarray | RigidTransform) -> tuple[list[list[float]], list[float]]:
+    """Validates a pose and returns its rotation and translation as floats.
+
+    The solver works on Python floats: for one pose, scalar ``math`` calls are
+    several times cheaper than numpy operations on tiny arrays.
+
+    Args:
+        X_BE: Pose as a 4x4 homogeneous matrix or a ``RigidTransform``.
+
+    Returns:
+        ``(R, p)``: the rotation as 3 rows of 3 floats, in SO(3) (snapped onto
+        it if it is more than ``_SNAP_TOL`` from orthonormal), and the
+        translation as 3 floats (m).
 
     Raises:
         ValueError: If ``X_BE`` is not a 4x4 array or RigidTransform, has
@@ -182,10 +197,14 @@ def _as_pose_matrix(X_BE: np.ndarray | RigidTransform) -> np.ndarray:
     if isinstance(X_BE, RigidTransform):
         T = X_BE.GetAsMatrix4()
     elif isinstance(X_BE, np.ndarray):
-        try:
-            T = X_BE.astype(float)
-        except (TypeError, ValueError) as err:
-            raise ValueError(f"X_BE must be a numeric array, got dtype {X_BE.dtype}") from err
+        # A float64 input is only read, never written, so it needs no copy.
+        if X_BE.dtype == np.float64:
+            T = X_BE
+        else:
+            try:
+                T = X_BE.astype(float)
+            except (TypeError, ValueError) as err:
+                raise ValueError(f"X_BE must be a numeric array, got dtype {X_BE.dtype}") from err
     else:
         raise ValueError(
             "X_BE must be a 4x4 numpy array or a pydrake.math.RigidTransform, "
@@ -193,45 +212,172 @@ def _as_pose_matrix(X_BE: np.ndarray | RigidTransform) -> np.ndarray:
         )
     if T.shape != (4, 4):
         raise ValueError(f"X_BE must have shape (4, 4), got {T.shape}")
-    if not np.all(np.isfinite(T)):
+    row0, row1, row2, row3 = T.tolist()
+    if not all(map(math.isfinite, row0 + row1 + row2 + row3)):
         raise ValueError(f"X_BE must be finite (no NaN/inf), got\n{T}")
-    if np.max(np.abs(T[3] - (0.0, 0.0, 0.0, 1.0))) > _RIGID_TOL:
+    b0, b1, b2, b3 = row3
+    if max(abs(b0), abs(b1), abs(b2), abs(b3 - 1.0)) > _RIGID_TOL:
         raise ValueError(f"X_BE bottom row must be [0, 0, 0, 1], got {T[3]}")
-    R = T[:3, :3]
-    orthonormality_error = np.max(np.abs(R.T @ R - np.eye(3)))
+
+    r00, r01, r02, px = row0
+    r10, r11, r12, py = row1
+    r20, r21, r22, pz = row2
+    # Entries of the symmetric R^T R - I: column dot products.
+    orthonormality_error = max(
+        abs(r00 * r00 + r10 * r10 + r20 * r20 - 1.0),
+        abs(r01 * r01 + r11 * r11 + r21 * r21 - 1.0),
+        abs(r02 * r02 + r12 * r12 + r22 * r22 - 1.0),
+        abs(r00 * r01 + r10 * r11 + r20 * r21),
+        abs(r00 * r02 + r10 * r12 + r20 * r22),
+        abs(r01 * r02 + r11 * r12 + r21 * r22),
+    )
     if orthonormality_error > _RIGID_TOL:
         raise ValueError(
             "X_BE rotation is not orthonormal (max |R^T R - I| = "
             f"{orthonormality_error:.3g} > {_RIGID_TOL:g}); X_BE must be rigid"
         )
-    if np.linalg.det(R) < 0.0:
+    # Nearly orthonormal here, so det is close to +-1 and its sign is reliable.
+    det = (
+        r00 * (r11 * r22 - r12 * r21)
+        - r01 * (r10 * r22 - r12 * r20)
+        + r02 * (r10 * r21 - r11 * r20)
+    )
+    if det < 0.0:
         raise ValueError("X_BE rotation is a reflection (det < 0), not rigid")
-    # Snap the tiny remaining error onto SO(3) so that all branches of the
-    # solver see one consistent rotation.
-    U, _, Vt = np.linalg.svd(R)
-    T[:3, :3] = U @ Vt
-    T[3] = (0.0, 0.0, 0.0, 1.0)
-    return T
+    R = [[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]]
+    if orthonormality_error > _SNAP_TOL:
+        # Snap onto SO(3) so that all branches of the solver see one
+        # consistent rotation.
+        U, _, Vt = np.linalg.svd(np.array(R))
+        R = (U @ Vt).tolist()
+    return R, [px, py, pz]
 
 
-def _clipped_acos(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """acos with rounding tolerance.
+def _equals_earlier(candidate: list[float], earlier: list[list[float]]) -> bool:
+    """True if ``candidate`` agrees with some earlier solution modulo 2*pi.
+
+    Args:
+        candidate: Joint angles wrapped to (-pi, pi] (rad).
+        earlier: Earlier candidates, wrapped the same way.
 
     Returns:
-        ``(angle, valid)``: the angle (rad; 0 where invalid) and a mask that is
-        False where ``|x|`` exceeds 1 by more than the clip tolerance.
+        Whether every joint of ``candidate`` is within ``_DUPLICATE_TOL`` of the
+        same joint of one of ``earlier``, modulo 2*pi.
     """
-    valid = np.abs(x) <= 1.0 + _CLIP_TOL
-    return np.arccos(np.clip(x, -1.0, 1.0)), valid
+    c0, c2, c4 = candidate[0], candidate[2], candidate[4]
+    for other in earlier:
+        # Wrapped angles differ by less than 2*pi, so a difference well inside
+        # (tol, 2*pi - tol) means different modulo 2*pi. Joints 1, 3 and 5 tell
+        # the shoulder, elbow and wrist branches apart, so this cheap test
+        # settles almost every pair without the modulo below.
+        if (
+            _DUPLICATE_LOW < abs(c0 - other[0]) < _DUPLICATE_HIGH
+            or _DUPLICATE_LOW < abs(c4 - other[4]) < _DUPLICATE_HIGH
+            or _DUPLICATE_LOW < abs(c2 - other[2]) < _DUPLICATE_HIGH
+        ):
+            continue
+        if all(abs(_wrap(x - y)) <= _DUPLICATE_TOL for x, y in zip(candidate, other, strict=True)):
+            return True
+    return False
 
 
-def _deduplicate(solutions: np.ndarray) -> np.ndarray:
-    """Drops solutions that equal an earlier one modulo 2*pi."""
-    difference = _wrap_angle(solutions[:, None, :] - solutions[None, :, :])
-    same = np.all(np.abs(difference) <= _DUPLICATE_TOL, axis=2)
-    # Keep row i unless it equals some earlier row j < i.
-    duplicate = np.any(np.tril(same, k=-1), axis=1)
-    return solutions[~duplicate]
+def _solve(R: list[list[float]], p: list[float], q6_reference: float) -> list[list[float]]:
+    """Closed-form IK on float inputs; see ``solve_ur5e_ik``.
+
+    Args:
+        R: Flange rotation in SO(3), as 3 rows of 3 floats.
+        p: Flange position (m), 3 floats.
+        q6_reference: q6 (rad) to use at the wrist singularity.
+
+    Returns:
+        Up to 8 deduplicated solutions, each a list of 6 joint angles wrapped
+        to (-pi, pi] (rad), in ``solve_ur5e_ik``'s order.
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+    px, py, pz = p
+    dh = UR5E_DH
+    d1, a2, a3, d4, d5, d6 = dh.d1, dh.a2, dh.a3, dh.d4, dh.d5, dh.d6
+    a2_a3_squares = a2 * a2 + a3 * a3
+    two_a2_a3 = 2.0 * a2 * a3
+
+    # Joint 1: the wrist centre (origin of DH frame 5, d6 behind the flange)
+    # lies exactly d4 along the joint 2 axis z1 = (sin q1, -cos q1, 0), i.e.
+    # r sin(q1 - phi) = d4 in polar coordinates (r, phi) of the wrist centre.
+    p5x = px - d6 * r02
+    p5y = py - d6 * r12
+    p5z = pz - d6 * r22
+    r = math.hypot(p5x, p5y)
+    if r * (1.0 + _CLIP_TOL) < d4:
+        return []
+    shoulder_angle = math.acos(min(d4 / r, 1.0))
+    phi = math.atan2(p5y, p5x) + math.pi / 2
+
+    candidates = []  # every reachable candidate, for deduplication
+    solutions = []  # the candidates kept
+    for q1 in (phi + shoulder_angle, phi - shoulder_angle):
+        # Joints 5 and 6: z1 expressed in the flange frame is
+        # (sin q5 cos q6, -sin q5 sin q6, cos q5).
+        s1, c1 = math.sin(q1), math.cos(q1)
+        x_z1 = r00 * s1 - r10 * c1
+        y_z1 = r01 * s1 - r11 * c1
+        z_z1 = r02 * s1 - r12 * c1
+        # hypot (instead of sin(acos(cos q5))) keeps q5 and q6 consistent with
+        # each other and needs no clipping.
+        sin_q5_abs = math.hypot(x_z1, y_z1)
+        wrist_singular = sin_q5_abs < _WRIST_SINGULAR_TOL
+        # The wrist sign picks the sign of sin(q5).
+        for wrist_sign in (1.0, -1.0):
+            if wrist_singular:
+                # A non-finite reference gives no usable q6; the branch is
+                # dropped like an unreachable one.
+                if not math.isfinite(q6_reference):
+                    continue
+                q5 = math.atan2(0.0, z_z1)
+                q6 = q6_reference
+            else:
+                q5 = math.atan2(wrist_sign * sin_q5_abs, z_z1)
+                q6 = math.atan2(-wrist_sign * y_z1, wrist_sign * x_z1)
+            s5, c5 = math.sin(q5), math.cos(q5)
+            s6, c6 = math.sin(q6), math.cos(q6)
+
+            # Joints 2-4: with joints 1, 5, 6 known, T14 = T01^-1 X_BE T46^-1
+            # is a planar chain Rz(q2) Tx(a2) Rz(q3) Tx(a3) Rz(q4) (+ constant
+            # offsets). Written out with x6, y6, z6 the columns of R: frame 4's
+            # origin is p5 + d5 (s6 x6 + c6 y6) and its x axis is
+            # c5 (c6 x6 - s6 y6) - s5 z6; T01^-1 then takes the components
+            # along x1 = (c1, s1, 0) and y1 = (0, 0, 1), minus d1 along y1.
+            p4x = p5x + d5 * (s6 * r00 + c6 * r01)
+            p4y = p5y + d5 * (s6 * r10 + c6 * r11)
+            p4z = p5z + d5 * (s6 * r20 + c6 * r21)
+            x4x = c5 * (c6 * r00 - s6 * r01) - s5 * r02
+            x4y = c5 * (c6 * r10 - s6 * r11) - s5 * r12
+            x4z = c5 * (c6 * r20 - s6 * r21) - s5 * r22
+            planar_x = c1 * p4x + s1 * p4y
+            planar_y = p4z - d1
+            q234 = math.atan2(x4z, c1 * x4x + s1 * x4y)
+
+            # Products, not ``**``: float ``**`` raises OverflowError on huge
+            # (unreachable) poses, whereas * gives inf and the check rejects it.
+            cos_q3 = (planar_x * planar_x + planar_y * planar_y - a2_a3_squares) / two_a2_a3
+            # Written so that NaN is rejected too.
+            if not abs(cos_q3) <= 1.0 + _CLIP_TOL:
+                continue
+            elbow_angle = math.acos(max(-1.0, min(cos_q3, 1.0)))
+            # sin is odd and cos even, so the elbow-down branch reuses these.
+            a3_s3 = a3 * math.sin(elbow_angle)
+            a2_a3_c3 = a2 + a3 * math.cos(elbow_angle)
+            planar_angle = math.atan2(planar_y, planar_x)
+            for q3, a3_sin_q3 in ((elbow_angle, a3_s3), (-elbow_angle, -a3_s3)):
+                q2 = planar_angle - math.atan2(a3_sin_q3, a2_a3_c3)
+                q4 = q234 - q2 - q3
+                candidate = [_wrap(q1), _wrap(q2), _wrap(q3), _wrap(q4), _wrap(q5), _wrap(q6)]
+                # Keep a candidate unless it equals an earlier one (e.g. both
+                # elbow branches of a fully stretched arm); dropped candidates
+                # still count as earlier ones.
+                if not _equals_earlier(candidate, candidates):
+                    solutions.append(candidate)
+                candidates.append(candidate)
+    return solutions
 
 
 def solve_ur5e_ik(X_BE: np.ndarray | RigidTransform, q6_reference: float = 0.0) -> np.ndarray:
@@ -263,74 +409,25 @@ def solve_ur5e_ik(X_BE: np.ndarray | RigidTransform, q6_reference: float = 0.0) 
     Raises:
         ValueError: If ``X_BE`` is not a finite rigid 4x4 transform.
     """
-    T = _as_pose_matrix(X_BE)
-    R, p = T[:3, :3], T[:3, 3]
-    dh = UR5E_DH
-
-    # Joint 1: the wrist centre (origin of DH frame 5, d6 behind the flange)
-    # lies exactly d4 along the joint 2 axis z1 = (sin q1, -cos q1, 0), i.e.
-    # r sin(q1 - phi) = d4 in polar coordinates (r, phi) of the wrist centre.
-    p5 = p - dh.d6 * R[:, 2]
-    r = math.hypot(p5[0], p5[1])
-    if r * (1.0 + _CLIP_TOL) < dh.d4:
-        return np.zeros((0, 6))
-    shoulder_angle, _ = _clipped_acos(np.array(dh.d4 / r))
-    q1 = math.atan2(p5[1], p5[0]) + math.pi / 2 + np.array([1.0, -1.0]) * shoulder_angle
-
-    # Joints 5 and 6: z1 expressed in the flange frame is
-    # (sin q5 cos q6, -sin q5 sin q6, cos q5).
-    s1, c1 = np.sin(q1), np.cos(q1)
-    x_z1 = R[0, 0] * s1 - R[1, 0] * c1
-    y_z1 = R[0, 1] * s1 - R[1, 1] * c1
-    z_z1 = R[0, 2] * s1 - R[1, 2] * c1
-    # Expand to the 4 (shoulder, wrist) combinations; the wrist sign picks the
-    # sign of sin(q5).
-    q1 = np.repeat(q1, 2)
-    x_z1, y_z1, z_z1 = (np.repeat(v, 2) for v in (x_z1, y_z1, z_z1))
-    wrist_sign = np.tile([1.0, -1.0], 2)
-    # hypot (instead of sin(acos(cos q5))) keeps q5 and q6 consistent with
-    # each other and needs no clipping.
-    sin_q5_abs = np.hypot(x_z1, y_z1)
-    wrist_singular = sin_q5_abs < _WRIST_SINGULAR_TOL
-    q5 = np.arctan2(np.where(wrist_singular, 0.0, wrist_sign * sin_q5_abs), z_z1)
-    q6 = np.where(
-        wrist_singular,
-        q6_reference,
-        np.arctan2(-wrist_sign * y_z1, wrist_sign * x_z1),
-    )
-
-    # Joints 2-4: with joints 1, 5, 6 known, T14 = T01^-1 X_BE (T45 T56)^-1 is
-    # a planar chain Rz(q2) Tx(a2) Rz(q3) Tx(a3) Rz(q4) (+ constant offsets).
-    T14 = (
-        _inverse_transforms(_dh_transforms(q1, 0))
-        @ T
-        @ _inverse_transforms(_dh_transforms(q5, 4) @ _dh_transforms(q6, 5))
-    )
-    px, py = T14[:, 0, 3], T14[:, 1, 3]
-    q234 = np.arctan2(T14[:, 1, 0], T14[:, 0, 0])
-    cos_q3 = (px**2 + py**2 - dh.a2**2 - dh.a3**2) / (2.0 * dh.a2 * dh.a3)
-    elbow_angle, reachable = _clipped_acos(cos_q3)
-
-    # Expand to all 8 combinations (elbow sign innermost).
-    q1, q5, q6, px, py, q234, reachable = (
-        np.repeat(v, 2) for v in (q1, q5, q6, px, py, q234, reachable)
-    )
-    q3 = np.tile([1.0, -1.0], 4) * np.repeat(elbow_angle, 2)
-    q2 = np.arctan2(py, px) - np.arctan2(dh.a3 * np.sin(q3), dh.a2 + dh.a3 * np.cos(q3))
-    q4 = q234 - q2 - q3
-
-    solutions = np.stack([q1, q2, q3, q4, q5, q6], axis=1)[reachable]
-    return _deduplicate(_wrap_angle(solutions))
+    R, p = _pose_entries(X_BE)
+    solutions = _solve(R, p, float(q6_reference))
+    return np.array(solutions, dtype=float).reshape(-1, 6)
 
 
-def _as_joint_vector(value: ArrayLike, name: str) -> np.ndarray:
-    """Converts to a float array of shape (6,), raising ValueError if not."""
+def _as_joint_list(value: ArrayLike, name: str) -> list[float]:
+    """Converts a 6-vector to 6 floats, raising ValueError if it is not one."""
     array = np.asarray(value, dtype=float)
     if array.shape != (6,):
         raise ValueError(f"{name} must have shape (6,), got {array.shape}")
-    if np.any(np.isnan(array)):
+    values = array.tolist()
+    if any(math.isnan(v) for v in values):
         raise ValueError(f"{name} must not contain NaN, got {array}")
-    return array
+    return values
+
+
+def _ceil(x: float) -> float:
+    """``math.ceil`` that passes +-inf through like ``np.ceil``."""
+    return float(math.ceil(x)) if math.isfinite(x) else x
 
 
 def closest_ik_solution(
@@ -368,34 +465,40 @@ def closest_ik_solution(
             reference or limits are not 6-vectors, or a lower limit exceeds
             the upper one.
     """
-    q_ref = _as_joint_vector(q_reference, "q_reference")
-    if not np.all(np.isfinite(q_ref)):
-        raise ValueError(f"q_reference must be finite, got {q_ref}")
-    lower = (
-        np.full(6, -np.inf) if joint_lower is None else _as_joint_vector(joint_lower, "joint_lower")
-    )
-    upper = (
-        np.full(6, np.inf) if joint_upper is None else _as_joint_vector(joint_upper, "joint_upper")
-    )
-    if np.any(lower > upper):
-        raise ValueError(f"joint_lower must not exceed joint_upper, got {lower} > {upper}")
+    q_ref = _as_joint_list(q_reference, "q_reference")
+    if not all(map(math.isfinite, q_ref)):
+        raise ValueError(f"q_reference must be finite, got {np.array(q_ref)}")
+    lower = [-math.inf] * 6 if joint_lower is None else _as_joint_list(joint_lower, "joint_lower")
+    upper = [math.inf] * 6 if joint_upper is None else _as_joint_list(joint_upper, "joint_upper")
+    if any(lo > hi for lo, hi in zip(lower, upper, strict=True)):
+        raise ValueError(
+            f"joint_lower must not exceed joint_upper, got {np.array(lower)} > {np.array(upper)}"
+        )
 
-    solutions = solve_ur5e_ik(X_BE, q6_reference=q_ref[5])
-    if len(solutions) == 0:
-        return None
-
-    # Nearest 2*pi copy of every joint to the reference.
-    shifted = q_ref + _wrap_angle(solutions - q_ref)
-    # If that copy violates a limit, the first copy inside the violated bound
-    # is the nearest admissible one (later copies are further from q_ref).
-    with np.errstate(invalid="ignore"):
-        raised = shifted + _TWO_PI * np.ceil((lower - shifted) / _TWO_PI)
-        lowered = shifted - _TWO_PI * np.ceil((shifted - upper) / _TWO_PI)
-    shifted = np.where(shifted < lower, raised, np.where(shifted > upper, lowered, shifted))
-    within_limits = np.all((shifted >= lower) & (shifted <= upper), axis=1)
-    if not np.any(within_limits):
-        return None
-
-    distance = np.linalg.norm(shifted - q_ref, axis=1)
-    distance[~within_limits] = np.inf
-    return shifted[np.argmin(distance)].copy()
+    R, p = _pose_entries(X_BE)
+    best, best_distance, best_squared = None, math.inf, math.inf
+    for solution in _solve(R, p, q_ref[5]):
+        shifted = []
+        squared_distance = 0.0
+        for q, q_r, lo, hi in zip(solution, q_ref, lower, upper, strict=True):
+            # Nearest 2*pi copy of the joint to the reference.
+            s = q_r + _wrap(q - q_r)
+            # If that copy violates a limit, the first copy inside the violated
+            # bound is the nearest admissible one (later copies are further).
+            if s < lo:
+                s += _TWO_PI * _ceil((lo - s) / _TWO_PI)
+            elif s > hi:
+                s -= _TWO_PI * _ceil((s - hi) / _TWO_PI)
+            if not lo <= s <= hi:
+                break  # no copy of this joint fits its limits
+            squared_distance += (s - q_r) * (s - q_r)
+            # Partial sums only grow, so a worse solution can stop early.
+            if squared_distance > best_squared:
+                break
+            shifted.append(s)
+        else:
+            distance = math.sqrt(squared_distance)
+            # Strict: ties keep the earlier solution, as argmin does.
+            if distance < best_distance:
+                best, best_distance, best_squared = shifted, distance, squared_distance
+    return None if best is None else np.array(best)

@@ -202,3 +202,20 @@ def test_mmipn_condition_without_a_planner_says_what_is_missing():
     scenario = LoadScenario(data="teleop: {condition: mirage}")
     with pytest.raises(MirageError, match="MMIPN grasp planner"):
         MakeTeleopDiagram(scenario, source=ScriptedOperatorSource(lambda t: OperatorInput()))
+
+
+def test_a_hand_step_moves_the_tcp_once_and_it_stays():
+    """A 10 cm hand jump with the clutch held, then a still hand: 3 cm of TCP, no creep.
+
+    (Caught a real bug: a mapping anchor that aliased Drake's cached measured pose followed
+    the robot and ran away.)"""
+    def script(t):
+        return OperatorInput(controller_position=HAND_START + [0, 0, 0.1 if t > 0.5 else 0.0],
+                             grip=True)
+
+    rig = Rig(script)
+    p0 = rig.tcp()
+    rig.advance(1.5)
+    np.testing.assert_allclose(rig.tcp() - p0, [0, 0.03, 0], atol=1e-3)
+    rig.advance(3.0)
+    np.testing.assert_allclose(rig.tcp() - p0, [0, 0.03, 0], atol=1e-3)

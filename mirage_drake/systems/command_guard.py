@@ -70,7 +70,8 @@ class CommandGuard(LeafSystem):
         return context.get_abstract_state(int(self._state)).get_value()
 
     def _Initialize(self, context, state) -> None:
-        X = self.GetInputPort("X_RT_measured").Eval(context)
+        # A copy: Eval returns the cached value, which Drake overwrites in place later.
+        X = RigidTransform(self.GetInputPort("X_RT_measured").Eval(context))
         state.get_mutable_abstract_state(int(self._state)).set_value(_GuardState(X))
 
     def _Update(self, context, state) -> None:

@@ -76,7 +76,8 @@ class IncrementalMapping(LeafSystem):
         state.get_mutable_abstract_state(int(self._state)).set_value(value)
 
     def _Anchor(self, context, state) -> None:
-        X = self.GetInputPort("X_RT_measured").Eval(context)
+        # A copy: Eval returns the cached value, which Drake overwrites in place later.
+        X = RigidTransform(self.GetInputPort("X_RT_measured").Eval(context))
         self._set(state, _MappingState(X_RT_desired=X,
                                        ignored_frames=self._get(context).ignored_frames))
 

@@ -123,7 +123,8 @@ class ModeSwitcher(LeafSystem):
     def _Update(self, context, state_out) -> None:
         state = self._get(context)
         message: OperatorInput = self.GetInputPort("operator_input").Eval(context)
-        X_measured = self.GetInputPort("X_RT_measured").Eval(context)
+        # Copies: Eval returns cached values, which Drake overwrites in place later.
+        X_measured = RigidTransform(self.GetInputPort("X_RT_measured").Eval(context))
         now = context.get_time()
         if now - state.last_history_time >= self._history_period - 1e-9:
             gaze = message.gaze_vector() if message.is_finite() else None
@@ -155,7 +156,7 @@ class ModeSwitcher(LeafSystem):
 
         request = GraspRequest(
             time=context.get_time(), X_RT=X_now,
-            objects_positions=np.asarray(self.GetInputPort("objects_positions").Eval(context)),
+            objects_positions=np.array(self.GetInputPort("objects_positions").Eval(context)),
             robot_positions=np.array(state.robot_history).reshape(-1, 3),
             gaze=np.array([g for g in state.gaze_history if g is not None]).reshape(-1, 12),
             camera_image=camera_image if image_port.HasValue(context) else None)
