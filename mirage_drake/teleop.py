@@ -57,10 +57,15 @@ def MakeTeleopDiagram(
 
     Returns:
         A Diagram with the subsystems named "station", "operator_source", "mapping",
-        "admittance" (va, mirage), "mode_switcher", "command_guard", "ik", "joint_limiter",
-        and the exported outputs ``ur5e.position_commanded`` (what the station receives),
-        ``supervised``, ``grasp_target``, ``ik_status``, ``X_RT_guarded`` and
-        ``clutch_engaged``.
+        "admittance" (va, mirage), "mode_switcher", "command_guard", "ik", "joint_limiter".
+        Exported outputs: ``operator_input``, the station's ``ur5e.position_measured``,
+        ``ur5e.velocity_estimated``, ``gripper.position_measured``, ``objects.positions``;
+        ``X_RT_measured`` (TCP), ``ur5e.position_commanded`` (what the station receives),
+        ``supervised``, ``grasp_target``, ``ik_status``, ``X_RT_guarded``,
+        ``clutch_engaged``. A source with inputs named ``objects_positions``,
+        ``X_RT_measured``, ``supervised``, ``gripper_position_measured`` or
+        ``position_measured`` gets them connected (a simulated operator sees the scene); its
+        other inputs (e.g. ``target_index``) become inputs of the diagram.
     """
     teleop = scenario.teleop
     dt = scenario.time_step
@@ -141,6 +146,19 @@ def MakeTeleopDiagram(
     builder.Connect(split.get_output_port(0), station.GetInputPort("ur5e.position"))
     builder.Connect(mode.GetOutputPort("gripper_command"), station.GetInputPort("gripper.command"))
 
+    _ConnectSourceInputs(builder, source, {
+        "objects_positions": station.GetOutputPort("objects.positions"),
+        "X_RT_measured": X_measured,
+        "supervised": mode.GetOutputPort("supervised"),
+        "gripper_position_measured": station.GetOutputPort("gripper.position_measured"),
+        "position_measured": station.GetOutputPort("ur5e.position_measured"),
+    })
+
+    builder.ExportOutput(operator, "operator_input")
+    for name in ("ur5e.position_measured", "ur5e.velocity_estimated",
+                 "gripper.position_measured", "objects.positions"):
+        builder.ExportOutput(station.GetOutputPort(name), name)
+    builder.ExportOutput(X_measured, "X_RT_measured")
     builder.ExportOutput(split.get_output_port(0), "ur5e.position_commanded")
     builder.ExportOutput(mode.GetOutputPort("supervised"), "supervised")
     builder.ExportOutput(mode.GetOutputPort("grasp_target"), "grasp_target")
@@ -150,3 +168,17 @@ def MakeTeleopDiagram(
     diagram = builder.Build()
     diagram.set_name(f"mirage_teleop_{teleop.condition}")
     return diagram
+
+
+def _ConnectSourceInputs(builder: DiagramBuilder, source, available: dict) -> None:
+    """Feeds a source that watches the scene (the simulated operator) what a person sees.
+
+    A source input whose name is in ``available`` is connected to it; any other input (e.g. the
+    task's ``target_index``) is exported from the diagram under its own name.
+    """
+    for i in range(source.num_input_ports()):
+        port = source.get_input_port(i)
+        if port.get_name() in available:
+            builder.Connect(available[port.get_name()], port)
+        else:
+            builder.ExportInput(port, port.get_name())

@@ -291,3 +291,52 @@ def test_joint_limits_are_respected_and_choice_is_optimal():
             math.sqrt(best_cost.min()), abs=1e-9
         )
     assert found > 50
+
+
+def test_huge_translation_is_unreachable_without_overflow_errors():
+    """A finite but huge translation is simply out of reach (no OverflowError)."""
+    for translation in ([1e200, 1e200, 1e200], [1e308, -1e308, 1e308]):
+        X = np.eye(4)
+        X[:3, 3] = translation
+        assert solve_ur5e_ik(X).shape == (0, 6)
+        assert closest_ik_solution(X, np.zeros(6)) is None
+
+
+@pytest.mark.parametrize("q6_reference", [math.nan, math.inf, -math.inf])
+def test_non_finite_q6_reference_drops_only_the_singular_branches(q6_reference):
+    """At the wrist singularity a non-finite q6 reference leaves only the regular branch."""
+    q = np.array([0.4, -1.3, 1.1, -0.9, 0.0, 0.7])
+    X = ur5e_forward_kinematics(q)
+    solutions = solve_ur5e_ik(X, q6_reference=q6_reference)
+    assert len(solutions) >= 1 and np.all(np.isfinite(solutions))
+    assert np.all(np.abs(np.sin(solutions[:, 4])) > 1e-9)
+    _assert_pose_close(ur5e_forward_kinematics(solutions), X)
+    # The regular branch is unaffected by the reference.
+    regular = solve_ur5e_ik(X, q6_reference=2.0)
+    regular = regular[np.abs(np.sin(regular[:, 4])) > 1e-9]
+    np.testing.assert_array_equal(solutions, regular)
+
+
+def test_nearly_orthonormal_pose_is_snapped_onto_so3():
+    """A rotation off SO(3) by ~1e-8 is accepted and solved as its SVD projection."""
+    q = np.array([0.5, -1.2, 1.0, -0.8, 1.3, 0.2])
+    X = ur5e_forward_kinematics(q)
+    X[:3, :3] += np.random.default_rng(7).normal(scale=1e-8, size=(3, 3))
+    U, _, Vt = np.linalg.svd(X[:3, :3])
+    X_snapped = X.copy()
+    X_snapped[:3, :3] = U @ Vt
+    solutions = solve_ur5e_ik(X)
+    _assert_pose_close(ur5e_forward_kinematics(solutions), X_snapped, tol=1e-12)
+    np.testing.assert_allclose(closest_ik_solution(X, q), q, atol=1e-7)
+
+
+@pytest.mark.parametrize("dtype", [np.float32, np.longdouble])
+def test_non_float64_pose_array_is_accepted(dtype):
+    """Pose arrays of other float dtypes are converted and give the float64 answer."""
+    q = np.array([0.5, -1.2, 1.0, -0.8, 1.3, 0.2])
+    X = ur5e_forward_kinematics(q)
+    solutions = solve_ur5e_ik(X.astype(dtype))
+    assert solutions.dtype == np.float64
+    expected = solve_ur5e_ik(X.astype(dtype).astype(float))
+    np.testing.assert_array_equal(solutions, expected)
+    assert np.any(_same_modulo_2pi(solutions, q, 1e-5))
