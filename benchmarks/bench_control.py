@@ -145,7 +145,7 @@ def main() -> None:
     print(f"{'':58s} {'p50 us':>9s} {'p99 us':>9s}")
     rows = [
         ("one control tick: mapping + admittance + guard + IK", chain),
-        ("IK alone: mirage_drake closest_ik_solution (numpy)", ours),
+        ("IK alone: mirage_drake closest_ik_solution (Python)", ours),
         ("compared: ur-analytic-ik inverse_kinematics_closest (C++)", theirs),
         ("compared: Drake InverseKinematics, numerical, warm start", numerical),
         ("budget: the control period", (2000.0, 2000.0)),

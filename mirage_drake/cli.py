@@ -3,11 +3,14 @@
     mirage demo     the station holding its pose, then a grasp-and-lift (headless by default)
     mirage view     the station in Meshcat, holding its pose; prints the URL
     mirage teleop   drive the robot from the Meshcat page (keyboard or gamepad)
+    mirage sim      the tele-grasping task run by a simulated operator, with the metrics
+    mirage metrics  the same metrics recomputed from a recording
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 import time
@@ -99,14 +102,25 @@ def _cmd_view(args) -> int:
     station.GetInputPort("gripper.command").FixValue(context, [scenario.gripper.initial_opening])
     print(f"Meshcat: {meshcat.web_url()}  (the station holds its pose; Ctrl-C to stop)",
           flush=True)
-    if args.html:
-        meshcat.StartRecording()
-    _run_in_real_time(simulator, args.duration)
-    if args.html:
+    with _replay_to_html(meshcat, args.html):
+        _run_in_real_time(simulator, args.duration)
+    return 0
+
+
+@contextlib.contextmanager
+def _replay_to_html(meshcat, html: Path | None):
+    """Records what Meshcat shows inside the block and, if asked, writes it as HTML."""
+    if meshcat is None:
+        yield
+        return
+    meshcat.StartRecording()
+    try:
+        yield
+    finally:
         meshcat.StopRecording()
         meshcat.PublishRecording()
-        _write_html(meshcat, args.html)
-    return 0
+        if html:
+            _write_html(meshcat, html)
 
 
 def _run_in_real_time(simulator, duration) -> None:
@@ -140,13 +154,58 @@ def _cmd_teleop(args) -> int:
         print(f"  {name}")
     print("or a gamepad: left stick moves, right stick up/down and yaw, right bumper = clutch,"
           " A = grasp.", flush=True)
-    if args.html:
-        meshcat.StartRecording()
-    _run_in_real_time(simulator, args.duration)
-    if args.html:
-        meshcat.StopRecording()
-        meshcat.PublishRecording()
-        _write_html(meshcat, args.html)
+    with _replay_to_html(meshcat, args.html):
+        _run_in_real_time(simulator, args.duration)
+    return 0
+
+
+SUMMARY_KEYS = ("condition", "blocks", "attempts", "successes", "success_rate", "perfect_blocks",
+                "bad_blocks", "mean_grasp_time_s", "mean_block_time_s", "hand_path_length_m",
+                "distance_per_success_m", "hand_speed_m_s", "sim_time_s", "wall_time_s")
+
+
+def _print_summary(summary: dict, as_json: bool) -> None:
+    from mirage_drake.sim import PrintSummary
+
+    if as_json:
+        print(json.dumps({key: summary.get(key) for key in SUMMARY_KEYS}))
+    else:
+        PrintSummary(summary)
+
+
+def _cmd_sim(args) -> int:
+    from mirage_drake.scenario import ValidateScenario
+    from mirage_drake.sim import RunTask
+    from mirage_drake.teleop import MMIPN_CONDITIONS
+
+    scenario = _load_scenario(args)
+    scenario.teleop.condition = args.condition
+    ValidateScenario(scenario)
+    if args.condition in MMIPN_CONDITIONS:
+        raise MirageError(f"Condition '{args.condition}' needs the MMIPN grasp planner, which "
+                          "is not part of this version yet; use --condition baseline or va.")
+    if args.blocks < 1:
+        raise MirageError(f"--blocks must be at least 1, got {args.blocks}.")
+    meshcat = _make_meshcat(args) if (args.meshcat or args.html) else None
+    if meshcat is not None:
+        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+    print(f"mirage sim: condition {args.condition}, {args.blocks} block(s), operator "
+          f"{args.operator}, seed {args.seed if args.seed is not None else scenario.seed}",
+          file=sys.stderr)
+    with _replay_to_html(meshcat, args.html):
+        run = RunTask(scenario, blocks=args.blocks, operator=args.operator, seed=args.seed,
+                      record=str(args.record) if args.record else None, meshcat=meshcat,
+                      progress=lambda line: print(line, file=sys.stderr, flush=True))
+    if args.record:
+        print(f"recorded {args.record}", file=sys.stderr)
+    _print_summary(run.summary, args.json)
+    return 0
+
+
+def _cmd_metrics(args) -> int:
+    from mirage_drake.sim import MetricsFromRecording
+
+    _print_summary(MetricsFromRecording(str(args.recording)), args.json)
     return 0
 
 
@@ -178,6 +237,24 @@ def build_parser() -> argparse.ArgumentParser:
     teleop.add_argument("--duration", type=float,
                         help="simulated seconds to run (default: until Ctrl-C)")
     teleop.set_defaults(run=_cmd_teleop)
+
+    sim = commands.add_parser("sim", help="run the tele-grasping task with a simulated operator")
+    _add_scenario_arguments(sim)
+    sim.add_argument("--condition", choices=("baseline", "va", "mmipn", "mirage"),
+                     default="baseline", help="the paper's condition (default: baseline)")
+    sim.add_argument("--blocks", type=int, default=1, help="blocks of four trials (default 1)")
+    sim.add_argument("--operator", default="expert",
+                     help="operator profile: novice, expert, or a YAML file (default: expert)")
+    sim.add_argument("--record", type=Path, help="write every modality to this MCAP file")
+    sim.add_argument("--meshcat", action="store_true", help="draw the run in Meshcat")
+    _add_meshcat_arguments(sim)
+    sim.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    sim.set_defaults(run=_cmd_sim)
+
+    metrics = commands.add_parser("metrics", help="the task metrics of a recording")
+    metrics.add_argument("recording", type=Path, help="an MCAP file from mirage sim --record")
+    metrics.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    metrics.set_defaults(run=_cmd_metrics)
     return parser
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import Box
+from pydrake.geometry import Box, HalfSpace
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Body, ModelInstanceIndex, SpatialInertia
@@ -31,7 +31,7 @@ class CubeModel:
 
 
 def AddTable(plant: MultibodyPlant, config: TableConfig) -> ModelInstanceIndex:
-    """Adds the table welded to the world, its top surface at z = 0."""
+    """Adds the table welded to the world, its top surface at z = 0, and the floor below."""
     instance = plant.AddModelInstance("table")
     x0, x1, y0, y1 = config.extent
     size = np.array([x1 - x0, y1 - y0])
@@ -44,6 +44,9 @@ def AddTable(plant: MultibodyPlant, config: TableConfig) -> ModelInstanceIndex:
     plant.RegisterVisualGeometry(top, RigidTransform(), box, "table_top", _TABLE_GREY)
     plant.RegisterCollisionGeometry(top, RigidTransform(), box, "table_top",
                                     rigid_hydroelastic_properties(config.friction))
+    # The floor, so that whatever falls off the table (or is put aside by the task) rests.
+    plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform([0, 0, -config.height]),
+                                    HalfSpace(), "floor", rigid_hydroelastic_properties(0.8))
     leg_length = config.height - _TABLE_TOP_THICKNESS
     for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
         p = [sx * (size[0] / 2 - _LEG_SIZE), sy * (size[1] / 2 - _LEG_SIZE),

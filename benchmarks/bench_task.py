@@ -1,0 +1,43 @@
+"""Wall time per simulated block of the task, per condition, and the real-time factor.
+
+Runs one block per condition with the same seed and operator, side by side in one process, and
+prints the wall time per block, the simulated time, their ratio (the real-time factor; the
+paper's participants needed real time, 1.0) and the task outcome. MMIPN conditions are skipped
+until the MMIPN planner exists.
+
+Run: python benchmarks/bench_task.py [--blocks N] [--operator expert|novice]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from mirage_drake.scenario import LoadScenario
+from mirage_drake.sim import RunTask
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--blocks", type=int, default=1)
+    parser.add_argument("--operator", default="expert")
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    rows = []
+    for condition in ("baseline", "va"):
+        scenario = LoadScenario(data=f"teleop: {{condition: {condition}}}")
+        run = RunTask(scenario, blocks=args.blocks, operator=args.operator, seed=args.seed)
+        s = run.summary
+        rows.append((condition, s["wall_time_s"] / args.blocks, s["sim_time_s"] / args.blocks,
+                     s["sim_time_s"] / s["wall_time_s"], s["successes"], s["attempts"]))
+    print(f"task benchmark: {args.blocks} block(s) per condition, operator {args.operator}, "
+          f"seed {args.seed}")
+    print(f"{'condition':10s} {'wall s/block':>13s} {'sim s/block':>12s} {'real-time factor':>17s}"
+          f" {'grasps':>10s}")
+    for condition, wall, sim, rtf, successes, attempts in rows:
+        print(f"{condition:10s} {wall:13.1f} {sim:12.1f} {rtf:17.2f} {successes:>4d} of {attempts}")
+    print(f"{'real time':10s} {'':13s} {'':12s} {1.0:17.2f}")
+    print("mmipn, mirage: skipped (the MMIPN planner is not part of this version yet)")
+
+
+if __name__ == "__main__":
+    main()

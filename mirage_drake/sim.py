@@ -1,0 +1,310 @@
+"""``mirage sim``: the paper's tele-grasping task, run by a simulated operator, measured.
+
+``RunTask`` builds the teleoperation diagram for a condition with a ``SimulatedOperator`` as
+its source, then runs the task around the simulator: it places the cubes for each block,
+prompts the target (the operator's ``target_index``), watches the plant for the outcome of
+each grasp decision, and records everything. The operator never learns the condition: any
+difference between conditions comes from the systems.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.geometry import Meshcat
+from pydrake.math import RigidTransform
+from pydrake.multibody.math import SpatialVelocity
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+
+from mirage_drake.metrics import HAND_SAMPLE_PERIOD, ComputeMetrics
+from mirage_drake.models.scene import sample_cube_poses
+from mirage_drake.scenario import Scenario
+from mirage_drake.task import TaskLogic
+from mirage_drake.teleop import HeadsetCalibration, MakeTeleopDiagram
+
+LIFT_FOR_SUCCESS = 0.05  # m above the resting height (the paper's task).
+HOLD_FOR_SUCCESS = 0.5  # s held between the fingers.
+PROMPT_GAP = 0.5  # s with no target between attempts (the operator sees the prompt change).
+
+
+@dataclass
+class TaskRun:
+    """What a run produced: the summary, the events and the 10 Hz hand path."""
+
+    summary: dict
+    events: list[dict]
+    hand_positions: np.ndarray
+
+
+class _Plant:
+    """Reads and moves the cubes of the station's plant in the root context."""
+
+    def __init__(self, teleop, root_context, scenario: Scenario):
+        station = teleop.GetSubsystemByName("station")
+        self.plant = station.GetSubsystemByName("plant")
+        self.context = self.plant.GetMyMutableContextFromRoot(root_context)
+        self.names = [c.name for c in scenario.cubes.cubes]
+        self.bodies = [self.plant.GetBodyByName(f"cube_{n}") for n in self.names]
+        self.size = scenario.cubes.size
+        self.flange = self.plant.GetFrameByName("flange")
+
+    def positions(self) -> np.ndarray:
+        return np.array([self.plant.EvalBodyPoseInWorld(self.context, b).translation()
+                         for b in self.bodies])
+
+    def place(self, poses) -> None:
+        for body, X in zip(self.bodies, poses, strict=True):
+            self.plant.SetFreeBodyPose(self.context, body, X)
+            self.plant.SetFreeBodySpatialVelocity(body, SpatialVelocity.Zero(), self.context)
+
+    def park(self, index: int) -> None:
+        """Puts a grasped cube aside on the floor (the trial is done with it)."""
+        X = RigidTransform([1.2 + 0.1 * index, -0.6, -0.75 + self.size / 2 + 1e-3])
+        self.place_one(index, X)
+
+    def place_one(self, index: int, X: RigidTransform) -> None:
+        self.plant.SetFreeBodyPose(self.context, self.bodies[index], X)
+        self.plant.SetFreeBodySpatialVelocity(self.bodies[index], SpatialVelocity.Zero(),
+                                              self.context)
+
+    def held_cube(self, tcp: np.ndarray) -> int | None:
+        """The cube lifted 5 cm and between the fingers, if any."""
+        positions = self.positions()
+        lifted = positions[:, 2] >= self.size / 2 + LIFT_FOR_SUCCESS
+        near = np.linalg.norm(positions - tcp, axis=1) < 0.75 * self.size
+        candidates = np.flatnonzero(lifted & near)
+        return int(candidates[0]) if candidates.size else None
+
+
+def RunTask(
+    scenario: Scenario,
+    *,
+    blocks: int = 1,
+    operator: str = "expert",
+    seed: int | None = None,
+    record: str | None = None,
+    meshcat: Meshcat | None = None,
+    progress: Callable[[str], None] | None = None,
+    max_trial_seconds: float = 60.0,
+) -> TaskRun:
+    """Runs ``blocks`` blocks of the task under ``scenario.teleop.condition``.
+
+    Args:
+        scenario: From ``LoadScenario``; its condition picks the assistance.
+        blocks: Blocks of four trials (at most six attempts each).
+        operator: An operator profile name (``novice``, ``expert``) or a YAML file.
+        seed: One seed for placement, grasp orders and the operator (default: scenario.seed).
+        record: An MCAP file to write every modality to.
+        meshcat: Draws the run and shows the prompt.
+        progress: Called with one line per event (the CLI prints them on stderr).
+        max_trial_seconds: Simulated seconds without a grasp decision before the attempt
+            counts as a ``timeout``.
+    """
+    from mirage_drake.operator_model.profile import LoadOperatorProfile, ParticipantProfile
+    from mirage_drake.systems.simulated_operator import SimulatedOperator
+
+    seed = scenario.seed if seed is None else seed
+    scenario.seed = seed
+    task_seed, operator_seed, placement_seed = np.random.SeedSequence(seed).spawn(3)
+    profile = ParticipantProfile(LoadOperatorProfile(operator),
+                                 int(operator_seed.generate_state(1)[0]))
+    source = SimulatedOperator(
+        profile, calibration=HeadsetCalibration(scenario), k_m=scenario.teleop.mapping.k_m,
+        eye_position_R=np.asarray(scenario.camera.eye_position),
+        seed=int(operator_seed.generate_state(1)[0]),
+        grasp_height=scenario.teleop.grasp.grasp_height)
+    teleop = MakeTeleopDiagram(scenario, meshcat, source)
+    builder = DiagramBuilder()
+    builder.AddNamedSystem("teleop", teleop)
+    writer = None
+    if record is not None:
+        from mirage_drake.recording import RecordingWriter
+        from mirage_drake.systems.mcap_recorder import AddTeleopRecorder
+
+        writer = RecordingWriter(record, metadata=_Metadata(scenario, operator, seed, blocks))
+        AddTeleopRecorder(builder, teleop, writer, headset_rate=scenario.teleop.headset_rate)
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    root = simulator.get_mutable_context()
+    teleop_context = teleop.GetMyMutableContextFromRoot(root)
+    target_port = teleop.GetInputPort("target_index")
+    target_port.FixValue(teleop_context, [-1.0])
+    cubes = _Plant(teleop, root, scenario)
+    station = teleop.GetSubsystemByName("station")
+    station_context = station.GetMyContextFromRoot(root)
+    say = progress or (lambda line: None)
+
+    task = TaskLogic(cubes.names, blocks, np.random.default_rng(task_seed))
+    placement_rng = np.random.default_rng(placement_seed)
+    events: list[dict] = []
+    hand: list[np.ndarray] = []
+    wall_start = time.perf_counter()
+
+    def log(new_events):
+        for event in new_events:
+            events.append(event)
+            if writer is not None:
+                writer.write("/task/events", event["time"], event)
+            say(_Describe(event, blocks))
+        if meshcat is not None and task.target is not None:
+            _ShowPrompt(meshcat, f"Block {task.block}/{blocks}, trial {task.trial}/"
+                        f"{len(task.order)}: grasp the {task.target} cube")
+
+    def step():
+        simulator.AdvanceTo(root.get_time() + HAND_SAMPLE_PERIOD)
+        message = teleop.GetOutputPort("operator_input").Eval(teleop_context)
+        p = np.asarray(message.controller_position, dtype=float).copy()
+        hand.append(p)
+        if writer is not None:
+            writer.write("/task/hand_position", root.get_time(), {"position": p.tolist()})
+
+    def supervised() -> bool:
+        return teleop.GetOutputPort("supervised").Eval(teleop_context)[0] > 0.5
+
+    def tcp() -> np.ndarray:
+        return teleop.GetOutputPort("X_RT_measured").Eval(teleop_context).translation().copy()
+
+    simulator.Initialize()
+    while not task.done:
+        cubes.place(sample_cube_poses(scenario.cubes, placement_rng))
+        log(task.StartBlock(root.get_time()))
+        while task.target is not None:
+            target = cubes.names.index(task.target)
+            target_port.FixValue(teleop_context, [float(target)])
+            trial_clock = root.get_time()
+            while not supervised() and root.get_time() - trial_clock < max_trial_seconds:
+                step()
+            if not supervised():
+                log(task.RecordAttempt(root.get_time(), "timeout"))
+                _Pause(target_port, teleop_context, step)
+                continue
+            decision_time = root.get_time()
+            if writer is not None:
+                _WriteCameraImage(writer, station, station_context, decision_time)
+            while supervised():
+                step()
+            outcome, grasped = _JudgeGrasp(cubes, tcp, step, target)
+            log(task.RecordAttempt(root.get_time(), outcome, grasped, decision_time))
+            if outcome == "success":
+                cubes.park(target)
+            if not task.done:
+                _Pause(target_port, teleop_context, step)
+    sim_time = root.get_time()
+    summary = ComputeMetrics(events, np.array(hand), sim_time, scenario.teleop.condition)
+    summary["wall_time_s"] = time.perf_counter() - wall_start
+    if writer is not None:
+        writer.write("/task/summary", sim_time, summary)
+        writer.close()
+    return TaskRun(summary, events, np.array(hand))
+
+
+def MetricsFromRecording(path: str) -> dict:
+    """The run summary recomputed from a recording's task events and 10 Hz hand path.
+
+    A recording cut short (a killed run) gives the summary of what it holds.
+    """
+    from mirage_drake.recording import read_recording
+
+    recording = read_recording(path)
+    events = [message for _, message in recording.messages("/task/events")]
+    hand = np.array([m["position"] for _, m in recording.messages("/task/hand_position")])
+    ends = [e["time"] for e in events if e["type"] == "task_end"]
+    times = [t for t, _ in recording.messages("/task/hand_position")]
+    sim_time = ends[-1] if ends else (times[-1] if times else 0.0)
+    condition = recording.metadata.get("condition", "unknown")
+    summary = ComputeMetrics(events, hand, sim_time, condition)
+    final = recording.messages("/task/summary")
+    if final:
+        summary["wall_time_s"] = final[-1][1]["wall_time_s"]
+    return summary
+
+
+def _JudgeGrasp(cubes: _Plant, tcp, step, target: int) -> tuple[str, str | None]:
+    """The outcome of a grasp that just returned control: held 0.5 s, wrong, miss, drop."""
+    held = cubes.held_cube(tcp())
+    if held is None:
+        return "miss", None
+    if held != target:
+        return "wrong_cube", cubes.names[held]
+    for _ in range(int(round(HOLD_FOR_SUCCESS / HAND_SAMPLE_PERIOD))):
+        step()
+        if cubes.held_cube(tcp()) != target:
+            return "drop", cubes.names[target]
+    return "success", cubes.names[target]
+
+
+def _Pause(target_port, context, step) -> None:
+    """No target for a moment: the operator lets go of what it holds and sees a new prompt."""
+    target_port.FixValue(context, [-1.0])
+    for _ in range(int(round(PROMPT_GAP / HAND_SAMPLE_PERIOD))):
+        step()
+
+
+def _WriteCameraImage(writer, station, station_context, time_s: float) -> None:
+    from mirage_drake.recording import encode_compressed_image
+
+    image = station.GetOutputPort("camera.rgb_image").Eval(station_context).data
+    writer.write("/camera/operator_view", time_s, encode_compressed_image(image[:, :, :3],
+                                                                           time_s))
+
+
+def _ShowPrompt(meshcat: Meshcat, text: str) -> None:
+    """The prompt bar: Meshcat has no text overlay, so a control-panel button carries it."""
+    for name in meshcat.GetButtonNames():
+        if name.startswith("Block "):
+            meshcat.DeleteButton(name)
+    meshcat.AddButton(text)
+
+
+def _Describe(event: dict, blocks: int) -> str:
+    t = f"[{event['time']:7.1f} s]"
+    kind = event["type"]
+    if kind == "block_start":
+        return f"{t} block {event['block']}/{blocks}: order {', '.join(event['order'])}"
+    if kind == "trial_start":
+        return f"{t}   trial {event['trial']}: grasp {event['target']}"
+    if kind == "attempt":
+        extra = f" ({event['grasped']})" if event["outcome"] == "wrong_cube" else ""
+        return f"{t}   attempt {event['attempt']}: {event['outcome']}{extra}"
+    if kind == "block_end":
+        quality = "perfect" if event["perfect"] else "bad" if event["bad"] else "done"
+        return (f"{t} block {event['block']} {quality}: {event['successes']} of "
+                f"{event['attempts']} attempts")
+    return f"{t} {kind}"
+
+
+def _Metadata(scenario: Scenario, operator: str, seed: int, blocks: int) -> dict:
+    from pydrake.common.yaml import yaml_dump_typed
+
+    import mirage_drake
+
+    return {"condition": scenario.teleop.condition, "operator": str(operator),
+            "seed": str(seed), "blocks": str(blocks), "version": mirage_drake.__version__,
+            "scenario": yaml_dump_typed(scenario)}
+
+
+def PrintSummary(summary: dict, stream=sys.stdout) -> None:
+    """The readable summary ``mirage sim`` and ``mirage metrics`` print."""
+    def fmt(value, unit="", scale=1.0, digits=2):
+        return "n/a" if value is None else f"{value * scale:.{digits}f}{unit}"
+
+    lines = [
+        f"condition            {summary['condition']}",
+        f"blocks               {summary['blocks']} ({summary['perfect_blocks']} perfect, "
+        f"{summary['bad_blocks']} bad)",
+        f"grasps               {summary['successes']} of {summary['attempts']} attempts "
+        f"(success rate {fmt(summary['success_rate'], ' %', 100, 0)})",
+        f"mean grasp time      {fmt(summary['mean_grasp_time_s'], ' s', digits=1)}",
+        f"mean block time      {fmt(summary['mean_block_time_s'], ' s', digits=1)}",
+        f"hand path            {fmt(summary['hand_path_length_m'], ' m')}, "
+        f"{fmt(summary['distance_per_success_m'], ' m')} per successful grasp",
+        f"hand speed           {fmt(summary['hand_speed_m_s'], ' m/s', digits=3)}",
+        f"simulated time       {summary['sim_time_s']:.1f} s"
+        + (f" in {summary['wall_time_s']:.1f} s wall" if "wall_time_s" in summary else ""),
+    ]
+    print("\n".join(lines), file=stream)
