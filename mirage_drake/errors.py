@@ -15,3 +15,7 @@ class ModelError(MirageError, RuntimeError):
 
 class PlacementError(MirageError, RuntimeError):
     """The cubes could not be placed in the configured region with the required spacing."""
+
+
+class RecordingError(MirageError, RuntimeError):
+    """A session log could not be written or read (missing, not MCAP, closed, no such topic)."""

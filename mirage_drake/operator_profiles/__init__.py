@@ -1,0 +1,2 @@
+"""Shipped operator profiles (YAML files of ``OperatorProfile``), loaded by name with
+``mirage_drake.operator_model.LoadOperatorProfile``."""

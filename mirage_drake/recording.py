@@ -1,0 +1,748 @@
+"""Session logs: MCAP files of JSON messages that Foxglove opens, and the code that reads them.
+
+A log is an MCAP file (https://mcap.dev) with one channel per topic, JSON message encoding
+(``json``) and JSON Schema schemas (``jsonschema``). Foxglove's own types (``foxglove.Pose``,
+``foxglove.CompressedImage``) use the field layout Foxglove documents, so its panels show them;
+the project's own messages (``mirage.OperatorInput``, ``mirage.Vector``, ...) carry their units
+in their schemas. Message times (MCAP ``log_time`` and ``publish_time``) are the *simulation*
+time in nanoseconds; the wall clock appears only in the metadata's ``created_utc``.
+
+Crashes: the writer keeps chunks small and hands every finished chunk to the operating system at
+once, and it finishes the chunk in progress at least every ``flush_period_s`` of wall time (on
+the next write, and from a background thread while nothing is written). A process killed with
+SIGKILL therefore leaves a file whose complete records reach to within about that period of the
+kill. Such a file has no footer: ``read_recording`` reads it with the streaming reader, keeps
+every complete record and reports ``truncated=True``.
+
+JSON has no NaN or infinity: non-finite numbers are written as ``null`` and the decoders here
+turn them back into NaN.
+"""
+
+from __future__ import annotations
+
+import base64
+import datetime
+import json
+import math
+import threading
+import time
+import weakref
+from collections.abc import Iterable, Mapping
+from dataclasses import fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from mcap.records import Channel, Footer, Message, Metadata, Schema
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, Writer
+from pydrake.common.eigen_geometry import Quaternion
+from pydrake.math import RigidTransform
+
+from mirage_drake import __version__
+from mirage_drake.errors import RecordingError
+from mirage_drake.operator_input import OperatorInput
+
+METADATA_NAME = "mirage"  # The name of the MCAP metadata record that holds the session's.
+RECORDING_FORMAT = "mirage-mcap-1"  # Written into the metadata as "recording_format".
+MESSAGE_ENCODING = "json"
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+SCHEMA_ENCODING = "jsonschema"
+
+# --- Schemas --------------------------------------------------------------------------------
+
+
+def _number(description: str) -> dict:
+    return {"type": "number", "description": description}
+
+
+def _numbers(description: str, size: int | None = None) -> dict:
+    schema: dict = {"type": "array", "items": {"type": "number"}, "description": description}
+    if size is not None:
+        schema["minItems"] = schema["maxItems"] = size
+    return schema
+
+
+VECTOR3_SCHEMA = {
+    "title": "foxglove.Vector3",
+    "description": "A vector in 3D space that represents a direction only",
+    "type": "object",
+    "properties": {
+        "x": _number("x coordinate length"),
+        "y": _number("y coordinate length"),
+        "z": _number("z coordinate length"),
+    },
+}
+
+QUATERNION_SCHEMA = {
+    "title": "foxglove.Quaternion",
+    "description": "A [quaternion](https://eater.net/quaternions) representing a rotation in 3D "
+    "space",
+    "type": "object",
+    "properties": {
+        "x": _number("x value"),
+        "y": _number("y value"),
+        "z": _number("z value"),
+        "w": _number("w value"),
+    },
+}
+
+POSE_SCHEMA = {
+    "title": "foxglove.Pose",
+    "description": "A position and orientation for an object or reference frame in 3D space",
+    "$comment": "Field layout of https://github.com/foxglove/schemas (JSON Schema)",
+    "type": "object",
+    "properties": {
+        "position": {**VECTOR3_SCHEMA, "description": "Point denoting position in 3D space"},
+        "orientation": {
+            **QUATERNION_SCHEMA,
+            "description": "Quaternion denoting orientation in 3D space",
+        },
+    },
+}
+
+COMPRESSED_IMAGE_SCHEMA = {
+    "title": "foxglove.CompressedImage",
+    "description": "A compressed image",
+    "$comment": "Field layout of https://github.com/foxglove/schemas (JSON Schema)",
+    "type": "object",
+    "properties": {
+        "timestamp": {
+            "type": "object",
+            "title": "time",
+            "properties": {
+                "sec": {"type": "integer", "minimum": 0},
+                "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
+            },
+            "description": "Timestamp of image",
+        },
+        "frame_id": {
+            "type": "string",
+            "description": "Frame of reference for the image. The origin of the frame is the "
+            "optical center of the camera. +x points to the right in the image, +y points "
+            "down, and +z points into the plane of the image.",
+        },
+        "data": {
+            "type": "string",
+            "contentEncoding": "base64",
+            "description": "Compressed image data",
+        },
+        "format": {
+            "type": "string",
+            "description": "Image format\n\nSupported values: image media types "
+            "supported by Chrome, such as `webp`, `jpeg`, `png`",
+        },
+    },
+}
+
+OPERATOR_INPUT_SCHEMA = {
+    "title": "mirage.OperatorInput",
+    "description": "One frame of operator input (mirage_drake.operator_input.OperatorInput). "
+    "Headset frame {H} as Unity gives it: left-handed, y up, metres; quaternions in "
+    "(w, x, y, z) order. Non-finite numbers are null.",
+    "type": "object",
+    "properties": {
+        "time": _number("Time stamp of the frame (s)"),
+        "controller_position": _numbers("Right controller position (m)", 3),
+        "controller_orientation": _numbers("Right controller orientation (w, x, y, z)", 4),
+        "grip": {"type": "boolean", "description": "Grip held = clutch engaged"},
+        "button_a": {"type": "boolean", "description": "A button pressed = grasp request"},
+        "head_position": _numbers("Headset position (m)", 3),
+        "head_orientation": _numbers("Headset orientation (w, x, y, z)", 4),
+        "gaze_left_origin": _numbers("Left eye position (m)", 3),
+        "gaze_left_direction": _numbers("Left gaze direction (unit vector)", 3),
+        "gaze_right_origin": _numbers("Right eye position (m)", 3),
+        "gaze_right_direction": _numbers("Right gaze direction (unit vector)", 3),
+        "tracking_valid": {
+            "type": "boolean",
+            "description": "False when the headset lost tracking",
+        },
+    },
+}
+
+OBJECT_POSITIONS_SCHEMA = {
+    "title": "mirage.ObjectPositions",
+    "description": "Object (cube) positions in the robot base frame {R} (m), one [x, y, z] row "
+    "per object",
+    "type": "object",
+    "properties": {
+        "positions": {"type": "array", "items": _numbers("[x, y, z] (m)", 3)},
+    },
+}
+
+
+def vector_schema(title: str = "mirage.Vector", description: str = "A vector") -> dict:
+    """The schema of ``{"data": [...]}``, the message of a vector channel.
+
+    Args:
+        title: The schema's name (e.g. ``mirage.JointPositions``).
+        description: What the numbers are, with their unit (e.g. "UR5e joint angles (rad)").
+    """
+    return {
+        "title": title,
+        "description": description,
+        "type": "object",
+        "properties": {"data": _numbers(description)},
+    }
+
+
+VECTOR_SCHEMA = vector_schema()
+
+# --- Encoders and decoders --------------------------------------------------------------------
+
+
+def _floats(values) -> list:
+    """A flat or nested list of Python floats (NaN stays NaN: the writer turns it into null)."""
+    return np.asarray(values, dtype=float).tolist()
+
+
+def _array(values) -> np.ndarray:
+    """The inverse of ``_floats``: a float array, null -> NaN."""
+    return np.array(values, dtype=float)
+
+
+_OPERATOR_FIELDS = tuple(
+    (f.name, type(getattr(OperatorInput(), f.name))) for f in fields(OperatorInput)
+)
+
+
+def encode_operator_input(message: OperatorInput) -> dict:
+    """An OperatorInput as a JSON-ready dict: the dataclass's field names, lists and bools."""
+    encoded = {}
+    for name, kind in _OPERATOR_FIELDS:
+        value = getattr(message, name)
+        if kind is bool:
+            encoded[name] = bool(value)
+        elif kind is float:
+            encoded[name] = float(value)
+        else:
+            encoded[name] = _floats(value)
+    return encoded
+
+
+def decode_operator_input(message: Mapping[str, Any]) -> OperatorInput:
+    """The OperatorInput of ``encode_operator_input``'s dict (missing fields get defaults)."""
+    values = {}
+    for name, kind in _OPERATOR_FIELDS:
+        if name not in message:
+            continue
+        value = message[name]
+        if kind is bool:
+            values[name] = bool(value)
+        elif kind is float:
+            values[name] = math.nan if value is None else float(value)
+        else:
+            values[name] = _array(value)
+    return OperatorInput(**values)
+
+
+def encode_pose(X: RigidTransform) -> dict:
+    """A RigidTransform as a ``foxglove.Pose`` dict (position in m, unit quaternion)."""
+    p = X.translation()
+    q = X.rotation().ToQuaternion()
+    return {
+        "position": {"x": float(p[0]), "y": float(p[1]), "z": float(p[2])},
+        "orientation": {"x": float(q.x()), "y": float(q.y()), "z": float(q.z()), "w": float(q.w())},
+    }
+
+
+def decode_pose(message: Mapping[str, Any]) -> RigidTransform:
+    """The RigidTransform of a ``foxglove.Pose`` dict (the quaternion is normalized)."""
+    p, q = message["position"], message["orientation"]
+    quaternion = np.array([q["w"], q["x"], q["y"], q["z"]], dtype=float)
+    quaternion /= np.linalg.norm(quaternion)
+    return RigidTransform(Quaternion(quaternion), [p["x"], p["y"], p["z"]])
+
+
+def encode_vector(values) -> dict:
+    """A vector channel's message: ``{"data": [...]}``."""
+    return {"data": _floats(np.ravel(values))}
+
+
+def decode_vector(message: Mapping[str, Any]) -> np.ndarray:
+    """The float array of ``encode_vector``'s dict."""
+    return _array(message["data"])
+
+
+def encode_object_positions(positions) -> dict:
+    """An (n, 3) array of object positions (m) as ``{"positions": [[x, y, z], ...]}``."""
+    return {"positions": _floats(np.reshape(positions, (-1, 3)))}
+
+
+def decode_object_positions(message: Mapping[str, Any]) -> np.ndarray:
+    """The (n, 3) array of ``encode_object_positions``'s dict (n may be 0)."""
+    return np.reshape(_array(message["positions"]), (-1, 3))
+
+
+def encode_compressed_image(image, time_s: float, frame_id: str = "camera") -> dict:
+    """An RGB image as a ``foxglove.CompressedImage`` dict (PNG, lossless).
+
+    Args:
+        image: (H, W, 3) uint8 RGB, or (H, W, 4) RGBA (alpha is dropped), or a Drake image
+            (its ``data``).
+        time_s: The image's time stamp (s, simulation time).
+        frame_id: The camera frame's name.
+    """
+    import cv2  # Only the image encoders need OpenCV.
+
+    pixels = np.asarray(
+        image.data if hasattr(image, "data") and not isinstance(image, np.ndarray) else image
+    )
+    if pixels.ndim != 3 or pixels.shape[2] not in (3, 4) or pixels.dtype != np.uint8:
+        raise RecordingError(
+            f"An image to record must be (H, W, 3) or (H, W, 4) uint8; got "
+            f"shape {pixels.shape}, dtype {pixels.dtype}."
+        )
+    ok, png = cv2.imencode(
+        ".png", cv2.cvtColor(np.ascontiguousarray(pixels[:, :, :3]), cv2.COLOR_RGB2BGR)
+    )
+    if not ok:
+        raise RecordingError("OpenCV could not encode the image as PNG.")
+    nanoseconds = _Nanoseconds(time_s)
+    return {
+        "timestamp": {"sec": nanoseconds // 1_000_000_000, "nsec": nanoseconds % 1_000_000_000},
+        "frame_id": frame_id,
+        "format": "png",
+        "data": base64.b64encode(png.tobytes()).decode("ascii"),
+    }
+
+
+def decode_compressed_image(message: Mapping[str, Any]) -> np.ndarray:
+    """The (H, W, 3) uint8 RGB array of a ``foxglove.CompressedImage`` dict (PNG or JPEG)."""
+    import cv2
+
+    data = np.frombuffer(base64.b64decode(message["data"]), dtype=np.uint8)
+    bgr = cv2.imdecode(data, cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise RecordingError(
+            f"The recorded image ({message.get('format')!r}) could not be decoded."
+        )
+    return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)
+
+
+# --- Writing ----------------------------------------------------------------------------------
+
+
+def _Nanoseconds(time_s: float) -> int:
+    if not math.isfinite(time_s) or time_s < 0:
+        raise RecordingError(
+            f"A message time must be a finite, non-negative simulation time "
+            f"in seconds; got {time_s}."
+        )
+    return int(round(time_s * 1e9))
+
+
+def _JsonDefault(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, np.generic):
+        return value.item()
+    raise TypeError(f"{type(value).__name__} is not JSON serializable")
+
+
+def _Finite(value):
+    """``value`` with every non-finite float replaced by None (JSON null)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, Mapping):
+        return {k: _Finite(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_Finite(v) for v in value]
+    if isinstance(value, (np.ndarray, np.generic)):
+        return _Finite(value.tolist())
+    return value
+
+
+def _Json(value) -> bytes:
+    try:
+        text = json.dumps(value, separators=(",", ":"), allow_nan=False, default=_JsonDefault)
+    except ValueError:  # NaN or infinity somewhere: write them as null.
+        text = json.dumps(
+            _Finite(value), separators=(",", ":"), allow_nan=False, default=_JsonDefault
+        )
+    return text.encode("utf-8")
+
+
+class _FlushingStream:
+    """A file whose every write is handed to the operating system at once.
+
+    The MCAP writer writes to its stream only when a chunk (or a metadata record, or the
+    summary) is complete, so this flushes exactly once per finished chunk; what the OS holds
+    survives SIGKILL.
+    """
+
+    def __init__(self, file):
+        self._file = file
+
+    def write(self, data) -> int:
+        count = self._file.write(data)
+        self._file.flush()
+        return count
+
+    def tell(self) -> int:
+        return self._file.tell()
+
+    def flush(self) -> None:
+        self._file.flush()
+
+
+def _Finish(writer: Writer, file, lock: threading.Lock, stop: threading.Event) -> None:
+    """Writes the summary and footer and closes the file (once: weakref.finalize's callback)."""
+    stop.set()
+    with lock:
+        try:
+            writer.finish()
+        finally:
+            file.close()
+
+
+def _FlushLoop(ref: weakref.ref, stop: threading.Event, period_s: float) -> None:
+    """Finishes a chunk that has waited ``period_s``, while the writer lives and is open."""
+    while not stop.wait(period_s / 2):  # Due at most 1.5 periods after a write.
+        writer = ref()
+        if writer is None:
+            return
+        writer._FlushIfDue()
+        del writer
+
+
+class RecordingWriter:
+    """Writes a session log: MCAP, one channel per topic, JSON messages, simulation times.
+
+    Usage::
+
+        with RecordingWriter("session.mcap", metadata={"condition": "va"}) as writer:
+            writer.write("/robot/tcp_pose", t, encode_pose(X_RT), POSE_SCHEMA)
+
+    ``close()`` (or leaving the ``with`` block) writes the summary and footer; a writer that is
+    garbage-collected or still open at interpreter exit is closed then. Thread-safe.
+
+    Args:
+        path: The file to create (its folder must exist); an existing file is replaced.
+        metadata: Key-value metadata of the session (scenario YAML, condition, seed, ...),
+            stored in the MCAP metadata record named "mirage". MCAP metadata values are
+            strings: a non-string value is stored as its JSON text (``42`` -> ``"42"``).
+            ``version`` (the package's), ``recording_format`` and ``created_utc`` are added
+            unless given.
+        chunk_size: Bytes of (uncompressed) messages per chunk; the writer loses at most the
+            chunk in progress in a crash.
+        flush_period_s: Wall-clock seconds (> 0) after which the chunk in progress is finished
+            and written even when it is not full.
+    """
+
+    def __init__(
+        self,
+        path: str | Path,
+        metadata: Mapping[str, Any] | None = None,
+        *,
+        chunk_size: int = 32 * 1024,
+        flush_period_s: float = 0.25,
+    ):
+        if flush_period_s <= 0:
+            raise RecordingError(f"flush_period_s must be positive; got {flush_period_s}.")
+        self._path = Path(path)
+        try:
+            file = open(self._path, "wb")  # Closed by the finalizer.
+        except OSError as e:
+            raise RecordingError(f"Cannot create the recording {self._path}: {e}.") from e
+        self._writer = Writer(
+            _FlushingStream(file), chunk_size=chunk_size, compression=CompressionType.ZSTD
+        )
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
+        self._flush_period_s = flush_period_s
+        self._channels: dict[str, tuple[int, dict | None]] = {}
+        self._schemas: dict[tuple[str, bytes], int] = {}
+        self._sequence = 0
+        self._unflushed = 0
+        self._last_flush = time.monotonic()
+        self._writer.start(profile="", library=f"mirage_drake {__version__}")
+        self._writer.add_metadata(METADATA_NAME, _MetadataStrings(metadata))
+        self._finalizer = weakref.finalize(
+            self, _Finish, self._writer, file, self._lock, self._stop
+        )
+        self._thread = threading.Thread(
+            target=_FlushLoop,
+            args=(weakref.ref(self), self._stop, flush_period_s),
+            name=f"RecordingWriter flush {self._path.name}",
+            daemon=True,
+        )
+        self._thread.start()
+
+    @property
+    def path(self) -> Path:
+        """The file being written."""
+        return self._path
+
+    @property
+    def closed(self) -> bool:
+        """True once ``close()`` has run."""
+        return not self._finalizer.alive
+
+    def write(
+        self,
+        topic: str,
+        time_s: float,
+        message: Mapping[str, Any],
+        schema: Mapping[str, Any] | None = None,
+    ) -> None:
+        """Writes one message.
+
+        Args:
+            topic: The channel (e.g. "/robot/joint_positions"); created on first use.
+            time_s: Simulation time (s, >= 0): the message's log and publish time.
+            message: A JSON-serializable dict (numpy arrays and scalars are accepted).
+            schema: The topic's JSON Schema; its ``title`` names it (the topic when absent).
+                Needed only on the first write of a topic (None then: a schemaless channel);
+                a later, different schema is an error.
+
+        Raises:
+            RecordingError: The writer is closed, the time is negative or not finite, the
+                message is not JSON-serializable, or the topic's schema changed.
+        """
+        nanoseconds = _Nanoseconds(time_s)
+        try:
+            data = _Json(message)
+        except TypeError as e:
+            raise RecordingError(f"The message for {topic} cannot be written as JSON: {e}.") from e
+        with self._lock:
+            if self.closed:
+                raise RecordingError(f"The recording {self._path} is closed; cannot write {topic}.")
+            channel_id = self._Channel(topic, schema)
+            self._writer.add_message(
+                channel_id,
+                log_time=nanoseconds,
+                data=data,
+                publish_time=nanoseconds,
+                sequence=self._sequence,
+            )
+            self._sequence += 1
+            self._unflushed += 1
+            self._FlushIfDueLocked()
+
+    def flush(self) -> None:
+        """Finishes the chunk in progress and hands everything to the operating system."""
+        with self._lock:
+            if not self.closed:
+                self._FlushLocked()
+
+    def close(self) -> None:
+        """Writes the summary and footer and closes the file (a second call does nothing)."""
+        self._finalizer()
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
+
+    def _Channel(self, topic: str, schema: Mapping[str, Any] | None) -> int:
+        known = self._channels.get(topic)
+        if known is not None:
+            channel_id, registered = known
+            if schema is not None and schema is not registered and schema != registered:
+                raise RecordingError(
+                    f"The topic {topic} was first written with the schema "
+                    f"{(registered or {}).get('title', 'none')!r}; a different schema "
+                    f"({schema.get('title')!r}) cannot follow."
+                )
+            return channel_id
+        schema_id = 0  # Schemaless.
+        if schema is not None:
+            name = str(schema.get("title", topic))
+            data = json.dumps(schema).encode("utf-8")
+            schema_id = self._schemas.get((name, data))
+            if schema_id is None:
+                schema_id = self._writer.register_schema(name, SCHEMA_ENCODING, data)
+                self._schemas[(name, data)] = schema_id
+        channel_id = self._writer.register_channel(topic, MESSAGE_ENCODING, schema_id)
+        self._channels[topic] = (channel_id, schema)
+        return channel_id
+
+    def _FlushIfDue(self) -> None:
+        with self._lock:
+            if not self.closed:
+                self._FlushIfDueLocked()
+
+    def _FlushIfDueLocked(self) -> None:
+        if self._unflushed and time.monotonic() - self._last_flush >= self._flush_period_s:
+            self._FlushLocked()
+
+    def _FlushLocked(self) -> None:
+        self._writer.flush()
+        self._unflushed = 0
+        self._last_flush = time.monotonic()
+
+
+def _MetadataStrings(metadata: Mapping[str, Any] | None) -> dict[str, str]:
+    strings = {
+        "version": __version__,
+        "recording_format": RECORDING_FORMAT,
+        "created_utc": datetime.datetime.now(datetime.UTC).isoformat(timespec="seconds"),
+    }
+    for key, value in (metadata or {}).items():
+        strings[str(key)] = value if isinstance(value, str) else _Json(value).decode("utf-8")
+    return strings
+
+
+# --- Reading ----------------------------------------------------------------------------------
+
+
+class Recording:
+    """A session log read into memory (messages are decoded from JSON on first access).
+
+    Attributes:
+        path: The file read.
+        metadata: The "mirage" metadata record (strings to strings); empty if absent.
+        truncated: True when the file had no valid footer (the writer was killed, or the file
+            was cut): every complete record before the cut was kept.
+        error: Why reading stopped early, when ``truncated``; else None.
+    """
+
+    def __init__(
+        self,
+        path: Path,
+        metadata: dict[str, str],
+        truncated: bool,
+        error: str | None,
+        channels: dict[int, Channel],
+        schemas: dict[int, Schema],
+        messages: dict[int, list[tuple[int, bytes]]],
+    ):
+        self.path = path
+        self.metadata = metadata
+        self.truncated = truncated
+        self.error = error
+        self._channels = {channel.topic: channel for channel in channels.values()}
+        self._schemas = schemas
+        self._raw = {
+            channel.topic: messages.get(channel_id, []) for channel_id, channel in channels.items()
+        }
+        self._decoded: dict[str, list[tuple[float, dict]]] = {}
+
+    @property
+    def topics(self) -> list[str]:
+        """The topics of the log, sorted."""
+        return sorted(self._channels)
+
+    def message_count(self, topic: str) -> int:
+        """How many messages ``topic`` has."""
+        return len(self._Raw(topic))
+
+    def schema(self, topic: str) -> dict | None:
+        """The JSON Schema of ``topic`` (None for a schemaless channel)."""
+        channel = self._Channel(topic)
+        schema = self._schemas.get(channel.schema_id)
+        if schema is None or schema.encoding != SCHEMA_ENCODING:
+            return None
+        return json.loads(schema.data)
+
+    def schema_name(self, topic: str) -> str:
+        """The name of ``topic``'s schema ("" when schemaless)."""
+        schema = self._schemas.get(self._Channel(topic).schema_id)
+        return "" if schema is None else schema.name
+
+    def messages(self, topic: str) -> list[tuple[float, dict]]:
+        """The messages of ``topic`` as (simulation time in s, dict), sorted by time.
+
+        Raises:
+            RecordingError: The log has no such topic (the message names those it has), or a
+                message is not JSON.
+        """
+        decoded = self._decoded.get(topic)
+        if decoded is None:
+            channel = self._Channel(topic)
+            if channel.message_encoding != MESSAGE_ENCODING:
+                raise RecordingError(
+                    f"{self.path}: topic {topic} has message encoding "
+                    f"{channel.message_encoding!r}, not JSON."
+                )
+            raw = sorted(self._Raw(topic), key=lambda item: item[0])
+            try:
+                decoded = [(log_time / 1e9, json.loads(data)) for log_time, data in raw]
+            except ValueError as e:
+                raise RecordingError(f"{self.path}: a message of {topic} is not JSON: {e}.") from e
+            self._decoded[topic] = decoded
+        return list(decoded)
+
+    def end_time(self) -> float:
+        """The time of the last message of any topic (s); 0 for an empty log."""
+        return max((max(t for t, _ in raw) / 1e9 for raw in self._raw.values() if raw), default=0.0)
+
+    def _Channel(self, topic: str) -> Channel:
+        channel = self._channels.get(topic)
+        if channel is None:
+            raise RecordingError(
+                f"{self.path} has no topic {topic!r}; its topics are: "
+                f"{', '.join(self.topics) or 'none'}."
+            )
+        return channel
+
+    def _Raw(self, topic: str) -> list[tuple[int, bytes]]:
+        self._Channel(topic)
+        return self._raw[topic]
+
+    def __repr__(self) -> str:
+        return f"Recording({str(self.path)!r}, topics={self.topics}, truncated={self.truncated})"
+
+
+def read_recording(path: str | Path) -> Recording:
+    """Reads a session log, also one whose writer was killed (no footer).
+
+    The streaming reader returns every complete record in file order and fails at the cut
+    (end of file, a short record, a chunk whose CRC or compression is broken); what was read
+    before is kept and ``Recording.truncated`` is True.
+
+    Raises:
+        RecordingError: The file is missing, unreadable, empty or not an MCAP file.
+    """
+    path = Path(path)
+    try:
+        file = open(path, "rb")
+    except FileNotFoundError as e:
+        raise RecordingError(f"No recording at {path}: the file does not exist.") from e
+    except OSError as e:
+        raise RecordingError(f"Cannot read the recording {path}: {e}.") from e
+    with file:
+        head = file.read(len(MCAP_MAGIC))
+        if not head:
+            raise RecordingError(f"{path} is empty: it is not an MCAP recording.")
+        if head != MCAP_MAGIC:
+            raise RecordingError(
+                f"{path} is not an MCAP recording (it does not start with the MCAP magic bytes)."
+            )
+        file.seek(0)
+        return _Read(path, StreamReader(file, validate_crcs=True).records)
+
+
+def _Read(path: Path, records: Iterable) -> Recording:
+    channels: dict[int, Channel] = {}
+    schemas: dict[int, Schema] = {}
+    messages: dict[int, list[tuple[int, bytes]]] = {}
+    metadata: dict[str, str] = {}
+    footer = False
+    error = None
+    try:
+        for record in records:
+            if isinstance(record, Message):
+                messages.setdefault(record.channel_id, []).append((record.log_time, record.data))
+            elif isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Schema):
+                schemas[record.id] = record
+            elif isinstance(record, Metadata):
+                if record.name == METADATA_NAME:
+                    metadata.update(record.metadata)
+            elif isinstance(record, Footer):
+                footer = True
+    except Exception as e:  # Past the magic, any failure is a cut: EndOfFile, a short
+        # record (struct.error), a broken chunk (CRC, zstd, lz4), a bad trailing magic.
+        error = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
+    truncated = error is not None or not footer
+    if truncated and error is None:
+        error = "no footer"
+    # A message whose channel record was lost cannot be named: drop it.
+    messages = {cid: items for cid, items in messages.items() if cid in channels}
+    return Recording(
+        path, metadata, truncated, error if truncated else None, channels, schemas, messages
+    )
