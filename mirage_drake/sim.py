@@ -58,9 +58,8 @@ class _Plant:
                          for b in self.bodies])
 
     def place(self, poses) -> None:
-        for body, X in zip(self.bodies, poses, strict=True):
-            self.plant.SetFreeBodyPose(self.context, body, X)
-            self.plant.SetFreeBodySpatialVelocity(body, SpatialVelocity.Zero(), self.context)
+        for index, X in enumerate(poses):
+            self.place_one(index, X)
 
     def park(self, index: int) -> None:
         """Puts a grasped cube aside on the floor (the trial is done with it)."""
@@ -69,8 +68,8 @@ class _Plant:
 
     def place_one(self, index: int, X: RigidTransform) -> None:
         self.plant.SetFreeBodyPose(self.context, self.bodies[index], X)
-        self.plant.SetFreeBodySpatialVelocity(self.bodies[index], SpatialVelocity.Zero(),
-                                              self.context)
+        self.plant.SetFreeBodySpatialVelocity(self.context, self.bodies[index],
+                                              SpatialVelocity.Zero())
 
     def held_cube(self, tcp: np.ndarray) -> int | None:
         """The cube lifted 5 cm and between the fingers, if any."""
@@ -211,14 +210,18 @@ def MetricsFromRecording(path: str) -> dict:
     from mirage_drake.recording import read_recording
 
     recording = read_recording(path)
-    events = [message for _, message in recording.messages("/task/events")]
-    hand = np.array([m["position"] for _, m in recording.messages("/task/hand_position")])
+
+    def messages(topic):  # A run killed early may not have reached a topic yet.
+        return recording.messages(topic) if topic in recording.topics else []
+
+    events = [message for _, message in messages("/task/events")]
+    hand = np.array([m["position"] for _, m in messages("/task/hand_position")])
     ends = [e["time"] for e in events if e["type"] == "task_end"]
-    times = [t for t, _ in recording.messages("/task/hand_position")]
+    times = [t for t, _ in messages("/task/hand_position")]
     sim_time = ends[-1] if ends else (times[-1] if times else 0.0)
     condition = recording.metadata.get("condition", "unknown")
     summary = ComputeMetrics(events, hand, sim_time, condition)
-    final = recording.messages("/task/summary")
+    final = messages("/task/summary")
     if final:
         summary["wall_time_s"] = final[-1][1]["wall_time_s"]
     return summary

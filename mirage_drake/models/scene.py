@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import Box, HalfSpace
+from pydrake.geometry import Box
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Body, ModelInstanceIndex, SpatialInertia
@@ -45,8 +45,10 @@ def AddTable(plant: MultibodyPlant, config: TableConfig) -> ModelInstanceIndex:
     plant.RegisterCollisionGeometry(top, RigidTransform(), box, "table_top",
                                     rigid_hydroelastic_properties(config.friction))
     # The floor, so that whatever falls off the table (or is put aside by the task) rests.
-    plant.RegisterCollisionGeometry(plant.world_body(), RigidTransform([0, 0, -config.height]),
-                                    HalfSpace(), "floor", rigid_hydroelastic_properties(0.8))
+    # A thick box rather than a HalfSpace, which Drake warns about for deformable contact.
+    plant.RegisterCollisionGeometry(plant.world_body(),
+                                    RigidTransform([0, 0, -config.height - 0.05]),
+                                    Box(6.0, 6.0, 0.1), "floor", rigid_hydroelastic_properties(0.8))
     leg_length = config.height - _TABLE_TOP_THICKNESS
     for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
         p = [sx * (size[0] / 2 - _LEG_SIZE), sy * (size[1] / 2 - _LEG_SIZE),

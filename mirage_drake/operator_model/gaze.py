@@ -48,8 +48,8 @@ def QuaternionFromRotationMatrix(R: np.ndarray) -> np.ndarray:
 
 
 def PerturbDirection(direction: np.ndarray, angles: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """``direction`` turned by small angles (rad): ``angles[0]`` about ``up`` (horizontal,
-    toward the right-hand side) and ``angles[1]`` in the vertical plane (upward)."""
+    """``direction`` turned by small angles (rad): ``angles[0]`` sideways (toward up x
+    direction) and ``angles[1]`` in the vertical plane through ``direction``."""
     d = _unit(direction)
     horizontal = np.cross(up, d)
     if np.linalg.norm(horizontal) < 1e-9:
@@ -59,9 +59,15 @@ def PerturbDirection(direction: np.ndarray, angles: np.ndarray, up: np.ndarray) 
     return _unit(d + np.tan(angles[0]) * horizontal + np.tan(angles[1]) * vertical)
 
 
-def EyeRays(head_position: np.ndarray, head_right: np.ndarray, ipd: float,
-            fixation: np.ndarray, up: np.ndarray, left_angles: np.ndarray | None = None,
-            right_angles: np.ndarray | None = None) -> tuple[np.ndarray, ...]:
+def EyeRays(
+    head_position: np.ndarray,
+    head_right: np.ndarray,
+    ipd: float,
+    fixation: np.ndarray,
+    up: np.ndarray,
+    left_angles: np.ndarray | None = None,
+    right_angles: np.ndarray | None = None,
+) -> tuple[np.ndarray, ...]:
     """Both eyes fixating ``fixation``, each off by its own small angles (rad, see
     ``PerturbDirection``).
 
@@ -73,15 +79,18 @@ def EyeRays(head_position: np.ndarray, head_right: np.ndarray, ipd: float,
     half = 0.5 * ipd * _unit(head_right)
     zero = np.zeros(2)
     left, right = head_position - half, head_position + half
-    d_left = PerturbDirection(np.asarray(fixation) - left,
-                              zero if left_angles is None else left_angles, up)
-    d_right = PerturbDirection(np.asarray(fixation) - right,
-                               zero if right_angles is None else right_angles, up)
+    d_left = PerturbDirection(
+        np.asarray(fixation) - left, zero if left_angles is None else left_angles, up
+    )
+    d_right = PerturbDirection(
+        np.asarray(fixation) - right, zero if right_angles is None else right_angles, up
+    )
     return left, d_left, right, d_right
 
 
-def ClosestApproach(o1: np.ndarray, d1: np.ndarray, o2: np.ndarray,
-                    d2: np.ndarray) -> tuple[np.ndarray, float]:
+def ClosestApproach(
+    o1: np.ndarray, d1: np.ndarray, o2: np.ndarray, d2: np.ndarray
+) -> tuple[np.ndarray, float]:
     """The midpoint of the shortest segment between two lines and its length (m): the
     vergence point of two gaze rays. Parallel lines give the midpoint of the origins."""
     o1, d1, o2, d2 = (np.asarray(v, dtype=float) for v in (o1, d1, o2, d2))

@@ -52,9 +52,14 @@ class PerceptionDraw:
     lateral_angles: tuple[float, float] = (0.0, 0.0)
 
 
-def SamplePerceptionDraw(rng: np.random.Generator, *, depth_noise: float,
-                         lateral_noise_deg: float, persistence: float = 0.0,
-                         persistent: np.ndarray | None = None) -> PerceptionDraw:
+def SamplePerceptionDraw(
+    rng: np.random.Generator,
+    *,
+    depth_noise: float,
+    lateral_noise_deg: float,
+    persistence: float = 0.0,
+    persistent: np.ndarray | None = None,
+) -> PerceptionDraw:
     """Draws one look's errors; ``persistent`` (3 standard normals, fixed for an attempt)
     carries the fraction ``persistence`` of the variance, a fresh draw the rest."""
     fresh = rng.standard_normal(3)
@@ -63,12 +68,19 @@ def SamplePerceptionDraw(rng: np.random.Generator, *, depth_noise: float,
     else:
         z = np.sqrt(persistence) * np.asarray(persistent) + np.sqrt(1 - persistence) * fresh
     lateral = np.deg2rad(lateral_noise_deg) * z[1:]
-    return PerceptionDraw(depth_error=float(depth_noise * z[0]),
-                          lateral_angles=(float(lateral[0]), float(lateral[1])))
+    return PerceptionDraw(
+        depth_error=float(depth_noise * z[0]), lateral_angles=(float(lateral[0]), float(lateral[1]))
+    )
 
 
-def PerceiveOffset(offset: np.ndarray, ray: np.ndarray, distance: float, *, depth_bias: float,
-                   draw: PerceptionDraw = PerceptionDraw()) -> np.ndarray:
+def PerceiveOffset(
+    offset: np.ndarray,
+    ray: np.ndarray,
+    distance: float,
+    *,
+    depth_bias: float,
+    draw: PerceptionDraw = PerceptionDraw(),
+) -> np.ndarray:
     """The perceived version of ``offset`` (m) between two things seen along ``ray``.
 
     Args:
@@ -86,13 +98,23 @@ def PerceiveOffset(offset: np.ndarray, ray: np.ndarray, distance: float, *, dept
     e = AcrossRayBasis(u)
     along = float(offset @ u)
     a1, a2 = draw.lateral_angles
-    return (offset + (depth_bias * along + draw.depth_error * distance) * u
-            + distance * (np.tan(a1) * e[0] + np.tan(a2) * e[1]))
+    return (
+        offset
+        + (depth_bias * along + draw.depth_error * distance) * u
+        + distance * (np.tan(a1) * e[0] + np.tan(a2) * e[1])
+    )
 
 
-def PerceivedAlignmentError(tcp: np.ndarray, grasp_point: np.ndarray, target: np.ndarray,
-                            eye: np.ndarray, *, pre_grasp_height: float, depth_bias: float,
-                            draw: PerceptionDraw = PerceptionDraw()) -> np.ndarray:
+def PerceivedAlignmentError(
+    tcp: np.ndarray,
+    grasp_point: np.ndarray,
+    target: np.ndarray,
+    eye: np.ndarray,
+    *,
+    pre_grasp_height: float,
+    depth_bias: float,
+    draw: PerceptionDraw = PerceptionDraw(),
+) -> np.ndarray:
     """The TCP displacement (m, robot frame) the operator believes brings the TCP to
     ``pre_grasp_height`` (table z = 0) straight above ``grasp_point``.
 
@@ -105,13 +127,20 @@ def PerceivedAlignmentError(tcp: np.ndarray, grasp_point: np.ndarray, target: np
     ray, distance = ViewingRay(eye, target)
     grasp_point = np.asarray(grasp_point, dtype=float)
     wanted = np.array([0.0, 0.0, pre_grasp_height - grasp_point[2]])
-    seen = PerceiveOffset(np.asarray(tcp, dtype=float) - grasp_point, ray, distance,
-                          depth_bias=depth_bias, draw=draw)
+    seen = PerceiveOffset(
+        np.asarray(tcp, dtype=float) - grasp_point, ray, distance, depth_bias=depth_bias, draw=draw
+    )
     return wanted - seen
 
 
-def ParallaxEndpoint(grasp_point: np.ndarray, target: np.ndarray, eye: np.ndarray, *,
-                     tcp_height: float, depth_bias: float) -> np.ndarray:
+def ParallaxEndpoint(
+    grasp_point: np.ndarray,
+    target: np.ndarray,
+    eye: np.ndarray,
+    *,
+    tcp_height: float,
+    depth_bias: float,
+) -> np.ndarray:
     """Where a noise-free operator with ``depth_bias`` ends when correcting in the table plane
     at ``tcp_height`` (m above the table): the TCP whose perceived horizontal offset from the
     grasp point is zero (the fixed point of the corrections).
@@ -126,5 +155,4 @@ def ParallaxEndpoint(grasp_point: np.ndarray, target: np.ndarray, eye: np.ndarra
     h = tcp_height - grasp_point[2]
     m = float(np.linalg.norm(ray[:2]))
     x = -depth_bias * h * ray[2] * m / (1 + depth_bias * m * m)
-    return np.array([grasp_point[0], grasp_point[1], tcp_height]) + x * np.append(
-        ray[:2] / m, 0.0)
+    return np.array([grasp_point[0], grasp_point[1], tcp_height]) + x * np.append(ray[:2] / m, 0.0)

@@ -53,8 +53,9 @@ class PerceptionProfile:
     # the air against a cube is harder than a threshold task); assumed.
     depth_noise: float = 0.02
     # Fraction (0-1) of that noise's variance that stays fixed within one attempt (a persistent
-    # misjudgement of the configuration), the rest is drawn again at every look. Assumed.
-    depth_noise_persistence: float = 0.5
+    # misjudgement of the configuration), the rest is drawn again at every look. Assumed:
+    # looks at the same scene agree far better with each other than with the truth.
+    depth_noise_persistence: float = 0.8
     # Std of the angular error of the gripper's position across the line of sight (deg), >= 0.
     # Assumed: alignment in the image is limited to a few pixels, and the Quest Pro shows about
     # 22 pixels per degree (1 px = 0.045 deg).
@@ -87,6 +88,10 @@ class ReachProfile:
     # s, >= 0: from the end of a submovement to the next look, the visual feedback loop; taken
     # as about a visual reaction time (Woods et al., Front Hum Neurosci 2015: about 230 ms).
     correction_pause: float = 0.25
+    # m, > 0: the operator corrects the height only when it seems off by more than this: the
+    # vertical grasp does not need it, and the pads clear the cube top by about 2.6 cm at the
+    # pre-grasp height (assumed).
+    height_tolerance: float = 0.02
     # m above the table top, where the operator brings the TCP (the pinch point) before the
     # vertical grasp, > 0. The 2F-85 pad tips are 4.4 mm past the pinch point, so at 8 cm they
     # clear the top of a 5 cm cube by about 2.6 cm.
@@ -203,8 +208,9 @@ class OperatorProfile:
 def AvailableOperatorProfiles() -> list[str]:
     """The names of the profiles shipped in ``mirage_drake/operator_profiles``."""
     folder = resources.files(PROFILES_PACKAGE)
-    return sorted(Path(entry.name).stem for entry in folder.iterdir()
-                  if entry.name.endswith(".yaml"))
+    return sorted(
+        Path(entry.name).stem for entry in folder.iterdir() if entry.name.endswith(".yaml")
+    )
 
 
 def LoadOperatorProfile(name_or_path: str | Path) -> OperatorProfile:
@@ -226,7 +232,8 @@ def LoadOperatorProfile(name_or_path: str | Path) -> OperatorProfile:
     if not path.is_file():
         raise ScenarioError(
             f"Unknown operator profile '{text_name}': not a shipped profile "
-            f"({', '.join(available)}) and not an existing YAML file.")
+            f"({', '.join(available)}) and not an existing YAML file."
+        )
     return LoadOperatorProfileFromText(path.read_text(), source_name=str(path))
 
 
@@ -260,8 +267,7 @@ def _SchemaProblem(node, schema, path: str) -> str | None:
         hints = typing.get_type_hints(schema)
         for key, value in node.items():
             if key not in hints:
-                return (f"unknown field '{_join(path, key)}' (fields here: "
-                        f"{', '.join(hints)}).")
+                return f"unknown field '{_join(path, key)}' (fields here: {', '.join(hints)})."
             problem = _SchemaProblem(value, hints[key], _join(path, key))
             if problem:
                 return problem
@@ -301,29 +307,42 @@ def ValidateOperatorProfile(profile: OperatorProfile, *, source_name: str = "pro
             for part in path.split("."):
                 value = getattr(value, part)
             raise ScenarioError(
-                f"Invalid operator profile {source_name}: {path} = {value!r}: {requirement}.")
+                f"Invalid operator profile {source_name}: {path} = {value!r}: {requirement}."
+            )
 
     p, r, h = profile.perception, profile.reach, profile.hand
     t, g, head = profile.timing, profile.gaze, profile.head
     check(p.depth_bias > -0.9, "perception.depth_bias", "must be > -0.9")
     check(p.depth_noise >= 0, "perception.depth_noise", "must be >= 0")
-    check(0 <= p.depth_noise_persistence <= 1, "perception.depth_noise_persistence",
-          "must be in [0, 1]")
+    check(
+        0 <= p.depth_noise_persistence <= 1,
+        "perception.depth_noise_persistence",
+        "must be in [0, 1]",
+    )
     check(p.lateral_noise_deg >= 0, "perception.lateral_noise_deg", "must be >= 0 deg")
-    for name in ("fitts_intercept", "fitts_slope", "extent_error", "direction_error_deg",
-                 "correction_pause"):
+    for name in (
+        "fitts_intercept",
+        "fitts_slope",
+        "extent_error",
+        "direction_error_deg",
+        "correction_pause",
+    ):
         check(getattr(r, name) >= 0, f"reach.{name}", "must be >= 0")
     check(r.min_duration > 0, "reach.min_duration", "must be > 0 s")
     check(r.correction_threshold > 0, "reach.correction_threshold", "must be > 0 m")
     check(r.max_corrections >= 0, "reach.max_corrections", "must be >= 0")
+    check(r.height_tolerance > 0, "reach.height_tolerance", "must be > 0 m")
     check(r.pre_grasp_height > 0, "reach.pre_grasp_height", "must be > 0 m")
     check(len(h.rest_offset) == 3, "hand.rest_offset", "needs 3 values [right, up, forward]")
     check(h.comfortable_range > 0, "hand.comfortable_range", "must be > 0 m")
     check(0 <= h.reclutch_backoff <= 1, "hand.reclutch_backoff", "must be in [0, 1]")
     for name in ("clutch_toggle_time", "tremor_rms", "drift_rms", "tracking_noise"):
         check(getattr(h, name) >= 0, f"hand.{name}", "must be >= 0")
-    check(len(h.tremor_band) == 2 and 0 < h.tremor_band[0] <= h.tremor_band[1],
-          "hand.tremor_band", "needs [low, high] Hz with 0 < low <= high")
+    check(
+        len(h.tremor_band) == 2 and 0 < h.tremor_band[0] <= h.tremor_band[1],
+        "hand.tremor_band",
+        "needs [low, high] Hz with 0 < low <= high",
+    )
     check(h.drift_max_frequency > 0, "hand.drift_max_frequency", "must be > 0 Hz")
     for name in ("reaction_time", "verification_time", "release_delay"):
         check(getattr(t, name) >= 0, f"timing.{name}", "must be >= 0 s")
@@ -333,8 +352,11 @@ def ValidateOperatorProfile(profile: OperatorProfile, *, source_name: str = "pro
         check(getattr(g, name) >= 0, f"gaze.{name}", "must be >= 0")
     for name in ("saccade_rate", "min_fixation", "glance_duration"):
         check(getattr(g, name) > 0, f"gaze.{name}", "must be > 0")
-    check(0 <= g.gripper_glance_probability <= 1, "gaze.gripper_glance_probability",
-          "must be in [0, 1]")
+    check(
+        0 <= g.gripper_glance_probability <= 1,
+        "gaze.gripper_glance_probability",
+        "must be in [0, 1]",
+    )
     check(head.eye_height > 0, "head.eye_height", "must be > 0 m")
     check(0.03 <= head.ipd <= 0.09, "head.ipd", "must be in [0.03, 0.09] m")
     check(head.sway_rms >= 0, "head.sway_rms", "must be >= 0 m")
@@ -360,9 +382,13 @@ _CLIPS = {
 }
 
 
-def ParticipantProfile(profile: OperatorProfile, participant_seed: int, *,
-                       spread: float = 0.15,
-                       spreads: dict[str, float] | None = None) -> OperatorProfile:
+def ParticipantProfile(
+    profile: OperatorProfile,
+    participant_seed: int,
+    *,
+    spread: float = 0.15,
+    spreads: dict[str, float] | None = None,
+) -> OperatorProfile:
     """One participant drawn around ``profile``: every float parameter (and list of floats)
     multiplied by its own log-normal factor exp(N(0, sigma^2)).
 

@@ -18,8 +18,9 @@ def MinJerkFraction(s: float | np.ndarray) -> float | np.ndarray:
     return s**3 * (10 - 15 * s + 6 * s * s)
 
 
-def MinJerkPosition(start: np.ndarray, end: np.ndarray, duration: float,
-                    t: float | np.ndarray) -> np.ndarray:
+def MinJerkPosition(
+    start: np.ndarray, end: np.ndarray, duration: float, t: float | np.ndarray
+) -> np.ndarray:
     """Position(s) at time(s) ``t`` since the start of a minimum-jerk move (m)."""
     start, end = np.asarray(start, dtype=float), np.asarray(end, dtype=float)
     fraction = np.asarray(MinJerkFraction(np.asarray(t, dtype=float) / duration))
@@ -32,16 +33,18 @@ def MinJerkSpeed(distance: float, duration: float, t: float | np.ndarray) -> np.
     return distance / duration * 30 * s**2 * (1 - s) ** 2
 
 
-def FittsDuration(distance: float, width: float, *, intercept: float, slope: float,
-                  min_duration: float) -> float:
+def FittsDuration(
+    distance: float, width: float, *, intercept: float, slope: float, min_duration: float
+) -> float:
     """Fitts' law, Shannon form (MacKenzie 1992): a + b log2(1 + D / W), at least
     ``min_duration`` (s)."""
     index_of_difficulty = np.log2(1.0 + max(distance, 0.0) / max(width, 1e-9))
     return float(max(intercept + slope * index_of_difficulty, min_duration))
 
 
-def FractionWithinRange(start: np.ndarray, displacement: np.ndarray, center: np.ndarray,
-                        radius: float) -> float:
+def FractionWithinRange(
+    start: np.ndarray, displacement: np.ndarray, center: np.ndarray, radius: float
+) -> float:
     """The largest s in [0, 1] with start + s * displacement inside the sphere (center,
     radius). A start outside the sphere gives 1 if the whole move ends closer to the centre
     and inside it, else 0 (the hand must re-clutch first)."""
@@ -57,8 +60,13 @@ def FractionWithinRange(start: np.ndarray, displacement: np.ndarray, center: np.
     return float(min(1.0, max(s_exit, 0.0)))
 
 
-def ScatterEndpoint(displacement: np.ndarray, rng: np.random.Generator, *, extent_error: float,
-                    direction_error_deg: float) -> np.ndarray:
+def ScatterEndpoint(
+    displacement: np.ndarray,
+    rng: np.random.Generator,
+    *,
+    extent_error: float,
+    direction_error_deg: float,
+) -> np.ndarray:
     """The displacement a hand actually makes when it means ``displacement``: an error along
     the movement with std ``extent_error`` * length and errors across it with std
     tan(``direction_error_deg``) * length (elongated along the movement, Gordon, Ghilardi &
@@ -74,8 +82,7 @@ def ScatterEndpoint(displacement: np.ndarray, rng: np.random.Generator, *, exten
     across2 = np.cross(along, across1)
     z = rng.standard_normal(3)
     spread = np.tan(np.deg2rad(direction_error_deg)) * length
-    return (d + extent_error * length * z[0] * along
-            + spread * (z[1] * across1 + z[2] * across2))
+    return d + extent_error * length * z[0] * along + spread * (z[1] * across1 + z[2] * across2)
 
 
 class BandLimitedSignal:
@@ -86,8 +93,15 @@ class BandLimitedSignal:
     evaluate it in any event without keeping state.
     """
 
-    def __init__(self, rng: np.random.Generator, *, rms: float, band: tuple[float, float],
-                 dims: int = 3, components: int = 8):
+    def __init__(
+        self,
+        rng: np.random.Generator,
+        *,
+        rms: float,
+        band: tuple[float, float],
+        dims: int = 3,
+        components: int = 8,
+    ):
         low, high = band
         self.frequencies = rng.uniform(low, high, size=(components, dims))  # Hz
         self.phases = rng.uniform(0.0, 2 * np.pi, size=(components, dims))

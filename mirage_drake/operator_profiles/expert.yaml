@@ -7,7 +7,7 @@ perception:
   depth_bias: -0.12           # fraction; assumed: practice with visual feedback of the gripper
                               # halves the VR compression of -0.26 (Renner et al. 2013)
   depth_noise: 0.015          # fraction of the viewing distance: about 1 px of disparity
-  depth_noise_persistence: 0.5
+  depth_noise_persistence: 0.8
   lateral_noise_deg: 0.10     # deg, about 2 px on a Quest Pro (assumed)
 reach:
   fitts_intercept: 0.15       # s (assumed)

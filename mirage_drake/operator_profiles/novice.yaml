@@ -6,7 +6,7 @@ name: novice
 perception:
   depth_bias: -0.26           # fraction: VR distances judged at about 74% (Renner et al. 2013)
   depth_noise: 0.030          # fraction of the viewing distance: about 2 px of disparity
-  depth_noise_persistence: 0.5
+  depth_noise_persistence: 0.8
   lateral_noise_deg: 0.20     # deg, about 4-5 px on a Quest Pro (assumed)
 reach:
   fitts_intercept: 0.25       # s (assumed; VR reaches are slower, Spitzley et al.)

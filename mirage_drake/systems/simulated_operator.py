@@ -20,9 +20,10 @@ One attempt, as the phases of a small state machine (``Phase``):
     RETURN       ... and the hand goes back past its rest position, then ENGAGE again and the
                  rest of the plan (re-clutching).
     ASSESS       after the visual feedback delay the operator looks again (same biases: a
-                 belief, not the truth) and makes a corrective submovement in the table plane
-                 while the perceived horizontal misalignment exceeds the threshold, up to the
-                 profile's maximum.
+                 belief, not the truth) and makes a corrective submovement while the perceived
+                 horizontal misalignment exceeds the threshold (or the height is off by more
+                 than its tolerance), up to the profile's maximum; the height is kept when it
+                 is within its tolerance.
     VERIFY       holds still for the verification time, then
     PRESS        presses A (one rising edge) and
     AWAIT_GRASP  waits, grip released, while ``supervised`` is 1.
@@ -54,6 +55,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
+from mirage_drake.errors import MirageError
 from mirage_drake.frames import HeadsetToRobot
 from mirage_drake.immutable import Immutable
 from mirage_drake.operator_input import OperatorInput
@@ -66,7 +68,7 @@ from mirage_drake.operator_model.perception import (
     PerceivedAlignmentError,
     SamplePerceptionDraw,
 )
-from mirage_drake.operator_model.profile import OperatorProfile
+from mirage_drake.operator_model.profile import OperatorProfile, ValidateOperatorProfile
 from mirage_drake.operator_model.reach import (
     BandLimitedSignal,
     FittsDuration,
@@ -103,8 +105,15 @@ class Phase(IntEnum):
 
 
 # Phases of one approach: a new target_index abandons them.
-_APPROACH_PHASES = {Phase.REACT, Phase.ENGAGE, Phase.STROKE, Phase.RELEASE, Phase.RETURN,
-                    Phase.ASSESS, Phase.VERIFY}
+_APPROACH_PHASES = {
+    Phase.REACT,
+    Phase.ENGAGE,
+    Phase.STROKE,
+    Phase.RELEASE,
+    Phase.RETURN,
+    Phase.ASSESS,
+    Phase.VERIFY,
+}
 _GRIP_PHASES = {Phase.ENGAGE, Phase.STROKE, Phase.ASSESS, Phase.VERIFY, Phase.PRESS}
 _BUTTON_A_PHASES = {Phase.PRESS, Phase.RELEASE_PRESS}
 
@@ -187,10 +196,21 @@ class SimulatedOperator(LeafSystem):
             A presses that asked for a grasp.
     """
 
-    def __init__(self, profile: OperatorProfile, *, calibration: HeadsetToRobot, k_m: float,
-                 eye_position_R, seed: int, grasp_height: float = 0.013,
-                 look_at_R=(0.0, 0.45, 0.0)):
+    def __init__(
+        self,
+        profile: OperatorProfile,
+        *,
+        calibration: HeadsetToRobot,
+        k_m: float,
+        eye_position_R,
+        seed: int,
+        grasp_height: float = 0.013,
+        look_at_R=(0.0, 0.45, 0.0),
+    ):
         super().__init__()
+        ValidateOperatorProfile(profile, source_name=profile.name)
+        if int(seed) < 0 or k_m <= 0:
+            raise MirageError(f"SimulatedOperator needs seed >= 0 and k_m > 0, got {seed}, {k_m}.")
         self._profile = profile
         self._calibration = calibration
         self._k_m = float(k_m)
@@ -201,7 +221,10 @@ class SimulatedOperator(LeafSystem):
 
         # The head (frame H): the eye position, moved to this operator's eye height.
         eye_R = np.asarray(eye_position_R, dtype=float) + [
-            0.0, 0.0, profile.head.eye_height - REFERENCE_EYE_HEIGHT]
+            0.0,
+            0.0,
+            profile.head.eye_height - REFERENCE_EYE_HEIGHT,
+        ]
         self._head_H = A_T @ (eye_R - calibration.offset)
         self._up_H = A_T @ np.array([0.0, 0.0, 1.0])
         look_H = A_T @ (np.asarray(look_at_R, dtype=float) - calibration.offset)
@@ -216,18 +239,21 @@ class SimulatedOperator(LeafSystem):
         # Smooth random signals, fixed by the seed (functions of time, no state).
         signals = np.random.default_rng([self._seed, 7])
         hand = profile.hand
-        self._tremor = BandLimitedSignal(signals, rms=hand.tremor_rms,
-                                         band=tuple(hand.tremor_band))
-        self._drift = BandLimitedSignal(signals, rms=hand.drift_rms,
-                                        band=(0.05, hand.drift_max_frequency))
-        self._sway = BandLimitedSignal(signals, rms=profile.head.sway_rms,
-                                       band=(0.05, profile.head.sway_max_frequency))
+        self._tremor = BandLimitedSignal(signals, rms=hand.tremor_rms, band=tuple(hand.tremor_band))
+        self._drift = BandLimitedSignal(
+            signals, rms=hand.drift_rms, band=(0.05, hand.drift_max_frequency)
+        )
+        self._sway = BandLimitedSignal(
+            signals, rms=profile.head.sway_rms, band=(0.05, profile.head.sway_max_frequency)
+        )
 
         self._target_port = self.DeclareVectorInputPort("target_index", 1)
         self._objects_port = self.DeclareAbstractInputPort(
-            "objects_positions", AbstractValue.Make(np.zeros((0, 3))))
+            "objects_positions", AbstractValue.Make(np.zeros((0, 3)))
+        )
         self._tcp_port = self.DeclareAbstractInputPort(
-            "X_RT_measured", AbstractValue.Make(RigidTransform()))
+            "X_RT_measured", AbstractValue.Make(RigidTransform())
+        )
         self._supervised_port = self.DeclareVectorInputPort("supervised", 1)
         self._gripper_port = self.DeclareVectorInputPort("gripper_position_measured", 1)
 
@@ -239,14 +265,23 @@ class SimulatedOperator(LeafSystem):
         self._output_port = self.DeclareStateOutputPort("operator_input", self._message)
         ticket = {self.abstract_state_ticket(self._state)}
         self.DeclareVectorOutputPort(
-            "phase", 1, lambda c, o: o.SetAtIndex(0, self._get(c).phase),
-            prerequisites_of_calc=ticket)
+            "phase",
+            1,
+            lambda c, o: o.SetAtIndex(0, self._get(c).phase),
+            prerequisites_of_calc=ticket,
+        )
         self.DeclareVectorOutputPort(
-            "attempts", 1, lambda c, o: o.SetAtIndex(0, self._get(c).attempts),
-            prerequisites_of_calc=ticket)
+            "attempts",
+            1,
+            lambda c, o: o.SetAtIndex(0, self._get(c).attempts),
+            prerequisites_of_calc=ticket,
+        )
         self.DeclareVectorOutputPort(
-            "grasp_decisions", 1, lambda c, o: o.SetAtIndex(0, self._get(c).grasp_decisions),
-            prerequisites_of_calc=ticket)
+            "grasp_decisions",
+            1,
+            lambda c, o: o.SetAtIndex(0, self._get(c).grasp_decisions),
+            prerequisites_of_calc=ticket,
+        )
 
     # Accessors.
     def get_operator_input_output_port(self):
@@ -299,12 +334,21 @@ class SimulatedOperator(LeafSystem):
             value = float(self._target_port.Eval(context)[0])
             if np.isfinite(value) and 0 <= int(round(value)) < len(objects):
                 index = int(round(value))
-        supervised = (self._supervised_port.HasValue(context)
-                      and self._supervised_port.Eval(context)[0] > 0.5)
-        closed = (self._gripper_port.HasValue(context)
-                  and self._gripper_port.Eval(context)[0] < GRIPPER_CLOSED_BELOW)
-        return _Seen(time=context.get_time(), target_index=index, objects=objects, tcp=tcp,
-                     supervised=bool(supervised), gripper_closed=bool(closed))
+        supervised = (
+            self._supervised_port.HasValue(context) and self._supervised_port.Eval(context)[0] > 0.5
+        )
+        closed = (
+            self._gripper_port.HasValue(context)
+            and self._gripper_port.Eval(context)[0] < GRIPPER_CLOSED_BELOW
+        )
+        return _Seen(
+            time=context.get_time(),
+            target_index=index,
+            objects=objects,
+            tcp=tcp,
+            supervised=bool(supervised),
+            gripper_closed=bool(closed),
+        )
 
     # The body.
     def _Hand(self, s: _OperatorState, t: float) -> np.ndarray:
@@ -323,37 +367,52 @@ class SimulatedOperator(LeafSystem):
         return replace(s, hand_from=here, hand_to=here, move_start=t, move_duration=1.0)
 
     def _Move(self, s: _OperatorState, t: float, end: np.ndarray, duration: float):
-        return replace(s, hand_from=s.hand_to.copy(), hand_to=np.asarray(end, dtype=float),
-                       move_start=t, move_duration=duration)
+        return replace(
+            s,
+            hand_from=s.hand_to.copy(),
+            hand_to=np.asarray(end, dtype=float),
+            move_start=t,
+            move_duration=duration,
+        )
 
     @staticmethod
     def _Enter(s: _OperatorState, phase: Phase, t: float) -> _OperatorState:
         return replace(s, phase=int(phase), phase_start=t)
 
     # The mind.
-    def _PerceivedError_H(self, s: _OperatorState, seen: _Seen, rng, *,
-                          horizontal_only: bool = False) -> tuple[np.ndarray, float]:
+    def _PerceivedError_H(
+        self, s: _OperatorState, seen: _Seen, rng, *, correction: bool = False
+    ) -> tuple[np.ndarray, float, float]:
         """One look: the hand displacement (m, H) the operator believes aligns the TCP above
-        the target, and the perceived horizontal misalignment (m, robot frame).
+        the target, and the perceived horizontal and vertical misalignments (m, robot frame).
 
-        The approach aims at the pre-grasp height too; corrections (``horizontal_only``) move
-        in the table plane and keep the height, which the vertical grasp does not need (and
-        which the depth noise along the steep viewing ray would otherwise shake up and down).
+        The approach aims at the pre-grasp height too; a ``correction`` keeps the height when
+        it seems within the profile's height tolerance (the vertical grasp does not need it,
+        and the depth noise along the steep viewing ray would otherwise shake it up and down).
         """
         p = self._profile.perception
         cube = seen.objects[s.target_index]
-        draw = SamplePerceptionDraw(rng, depth_noise=p.depth_noise,
-                                    lateral_noise_deg=p.lateral_noise_deg,
-                                    persistence=p.depth_noise_persistence,
-                                    persistent=s.persistent)
+        draw = SamplePerceptionDraw(
+            rng,
+            depth_noise=p.depth_noise,
+            lateral_noise_deg=p.lateral_noise_deg,
+            persistence=p.depth_noise_persistence,
+            persistent=s.persistent,
+        )
         error_R = PerceivedAlignmentError(
-            seen.tcp, [cube[0], cube[1], self._grasp_height], cube, self._Eye_R(seen.time),
-            pre_grasp_height=self._profile.reach.pre_grasp_height, depth_bias=p.depth_bias,
-            draw=draw)
-        if horizontal_only:
+            seen.tcp,
+            [cube[0], cube[1], self._grasp_height],
+            cube,
+            self._Eye_R(seen.time),
+            pre_grasp_height=self._profile.reach.pre_grasp_height,
+            depth_bias=p.depth_bias,
+            draw=draw,
+        )
+        horizontal, vertical = float(np.linalg.norm(error_R[:2])), abs(float(error_R[2]))
+        if correction and vertical <= self._profile.reach.height_tolerance:
             error_R = np.array([error_R[0], error_R[1], 0.0])
         # The operator's model of the mapping: robot displacement = k_m A hand displacement.
-        return self._calibration.A.T @ error_R / self._k_m, float(np.linalg.norm(error_R[:2]))
+        return self._calibration.A.T @ error_R / self._k_m, horizontal, vertical
 
     def _StartStroke(self, s: _OperatorState, t: float, rng) -> _OperatorState:
         reach, hand = self._profile.reach, self._profile.hand
@@ -364,17 +423,31 @@ class SimulatedOperator(LeafSystem):
         planned = fraction * wanted
         if fraction < 1 and np.linalg.norm(planned) < MIN_STROKE:
             return self._Enter(s, Phase.RELEASE, t)  # Out of range: re-clutch first.
-        actual = ScatterEndpoint(planned, rng, extent_error=reach.extent_error,
-                                 direction_error_deg=reach.direction_error_deg)
-        duration = FittsDuration(float(np.linalg.norm(planned)), self._fitts_width,
-                                 intercept=reach.fitts_intercept, slope=reach.fitts_slope,
-                                 min_duration=reach.min_duration)
+        actual = ScatterEndpoint(
+            planned,
+            rng,
+            extent_error=reach.extent_error,
+            direction_error_deg=reach.direction_error_deg,
+        )
+        duration = FittsDuration(
+            float(np.linalg.norm(planned)),
+            self._fitts_width,
+            intercept=reach.fitts_intercept,
+            slope=reach.fitts_slope,
+            min_duration=reach.min_duration,
+        )
         s = self._Move(s, t, s.hand_to + actual, duration)
         return self._Enter(replace(s, remaining=wanted - planned), Phase.STROKE, t)
 
     def _StartAttempt(self, s: _OperatorState, index: int, t: float, rng) -> _OperatorState:
-        s = replace(s, target_index=index, target_onset=t, attempts=s.attempts + 1,
-                    corrections=0, persistent=rng.standard_normal(3))
+        s = replace(
+            s,
+            target_index=index,
+            target_onset=t,
+            attempts=s.attempts + 1,
+            corrections=0,
+            persistent=rng.standard_normal(3),
+        )
         return self._Enter(s, Phase.REACT, t)
 
     def _Transition(self, s: _OperatorState, seen: _Seen, rng) -> _OperatorState:
@@ -399,7 +472,7 @@ class SimulatedOperator(LeafSystem):
         if phase == Phase.REACT:
             if elapsed < timing.reaction_time:
                 return s
-            remaining, _ = self._PerceivedError_H(s, seen, rng)
+            remaining, _, _ = self._PerceivedError_H(s, seen, rng)
             return self._Enter(replace(s, remaining=remaining, corrections=0), Phase.ENGAGE, t)
         if phase == Phase.ENGAGE:
             return self._StartStroke(s, t, rng) if elapsed >= hand.clutch_toggle_time else s
@@ -414,17 +487,22 @@ class SimulatedOperator(LeafSystem):
                 return s
             direction = s.remaining / max(np.linalg.norm(s.remaining), 1e-12)
             start = self._rest_H - hand.reclutch_backoff * hand.comfortable_range * direction
-            duration = FittsDuration(float(np.linalg.norm(start - s.hand_to)),
-                                     hand.comfortable_range, intercept=reach.fitts_intercept,
-                                     slope=reach.fitts_slope, min_duration=reach.min_duration)
+            duration = FittsDuration(
+                float(np.linalg.norm(start - s.hand_to)),
+                hand.comfortable_range,
+                intercept=reach.fitts_intercept,
+                slope=reach.fitts_slope,
+                min_duration=reach.min_duration,
+            )
             return self._Enter(self._Move(s, t, start, duration), Phase.RETURN, t)
         if phase == Phase.RETURN:
             return self._Enter(s, Phase.ENGAGE, t) if moved else s
         if phase == Phase.ASSESS:
             if elapsed < reach.correction_pause:
                 return s
-            remaining, misalignment = self._PerceivedError_H(s, seen, rng, horizontal_only=True)
-            if misalignment > reach.correction_threshold and s.corrections < reach.max_corrections:
+            remaining, horizontal, vertical = self._PerceivedError_H(s, seen, rng, correction=True)
+            off = horizontal > reach.correction_threshold or vertical > reach.height_tolerance
+            if off and s.corrections < reach.max_corrections:
                 s = replace(s, remaining=remaining, corrections=s.corrections + 1)
                 return self._StartStroke(s, t, rng)
             return self._Enter(s, Phase.VERIFY, t)
@@ -461,13 +539,21 @@ class SimulatedOperator(LeafSystem):
         gaze = self._profile.gaze
         offsets = np.deg2rad(gaze.fixation_offset_deg) * rng.standard_normal((2, 2))
         fixation = max(gaze.min_fixation, rng.exponential(1.0 / gaze.saccade_rate))
-        return replace(s, gaze_target=int(target), gaze_offsets=offsets,
-                       next_saccade=t + fixation, glance_end=t + gaze.glance_duration)
+        return replace(
+            s,
+            gaze_target=int(target),
+            gaze_offsets=offsets,
+            next_saccade=t + fixation,
+            glance_end=t + gaze.glance_duration,
+        )
 
     def _UpdateGaze(self, s: _OperatorState, seen: _Seen, rng) -> _OperatorState:
         gaze, t = self._profile.gaze, seen.time
-        attending = (s.phase != Phase.WAIT_TARGET and s.target_index >= 0
-                     and t >= s.target_onset + gaze.saccade_latency)
+        attending = (
+            s.phase != Phase.WAIT_TARGET
+            and s.target_index >= 0
+            and t >= s.target_onset + gaze.saccade_latency
+        )
         default = GazeTarget.TARGET if attending else GazeTarget.GRIPPER
         current = GazeTarget(s.gaze_target)
         if current == GazeTarget.GLANCE:
@@ -492,13 +578,30 @@ class SimulatedOperator(LeafSystem):
             fixation_R = seen.tcp
         jitter = np.deg2rad(profile.gaze.jitter_deg) * rng.standard_normal((2, 2))
         left, d_left, right, d_right = EyeRays(
-            head, self._head_right_H, profile.head.ipd, A_T @ (fixation_R - offset), self._up_H,
-            s.gaze_offsets[0] + jitter[0], s.gaze_offsets[1] + jitter[1])
-        hand = (self._Hand(s, t) + self._tremor(t) + self._drift(t)
-                + profile.hand.tracking_noise * rng.standard_normal(3))
+            head,
+            self._head_right_H,
+            profile.head.ipd,
+            A_T @ (fixation_R - offset),
+            self._up_H,
+            s.gaze_offsets[0] + jitter[0],
+            s.gaze_offsets[1] + jitter[1],
+        )
+        hand = (
+            self._Hand(s, t)
+            + self._tremor(t)
+            + self._drift(t)
+            + profile.hand.tracking_noise * rng.standard_normal(3)
+        )
         phase = Phase(s.phase)
         return OperatorInput(
-            time=t, controller_position=hand, grip=phase in _GRIP_PHASES,
-            button_a=phase in _BUTTON_A_PHASES, head_position=head,
-            head_orientation=self._head_quaternion.copy(), gaze_left_origin=left,
-            gaze_left_direction=d_left, gaze_right_origin=right, gaze_right_direction=d_right)
+            time=t,
+            controller_position=hand,
+            grip=phase in _GRIP_PHASES,
+            button_a=phase in _BUTTON_A_PHASES,
+            head_position=head,
+            head_orientation=self._head_quaternion.copy(),
+            gaze_left_origin=left,
+            gaze_left_direction=d_left,
+            gaze_right_origin=right,
+            gaze_right_direction=d_right,
+        )

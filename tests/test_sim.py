@@ -1,0 +1,94 @@
+"""`mirage sim`: the task end to end with the simulated operator, its recording and metrics."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from mirage_drake.cli import SUMMARY_KEYS, main
+from mirage_drake.recording import decode_compressed_image, read_recording
+from mirage_drake.sim import MetricsFromRecording
+
+
+@pytest.fixture(scope="module")
+def recorded_run(tmp_path_factory):
+    """One block of the baseline task, seed 0, recorded (the README's main job)."""
+    path = tmp_path_factory.mktemp("sim") / "run.mcap"
+    import contextlib
+    import io
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main(["sim", "--seed", "0", "--record", str(path), "--json"]) == 0
+    lines = out.getvalue().strip().splitlines()
+    assert len(lines) == 1, lines  # Exactly one JSON object on stdout.
+    return path, json.loads(lines[0])
+
+
+def test_one_block_completes_with_successful_grasps_and_the_documented_keys(recorded_run):
+    """The run ends its block, grasps at least once, and prints exactly the documented keys."""
+    _, summary = recorded_run
+    assert list(summary) == list(SUMMARY_KEYS)
+    assert summary["condition"] == "baseline" and summary["blocks"] == 1
+    assert summary["successes"] >= 1
+    assert 4 <= summary["attempts"] <= 6
+    assert summary["hand_path_length_m"] > 0 and summary["sim_time_s"] > 10
+
+
+def test_metrics_recomputed_from_the_recording_equal_the_run_summary(recorded_run, capsys):
+    """`mirage metrics FILE --json` prints the same object the run printed."""
+    path, summary = recorded_run
+    assert main(["metrics", str(path), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == summary
+
+
+def test_recording_holds_every_modality(recorded_run):
+    """Operator input, joints, TCP, mode, objects, task events and grasp-time images."""
+    path, summary = recorded_run
+    recording = read_recording(path)
+    assert not recording.truncated
+    for topic in ("/operator/input", "/robot/joint_positions", "/robot/joint_commands",
+                  "/robot/tcp_pose", "/mode/supervised", "/objects/positions", "/task/events",
+                  "/task/hand_position", "/camera/operator_view", "/gripper/opening"):
+        assert recording.messages(topic), topic
+    images = recording.messages("/camera/operator_view")
+    assert len(images) == summary["attempts"]  # One image per grasp decision.
+    assert decode_compressed_image(images[0][1]).shape == (160, 160, 3)
+    gaze = recording.messages("/operator/input")[-1][1]
+    assert np.isfinite(gaze["gaze_left_direction"]).all()
+    assert recording.metadata["condition"] == "baseline"
+
+
+def test_a_killed_run_leaves_a_readable_recording(tmp_path):
+    """SIGKILL mid-run: the file reads up to its last moments and still gives metrics."""
+    path = tmp_path / "killed.mcap"
+    process = subprocess.Popen([sys.executable, "-m", "mirage_drake", "sim", "--record",
+                                str(path)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                               text=True)
+    try:
+        deadline = time.time() + 120
+        # Wait until the task has started (its first prompt is on stderr), then a bit more.
+        for line in process.stderr:
+            if "trial 1" in line or time.time() > deadline:
+                break
+        time.sleep(4.0)
+    finally:
+        os.kill(process.pid, signal.SIGKILL)
+        process.wait(timeout=30)
+    recording = read_recording(path)
+    assert recording.truncated
+    joints = recording.messages("/robot/joint_positions")
+    assert len(joints) > 100 and joints[-1][0] > 1.0
+    summary = MetricsFromRecording(str(path))
+    assert summary["hand_path_length_m"] >= 0 and summary["sim_time_s"] > 1.0
+
+
+def test_mmipn_conditions_fail_clearly_until_mmipn_exists(capsys):
+    """`--condition mmipn` exits 2 with a message, not a traceback."""
+    assert main(["sim", "--condition", "mmipn"]) == 2
+    assert "MMIPN" in capsys.readouterr().err
