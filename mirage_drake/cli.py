@@ -5,6 +5,7 @@
     mirage teleop   drive the robot from the Meshcat page (keyboard or gamepad)
     mirage sim      the tele-grasping task run by a simulated operator, with the metrics
     mirage metrics  the same metrics recomputed from a recording
+    mirage dataset  MMIPN samples from the simulated operator doing the task
 """
 
 from __future__ import annotations
@@ -209,6 +210,19 @@ def _cmd_metrics(args) -> int:
     return 0
 
 
+def _cmd_dataset(args) -> int:
+    from mirage_drake.dataset_generation import GenerateDataset
+
+    if args.subjects < 1 or args.samples_per_subject < 1:
+        raise MirageError("--subjects and --samples-per-subject must be at least 1.")
+    scenario = _load_scenario(args)
+    GenerateDataset(scenario, args.out, subjects=args.subjects,
+                    samples_per_subject=args.samples_per_subject, seed=args.seed,
+                    operator=args.operator,
+                    progress=lambda line: print(line, file=sys.stderr, flush=True))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mirage", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -255,6 +269,17 @@ def build_parser() -> argparse.ArgumentParser:
     metrics.add_argument("recording", type=Path, help="an MCAP file from mirage sim --record")
     metrics.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     metrics.set_defaults(run=_cmd_metrics)
+
+    dataset = commands.add_parser("dataset", help="MMIPN samples from the simulated operator")
+    dataset.add_argument("--subjects", type=int, default=3, help="operator participants")
+    dataset.add_argument("--samples-per-subject", type=int, default=125,
+                         help="grasp decisions per subject (paper: 125)")
+    dataset.add_argument("--seed", type=int, default=0, help="one seed for everything")
+    dataset.add_argument("--operator", default="expert",
+                         help="profile name (novice, expert) or a YAML file")
+    dataset.add_argument("--out", type=Path, required=True, help="dataset directory to write")
+    dataset.add_argument("--scenario", type=Path, help="scenario YAML file")
+    dataset.set_defaults(run=_cmd_dataset)
     return parser
 
 

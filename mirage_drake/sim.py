@@ -61,10 +61,9 @@ class _Plant:
         for index, X in enumerate(poses):
             self.place_one(index, X)
 
-    def park(self, index: int) -> None:
-        """Puts a grasped cube aside on the floor (the trial is done with it)."""
-        X = RigidTransform([1.2 + 0.1 * index, -0.6, -0.75 + self.size / 2 + 1e-3])
-        self.place_one(index, X)
+    def poses(self) -> list[RigidTransform]:
+        return [RigidTransform(self.plant.EvalBodyPoseInWorld(self.context, b))
+                for b in self.bodies]
 
     def place_one(self, index: int, X: RigidTransform) -> None:
         self.plant.SetFreeBodyPose(self.context, self.bodies[index], X)
@@ -90,6 +89,9 @@ def RunTask(
     meshcat: Meshcat | None = None,
     progress: Callable[[str], None] | None = None,
     max_trial_seconds: float = 60.0,
+    grasp_planner=None,
+    on_target: Callable[[int], None] | None = None,
+    stop_when: Callable[[], bool] | None = None,
 ) -> TaskRun:
     """Runs ``blocks`` blocks of the task under ``scenario.teleop.condition``.
 
@@ -103,6 +105,9 @@ def RunTask(
         progress: Called with one line per event (the CLI prints them on stderr).
         max_trial_seconds: Simulated seconds without a grasp decision before the attempt
             counts as a ``timeout``.
+        grasp_planner: Overrides the condition's grasp planner (see MakeTeleopDiagram).
+        on_target: Called with the target's index (-1: none) whenever the prompt changes.
+        stop_when: Checked after every attempt; True ends the run there (dataset making).
     """
     from mirage_drake.operator_model.profile import LoadOperatorProfile, ParticipantProfile
     from mirage_drake.systems.simulated_operator import SimulatedOperator
@@ -117,7 +122,7 @@ def RunTask(
         eye_position_R=np.asarray(scenario.camera.eye_position),
         seed=int(operator_seed.generate_state(1)[0]),
         grasp_height=scenario.teleop.grasp.grasp_height)
-    teleop = MakeTeleopDiagram(scenario, meshcat, source)
+    teleop = MakeTeleopDiagram(scenario, meshcat, source, grasp_planner=grasp_planner)
     builder = DiagramBuilder()
     builder.AddNamedSystem("teleop", teleop)
     writer = None
@@ -131,7 +136,17 @@ def RunTask(
     simulator = Simulator(diagram)
     root = simulator.get_mutable_context()
     teleop_context = teleop.GetMyMutableContextFromRoot(root)
-    target_port = teleop.GetInputPort("target_index")
+    raw_target_port = teleop.GetInputPort("target_index")
+
+    class _Prompt:
+        """Sets the operator's target and tells ``on_target``."""
+
+        def FixValue(self, context, value):
+            raw_target_port.FixValue(context, value)
+            if on_target is not None:
+                on_target(int(value[0]))
+
+    target_port = _Prompt()
     target_port.FixValue(teleop_context, [-1.0])
     cubes = _Plant(teleop, root, scenario)
     station = teleop.GetSubsystemByName("station")
@@ -169,10 +184,10 @@ def RunTask(
         return teleop.GetOutputPort("X_RT_measured").Eval(teleop_context).translation().copy()
 
     simulator.Initialize()
-    while not task.done:
+    while not task.done and not (stop_when and stop_when()):
         cubes.place(sample_cube_poses(scenario.cubes, placement_rng))
         log(task.StartBlock(root.get_time()))
-        while task.target is not None:
+        while task.target is not None and not (stop_when and stop_when()):
             target = cubes.names.index(task.target)
             target_port.FixValue(teleop_context, [float(target)])
             trial_clock = root.get_time()
@@ -183,14 +198,18 @@ def RunTask(
                 _Pause(target_port, teleop_context, step)
                 continue
             decision_time = root.get_time()
+            poses_before = cubes.poses()
             if writer is not None:
                 _WriteCameraImage(writer, station, station_context, decision_time)
             while supervised():
                 step()
             outcome, grasped = _JudgeGrasp(cubes, tcp, step, target)
             log(task.RecordAttempt(root.get_time(), outcome, grasped, decision_time))
-            if outcome == "success":
-                cubes.park(target)
+            if grasped is not None:
+                # The lifted cube goes back to where it lay: all four stay on the table for
+                # the block, as candidates (for the admittance and for MMIPN).
+                index = cubes.names.index(grasped)
+                cubes.place_one(index, poses_before[index])
             if not task.done:
                 _Pause(target_port, teleop_context, step)
     sim_time = root.get_time()

@@ -1,0 +1,89 @@
+"""``mirage dataset``: MMIPN samples from the simulated operator doing the task.
+
+Each subject is an operator profile with its own participant seed. At every grasp decision the
+planner's inputs are stored, exactly as a planner receives them (``GraspRequest``): the
+operator's view (160x160x3), the last T = 3 TCP positions and binocular gaze frames (sampled at
+the headset rate), the object positions, and the true target's position (the label).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from mirage_drake.grasp_planning import GraspPlanner, GraspRequest
+from mirage_drake.scenario import Scenario
+
+TIME_WINDOW = 3
+
+
+def _last_frames(history: np.ndarray, width: int) -> np.ndarray:
+    """The last T frames, the oldest repeated when the history is shorter (a run's start)."""
+    history = np.asarray(history, dtype=float).reshape(-1, width)
+    if len(history) == 0:
+        return np.full((TIME_WINDOW, width), np.nan)
+    pad = np.repeat(history[:1], max(0, TIME_WINDOW - len(history)), axis=0)
+    return np.concatenate([pad, history])[-TIME_WINDOW:]
+
+
+class CapturingGraspPlanner(GraspPlanner):
+    """Stores an MMIPN sample at each grasp request, then plans with ``inner``."""
+
+    def __init__(self, inner: GraspPlanner, subject: int):
+        self._inner, self._subject = inner, subject
+        self._target = -1
+        self.samples: list[dict] = []
+
+    def SetTarget(self, index: int) -> None:
+        """The task's current target (its row in the object positions), -1 for none."""
+        self._target = index
+
+    def Plan(self, request: GraspRequest) -> np.ndarray:
+        objects = np.asarray(request.objects_positions, dtype=float)
+        if 0 <= self._target < len(objects) and request.camera_image is not None:
+            self.samples.append({
+                "image": np.asarray(request.camera_image(), dtype=np.uint8),
+                "robot_positions": _last_frames(request.robot_positions, 3),
+                "objects_positions": objects,
+                "gaze": _last_frames(request.gaze, 12),
+                "target_position": objects[self._target],
+                "target_index": self._target,
+                "subject": self._subject,
+            })
+        return self._inner.Plan(request)
+
+
+def GenerateDataset(scenario: Scenario, out: str | Path, *, subjects: int,
+                    samples_per_subject: int, seed: int, operator: str = "expert",
+                    progress: Callable[[str], None] | None = None) -> Path:
+    """Runs the task for each subject until it has made ``samples_per_subject`` grasp
+    decisions, and writes the dataset (``mirage_drake.mmipn.dataset`` format) to ``out``."""
+    from mirage_drake.grasp_planning import VerticalGraspPlanner
+    from mirage_drake.mmipn.dataset import DatasetWriter, DefaultMeta
+    from mirage_drake.sim import RunTask
+
+    say = progress or (lambda line: None)
+    meta = DefaultMeta(
+        creator=(f"mirage dataset --subjects {subjects} --samples-per-subject "
+                 f"{samples_per_subject} --seed {seed} --operator {operator}"),
+        seed=seed, profiles=[f"{operator}_subject{s}" for s in range(subjects)],
+        headset_to_robot_matrix=np.reshape(scenario.teleop.mapping.headset_to_robot, (3, 3)))
+    subject_seeds = np.random.SeedSequence(seed).generate_state(subjects)
+    with DatasetWriter(out, meta=meta) as writer:
+        for subject in range(subjects):
+            planner = CapturingGraspPlanner(
+                VerticalGraspPlanner(scenario.teleop.grasp.grasp_height), subject)
+            blocks = math.ceil(samples_per_subject / 4) + 1
+            RunTask(scenario, blocks=blocks, operator=operator, seed=int(subject_seeds[subject]),
+                    grasp_planner=planner, on_target=planner.SetTarget,
+                    stop_when=lambda p=planner: len(p.samples) >= samples_per_subject)
+            for sample in planner.samples[:samples_per_subject]:
+                writer.add(sample)
+            count = min(len(planner.samples), samples_per_subject)
+            say(f"subject {subject + 1}/{subjects}: {count} samples")
+    print(f"wrote {out}", file=sys.stderr)
+    return Path(out)
