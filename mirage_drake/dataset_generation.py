@@ -15,19 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from mirage_drake.grasp_planning import GraspPlanner, GraspRequest
+from mirage_drake.grasp_planning import GraspPlanner, GraspRequest, last_frames
 from mirage_drake.scenario import Scenario
-
-TIME_WINDOW = 3
-
-
-def _last_frames(history: np.ndarray, width: int) -> np.ndarray:
-    """The last T frames, the oldest repeated when the history is shorter (a run's start)."""
-    history = np.asarray(history, dtype=float).reshape(-1, width)
-    if len(history) == 0:
-        return np.full((TIME_WINDOW, width), np.nan)
-    pad = np.repeat(history[:1], max(0, TIME_WINDOW - len(history)), axis=0)
-    return np.concatenate([pad, history])[-TIME_WINDOW:]
 
 
 class CapturingGraspPlanner(GraspPlanner):
@@ -47,9 +36,9 @@ class CapturingGraspPlanner(GraspPlanner):
         if 0 <= self._target < len(objects) and request.camera_image is not None:
             self.samples.append({
                 "image": np.asarray(request.camera_image(), dtype=np.uint8),
-                "robot_positions": _last_frames(request.robot_positions, 3),
+                "robot_positions": last_frames(request.robot_positions, 3),
                 "objects_positions": objects,
-                "gaze": _last_frames(request.gaze, 12),
+                "gaze": last_frames(request.gaze, 12),
                 "target_position": objects[self._target],
                 "target_index": self._target,
                 "subject": self._subject,

@@ -37,6 +37,19 @@ class GraspRequest:
     camera_image: Callable[[], np.ndarray] | None = None
 
 
+TIME_WINDOW = 3  # Frames of history MMIPN takes (T).
+
+
+def last_frames(history: np.ndarray, width: int, count: int = TIME_WINDOW) -> np.ndarray:
+    """The last ``count`` frames of a history, the oldest repeated when it is shorter (at the
+    start of a run), so a planner always gets a full (count, width) window."""
+    history = np.asarray(history, dtype=float).reshape(-1, width)
+    if len(history) == 0:
+        return np.full((count, width), np.nan)
+    pad = np.repeat(history[:1], max(0, count - len(history)), axis=0)
+    return np.concatenate([pad, history])[-count:]
+
+
 class GraspPlanner(abc.ABC):
     """Turns a grasp request into the TCP position to grasp at (m, base frame)."""
 

@@ -10,13 +10,13 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgb8U
 
-from mirage_drake.grasp_planning import GraspPlanner, GraspRequest
+from mirage_drake.grasp_planning import TIME_WINDOW, GraspPlanner, GraspRequest
 from mirage_drake.immutable import Immutable
 from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING
 from mirage_drake.operator_input import OperatorInput
 
 DIRECT, SUPERVISED = 0, 1
-HISTORY_LENGTH = 3  # Frames of robot motion and gaze kept for the planner (MMIPN's T = 3).
+HISTORY_LENGTH = TIME_WINDOW  # Frames of robot motion and gaze kept for the planner.
 
 
 @dataclass(frozen=True)
