@@ -6,6 +6,7 @@
     mirage sim      the tele-grasping task run by a simulated operator, with the metrics
     mirage metrics  the same metrics recomputed from a recording
     mirage dataset  MMIPN samples from the simulated operator doing the task
+    mirage vr-client  stream a recording to a headset server (the network protocol)
 """
 
 from __future__ import annotations
@@ -280,6 +281,10 @@ def build_parser() -> argparse.ArgumentParser:
     dataset.add_argument("--out", type=Path, required=True, help="dataset directory to write")
     dataset.add_argument("--scenario", type=Path, help="scenario YAML file")
     dataset.set_defaults(run=_cmd_dataset)
+
+    from mirage_drake.network.client import add_vr_client_parser
+
+    add_vr_client_parser(commands)
     return parser
 
 

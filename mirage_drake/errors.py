@@ -19,3 +19,7 @@ class PlacementError(MirageError, RuntimeError):
 
 class RecordingError(MirageError, RuntimeError):
     """A session log could not be written or read (missing, not MCAP, closed, no such topic)."""
+
+
+class NetworkError(MirageError, RuntimeError):
+    """A headset connection failed: unreachable server, refused hello, malformed message."""

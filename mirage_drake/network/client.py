@@ -1,0 +1,194 @@
+"""The reference headset client: streams OperatorInput frames (e.g. a recording's) to a server.
+
+``mirage vr-client --replay FILE.mcap --url ws://127.0.0.1:PORT --token T`` plays a session
+log's ``/operator/input`` frames to a running ``NetworkOperatorSource`` at their recorded rate.
+"""
+
+from __future__ import annotations
+
+import argparse
+import threading
+import time
+from collections.abc import Iterable
+from pathlib import Path
+
+from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
+from websockets.sync.client import ClientConnection, connect
+
+from mirage_drake.errors import NetworkError
+from mirage_drake.network.protocol import (
+    SERVER_TYPES,
+    encode_message,
+    hello_message,
+    input_message,
+    safe_decode,
+)
+from mirage_drake.operator_input import OperatorInput
+
+CONNECT_TIMEOUT_S = 5.0
+MAX_SERVER_MESSAGE_BYTES = 64 * 1024
+
+
+class HeadsetClient:
+    """A controlling client: connects, says hello, sends frames with increasing seq.
+
+    A background thread receives the server's ``state`` messages; ``latest_state`` is the
+    newest one (None before the first).
+
+    Raises (from the constructor):
+        NetworkError: The server is unreachable, is not a headset server, or refused the hello
+            (the message gives its reason).
+    """
+
+    def __init__(self, url: str, token: str, client_name: str = "mirage_drake.vr-client",
+                 timeout_s: float = CONNECT_TIMEOUT_S):
+        self.url = url
+        try:
+            self._connection: ClientConnection = connect(
+                url, open_timeout=timeout_s, close_timeout=1.0, compression=None,
+                max_size=MAX_SERVER_MESSAGE_BYTES, ping_interval=None,
+                legacy=True)  # A plain connection, closed by close() (websockets 17 API).
+        except (OSError, TimeoutError, InvalidHandshake, InvalidURI) as e:
+            raise NetworkError(f"Cannot connect to the headset server at {url}: "
+                               f"{e or type(e).__name__}.") from e
+        try:
+            self._connection.send(encode_message(hello_message(token, client_name)))
+            reply, error = safe_decode(self._connection.recv(timeout=timeout_s),
+                                       MAX_SERVER_MESSAGE_BYTES, SERVER_TYPES)
+        except (TimeoutError, ConnectionClosed) as e:
+            self._connection.close()
+            raise NetworkError(f"The headset server at {url} closed the connection without "
+                               f"answering the hello ({type(e).__name__}).") from e
+        if error is not None:
+            self._connection.close()
+            raise NetworkError(f"The server at {url} answered the hello with an invalid "
+                               f"message: {error.reason}.")
+        if reply["type"] == "refused":
+            self._connection.close()
+            raise NetworkError(f"The headset server at {url} refused the connection: "
+                               f"{reply['reason']}.")
+        if reply["type"] != "welcome":
+            self._connection.close()
+            raise NetworkError(f"The server at {url} answered the hello with a "
+                               f"{reply['type']}, not a welcome.")
+        self.welcome = reply
+        self._seq = 0
+        self._lock = threading.Lock()
+        self._latest_state: dict | None = None
+        self._receiver = threading.Thread(target=self._Receive, daemon=True,
+                                          name="HeadsetClient receiver")
+        self._receiver.start()
+
+    @property
+    def latest_state(self) -> dict | None:
+        with self._lock:
+            return self._latest_state
+
+    @property
+    def seq(self) -> int:
+        """The seq of the last frame sent (0 before the first)."""
+        return self._seq
+
+    def send(self, frame: OperatorInput, t: float | None = None) -> int:
+        """Sends ``frame`` with the next seq (``t``: client clock, default monotonic time).
+
+        Returns the seq. Raises NetworkError when the connection is closed.
+        """
+        self._seq += 1
+        self.send_raw(encode_message(input_message(
+            self._seq, frame, time.monotonic() if t is None else t)))
+        return self._seq
+
+    def send_raw(self, data: bytes | str) -> None:
+        """Sends bytes as they are (tests send malformed messages this way)."""
+        try:
+            self._connection.send(data)
+        except ConnectionClosed as e:
+            raise NetworkError(f"The headset server at {self.url} closed the connection: "
+                               f"{e}.") from e
+
+    def close(self) -> None:
+        self._connection.close()
+        self._receiver.join(timeout=2.0)
+
+    def __enter__(self) -> HeadsetClient:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _Receive(self) -> None:
+        try:
+            for data in self._connection:
+                message, error = safe_decode(data, MAX_SERVER_MESSAGE_BYTES, SERVER_TYPES)
+                if error is None and message["type"] == "state":
+                    with self._lock:
+                        self._latest_state = message
+        except ConnectionClosed:
+            pass
+
+
+def recording_frames(path: str | Path, topic: str = "/operator/input"
+                     ) -> list[tuple[float, OperatorInput]]:
+    """(log time in s, frame) of a recording's topic, in time order."""
+    from mirage_drake.recording import decode_operator_input, read_recording
+
+    return [(t, decode_operator_input(m)) for t, m in read_recording(path).messages(topic)]
+
+
+def stream_frames(frames: Iterable[tuple[float, OperatorInput]], url: str, token: str,
+                  rate: float | None = None, realtime: bool = True) -> int:
+    """Sends (time, frame) pairs with increasing seq; returns how many were sent.
+
+    ``realtime``: frames leave at their time stamps (or every 1/``rate`` s when ``rate`` is
+    given); otherwise as fast as possible (the server drops what exceeds its rate cap).
+    """
+    frames = list(frames)
+    sent = 0
+    with HeadsetClient(url, token) as client:
+        start = time.monotonic()
+        t0 = frames[0][0] if frames else 0.0
+        for i, (t, frame) in enumerate(frames):
+            if realtime:
+                due = start + (i / rate if rate else t - t0)
+                delay = due - time.monotonic()
+                if delay > 0:
+                    time.sleep(delay)
+            client.send(frame)
+            sent += 1
+    return sent
+
+
+def stream_recording(path: str | Path, url: str, token: str, rate: float | None = None,
+                     realtime: bool = True) -> int:
+    """Streams a recording's ``/operator/input`` frames to ``url``; returns how many were sent.
+
+    Raises:
+        RecordingError: The file cannot be read or has no such topic.
+        NetworkError: The server is unreachable, refused the hello, or closed the connection.
+    """
+    return stream_frames(recording_frames(path), url, token, rate=rate, realtime=realtime)
+
+
+def add_vr_client_parser(subparsers) -> argparse.ArgumentParser:
+    """Adds ``vr-client`` to the ``mirage`` CLI's subparsers; returns its parser."""
+    parser = subparsers.add_parser(
+        "vr-client", help="stream a recording's operator input to a headset server")
+    parser.add_argument("--replay", required=True, metavar="FILE.mcap",
+                        help="session log whose /operator/input frames are sent")
+    parser.add_argument("--url", required=True, help="server URL, e.g. ws://127.0.0.1:8765")
+    parser.add_argument("--token", required=True, help="the server's shared token")
+    parser.add_argument("--rate", type=float, default=None,
+                        help="send at this rate (Hz) instead of the recorded time stamps")
+    parser.add_argument("--as-fast-as-possible", action="store_true",
+                        help="do not pace the frames (the server's rate cap drops the excess)")
+    parser.set_defaults(run=run_vr_client)
+    return parser
+
+
+def run_vr_client(args: argparse.Namespace) -> int:
+    """The ``vr-client`` command; errors are NetworkError/RecordingError (one line each)."""
+    sent = stream_recording(args.replay, args.url, args.token, rate=args.rate,
+                            realtime=not args.as_fast_as_possible)
+    print(f"Sent {sent} frames from {args.replay} to {args.url}.")
+    return 0

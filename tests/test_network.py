@@ -1,0 +1,445 @@
+"""Headset input over the network: protocol, server rules, and a streamed teleop session.
+
+Everything runs on 127.0.0.1 with ephemeral ports; every wait has a deadline.
+"""
+
+import math
+import shutil
+import threading
+import time
+
+import msgpack
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from pydrake.systems.analysis import Simulator
+
+from mirage_drake.errors import NetworkError
+from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
+from mirage_drake.network import protocol
+from mirage_drake.network.client import HeadsetClient, stream_frames
+from mirage_drake.operator_input import OperatorInput
+from mirage_drake.scenario import LoadScenario
+from mirage_drake.systems.network_operator_source import NetworkOperatorSource
+from mirage_drake.teleop import MakeTeleopDiagram
+
+TOKEN = "test-token"
+HAND_START = np.array([0.0, 1.2, 0.3])
+
+
+def wait_until(predicate, timeout_s=3.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.005)
+    return predicate()
+
+
+@pytest.fixture
+def source():
+    dut = NetworkOperatorSource(token=TOKEN, stale_after_s=0.3)
+    yield dut
+    dut.Close()
+
+
+def frame(**kwargs):
+    return OperatorInput(controller_position=HAND_START, **kwargs)
+
+
+# --- Protocol -----------------------------------------------------------------------------
+
+
+def test_every_message_type_round_trips():
+    """encode -> decode gives back each message type's fields."""
+    sample = OperatorInput(time=1.5, controller_position=np.array([0.1, 1.2, 0.3]),
+                           controller_orientation=np.array([0.0, 0.0, 1.0, 0.0]), grip=True,
+                           head_position=np.array([0.0, 1.7, 0.0]), tracking_valid=False)
+    messages = [
+        protocol.hello_message(TOKEN, "quest"),
+        protocol.welcome_message(max_rate_hz=200.0, stale_after_s=0.25),
+        protocol.refused_message("wrong token"),
+        protocol.input_message(7, sample, t=12.25),
+        protocol.state_message(3.0, [0.1, -1.2, 1.0, 0.0, 1.5, 0.0], 0.085, 1.0, "grasping"),
+    ]
+    for message in messages:
+        decoded = protocol.decode_message(protocol.encode_message(message))
+        for key, value in message.items():
+            assert decoded[key] == pytest.approx(value), key
+    decoded = protocol.decode_message(protocol.encode_message(messages[3]))
+    back = protocol.input_to_operator_input(decoded)
+    assert back.time == 12.25 and back.grip and not back.tracking_valid
+    np.testing.assert_array_equal(back.controller_orientation, sample.controller_orientation)
+
+
+def test_another_major_version_is_refused_with_a_reason():
+    """A hello with v=2 gets a refused message that names the version."""
+    assert protocol.safe_decode(msgpack.packb({"v": 2, "type": "hello"}))[1].kind == "version"
+
+
+NASTY_FLOATS = st.sampled_from([math.nan, math.inf, -math.inf, 1e308, -1e308, 0.0, 1e-320])
+ANY_VALUE = st.recursive(
+    st.none() | st.booleans() | st.integers(min_value=-(2**63), max_value=2**64 - 1)
+    | st.floats(allow_nan=True, allow_infinity=True) | st.text(max_size=20)
+    | st.binary(max_size=20),
+    lambda children: st.lists(children, max_size=8)
+    | st.dictionaries(st.text(max_size=8), children, max_size=5),
+    max_leaves=20)
+
+
+@st.composite
+def mutated_inputs(draw):
+    base = protocol.input_message(draw(st.integers(0, 2**64 - 1)), frame(grip=True), t=1.0)
+    for key in draw(st.lists(st.sampled_from(sorted(base)), max_size=4, unique=True)):
+        choice = draw(st.integers(0, 4))
+        if choice == 0:
+            base[key] = draw(NASTY_FLOATS)
+        elif choice == 1 and isinstance(base[key], list):
+            base[key] = [draw(NASTY_FLOATS) for _ in base[key]]
+        elif choice == 2:
+            base[key] = [0.0] * draw(st.integers(0, 2000))  # Huge or short arrays.
+        elif choice == 3:
+            base[key] = draw(ANY_VALUE)  # Wrong types.
+        else:
+            del base[key]
+    return base
+
+
+def _check_decoder_on(data):
+    message, error = protocol.safe_decode(data, max_bytes=None)
+    assert (message is None) != (error is None)
+    if message is not None and message["type"] == "input":
+        assert protocol.input_to_operator_input(message).is_finite()
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.binary(max_size=512))
+def test_fuzzed_bytes_never_raise_out_of_the_decoder(data):
+    """Random bytes: the decoder returns a message or an error, never raises."""
+    _check_decoder_on(data)
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(mutated_inputs())
+def test_fuzzed_input_messages_never_give_a_non_finite_frame(message):
+    """NaN, inf, 1e308, huge arrays, wrong types in an input: no exception, no bad frame."""
+    _check_decoder_on(msgpack.packb(message, use_bin_type=True))
+
+
+@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(ANY_VALUE)
+def test_fuzzed_msgpack_values_never_raise_out_of_the_decoder(value):
+    """Any msgpack value, or a map with it as an input field, decodes or errors cleanly."""
+    _check_decoder_on(msgpack.packb(value, use_bin_type=True))
+    _check_decoder_on(msgpack.packb({"v": 1, "type": "input", "seq": 1, "t": value}))
+
+
+# --- Server rules -------------------------------------------------------------------------
+
+
+def test_missing_or_wrong_token_is_refused(source):
+    """No token or a wrong one: refused with a one-line reason, never connected."""
+    with pytest.raises(NetworkError, match="wrong token"):
+        HeadsetClient(source.url, "not-the-token")
+    with pytest.raises(NetworkError, match="refused.*token"):
+        HeadsetClient(source.url, "")
+    assert not source.server.IsConnected() and source.server.RefusedCount() == 2
+
+
+def test_unreachable_server_gives_a_network_error():
+    """Nothing listening: a NetworkError, not a websockets traceback."""
+    dut = NetworkOperatorSource(token=TOKEN)
+    url = dut.url
+    dut.Close()
+    with pytest.raises(NetworkError, match="Cannot connect"):
+        HeadsetClient(url, TOKEN, timeout_s=1.0)
+
+
+def test_hello_of_another_major_version_is_refused_with_a_reason(source):
+    """A v=2 hello over the wire: refused, the reason names both versions, then closed."""
+    from websockets.sync.client import connect
+
+    with connect(source.url, open_timeout=5) as websocket:
+        websocket.send(msgpack.packb({"v": 2, "type": "hello", "token": TOKEN}))
+        reply = protocol.decode_message(websocket.recv(timeout=5))
+    assert reply["type"] == "refused"
+    assert "version 2" in reply["reason"] and "speaks 1" in reply["reason"]
+    assert not source.server.IsConnected()
+
+
+def test_second_controlling_client_is_refused_while_the_first_is_connected(source):
+    """One controller at a time; once it leaves another may connect."""
+    first = HeadsetClient(source.url, TOKEN)
+    with pytest.raises(NetworkError, match="another client is in control"):
+        HeadsetClient(source.url, TOKEN)
+    first.close()
+    assert wait_until(lambda: not source.server.IsConnected())
+    HeadsetClient(source.url, TOKEN).close()
+
+
+def _sample(simulator, dut):
+    context = simulator.get_context()
+    simulator.AdvanceTo(context.get_time() + 1.0 / 90.0)
+    return (dut.get_operator_input_output_port().Eval(context),
+            dut.get_stale_output_port().Eval(context)[0],
+            dut.get_packets_dropped_output_port().Eval(context)[0])
+
+
+def test_stale_stream_releases_the_grip(source):
+    """Frames stop for longer than stale_after_s: the last pose, grip and A released."""
+    simulator = Simulator(source)
+    simulator.Initialize()
+    with HeadsetClient(source.url, TOKEN) as client:
+        client.send(frame(grip=True, button_a=True))
+        assert wait_until(lambda: source.server.Latest() is not None)
+        message, stale, _ = _sample(simulator, source)
+        assert message.grip and message.button_a and stale == 0
+        time.sleep(0.5)
+        message, stale, _ = _sample(simulator, source)
+        assert not message.grip and not message.button_a and stale == 1
+        np.testing.assert_array_equal(message.controller_position, HAND_START)
+        client.send(frame(grip=True))  # The stream resumes.
+        assert wait_until(lambda: source.server.Latest().seq == 2)
+        assert _sample(simulator, source)[0].grip
+    assert wait_until(lambda: not source.server.IsConnected())
+    message, stale, _ = _sample(simulator, source)  # A disconnect is stale at once.
+    assert not message.grip and stale == 1
+
+
+def test_duplicate_and_out_of_order_frames_are_dropped_and_counted(source):
+    """seq <= last seq never reaches the output; each is counted."""
+    simulator = Simulator(source)
+    simulator.Initialize()
+    with HeadsetClient(source.url, TOKEN) as client:
+        for seq, x in [(5, 0.1), (5, 0.2), (3, 0.3), (6, 0.4)]:
+            hand = frame(grip=True)
+            hand = OperatorInput(controller_position=HAND_START + [x, 0, 0], grip=True)
+            client.send_raw(protocol.encode_message(protocol.input_message(seq, hand, t=0)))
+        assert wait_until(lambda: source.server.Latest() is not None
+                          and source.server.Latest().seq == 6)
+        message, _, dropped = _sample(simulator, source)
+    assert message.controller_position[0] == pytest.approx(0.4)
+    assert source.server.DropCounts()["out_of_order"] == 2 and dropped == 2
+
+
+def test_bad_messages_are_counted_and_never_output(source):
+    """NaN, oversized, wrong version, garbage, text frames: dropped, counted, not output."""
+    simulator = Simulator(source)
+    simulator.Initialize()
+    good = protocol.input_message(1, frame(grip=True), t=0)
+    bad = [dict(good, seq=2, controller_position=[math.nan, 0, 0]),
+           dict(good, seq=3, head_orientation=[math.inf, 0, 0, 0]),
+           dict(good, seq=4, v=2), dict(good, seq=5, padding="x" * 5000)]
+    with HeadsetClient(source.url, TOKEN) as client:
+        client.send_raw(protocol.encode_message(good))
+        for message in bad:
+            client.send_raw(msgpack.packb(message))
+        client.send_raw(b"\xc1 not msgpack")
+        client.send_raw("a text frame")
+        assert wait_until(lambda: source.server.PacketsDropped() == 6)
+        message, _, dropped = _sample(simulator, source)
+    assert dropped == 6 and message.is_finite() and source.server.Latest().seq == 1
+    counts = source.server.DropCounts()
+    assert counts["invalid"] == 2 and counts["version"] == 1 and counts["oversized"] == 1
+
+
+def test_messages_beyond_the_rate_cap_are_dropped_and_counted():
+    """A burst far above max_rate_hz: the excess is dropped and counted."""
+    dut = NetworkOperatorSource(token=TOKEN, max_rate_hz=50)
+    try:
+        with HeadsetClient(dut.url, TOKEN) as client:
+            for _ in range(100):
+                client.send(frame())
+            assert wait_until(lambda: dut.server.Latest() is not None
+                              and dut.server.PacketsDropped() > 0)
+            time.sleep(0.1)
+        assert dut.server.DropCounts()["rate"] >= 50
+    finally:
+        dut.Close()
+
+
+def test_state_messages_reach_the_client(source):
+    """Connected robot inputs go back as state messages; unconnected ones are left out."""
+    context = source.CreateDefaultContext()
+    source.GetInputPort("position_measured").FixValue(context, np.arange(6.0))
+    source.GetInputPort("supervised").FixValue(context, [1.0])
+    with HeadsetClient(source.url, TOKEN) as client:
+        simulator = Simulator(source, context)
+        simulator.AdvanceTo(0.05)  # Publishes at t = 0 and 1/30 s.
+        assert wait_until(lambda: client.latest_state is not None)
+        state = client.latest_state
+    assert state["joint_positions"] == list(np.arange(6.0)) and state["supervised"] == 1
+    assert "gripper_opening" not in state
+
+
+# --- A streamed teleop session -------------------------------------------------------------
+
+
+def test_streamed_clutched_hand_motion_moves_the_tcp_like_the_scripted_source():
+    """10 cm hand forward over the network, clutch held: 3 cm TCP along robot +y."""
+    # A long stale time: this checks the mapping, not the stale rule (a loaded CI machine may
+    # pause the streaming thread for a while).
+    source = NetworkOperatorSource(token=TOKEN, stale_after_s=2.0)
+    try:
+        teleop = MakeTeleopDiagram(LoadScenario(data="teleop: {condition: baseline}"),
+                                   source=source)
+        simulator = Simulator(teleop)
+        context = simulator.get_mutable_context()
+        plant = teleop.GetSubsystemByName("station").GetSubsystemByName("plant")
+        plant_context = plant.GetMyContextFromRoot(context)
+
+        def tcp():
+            X = plant.GetFrameByName("flange").CalcPoseInWorld(plant_context)
+            return (X @ X_FLANGE_TCP).translation().copy()
+
+        go, done = threading.Event(), threading.Event()
+
+        def stream():
+            with HeadsetClient(source.url, TOKEN) as client:
+                while not go.is_set() and not done.is_set():
+                    client.send(frame(grip=True))
+                    time.sleep(1 / 90)
+                start = time.monotonic()
+                while not done.is_set():
+                    s = min(1.0, (time.monotonic() - start) / 1.0)
+                    client.send(OperatorInput(controller_position=HAND_START + [0, 0, 0.1 * s],
+                                              grip=True))
+                    time.sleep(1 / 90)
+
+        thread = threading.Thread(target=stream, daemon=True)
+        thread.start()
+        assert wait_until(lambda: source.server.Latest() is not None)
+        simulator.set_target_realtime_rate(1.0)
+        simulator.Initialize()
+        p0 = tcp()
+        simulator.AdvanceTo(0.3)  # The clutch engages at the still hand.
+        go.set()
+        simulator.AdvanceTo(2.8)
+        done.set()
+        thread.join(timeout=2.0)
+        np.testing.assert_allclose(tcp() - p0, [0, 0.03, 0], atol=1e-3)
+        dropped = teleop.GetSubsystemByName("operator_source").get_packets_dropped_output_port()
+        assert dropped.Eval(source.GetMyContextFromRoot(context))[0] == 0
+    finally:
+        source.Close()
+
+
+def test_stream_frames_sends_increasing_seq(source):
+    """The reference client paces frames and numbers them 1, 2, 3, ..."""
+    frames = [(i / 90, frame(grip=True)) for i in range(9)]
+    assert stream_frames(frames, source.url, TOKEN) == 9
+    assert wait_until(lambda: source.server.Latest() is not None
+                      and source.server.Latest().seq == 9)
+    assert source.server.PacketsDropped() == 0
+
+
+# --- The WebXR page -------------------------------------------------------------------------
+
+
+def test_webxr_page_is_served():
+    """The page server answers / with the HTML page and 404 elsewhere."""
+    import urllib.error
+    import urllib.request
+
+    from mirage_drake.network.server import WebXRPageServer
+
+    pages = WebXRPageServer()
+    try:
+        with urllib.request.urlopen(pages.page_url(), timeout=5) as response:
+            assert b"MIRAGE headset client" in response.read()
+        with pytest.raises(urllib.error.HTTPError):
+            urllib.request.urlopen(pages.page_url() + "nothing", timeout=5)
+    finally:
+        pages.Close()
+
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+
+
+@pytest.mark.browser
+@pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed")
+def test_webxr_page_in_a_real_browser_says_hello_and_sends_a_frame(source):
+    """The page's msgpack speaks the protocol: welcome, then a valid frame (head gaze)."""
+    playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+    from mirage_drake.network.server import WebXRPageServer
+
+    pages = WebXRPageServer()
+    simulator = Simulator(source)
+    simulator.Initialize()
+    try:
+        with playwright.sync_playwright() as p:
+            browser = p.chromium.launch(executable_path=CHROMIUM, args=[
+                "--no-sandbox", "--disable-gpu", "--disable-background-networking"])
+            try:
+                page = browser.new_page()
+                page.goto(pages.page_url(source.url, TOKEN))
+                page.click("#connect")
+                page.wait_for_selector("#test:not([disabled])", timeout=10000)
+                page.click("#test")
+                assert wait_until(lambda: source.server.Latest() is not None, 10.0)
+                message, _, dropped = _sample(simulator, source)  # Still connected.
+            finally:
+                browser.close()
+    finally:
+        pages.Close()
+    assert dropped == 0 and message.grip and source.server.Latest().seq == 1
+    np.testing.assert_allclose(message.controller_position, [0, 1.2, 0.3])  # -z -> +z.
+    np.testing.assert_allclose(message.gaze_left_direction, [0, 0, 1])
+    np.testing.assert_allclose(message.gaze_right_origin, [0, 1.7, 0])
+
+
+# --- The vr-client command ------------------------------------------------------------------
+
+
+def _write_recording(path, count=6):
+    from mirage_drake.recording import (
+        OPERATOR_INPUT_SCHEMA,
+        RecordingWriter,
+        encode_operator_input,
+    )
+
+    with RecordingWriter(path) as writer:
+        for i in range(count):
+            hand = OperatorInput(time=i / 90, controller_position=HAND_START + [0, 0, 0.01 * i],
+                                 grip=True)
+            writer.write("/operator/input", i / 90, encode_operator_input(hand),
+                         OPERATOR_INPUT_SCHEMA)
+
+
+def _vr_client_args(argv):
+    import argparse
+
+    from mirage_drake.network.client import add_vr_client_parser
+
+    parser = argparse.ArgumentParser(prog="mirage")
+    add_vr_client_parser(parser.add_subparsers(dest="command"))
+    return parser.parse_args(["vr-client", *argv])
+
+
+def test_vr_client_replays_a_recording(source, tmp_path, capsys):
+    """vr-client --replay sends every /operator/input frame with increasing seq."""
+    _write_recording(tmp_path / "session.mcap")
+    args = _vr_client_args(["--replay", str(tmp_path / "session.mcap"), "--url", source.url,
+                            "--token", TOKEN])
+    assert args.run(args) == 0
+    assert "Sent 6 frames" in capsys.readouterr().out
+    assert wait_until(lambda: source.server.Latest() is not None
+                      and source.server.Latest().seq == 6)
+    np.testing.assert_allclose(source.server.Latest().frame.controller_position,
+                               HAND_START + [0, 0, 0.05])
+
+
+def test_vr_client_errors_are_one_line_network_errors(source, tmp_path):
+    """Refused or unreachable: a NetworkError (the CLI prints it on one line)."""
+    _write_recording(tmp_path / "session.mcap", count=2)
+    refused = _vr_client_args(["--replay", str(tmp_path / "session.mcap"), "--url", source.url,
+                               "--token", "wrong", "--as-fast-as-possible"])
+    with pytest.raises(NetworkError, match="refused the connection: wrong token") as error:
+        refused.run(refused)
+    assert "\n" not in str(error.value)
+    unreachable = _vr_client_args(["--replay", str(tmp_path / "session.mcap"), "--url",
+                                   "ws://127.0.0.1:1", "--token", TOKEN])
+    with pytest.raises(NetworkError, match="Cannot connect") as error:
+        unreachable.run(unreachable)
+    assert "\n" not in str(error.value)
