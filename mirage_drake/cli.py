@@ -146,16 +146,30 @@ def _cmd_teleop(args) -> int:
     scenario = _load_scenario(args)
     scenario.teleop.condition = args.condition
     meshcat = _make_meshcat(args)
-    source = MeshcatTeleopSource(meshcat, calibration=HeadsetCalibration(scenario))
+    if args.source == "network":
+        from mirage_drake.network.server import WebXRPageServer
+        from mirage_drake.systems.network_operator_source import NetworkOperatorSource
+
+        if not args.token:
+            raise MirageError("--source network needs --token: the shared secret the headset "
+                              "app sends in its hello.")
+        source = NetworkOperatorSource(args.host, args.headset_port, token=args.token)
+        page = WebXRPageServer(args.host)
+        print(f"Headset server: {source.url} (protocol: docs/headset_protocol.md)")
+        print(f"WebXR page: {page.page_url(source.url, args.token)}")
+    else:
+        source = MeshcatTeleopSource(meshcat, calibration=HeadsetCalibration(scenario))
     diagram = MakeTeleopDiagram(scenario, meshcat, source)
     simulator = Simulator(diagram)
     simulator.Initialize()
     print(f"Meshcat: {meshcat.web_url()}  (condition {args.condition}; Ctrl-C to stop)")
-    print("Open the page, click into it, and drive with the keys listed in its control panel:")
-    for name in source.button_names:
-        print(f"  {name}")
-    print("or a gamepad: left stick moves, right stick up/down and yaw, right bumper = clutch,"
-          " A = grasp.", flush=True)
+    if args.source == "meshcat":
+        print("Open the page, click into it, and drive with the keys in its control panel:")
+        for name in source.button_names:
+            print(f"  {name}")
+        print("or a gamepad: left stick moves, right stick up/down and yaw, right bumper = "
+              "clutch, A = grasp.")
+    sys.stdout.flush()
     with _replay_to_html(meshcat, args.html):
         _run_in_real_time(simulator, args.duration)
     return 0
@@ -248,6 +262,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_arguments(teleop)
     teleop.add_argument("--condition", choices=("baseline", "va"), default="baseline",
                         help="assistance: none, or virtual admittance (MMIPN comes later)")
+    teleop.add_argument("--source", choices=("meshcat", "network"), default="meshcat",
+                        help="keyboard/gamepad in the Meshcat page, or a headset over the "
+                        "network protocol")
+    teleop.add_argument("--token", help="--source network: the shared token")
+    teleop.add_argument("--host", default="127.0.0.1",
+                        help="--source network: interface to listen on (default: this machine)")
+    teleop.add_argument("--headset-port", type=int, default=0,
+                        help="--source network: WebSocket port (default: a free one)")
     _add_meshcat_arguments(teleop)
     teleop.add_argument("--duration", type=float,
                         help="simulated seconds to run (default: until Ctrl-C)")
