@@ -6,6 +6,7 @@
     mirage sim      the tele-grasping task run by a simulated operator, with the metrics
     mirage metrics  the same metrics recomputed from a recording
     mirage dataset  MMIPN samples from the simulated operator doing the task
+    mirage train    train MMIPN on a dataset; mirage ablation, mirage evaluate: its figures
     mirage vr-client  stream a recording to a headset server (the network protocol)
 """
 
@@ -192,14 +193,9 @@ def _print_summary(summary: dict, as_json: bool) -> None:
 def _cmd_sim(args) -> int:
     from mirage_drake.scenario import ValidateScenario
     from mirage_drake.sim import RunTask
-    from mirage_drake.teleop import MMIPN_CONDITIONS
-
     scenario = _load_scenario(args)
     scenario.teleop.condition = args.condition
     ValidateScenario(scenario)
-    if args.condition in MMIPN_CONDITIONS:
-        raise MirageError(f"Condition '{args.condition}' needs the MMIPN grasp planner, which "
-                          "is not part of this version yet; use --condition baseline or va.")
     if args.blocks < 1:
         raise MirageError(f"--blocks must be at least 1, got {args.blocks}.")
     meshcat = _make_meshcat(args) if (args.meshcat or args.html) else None
@@ -260,8 +256,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     teleop = commands.add_parser("teleop", help="drive the robot from the Meshcat page")
     _add_scenario_arguments(teleop)
-    teleop.add_argument("--condition", choices=("baseline", "va"), default="baseline",
-                        help="assistance: none, or virtual admittance (MMIPN comes later)")
+    teleop.add_argument("--condition", choices=("baseline", "va", "mmipn", "mirage"),
+                        default="baseline", help="the paper's condition (default: baseline)")
     teleop.add_argument("--source", choices=("meshcat", "network"), default="meshcat",
                         help="keyboard/gamepad in the Meshcat page, or a headset over the "
                         "network protocol")
@@ -304,8 +300,13 @@ def build_parser() -> argparse.ArgumentParser:
     dataset.add_argument("--scenario", type=Path, help="scenario YAML file")
     dataset.set_defaults(run=_cmd_dataset)
 
+    from mirage_drake.mmipn.evaluate import add_ablation_parser, add_evaluate_parser
+    from mirage_drake.mmipn.train import add_train_parser
     from mirage_drake.network.client import add_vr_client_parser
 
+    add_train_parser(commands)
+    add_ablation_parser(commands)
+    add_evaluate_parser(commands)
     add_vr_client_parser(commands)
     return parser
 

@@ -71,11 +71,13 @@ def MakeTeleopDiagram(
     dt = scenario.time_step
     if grasp_planner is None:
         if teleop.condition in MMIPN_CONDITIONS:
-            raise MirageError(
-                f"Condition '{teleop.condition}' needs the MMIPN grasp planner, which is not "
-                "part of this version yet; pass grasp_planner=..., or use condition baseline "
-                "or va.")
-        grasp_planner = VerticalGraspPlanner(teleop.grasp.grasp_height)
+            from mirage_drake.mmipn_grasp_planner import MmipnGraspPlanner
+
+            box = teleop.guard.workspace
+            grasp_planner = MmipnGraspPlanner(grasp_height=teleop.grasp.grasp_height,
+                                              workspace=(box[0], box[1], box[2], box[3]))
+        else:
+            grasp_planner = VerticalGraspPlanner(teleop.grasp.grasp_height)
     if source is None:
         if meshcat is None:
             raise MirageError("MakeTeleopDiagram needs an operator source: pass source=... "

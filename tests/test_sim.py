@@ -86,9 +86,3 @@ def test_a_killed_run_leaves_a_readable_recording(tmp_path):
     assert len(joints) > 100 and joints[-1][0] > 1.0
     summary = MetricsFromRecording(str(path))
     assert summary["hand_path_length_m"] >= 0 and summary["sim_time_s"] > 1.0
-
-
-def test_mmipn_conditions_fail_clearly_until_mmipn_exists(capsys):
-    """`--condition mmipn` exits 2 with a message, not a traceback."""
-    assert main(["sim", "--condition", "mmipn"]) == 2
-    assert "MMIPN" in capsys.readouterr().err

@@ -23,12 +23,14 @@ def ramp(t, t0, t1):
 class Rig:
     """A teleop diagram with helpers to read the TCP and the cubes."""
 
-    def __init__(self, script, condition="baseline", extra_yaml="", log_commands=False):
+    def __init__(self, script, condition="baseline", extra_yaml="", log_commands=False,
+                 grasp_planner=None):
         from pydrake.systems.framework import DiagramBuilder
 
         scenario = LoadScenario(data=f"teleop: {{condition: {condition}}}\n{extra_yaml}")
         self.scenario = scenario
-        teleop = MakeTeleopDiagram(scenario, source=ScriptedOperatorSource(script))
+        teleop = MakeTeleopDiagram(scenario, source=ScriptedOperatorSource(script),
+                                   grasp_planner=grasp_planner)
         builder = DiagramBuilder()
         self.teleop = builder.AddNamedSystem("teleop", teleop)
         self.log = None
@@ -197,11 +199,12 @@ def test_adversarial_operator_input_never_gives_a_bad_command(condition):
     assert np.all(np.isfinite(rig.tcp()))
 
 
-def test_mmipn_condition_without_a_planner_says_what_is_missing():
-    """Conditions that need MMIPN fail clearly until a planner is given."""
-    scenario = LoadScenario(data="teleop: {condition: mirage}")
-    with pytest.raises(MirageError, match="MMIPN grasp planner"):
-        MakeTeleopDiagram(scenario, source=ScriptedOperatorSource(lambda t: OperatorInput()))
+def test_a_missing_mmipn_checkpoint_says_what_to_do(tmp_path):
+    """An MMIPN planner without its checkpoint fails with the commands that make one."""
+    from mirage_drake.mmipn_grasp_planner import MmipnGraspPlanner
+
+    with pytest.raises(MirageError, match="mirage train"):
+        MmipnGraspPlanner(tmp_path / "missing.pt")
 
 
 def test_a_hand_step_moves_the_tcp_once_and_it_stays():

@@ -1,0 +1,258 @@
+"""Metrics, baselines, the modality ablation (the paper's Table 1) and checkpoint evaluation.
+
+Metrics, on estimates and true target positions (m in, mm out):
+
+- ``mae_mm``: mean absolute error over samples *and coordinates*, mean |e_xyz| (mm): the
+  training loss (L1), as Keras' MAE that the paper's numbers appear to use.
+- ``mse_mm2``: mean squared error over samples and coordinates (mm^2).
+- ``mape_pct``: mean over samples of |e| / |p_true| (Euclidean norms, robot base frame), in %.
+  The paper does not define its MAPE; its values (11.8 % at 15.2 mm MAE) are far above
+  |e| / |p| for targets ~0.5 m from the base, so it is probably Keras' per-coordinate
+  mean |e_i| / |p_i|, which explodes when a coordinate is near 0 (x crosses 0 on the table, the
+  cubes' z is 2.5 cm). We report the norm-based ratio, which stays finite; the per-coordinate
+  one is ``per_coordinate_mape_pct`` for comparison, not in the JSON.
+- ``selection_accuracy``: the share of samples whose estimate is nearer the true target cube than
+  any other candidate object.
+
+Baselines (no learning): ``vertical`` (straight below the gripper: the last robot x, y and the
+objects' mean height, what the system does without MMIPN), ``nearest_gripper`` (the object
+nearest the last robot position), ``nearest_gaze`` (the object with the least mean distance to
+the gaze rays, both eyes and all T frames, rays taken to the robot frame with the dataset's
+headset-to-robot calibration).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+
+from mirage_drake.errors import MirageError
+from mirage_drake.mmipn.dataset import GazeRaysInRobotFrame, SubsetArrays, load_dataset
+from mirage_drake.mmipn.model import MODALITIES
+from mirage_drake.mmipn.train import SPLITS, load_checkpoint, predict, split_indices, train
+
+DEFAULT_CHECKPOINT = Path(__file__).with_name("default_mmipn.pt")
+METRIC_KEYS = ("mae_mm", "mse_mm2", "mape_pct", "selection_accuracy")
+BASELINES = ("vertical", "nearest_gripper", "nearest_gaze")
+_PAPER_NAMES = {None: ("MMIPN", "all modalities"), "gaze": ("MMIPN-1", "without gaze"),
+                "robot": ("MMIPN-2", "without robot's action"),
+                "objects": ("MMIPN-3", "without object positions"),
+                "image": ("MMIPN-4", "without observing image")}
+
+
+def per_coordinate_mape_pct(estimate: np.ndarray, true: np.ndarray) -> float:
+    """Keras-style MAPE, mean |e_i| / max(|p_i|, 1e-7) over samples and coordinates (%)."""
+    true = np.asarray(true, dtype=float)
+    return float(100 * np.mean(np.abs(np.asarray(estimate) - true)
+                               / np.maximum(np.abs(true), 1e-7)))
+
+
+def selection_accuracy(estimate: np.ndarray, objects_positions: np.ndarray,
+                       target_index: np.ndarray) -> float:
+    """Share of samples whose estimate is nearest the target among the objects (0..1)."""
+    d = np.linalg.norm(np.asarray(objects_positions) - np.asarray(estimate)[:, None], axis=-1)
+    return float(np.mean(d.argmin(axis=1) == np.asarray(target_index)))
+
+
+def metrics(estimate: np.ndarray, arrays: dict) -> dict:
+    """The four metrics of ``estimate`` (N, 3) (m) against ``arrays`` (see the module docs)."""
+    true = np.asarray(arrays["target_position"], dtype=float)
+    error = np.asarray(estimate, dtype=float) - true
+    return {
+        "mae_mm": float(np.abs(error).mean() * 1000),
+        "mse_mm2": float((error ** 2).mean() * 1e6),
+        "mape_pct": float(100 * np.mean(np.linalg.norm(error, axis=1)
+                                        / np.maximum(np.linalg.norm(true, axis=1), 1e-9))),
+        "selection_accuracy": selection_accuracy(estimate, arrays["objects_positions"],
+                                                 arrays["target_index"]),
+    }
+
+
+def vertical_baseline(arrays: dict) -> np.ndarray:
+    """Straight below the last robot position, at the objects' mean height (N, 3)."""
+    estimate = np.array(arrays["robot_positions"][:, -1], dtype=float)
+    estimate[:, 2] = np.asarray(arrays["objects_positions"])[:, :, 2].mean(axis=1)
+    return estimate
+
+
+def nearest_gripper_baseline(arrays: dict) -> np.ndarray:
+    """The object nearest the last robot position (N, 3)."""
+    objects = np.asarray(arrays["objects_positions"], dtype=float)
+    d = np.linalg.norm(objects - np.asarray(arrays["robot_positions"])[:, -1:], axis=-1)
+    return objects[np.arange(len(objects)), d.argmin(axis=1)]
+
+
+def gaze_ray_distances(arrays: dict) -> np.ndarray:
+    """Mean distance (m) of each object to the gaze rays (both eyes, all frames): (N, n).
+
+    A point behind a ray's origin is measured to the origin.
+    """
+    origins, directions = GazeRaysInRobotFrame(arrays)  # (N, T, 2, 3)
+    N = origins.shape[0]
+    origins = origins.reshape(N, 1, -1, 3)
+    directions = directions.reshape(N, 1, -1, 3)
+    objects = np.asarray(arrays["objects_positions"], dtype=float)[:, :, None]  # (N, n, 1, 3)
+    offset = objects - origins
+    along = np.maximum((offset * directions).sum(axis=-1, keepdims=True), 0.0)
+    return np.linalg.norm(offset - along * directions, axis=-1).mean(axis=-1)
+
+
+def nearest_gaze_baseline(arrays: dict) -> np.ndarray:
+    """The object nearest the gaze rays (N, 3)."""
+    objects = np.asarray(arrays["objects_positions"], dtype=float)
+    return objects[np.arange(len(objects)), gaze_ray_distances(arrays).argmin(axis=1)]
+
+
+def baselines(arrays: dict) -> dict:
+    """The metrics of the three baselines on ``arrays``."""
+    return {"vertical": metrics(vertical_baseline(arrays), arrays),
+            "nearest_gripper": metrics(nearest_gripper_baseline(arrays), arrays),
+            "nearest_gaze": metrics(nearest_gaze_baseline(arrays), arrays)}
+
+
+def _arrays(data) -> dict:
+    return data if isinstance(data, dict) else load_dataset(data)
+
+
+def evaluate(data, model_path=None) -> dict:
+    """A checkpoint and the baselines on every sample of ``data`` (a directory or arrays).
+
+    Returns:
+        ``{"model": {mae_mm, mse_mm2, mape_pct, selection_accuracy}, "baselines":
+        {"vertical": {...}, "nearest_gripper": {...}, "nearest_gaze": {...}}}``.
+    """
+    model_path = Path(model_path) if model_path is not None else DEFAULT_CHECKPOINT
+    if not model_path.exists():
+        if model_path == DEFAULT_CHECKPOINT:
+            raise MirageError(
+                f"No packaged MMIPN checkpoint at {DEFAULT_CHECKPOINT}. Train one with "
+                f"`mirage train --data DIR --out {DEFAULT_CHECKPOINT}` or pass --model MODEL.pt.")
+        raise MirageError(f"MMIPN checkpoint {model_path} does not exist (make one with "
+                          "`mirage train --data DIR --out MODEL.pt`).")
+    arrays = _arrays(data)
+    model, _, _ = load_checkpoint(model_path)
+    return {"model": metrics(predict(model, arrays), arrays), "baselines": baselines(arrays)}
+
+
+def ablation(data, epochs: int = 100, seed: int = 0, *, split: str = "sample",
+             val_fraction: float = 0.2, batch: int = 8, lr: float = 0.005,
+             include_select: bool = True, progress: bool = False) -> dict:
+    """The paper's modality ablation: the full model and the four pruned ones (and the select
+    variant) trained with the same settings on the same split, tested on the held-out part.
+
+    Returns:
+        ``{"rows": [...], "split": ..., "n_train": ..., "n_test": ..., "epochs": ...,
+        "seed": ...}``; each row has ``model``, ``modality``, ``kind`` ("model" or
+        "baseline"), ``wall_s`` (training, s; None for baselines) and the four metrics. The
+        baselines are rows too, on the same held-out samples.
+    """
+    arrays = _arrays(data)
+    train_idx, test_idx = split_indices(arrays, split, val_fraction, seed)
+    test = SubsetArrays(arrays, test_idx)
+    rows = []
+    runs = [(drop, "mmipn") for drop in (None, "gaze", "robot", "objects", "image")]
+    if include_select:
+        runs.append((None, "select"))
+    for drop, variant in runs:
+        name, modality = _PAPER_NAMES[drop]
+        if variant == "select":
+            name, modality = "MMIPN-select", "all modalities, attention over the objects"
+        model, history = train(arrays, drop=drop, epochs=epochs, batch=batch, lr=lr, seed=seed,
+                               variant=variant, indices=(train_idx, test_idx),
+                               progress=progress)
+        rows.append({"model": name, "modality": modality, "kind": "model",
+                     "wall_s": history["wall_s"],
+                     **metrics(predict(model, arrays, test_idx), test)})
+    for name, values in baselines(test).items():
+        rows.append({"model": name, "modality": "baseline (no learning)", "kind": "baseline",
+                     "wall_s": None, **values})
+    return {"rows": rows, "split": split, "n_train": int(len(train_idx)),
+            "n_test": int(len(test_idx)), "epochs": epochs, "seed": seed}
+
+
+def format_table(rows) -> str:
+    """The paper-style table (Model, Modality, MAE, MSE, MAPE, plus selection accuracy).
+
+    ``rows``: the list ``ablation(...)["rows"]`` or the whole ``ablation`` result.
+    """
+    if isinstance(rows, dict):
+        rows = rows["rows"]
+    header = f"{'Model':<16} {'Modality':<44} {'MAE (mm)':>9} {'MSE (mm^2)':>11} " \
+             f"{'MAPE':>8} {'select':>7}"
+    lines = [header, "-" * len(header)]
+    for i, row in enumerate(rows):
+        if i and row["kind"] == "baseline" and rows[i - 1]["kind"] != "baseline":
+            lines.append("-" * len(header))
+        lines.append(f"{row['model']:<16} {row['modality'][:44]:<44} {row['mae_mm']:9.1f} "
+                     f"{row['mse_mm2']:11.1f} {row['mape_pct']:7.2f}% "
+                     f"{100 * row['selection_accuracy']:6.1f}%")
+    return "\n".join(lines)
+
+
+def _json_safe(value):
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_json_safe(v) for v in value]
+    return value
+
+
+# ---------------------------------------------------------------------------------------------
+# CLI hooks.
+
+def add_ablation_parser(subparsers) -> argparse.ArgumentParser:
+    """Adds ``mirage ablation``; sets ``run=run_ablation``."""
+    parser = subparsers.add_parser("ablation", help="the MMIPN modality ablation (Table 1)")
+    parser.add_argument("--data", type=Path, required=True, help="dataset directory")
+    parser.add_argument("--epochs", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--split", choices=SPLITS, default="sample")
+    parser.add_argument("--no-select", action="store_true", help="skip the select variant")
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    parser.set_defaults(run=run_ablation)
+    return parser
+
+
+def run_ablation(args: argparse.Namespace) -> int:
+    result = ablation(args.data, epochs=args.epochs, seed=args.seed, split=args.split,
+                      include_select=not args.no_select, progress=not args.json)
+    if args.json:
+        print(json.dumps(_json_safe(result)))
+    else:
+        print(f"held-out by {result['split']}: {result['n_train']} training, "
+              f"{result['n_test']} test samples, {result['epochs']} epochs, seed {result['seed']}")
+        print(format_table(result["rows"]))
+    return 0
+
+
+def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
+    """Adds ``mirage evaluate``; sets ``run=run_evaluate``."""
+    parser = subparsers.add_parser("evaluate", help="an MMIPN checkpoint against the baselines")
+    parser.add_argument("--data", type=Path, required=True, help="dataset directory")
+    parser.add_argument("--model", type=Path, help=f"checkpoint (default: {DEFAULT_CHECKPOINT})")
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    parser.set_defaults(run=run_evaluate)
+    return parser
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    result = evaluate(args.data, args.model)
+    if args.json:
+        print(json.dumps(_json_safe(result)))
+        return 0
+    rows = [{"model": "model", "modality": str(args.model or DEFAULT_CHECKPOINT),
+             "kind": "model", **result["model"]}]
+    rows += [{"model": name, "modality": "baseline (no learning)", "kind": "baseline", **values}
+             for name, values in result["baselines"].items()]
+    print(format_table(rows))
+    return 0
+
+
+__all__ = ["MODALITIES", "METRIC_KEYS", "BASELINES", "ablation", "evaluate", "format_table",
+           "metrics", "selection_accuracy", "baselines"]

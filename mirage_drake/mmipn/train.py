@@ -1,0 +1,294 @@
+"""Training MMIPN as the paper does (L1 loss, Adam, lr 0.005, batch 8, 100 epochs), seeded.
+
+``train`` splits the data (by sample or by subject), fits the normalisation on the training part,
+trains, and records the training and held-out MAE per epoch. ``save_checkpoint`` /
+``load_checkpoint`` store the configuration, normalisation and weights as plain tensors, dicts,
+lists and strings, so ``torch.load(path, weights_only=True)`` reads them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from mirage_drake.errors import MirageError
+from mirage_drake.mmipn.dataset import (
+    ComputeNormalisation,
+    DatasetError,
+    MmipnDataset,
+    SubsetArrays,
+    load_dataset,
+)
+from mirage_drake.mmipn.model import (
+    MODALITIES,
+    BuildModel,
+    MmipnConfig,
+    ModalitiesWithout,
+    ModelConfigError,
+    ModelInputs,
+)
+
+CHECKPOINT_FORMAT = "mirage_drake.mmipn.checkpoint"
+CHECKPOINT_VERSION = 1
+SPLITS = ("sample", "subject")
+
+
+def _arrays(data) -> dict:
+    if isinstance(data, dict):
+        return data
+    return load_dataset(data)
+
+
+def split_indices(arrays: dict, split: str = "sample", val_fraction: float = 0.2,
+                  seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Training and held-out sample indices (sorted), reproducible from ``seed``.
+
+    ``"sample"`` holds out round(val_fraction N) random samples; ``"subject"`` holds out whole
+    subjects: round(val_fraction S) of the S subjects, at least one, at most S - 1.
+    """
+    if split not in SPLITS:
+        raise MirageError(f"split must be one of {SPLITS}, got {split!r}.")
+    if not 0.0 < val_fraction < 1.0:
+        raise MirageError(f"val_fraction must be in (0, 1), got {val_fraction}.")
+    n = len(arrays["subject"])
+    rng = np.random.default_rng(seed)
+    if split == "sample":
+        n_test = min(max(1, int(round(val_fraction * n))), n - 1)
+        if n < 2:
+            raise DatasetError("A held-out split needs at least 2 samples.")
+        test = rng.permutation(n)[:n_test]
+    else:
+        subjects = np.unique(arrays["subject"])
+        if len(subjects) < 2:
+            raise DatasetError("The by-subject split needs at least 2 subjects; the data has "
+                               f"{len(subjects)}. Use split='sample'.")
+        n_test = min(max(1, int(round(val_fraction * len(subjects)))), len(subjects) - 1)
+        held_out = rng.permutation(subjects)[:n_test]
+        test = np.flatnonzero(np.isin(arrays["subject"], held_out))
+    is_test = np.zeros(n, bool)
+    is_test[test] = True
+    return np.flatnonzero(~is_test), np.flatnonzero(is_test)
+
+
+@contextlib.contextmanager
+def _deterministic(threads: int | None):
+    """Deterministic algorithms and (if given) a torch thread count, both restored after.
+
+    One thread is the default: this small network trains 20-40x faster on one thread than on
+    two when the cores are shared (measured under load), and one thread fixes the reduction
+    order.
+    """
+    previous = torch.are_deterministic_algorithms_enabled()
+    previous_threads = torch.get_num_threads()
+    torch.use_deterministic_algorithms(True)
+    if threads is not None:
+        torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        torch.use_deterministic_algorithms(previous)
+        torch.set_num_threads(previous_threads)
+
+
+def _progress(epoch: int, epochs: int, train_loss: float, val_loss: float | None,
+              start: float, stream) -> None:
+    width = 30
+    done = int(width * epoch / epochs)
+    val = f" val MAE {val_loss * 1000:7.2f} mm" if val_loss is not None else ""
+    stream.write(f"\r[{'#' * done}{'.' * (width - done)}] epoch {epoch:3d}/{epochs} "
+                 f"train MAE {train_loss * 1000:7.2f} mm{val} {time.perf_counter() - start:5.1f} s")
+    if epoch == epochs:
+        stream.write("\n")
+    stream.flush()
+
+
+def predict(model: torch.nn.Module, arrays: dict, indices=None, batch: int = 64) -> np.ndarray:
+    """The model's estimates (m, robot frame) for the samples at ``indices`` (default: all).
+
+    Images of another size than the model was trained on are resized to it first.
+    """
+    size = model.config.image_size
+    if "image" in model.config.modalities and arrays["image"].shape[1:3] != (size, size):
+        arrays = {**arrays, "image": np.stack([
+            cv2.resize(im, (size, size), interpolation=cv2.INTER_AREA) for im in arrays["image"]])}
+    dataset = MmipnDataset(arrays)
+    indices = np.arange(len(dataset)) if indices is None else np.asarray(indices)
+    was_training = model.training
+    model.eval()
+    out = []
+    with torch.no_grad():
+        for start in range(0, len(indices), batch):
+            b = dataset.batch(indices[start:start + batch])
+            out.append(model(*ModelInputs(model, b)).numpy())
+    model.train(was_training)
+    return np.concatenate(out) if out else np.zeros((0, 3))
+
+
+def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
+          lr: float = 0.005, seed: int = 0, split: str = "sample", val_fraction: float = 0.2,
+          progress: bool = True, variant: str = "mmipn", modalities=None,
+          selection_loss_weight: float = 0.0, indices=None, config: MmipnConfig | None = None,
+          threads: int | None = 1) -> tuple[torch.nn.Module, dict]:
+    """Trains one MMIPN model with the L1 (MAE) loss and Adam.
+
+    Args:
+        data: A dataset directory or the dict ``load_dataset`` / ``MakeSyntheticDataset`` return.
+        drop: A modality to leave out (the ablation's pruned models), or None.
+        epochs, batch, lr: The paper's 100, 8, 0.005 by default.
+        seed: Seeds the split, the initial weights and the batch order.
+        split: Held-out part by "sample" or by "subject" (see ``split_indices``).
+        val_fraction: Share of samples (or subjects) held out.
+        progress: A plain-text progress bar on stderr.
+        variant: "mmipn" (the paper) or "select" (attention over the objects).
+        modalities: Explicit modality subset (overrides ``drop``).
+        selection_loss_weight: Select variant only: weight of a cross-entropy term on
+            ``target_index`` added to the L1 loss (0: L1 on the soft-weighted position only).
+        indices: (train, test) index arrays to use instead of splitting (the ablation passes
+            the same split to every model).
+        config: A full architecture config (overrides variant / modalities / drop).
+        threads: torch threads while training (restored after); None keeps the current count.
+
+    Returns:
+        The trained model (eval mode) and the history: ``train_loss`` and ``val_loss`` (m, per
+        epoch; val is the held-out MAE), ``train_indices``, ``val_indices``, ``config``,
+        ``normalisation``, ``wall_s``.
+    """
+    arrays = _arrays(data)
+    if epochs < 1 or batch < 1 or lr <= 0:
+        raise MirageError("epochs and batch must be >= 1 and lr > 0.")
+    if indices is None:
+        train_idx, val_idx = split_indices(arrays, split, val_fraction, seed)
+    else:
+        train_idx, val_idx = (np.asarray(i, dtype=np.int64) for i in indices)
+    if config is None:
+        chosen = tuple(modalities) if modalities is not None else ModalitiesWithout(drop)
+        config = MmipnConfig(variant=variant, modalities=chosen,
+                             image_size=int(arrays["image"].shape[1]),
+                             time_window=int(arrays["robot_positions"].shape[1]))
+    normalisation = ComputeNormalisation(SubsetArrays(arrays, train_idx))
+    dataset = MmipnDataset(arrays, normalisation)
+    start = time.perf_counter()
+    history = {"train_loss": [], "val_loss": [], "train_indices": train_idx,
+               "val_indices": val_idx, "config": config.to_dict(),
+               "normalisation": normalisation}
+    generator = torch.Generator().manual_seed(seed)
+    with _deterministic(threads):
+        torch.manual_seed(seed)
+        model = BuildModel(config, normalisation)
+        optimiser = torch.optim.Adam(model.parameters(), lr=lr)
+        loss_fn = torch.nn.L1Loss()
+        for epoch in range(1, epochs + 1):
+            model.train()
+            order = train_idx[torch.randperm(len(train_idx), generator=generator).numpy()]
+            total, count = 0.0, 0
+            for s in range(0, len(order), batch):
+                b = dataset.batch(order[s:s + batch])
+                estimate = model(*ModelInputs(model, b))
+                loss = loss_fn(estimate, b["target_position"])
+                if selection_loss_weight and config.variant == "select":
+                    logits = model.scores(*ModelInputs(model, b))
+                    loss = loss + selection_loss_weight * torch.nn.functional.cross_entropy(
+                        logits, b["target_index"])
+                optimiser.zero_grad()
+                loss.backward()
+                optimiser.step()
+                total += float(loss_fn(estimate.detach(), b["target_position"])) * len(estimate)
+                count += len(estimate)
+            history["train_loss"].append(total / count)
+            val_loss = None
+            if len(val_idx):
+                estimate = predict(model, arrays, val_idx)
+                val_loss = float(np.abs(estimate - arrays["target_position"][val_idx]).mean())
+                history["val_loss"].append(val_loss)
+            if progress:
+                _progress(epoch, epochs, total / count, val_loss, start, sys.stderr)
+    model.eval()
+    history["wall_s"] = time.perf_counter() - start
+    return model, history
+
+
+def save_checkpoint(path: str | os.PathLike, model: torch.nn.Module, config: MmipnConfig | dict,
+                    normalisation: dict) -> Path:
+    """Writes a weights-only-loadable checkpoint (config, normalisation, state dict)."""
+    path = Path(path)
+    config_dict = config.to_dict() if isinstance(config, MmipnConfig) else dict(config)
+    payload = {
+        "format": CHECKPOINT_FORMAT,
+        "format_version": CHECKPOINT_VERSION,
+        "config": config_dict,
+        "normalisation": {k: torch.as_tensor(v, dtype=torch.float32).clone()
+                          for k, v in normalisation.items()},
+        "state_dict": {k: v.detach().clone() for k, v in model.state_dict().items()},
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    torch.save(payload, tmp)
+    os.replace(tmp, path)
+    return path
+
+
+def load_checkpoint(path: str | os.PathLike) -> tuple[torch.nn.Module, MmipnConfig, dict]:
+    """Reads a checkpoint with ``weights_only=True``; returns (model in eval mode, config,
+    normalisation)."""
+    path = Path(path)
+    if not path.exists():
+        raise ModelConfigError(f"MMIPN checkpoint {path} does not exist (make one with "
+                               "`mirage train --data DIR --out MODEL.pt`).")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # torch raises several types for non-checkpoints
+        raise ModelConfigError(f"{path} is not a loadable MMIPN checkpoint: {e}") from e
+    if not isinstance(payload, dict) or payload.get("format") != CHECKPOINT_FORMAT:
+        raise ModelConfigError(f"{path} is not an MMIPN checkpoint (format field).")
+    if payload.get("format_version") != CHECKPOINT_VERSION:
+        raise ModelConfigError(f"{path}: checkpoint version {payload.get('format_version')} is "
+                               f"not the supported {CHECKPOINT_VERSION}.")
+    config = MmipnConfig.from_dict(payload["config"])
+    model = BuildModel(config, payload["normalisation"])
+    model.load_state_dict(payload["state_dict"])
+    model.eval()
+    return model, config, payload["normalisation"]
+
+
+# ---------------------------------------------------------------------------------------------
+# CLI hooks.
+
+def add_train_parser(subparsers) -> argparse.ArgumentParser:
+    """Adds ``mirage train`` to an argparse subparsers object; sets ``run=run_train``."""
+    parser = subparsers.add_parser("train", help="train MMIPN on a grasp-intention dataset")
+    parser.add_argument("--data", type=Path, required=True, help="dataset directory")
+    parser.add_argument("--out", type=Path, required=True, help="checkpoint to write (.pt)")
+    parser.add_argument("--drop", choices=MODALITIES, help="leave one modality out")
+    parser.add_argument("--variant", choices=("mmipn", "select"), default="mmipn",
+                        help="the paper's regression, or attention over the objects")
+    parser.add_argument("--epochs", type=int, default=100)
+    parser.add_argument("--batch", type=int, default=8)
+    parser.add_argument("--lr", type=float, default=0.005)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--split", choices=SPLITS, default="sample",
+                        help="held-out part by sample or by subject")
+    parser.add_argument("--val-fraction", type=float, default=0.2)
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(run=run_train)
+    return parser
+
+
+def run_train(args: argparse.Namespace) -> int:
+    """Trains, saves the checkpoint, prints the held-out MAE; returns the exit status."""
+    model, history = train(args.data, drop=args.drop, epochs=args.epochs, batch=args.batch,
+                           lr=args.lr, seed=args.seed, split=args.split,
+                           val_fraction=args.val_fraction, progress=not args.quiet,
+                           variant=args.variant)
+    save_checkpoint(args.out, model, model.config, history["normalisation"])
+    val = history["val_loss"][-1] * 1000 if history["val_loss"] else float("nan")
+    print(f"wrote {args.out}: held-out MAE {val:.1f} mm ({len(history['val_indices'])} samples, "
+          f"split by {args.split}), trained in {history['wall_s']:.1f} s")
+    return 0

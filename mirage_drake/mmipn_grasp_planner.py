@@ -1,0 +1,68 @@
+"""MmipnGraspPlanner: the grasp target from MMIPN's estimate of the operator's intention.
+
+The ModeSwitcher calls ``Plan`` inside its update event at the grasp request (never in an
+output calculation): the operator's view is rendered then, and one inference runs. The
+supervised executor then moves above the estimate and descends to it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mirage_drake.errors import MirageError
+from mirage_drake.grasp_planning import GraspPlanner, GraspRequest, last_frames
+
+
+def DefaultCheckpoint() -> Path:
+    """The small MMIPN checkpoint shipped in the package (see the README for its recipe)."""
+    from mirage_drake.mmipn.evaluate import DEFAULT_CHECKPOINT
+
+    return Path(DEFAULT_CHECKPOINT)
+
+
+class MmipnGraspPlanner(GraspPlanner):
+    """Grasps at MMIPN's estimate: (x, y) from the network, z at the grasp height.
+
+    The network estimates the intended cube's centre; the TCP grasps at ``grasp_height`` above
+    the table (the pads' middles at a 5 cm cube's middle), like the vertical planner. An
+    estimate that is not finite or falls outside ``workspace`` (x, y, m: [x_min, x_max, y_min,
+    y_max]; a network asked about inputs unlike its training data can answer anything) is not
+    followed: the planner falls back to grasping straight below the gripper and counts it in
+    ``fallbacks``.
+    """
+
+    def __init__(self, checkpoint: str | Path | None = None, *, grasp_height: float = 0.013,
+                 workspace: tuple[float, float, float, float] = (-0.55, 0.55, 0.15, 0.85)):
+        from mirage_drake.mmipn.estimator import MmipnEstimator
+
+        path = Path(checkpoint) if checkpoint is not None else DefaultCheckpoint()
+        if not path.is_file():
+            raise MirageError(
+                f"No MMIPN checkpoint at {path}. Make one with `mirage dataset` and "
+                "`mirage train` (see the README), or pass the path of yours.")
+        self._estimator = MmipnEstimator(path)
+        self._estimator.warmup()
+        self._grasp_height = grasp_height
+        self._workspace = np.asarray(workspace, dtype=float)
+        self.estimates: list[np.ndarray] = []  # Every estimate made, for logs and tests.
+        self.fallbacks = 0  # Estimates not followed (outside the workspace or non-finite).
+
+    def Plan(self, request: GraspRequest) -> np.ndarray:
+        image = None
+        if "image" in self._estimator.config.modalities:  # Render only for a model that looks.
+            if request.camera_image is None:
+                return np.full(3, np.nan)  # Without the view there is no estimate: no grasp.
+            image = request.camera_image()
+        estimate = self._estimator.estimate(
+            image, last_frames(request.robot_positions, 3),
+            np.asarray(request.objects_positions, dtype=float), last_frames(request.gaze, 12))
+        estimate = np.asarray(estimate, dtype=float)
+        self.estimates.append(estimate)
+        x0, x1, y0, y1 = self._workspace
+        if not (np.all(np.isfinite(estimate)) and x0 <= estimate[0] <= x1
+                and y0 <= estimate[1] <= y1):
+            self.fallbacks += 1
+            estimate = request.X_RT.translation()  # Straight below the gripper.
+        return np.array([estimate[0], estimate[1], self._grasp_height])

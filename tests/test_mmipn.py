@@ -1,0 +1,302 @@
+"""MMIPN: dataset format, model variants, training, checkpoints, metrics and baselines."""
+
+import argparse
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from mirage_drake.errors import MirageError
+from mirage_drake.mmipn import dataset as ds
+from mirage_drake.mmipn.estimator import MmipnEstimator
+from mirage_drake.mmipn.evaluate import (
+    BASELINES,
+    DEFAULT_CHECKPOINT,
+    METRIC_KEYS,
+    add_ablation_parser,
+    add_evaluate_parser,
+    baselines,
+    evaluate,
+    format_table,
+    metrics,
+    nearest_gaze_baseline,
+    vertical_baseline,
+)
+from mirage_drake.mmipn.model import MMIPN, MODALITIES, MMIPNSelect, ModelConfigError
+from mirage_drake.mmipn.train import (
+    add_train_parser,
+    load_checkpoint,
+    predict,
+    save_checkpoint,
+    split_indices,
+    train,
+)
+
+SMALL_IMAGE = 32  # pixels; the real input is 160 x 160, the model takes any size
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    return ds.MakeSyntheticDataset(40, seed=1, image_size=SMALL_IMAGE)
+
+
+@pytest.fixture(scope="module")
+def medium():
+    return ds.MakeSyntheticDataset(200, seed=2, image_size=SMALL_IMAGE)
+
+
+def _batch(arrays, n=4):
+    return ds.MmipnDataset(arrays).batch(np.arange(n))
+
+
+def _inputs(b):
+    return [b["image"], b["robot_positions"], b["objects_positions"], b["gaze"]]
+
+
+@pytest.mark.parametrize("cls", [MMIPN, MMIPNSelect])
+@pytest.mark.parametrize("drop", [None, *MODALITIES])
+def test_dropped_modality_does_not_influence_output(tiny, cls, drop):
+    """Every variant outputs (B, 3), and changing a dropped modality's input changes nothing."""
+    if cls is MMIPNSelect and drop == "objects":
+        with pytest.raises(ModelConfigError):
+            MMIPNSelect([m for m in MODALITIES if m != "objects"])
+        return
+    torch.manual_seed(0)
+    model = cls([m for m in MODALITIES if m != drop], ds.ComputeNormalisation(tiny)).eval()
+    if cls is MMIPNSelect:
+        model.train()  # the soft-weighted output; eval mode returns one object's position
+    inputs = _inputs(_batch(tiny))
+    with torch.no_grad():
+        out = model(*inputs)
+    assert out.shape == (4, 3)
+    for k, name in enumerate(("image", "robot", "objects", "gaze")):
+        changed = list(inputs)
+        changed[k] = inputs[k] + 0.3 * torch.randn_like(inputs[k])
+        with torch.no_grad():
+            out_changed = model(*changed)
+        if name == drop:
+            torch.testing.assert_close(out_changed, out, rtol=0, atol=0)
+        else:
+            assert not torch.allclose(out_changed, out), name
+
+
+def test_object_order_does_not_matter(tiny):
+    """The object branch is permutation-invariant: reordering the objects keeps the estimate."""
+    torch.manual_seed(0)
+    model = MMIPN(normalisation=ds.ComputeNormalisation(tiny)).eval()
+    inputs = _inputs(_batch(tiny))
+    permuted = list(inputs)
+    permuted[2] = inputs[2][:, [2, 0, 3, 1]]
+    with torch.no_grad():
+        torch.testing.assert_close(model(*permuted), model(*inputs), rtol=1e-5, atol=1e-6)
+
+
+def test_training_lowers_the_loss(tiny):
+    """A few epochs on a tiny synthetic set lower the training MAE."""
+    _, history = train(tiny, epochs=6, seed=0, progress=False)
+    assert history["train_loss"][-1] < 0.5 * history["train_loss"][0]
+    assert len(history["val_loss"]) == 6
+
+
+def test_training_is_reproducible(tiny):
+    """The same seed gives the same weights and losses; another seed differs."""
+    a, ha = train(tiny, epochs=2, seed=3, progress=False, variant="select")
+    b, hb = train(tiny, epochs=2, seed=3, progress=False, variant="select")
+    c, _ = train(tiny, epochs=2, seed=4, progress=False, variant="select")
+    assert ha["train_loss"] == hb["train_loss"]
+    for key, value in a.state_dict().items():
+        torch.testing.assert_close(b.state_dict()[key], value, rtol=0, atol=0)
+    assert any(not torch.equal(c.state_dict()[k], v) for k, v in a.state_dict().items())
+
+
+@pytest.mark.parametrize("variant,drop", [("mmipn", None), ("mmipn", "gaze"), ("select", None)])
+def test_checkpoint_round_trip(tiny, tmp_path, variant, drop):
+    """A saved checkpoint loads with weights_only=True and gives the same outputs."""
+    model, history = train(tiny, epochs=1, seed=0, progress=False, variant=variant, drop=drop)
+    path = save_checkpoint(tmp_path / "m.pt", model, model.config, history["normalisation"])
+    raw = torch.load(path, weights_only=True)
+    assert raw["config"]["modalities"] == list(model.config.modalities)
+    loaded, config, _ = load_checkpoint(path)
+    assert config == model.config
+    np.testing.assert_array_equal(predict(loaded, tiny), predict(model, tiny))
+    estimator = MmipnEstimator(path)
+    estimator.warmup()
+    estimate = estimator.estimate(tiny["image"][0], tiny["robot_positions"][0],
+                                  tiny["objects_positions"][0], tiny["gaze"][0])
+    assert estimate.shape == (3,)
+    np.testing.assert_allclose(estimate, predict(model, tiny, [0])[0], atol=1e-6)
+
+
+def test_checkpoint_errors(tmp_path):
+    """A missing or foreign checkpoint raises a MirageError naming the file."""
+    with pytest.raises(MirageError, match="does not exist"):
+        load_checkpoint(tmp_path / "none.pt")
+    torch.save({"hello": torch.zeros(1)}, tmp_path / "other.pt")
+    with pytest.raises(MirageError, match="not an MMIPN checkpoint"):
+        load_checkpoint(tmp_path / "other.pt")
+
+
+def test_dataset_write_load_round_trip(tiny, tmp_path):
+    """Written samples read back identically; a second writer appends after them."""
+    meta = ds.DefaultMeta(creator="test", seed=1, profiles=["synthetic"], synthetic=True)
+    ds.WriteDataset(tmp_path, tiny, meta)
+    loaded = ds.load_dataset(tmp_path)
+    for name in ds.SAMPLE_ARRAYS:
+        np.testing.assert_array_equal(loaded[name], tiny[name])
+        assert loaded[name].dtype == tiny[name].dtype
+    np.testing.assert_array_equal(loaded["headset_to_robot_matrix"],
+                                  ds.DEFAULT_HEADSET_TO_ROBOT_MATRIX)
+    with ds.DatasetWriter(tmp_path, meta=meta) as writer:
+        for i in range(3):
+            writer.add({name: tiny[name][i] for name in ds.SAMPLE_ARRAYS})
+    again = ds.load_dataset(tmp_path)
+    assert len(again["subject"]) == len(tiny["subject"]) + 3
+    np.testing.assert_array_equal(again["gaze"][-3:], tiny["gaze"][:3])
+    assert json.loads((tmp_path / "meta.json").read_text())["format_version"] == 1
+    assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_dataset_errors_name_what_is_missing(tiny, tmp_path):
+    """Missing directory, meta, samples or arrays, and bad samples raise clear DatasetErrors."""
+    with pytest.raises(ds.DatasetError, match="does not exist"):
+        ds.load_dataset(tmp_path / "nowhere")
+    with pytest.raises(ds.DatasetError, match="meta.json"):
+        ds.load_dataset(tmp_path)
+    (tmp_path / "meta.json").write_text(json.dumps(ds.DefaultMeta(creator="test")))
+    with pytest.raises(ds.DatasetError, match="no samples.npz"):
+        ds.load_dataset(tmp_path)
+    np.savez(tmp_path / "samples.npz", image=tiny["image"], gaze=tiny["gaze"])
+    with pytest.raises(ds.DatasetError, match="robot_positions"):
+        ds.load_dataset(tmp_path)
+    writer = ds.DatasetWriter(tmp_path / "w")
+    sample = {name: tiny[name][0] for name in ds.SAMPLE_ARRAYS}
+    with pytest.raises(ds.DatasetError, match="gaze"):
+        writer.add({**sample, "gaze": np.zeros((3, 6))})
+    with pytest.raises(ds.DatasetError, match="lacks subject"):
+        writer.add({k: v for k, v in sample.items() if k != "subject"})
+
+
+def test_synthetic_dataset_is_shaped_like_the_real_one():
+    """The synthetic maker gives the documented shapes, dtypes and table region."""
+    arrays = ds.MakeSyntheticDataset(6, seed=0, n_objects=5)
+    assert arrays["image"].shape == (6, 160, 160, 3) and arrays["image"].dtype == np.uint8
+    assert arrays["robot_positions"].shape == (6, 3, 3)
+    assert arrays["objects_positions"].shape == (6, 5, 3)
+    assert arrays["gaze"].shape == (6, 3, 12)
+    objects = arrays["objects_positions"]
+    assert objects[..., 0].min() >= -0.4 and objects[..., 0].max() <= 0.4
+    assert objects[..., 1].min() >= 0.3 and objects[..., 1].max() <= 0.65
+    np.testing.assert_allclose(objects[..., 2], 0.025)
+    np.testing.assert_array_equal(
+        arrays["target_position"], objects[np.arange(6), arrays["target_index"]])
+
+
+def test_nearest_gaze_baseline_finds_the_target(medium):
+    """With the headset-to-robot calibration applied, the gaze rays pick the target cube."""
+    result = metrics(nearest_gaze_baseline(medium), medium)
+    assert result["selection_accuracy"] > 0.9
+
+
+def test_split_by_subject_holds_out_whole_subjects(medium):
+    """The subject split tests on subjects never seen in training; both splits are seeded."""
+    train_idx, test_idx = split_indices(medium, "subject", 0.2, seed=0)
+    assert not set(medium["subject"][train_idx]) & set(medium["subject"][test_idx])
+    assert len(train_idx) + len(test_idx) == 200
+    a = split_indices(medium, "sample", 0.2, seed=5)
+    b = split_indices(medium, "sample", 0.2, seed=5)
+    np.testing.assert_array_equal(a[1], b[1])
+    assert len(a[1]) == 40
+
+
+def test_trained_model_beats_vertical_descent(medium):
+    """On held-out synthetic samples the trained MMIPN has a lower MAE than vertical descent."""
+    model, history = train(medium, epochs=30, seed=0, progress=False)
+    test = ds.SubsetArrays(medium, history["val_indices"])
+    model_mae = metrics(predict(model, test), test)["mae_mm"]
+    vertical_mae = metrics(vertical_baseline(test), test)["mae_mm"]
+    assert model_mae < vertical_mae
+
+
+def test_evaluate_json_has_the_documented_keys(tiny, tmp_path):
+    """evaluate returns exactly the model and three baselines, each with the four metrics."""
+    model, history = train(tiny, epochs=1, seed=0, progress=False)
+    path = save_checkpoint(tmp_path / "m.pt", model, model.config, history["normalisation"])
+    result = evaluate(tiny, path)
+    assert set(result) == {"model", "baselines"}
+    assert set(result["model"]) == set(METRIC_KEYS)
+    assert set(result["baselines"]) == set(BASELINES)
+    for values in result["baselines"].values():
+        assert set(values) == set(METRIC_KEYS)
+    json.dumps(result)
+
+
+def test_evaluate_without_default_checkpoint_says_how_to_make_it(tiny):
+    """Without --model and no packaged checkpoint, evaluate explains how to train one."""
+    if DEFAULT_CHECKPOINT.exists():
+        pytest.skip("a packaged checkpoint exists")
+    with pytest.raises(MirageError, match="mirage train"):
+        evaluate(tiny)
+
+
+def test_metrics_of_a_perfect_estimate(tiny):
+    """The true positions score 0 error and full selection; the table prints every row."""
+    perfect = metrics(tiny["target_position"], tiny)
+    assert perfect == {"mae_mm": 0.0, "mse_mm2": 0.0, "mape_pct": 0.0, "selection_accuracy": 1.0}
+    rows = [{"model": n, "modality": "baseline (no learning)", "kind": "baseline", **v}
+            for n, v in baselines(tiny).items()]
+    table = format_table(rows)
+    assert all(name in table for name in BASELINES)
+
+
+def test_cli_hooks_train_and_evaluate(tiny, tmp_path, capsys):
+    """The train and evaluate hooks parse their flags and run end to end on a tiny dataset."""
+    ds.WriteDataset(tmp_path / "data", tiny, ds.DefaultMeta(creator="test"))
+    parser = argparse.ArgumentParser(prog="mirage")
+    commands = parser.add_subparsers(dest="command", required=True)
+    add_train_parser(commands)
+    add_evaluate_parser(commands)
+    add_ablation_parser(commands)
+    args = parser.parse_args(["train", "--data", str(tmp_path / "data"), "--out",
+                              str(tmp_path / "m.pt"), "--drop", "image", "--epochs", "1",
+                              "--quiet"])
+    assert args.run(args) == 0
+    args = parser.parse_args(["evaluate", "--data", str(tmp_path / "data"), "--model",
+                              str(tmp_path / "m.pt"), "--json"])
+    capsys.readouterr()
+    assert args.run(args) == 0
+    assert set(json.loads(capsys.readouterr().out)) == {"model", "baselines"}
+    args = parser.parse_args(["ablation", "--data", str(tmp_path / "data"), "--epochs", "1"])
+    assert args.epochs == 1 and args.split == "sample"
+
+
+def test_per_subject_files_are_concatenated(tiny, tmp_path):
+    """A directory with one .npz per subject loads as one dataset, in file-name order."""
+    for subject in (0, 1):
+        rows = np.flatnonzero(tiny["subject"] == subject)
+        part = ds.SubsetArrays(tiny, rows)
+        np.savez(tmp_path / f"subject_{subject}.npz",
+                 **{name: part[name] for name in ds.SAMPLE_ARRAYS})
+    (tmp_path / "meta.json").write_text(json.dumps(ds.DefaultMeta(creator="test")))
+    loaded = ds.load_dataset(tmp_path)
+    rows = np.flatnonzero(tiny["subject"] <= 1)
+    np.testing.assert_array_equal(loaded["gaze"], tiny["gaze"][rows])
+
+
+def test_grasp_planner_uses_the_estimate(tiny, tmp_path):
+    """The MMIPN GraspPlanner returns the estimator's position, at the grasp height if given."""
+    from pydrake.math import RigidTransform
+
+    from mirage_drake.grasp_planning import GraspRequest
+    from mirage_drake.mmipn_grasp_planner import MmipnGraspPlanner
+
+    model, history = train(tiny, epochs=1, seed=0, progress=False)
+    path = save_checkpoint(tmp_path / "m.pt", model, model.config, history["normalisation"])
+    request = GraspRequest(time=0.0, X_RT=RigidTransform(tiny["robot_positions"][0, -1]),
+                           objects_positions=tiny["objects_positions"][0],
+                           robot_positions=tiny["robot_positions"][0], gaze=tiny["gaze"][0],
+                           camera_image=lambda: tiny["image"][0])
+    p = MmipnGraspPlanner(path, grasp_height=0.02).Plan(request)
+    expected = predict(model, tiny, [0])[0]
+    np.testing.assert_allclose(p[:2], expected[:2], atol=1e-6)
+    assert p[2] == 0.02

@@ -1,0 +1,77 @@
+"""The MMIPN grasp planner in the teleop diagram: the supervised grasp goes to the estimate."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+from test_teleop_diagram import HAND_START, Rig, _reach_toward
+
+from mirage_drake.mmipn_grasp_planner import DefaultCheckpoint, MmipnGraspPlanner
+from mirage_drake.operator_input import OperatorInput
+from mirage_drake.teleop import HeadsetCalibration
+
+
+def _unit(v):
+    return np.asarray(v) / np.linalg.norm(v)
+
+
+def test_an_estimate_outside_the_workspace_falls_back_to_vertical():
+    """A wild estimate (out of the workspace) is not followed: straight below the gripper."""
+    from pydrake.math import RigidTransform
+
+    from mirage_drake.grasp_planning import GraspRequest
+
+    planner = MmipnGraspPlanner(workspace=(-0.55, 0.55, 0.15, 0.85))
+    request = GraspRequest(time=0.0, X_RT=RigidTransform([0.1, 0.4, 0.2]),
+                           objects_positions=np.zeros((4, 3)), robot_positions=np.zeros((3, 3)),
+                           gaze=np.zeros((3, 12)),
+                           camera_image=lambda: np.zeros((160, 160, 3), np.uint8))
+    for wild in ([0.84, -0.51, 0.02], [np.nan, 0.4, 0.02], [0.1, 2.0, 0.02]):
+        planner._estimator.estimate = lambda *args, wild=wild: np.array(wild)
+        np.testing.assert_allclose(planner.Plan(request), [0.1, 0.4, 0.013])
+    assert planner.fallbacks == 3
+    planner._estimator.estimate = lambda *args: np.array([0.2, 0.5, 0.03])
+    np.testing.assert_allclose(planner.Plan(request), [0.2, 0.5, 0.013])
+    assert planner.fallbacks == 3
+
+
+def test_the_packaged_checkpoint_loads():
+    """The small default checkpoint ships in the package and loads."""
+    assert DefaultCheckpoint().is_file()
+
+
+def test_supervised_grasp_goes_to_the_mmipn_estimate():
+    """Condition mmipn: the A press plans with MMIPN once; the grasp target is its estimate and
+    the TCP descends there."""
+    probe = Rig(lambda t: OperatorInput(controller_position=HAND_START))
+    cube, tcp0 = probe.cube("red"), probe.tcp()
+    reach = _reach_toward(cube[:2], tcp0, probe.scenario)
+    planner = MmipnGraspPlanner(grasp_height=probe.scenario.teleop.grasp.grasp_height)
+    # Eyes where the scenario's operator stands, both looking at the cube (headset frame).
+    calibration = HeadsetCalibration(probe.scenario)
+    eye = np.asarray(probe.scenario.camera.eye_position)
+    left, right = (calibration.A.T @ (eye + [0, dy, 0]) for dy in (0.0315, -0.0315))
+    gaze = {"gaze_left_origin": left, "gaze_right_origin": right,
+            "gaze_left_direction": _unit(calibration.A.T @ (cube - eye)),
+            "gaze_right_direction": _unit(calibration.A.T @ (cube - eye)),
+            "head_position": calibration.A.T @ eye}
+
+    def script(t):
+        return dataclasses.replace(reach(t, button_at=2.6), **gaze)
+
+    rig = Rig(script, condition="mmipn", grasp_planner=planner)
+    lowest = None  # The lowest commanded TCP (the guard's output) during the grasp.
+    teleop_context = rig.teleop.GetMyContextFromRoot(rig.context)
+    while rig.context.get_time() < 7.0:
+        rig.advance(rig.context.get_time() + 0.05)
+        p = rig.teleop.GetOutputPort("X_RT_guarded").Eval(teleop_context).translation().copy()
+        if planner.estimates and (lowest is None or p[2] < lowest[2]):
+            lowest = p
+    assert len(planner.estimates) == 1
+    assert planner.fallbacks == 0
+    estimate = planner.estimates[0]
+    target = rig.teleop.GetOutputPort("grasp_target").Eval(
+        rig.teleop.GetMyContextFromRoot(rig.context))
+    np.testing.assert_allclose(target[:2], estimate[:2])
+    assert target[2] == pytest.approx(rig.scenario.teleop.grasp.grasp_height)
+    np.testing.assert_allclose(lowest, [estimate[0], estimate[1], target[2]], atol=2e-3)
