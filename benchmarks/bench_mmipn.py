@@ -1,0 +1,59 @@
+"""MMIPN on the CPU: inference after warm-up (p50, p99), the cold start apart, and training.
+
+Prints beside the paper's figure (249.3 +- 7.1 ms per inference on an RTX 4060 laptop):
+  - cold start: loading the packaged checkpoint and the first estimate;
+  - warm inference: 200 estimates of the packaged checkpoint on the inputs of real grasp
+    requests' shape (160x160 image, T = 3, 4 objects);
+  - the wall time of a 100-epoch training on 375 samples (the paper's dataset size; synthetic
+    samples here, so only the time means anything).
+
+Run: python benchmarks/bench_mmipn.py [--skip-training]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from mirage_drake.mmipn.dataset import MakeSyntheticDataset
+from mirage_drake.mmipn.estimator import MmipnEstimator
+from mirage_drake.mmipn.train import train
+from mirage_drake.mmipn_grasp_planner import DefaultCheckpoint
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--skip-training", action="store_true")
+    args = parser.parse_args()
+    data = MakeSyntheticDataset(200, seed=0)
+
+    def inputs(i):
+        return (data["image"][i], data["robot_positions"][i], data["objects_positions"][i],
+                data["gaze"][i])
+
+    start = time.perf_counter()
+    estimator = MmipnEstimator(DefaultCheckpoint())
+    estimator.estimate(*inputs(0))
+    cold = time.perf_counter() - start
+    times = []
+    for i in range(len(data["image"])):
+        start = time.perf_counter()
+        estimator.estimate(*inputs(i))
+        times.append(time.perf_counter() - start)
+    p50, p99 = np.percentile(1e3 * np.array(times), [50, 99])
+    print("MMIPN benchmark (CPU)")
+    print(f"  cold start (load checkpoint + first estimate): {1e3 * cold:8.1f} ms")
+    print(f"  warm inference, {len(times)} estimates: p50 {p50:.2f} ms, p99 {p99:.2f} ms")
+    print("  compared: the paper, RTX 4060 laptop: 249.3 +- 7.1 ms per inference")
+    if not args.skip_training:
+        data = MakeSyntheticDataset(375, seed=0)
+        start = time.perf_counter()
+        train(data, epochs=100, seed=0, progress=False)
+        print(f"  training, 100 epochs on 375 samples (batch 8): "
+              f"{time.perf_counter() - start:.1f} s wall")
+
+
+if __name__ == "__main__":
+    main()
