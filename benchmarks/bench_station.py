@@ -71,6 +71,7 @@ def render_times(n: int = 20) -> tuple[float, float]:
 def main() -> None:
     scenario = LoadScenario()
     rows = []
+    GraspDemo(scenario, hold_seconds=0.5).Run()  # Warm-up (caches, first meshes): not timed.
     headless = GraspDemo(scenario, hold_seconds=HOLD_SECONDS)
     rows.append(("headless (render on demand: no image asked)", *timed_run(headless)))
     meshcat = Meshcat()

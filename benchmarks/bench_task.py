@@ -2,8 +2,8 @@
 
 Runs one block per condition with the same seed and operator, side by side in one process, and
 prints the wall time per block, the simulated time, their ratio (the real-time factor; the
-paper's participants needed real time, 1.0) and the task outcome. MMIPN conditions are skipped
-until the MMIPN planner exists.
+paper's participants needed real time, 1.0) and the task outcome. The MMIPN conditions use the
+packaged checkpoint.
 
 Run: python benchmarks/bench_task.py [--blocks N] [--operator expert|novice]
 """
@@ -23,7 +23,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     rows = []
-    for condition in ("baseline", "va"):
+    for condition in ("baseline", "va", "mmipn", "mirage"):
         scenario = LoadScenario(data=f"teleop: {{condition: {condition}}}")
         run = RunTask(scenario, blocks=args.blocks, operator=args.operator, seed=args.seed)
         s = run.summary
@@ -36,7 +36,6 @@ def main() -> None:
     for condition, wall, sim, rtf, successes, attempts in rows:
         print(f"{condition:10s} {wall:13.1f} {sim:12.1f} {rtf:17.2f} {successes:>4d} of {attempts}")
     print(f"{'real time':10s} {'':13s} {'':12s} {1.0:17.2f}")
-    print("mmipn, mirage: skipped (the MMIPN planner is not part of this version yet)")
 
 
 if __name__ == "__main__":
