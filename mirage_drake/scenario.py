@@ -7,9 +7,6 @@ default scenario shipped in the package (``mirage_drake/scenarios/default.yaml``
 
 # No "from __future__ import annotations": yaml_load_typed reads the real field types.
 
-import dataclasses
-import types
-import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -18,6 +15,7 @@ import yaml  # PyYAML, a dependency of Drake's Python package.
 from pydrake.common.yaml import yaml_load_typed
 
 from mirage_drake.errors import ScenarioError
+from mirage_drake.yaml_schema import SchemaProblem
 
 DEFAULT_SCENARIO_FILE = "default.yaml"
 
@@ -237,67 +235,12 @@ def LoadScenario(*, filename: str | Path | None = None, data: str | None = None)
             continue
         # Drake's loader names neither the path of an unknown field nor that of a badly typed
         # one, so the document is checked against the schema first.
-        problem = _SchemaProblem(document, Scenario, "")
+        problem = SchemaProblem(document, Scenario, "")
         if problem:
             raise ScenarioError(f"Invalid scenario {name}: {problem}")
         scenario = yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
     ValidateScenario(scenario)
     return scenario
-
-
-def _SchemaProblem(node, schema, path: str) -> str | None:
-    """Describes the first place where ``node`` does not fit ``schema``, or returns None."""
-    where = path or "the top level"
-    if dataclasses.is_dataclass(schema):
-        if not isinstance(node, dict):
-            return f"{where} must be a mapping of fields, not {node!r}."
-        hints = typing.get_type_hints(schema)
-        for key, value in node.items():
-            if key not in hints:
-                known = ", ".join(hints)
-                return f"unknown field '{_join(path, key)}' (fields here: {known})."
-            problem = _SchemaProblem(value, hints[key], _join(path, key))
-            if problem:
-                return problem
-        return None
-    origin, args = typing.get_origin(schema), typing.get_args(schema)
-    if origin in (typing.Union, types.UnionType):
-        if any(_SchemaProblem(node, arg, path) is None for arg in args):
-            return None
-        return f"{where} = {node!r} has the wrong type; expected {schema}."
-    if origin is list:
-        if not isinstance(node, list):
-            return f"{where} = {node!r} must be a list."
-        for i, item in enumerate(node):
-            problem = _SchemaProblem(item, args[0], f"{path}[{i}]")
-            if problem:
-                return problem
-        return None
-    if origin is dict:
-        if not isinstance(node, dict):
-            return f"{where} = {node!r} must be a mapping."
-        for key, item in node.items():
-            problem = _SchemaProblem(item, args[1], _join(path, key))
-            if problem:
-                return problem
-        return None
-    accepted = {float: (int, float), int: (int,), bool: (bool,), str: (str,),
-                type(None): (type(None),)}.get(schema)
-    if accepted is None:
-        return None  # A type this check does not know: Drake's loader decides.
-    if schema is float and isinstance(node, str):
-        try:  # PyYAML reads 1e7 as a string; Drake's loader reads it as a number.
-            float(node)
-            return None
-        except ValueError:
-            pass
-    if isinstance(node, bool) and schema is not bool or not isinstance(node, accepted):
-        return f"{where} = {node!r} must be of type {schema.__name__}."
-    return None
-
-
-def _join(path: str, key) -> str:
-    return f"{path}.{key}" if path else str(key)
 
 
 def ValidateScenario(scenario: Scenario) -> None:

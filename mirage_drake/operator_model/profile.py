@@ -17,7 +17,6 @@ comment says what it was chosen from.
 # No "from __future__ import annotations": yaml_load_typed reads the real field types.
 
 import dataclasses
-import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -27,6 +26,7 @@ import yaml  # PyYAML, a dependency of Drake's Python package.
 from pydrake.common.yaml import yaml_load_typed
 
 from mirage_drake.errors import ScenarioError
+from mirage_drake.yaml_schema import SchemaProblem, join_field_path
 
 PROFILES_PACKAGE = "mirage_drake.operator_profiles"
 
@@ -247,7 +247,7 @@ def LoadOperatorProfileFromText(text: str, *, source_name: str = "<data>") -> Op
         profile = OperatorProfile()
     else:
         # Drake's loader does not name the path of an unknown field: check the schema first.
-        problem = _SchemaProblem(document, OperatorProfile, "")
+        problem = SchemaProblem(document, OperatorProfile, "")
         if problem:
             raise ScenarioError(f"Invalid operator profile {source_name}: {problem}")
         try:
@@ -257,45 +257,6 @@ def LoadOperatorProfileFromText(text: str, *, source_name: str = "<data>") -> Op
     ValidateOperatorProfile(profile, source_name=source_name)
     return profile
 
-
-def _SchemaProblem(node, schema, path: str) -> str | None:
-    """Describes the first unknown field or mistyped value in ``node``, or returns None."""
-    where = path or "the top level"
-    if dataclasses.is_dataclass(schema):
-        if not isinstance(node, dict):
-            return f"{where} must be a mapping of fields, not {node!r}."
-        hints = typing.get_type_hints(schema)
-        for key, value in node.items():
-            if key not in hints:
-                return f"unknown field '{_join(path, key)}' (fields here: {', '.join(hints)})."
-            problem = _SchemaProblem(value, hints[key], _join(path, key))
-            if problem:
-                return problem
-        return None
-    if typing.get_origin(schema) is list:
-        if not isinstance(node, list):
-            return f"{where} = {node!r} must be a list."
-        for i, item in enumerate(node):
-            problem = _SchemaProblem(item, typing.get_args(schema)[0], f"{path}[{i}]")
-            if problem:
-                return problem
-        return None
-    accepted = {float: (int, float), int: (int,), str: (str,), bool: (bool,)}.get(schema)
-    if accepted is None:
-        return None
-    if schema is float and isinstance(node, str):
-        try:  # PyYAML reads 1e-4 as a string; Drake's loader reads it as a number.
-            float(node)
-            return None
-        except ValueError:
-            pass
-    if (isinstance(node, bool) and schema is not bool) or not isinstance(node, accepted):
-        return f"{where} = {node!r} must be of type {schema.__name__}."
-    return None
-
-
-def _join(path: str, key) -> str:
-    return f"{path}.{key}" if path else str(key)
 
 
 def ValidateOperatorProfile(profile: OperatorProfile, *, source_name: str = "profile") -> None:
@@ -408,7 +369,7 @@ def ParticipantProfile(
     def vary(node, path: str):
         values = {}
         for f in dataclasses.fields(node):
-            value, key = getattr(node, f.name), _join(path, f.name)
+            value, key = getattr(node, f.name), join_field_path(path, f.name)
             if dataclasses.is_dataclass(value):
                 values[f.name] = vary(value, key)
                 continue
