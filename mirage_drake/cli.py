@@ -224,6 +224,19 @@ def _cmd_metrics(args) -> int:
 def _cmd_dataset(args) -> int:
     from mirage_drake.dataset_generation import GenerateDataset
 
+    if args.from_recording:
+        from mirage_drake.dataset_generation import ExtractSamplesFromRecording
+        from mirage_drake.mmipn.dataset import DatasetWriter, DefaultMeta
+
+        meta = DefaultMeta(creator="mirage dataset --from-recording "
+                           + " ".join(str(p) for p in args.from_recording))
+        with DatasetWriter(args.out, meta=meta) as writer:
+            for subject, path in enumerate(args.from_recording):
+                samples = ExtractSamplesFromRecording(path, subject=subject)
+                for sample in samples:
+                    writer.add(sample)
+                print(f"{path}: {len(samples)} samples (subject {subject})", file=sys.stderr)
+        return 0
     if args.subjects < 1 or args.samples_per_subject < 1:
         raise MirageError("--subjects and --samples-per-subject must be at least 1.")
     scenario = _load_scenario(args)
@@ -298,6 +311,9 @@ def build_parser() -> argparse.ArgumentParser:
                          help="profile name (novice, expert) or a YAML file")
     dataset.add_argument("--out", type=Path, required=True, help="dataset directory to write")
     dataset.add_argument("--scenario", type=Path, help="scenario YAML file")
+    dataset.add_argument("--from-recording", type=Path, nargs="+", metavar="FILE.mcap",
+                         help="rebuild the samples from mirage sim recordings instead (one "
+                         "subject per file)")
     dataset.set_defaults(run=_cmd_dataset)
 
     from mirage_drake.mmipn.evaluate import add_ablation_parser, add_evaluate_parser

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mirage_drake.grasp_planning import GraspPlanner, GraspRequest, last_frames
+from mirage_drake.grasp_planning import TIME_WINDOW, GraspPlanner, GraspRequest, last_frames
 from mirage_drake.scenario import Scenario
 
 
@@ -76,3 +76,68 @@ def GenerateDataset(scenario: Scenario, out: str | Path, *, subjects: int,
             say(f"subject {subject + 1}/{subjects}: {count} samples")
     print(f"wrote {out}", file=sys.stderr)
     return Path(out)
+
+
+def ExtractSamplesFromRecording(path: str | Path, subject: int = 0) -> list[dict]:
+    """The MMIPN samples of a ``mirage sim --record`` file, one per grasp decision.
+
+    A recording holds every modality, so the samples can be rebuilt from it: the operator's
+    view stored at the decision, the last T = 3 operator frames before the grasp began (gaze)
+    with the TCP positions logged nearest those frames, the object positions, and the target
+    from the task events. The live capture (``mirage dataset``) samples the planner's own
+    histories; these are rebuilt from the logs at their rates, so they agree to the sampling
+    (a few milliseconds of motion), not bit for bit.
+    """
+    import yaml
+
+    from mirage_drake.recording import (
+        decode_compressed_image,
+        decode_object_positions,
+        decode_operator_input,
+        read_recording,
+    )
+
+    recording = read_recording(path)
+    needed = ("/task/events", "/camera/operator_view", "/operator/input", "/robot/tcp_pose",
+              "/objects/positions", "/mode/supervised")
+    missing = [t for t in needed if t not in recording.topics]
+    if missing:
+        from mirage_drake.errors import RecordingError
+
+        raise RecordingError(f"{path} lacks {', '.join(missing)}: record with mirage sim "
+                             "--record to get every modality.")
+    names = [c["name"] for c in yaml.safe_load(recording.metadata["scenario"])["cubes"]["cubes"]]
+    frames = recording.messages("/operator/input")
+    frame_times = np.array([m["time"] for _, m in frames])
+    tcp = recording.messages("/robot/tcp_pose")
+    tcp_times = np.array([t for t, _ in tcp])
+    supervised = recording.messages("/mode/supervised")
+    rising = [t for (t0, a), (t, b) in zip(supervised, supervised[1:], strict=False)
+              if a["data"][0] < 0.5 <= b["data"][0]]
+    images = recording.messages("/camera/operator_view")
+    objects = recording.messages("/objects/positions")
+    samples = []
+    attempts = [m for _, m in recording.messages("/task/events") if m["type"] == "attempt"]
+    for event in attempts:
+        decision = event["decision_time"]
+        starts = [t for t in rising if decision - 0.2 <= t <= decision + 1e-9]
+        image = [m for t, m in images if abs(t - decision) < 1e-6]
+        if not starts or not image:
+            continue
+        start = starts[-1]
+        last = np.flatnonzero(frame_times < start - 1e-9)[-TIME_WINDOW:]
+        gaze = last_frames([decode_operator_input(frames[i][1]).gaze_vector() for i in last], 12)
+        robot = last_frames([_position(tcp[int(np.argmin(np.abs(tcp_times - frame_times[i])))][1])
+                             for i in last], 3)
+        positions = decode_object_positions([m for t, m in objects if t <= start][-1])
+        target = names.index(event["target"])
+        samples.append({"image": decode_compressed_image(image[0]), "robot_positions": robot,
+                        "objects_positions": positions, "gaze": gaze,
+                        "target_position": positions[target], "target_index": target,
+                        "subject": subject})
+    return samples
+
+
+def _position(pose_message: dict) -> np.ndarray:
+    p = pose_message["position"]
+    return np.array([p["x"], p["y"], p["z"]])

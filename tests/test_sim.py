@@ -86,3 +86,32 @@ def test_a_killed_run_leaves_a_readable_recording(tmp_path):
     assert len(joints) > 100 and joints[-1][0] > 1.0
     summary = MetricsFromRecording(str(path))
     assert summary["hand_path_length_m"] >= 0 and summary["sim_time_s"] > 1.0
+
+
+def test_mmipn_samples_rebuilt_from_a_recording_match_the_live_capture(tmp_path):
+    """`mirage dataset` captures at the planner; the recording rebuilds the same samples."""
+    from mirage_drake.dataset_generation import (
+        CapturingGraspPlanner,
+        ExtractSamplesFromRecording,
+    )
+    from mirage_drake.grasp_planning import VerticalGraspPlanner
+    from mirage_drake.scenario import LoadScenario
+    from mirage_drake.sim import RunTask
+
+    scenario = LoadScenario()
+    planner = CapturingGraspPlanner(VerticalGraspPlanner(0.013), subject=0)
+    path = tmp_path / "two.mcap"
+    RunTask(scenario, blocks=1, seed=3, record=str(path), grasp_planner=planner,
+            on_target=planner.SetTarget, stop_when=lambda: len(planner.samples) >= 2)
+    rebuilt = ExtractSamplesFromRecording(path)
+    assert len(rebuilt) == len(planner.samples) == 2
+    for live, log in zip(planner.samples, rebuilt, strict=True):
+        assert live["target_index"] == log["target_index"]
+        np.testing.assert_allclose(log["target_position"], live["target_position"], atol=1e-3)
+        np.testing.assert_allclose(log["objects_positions"], live["objects_positions"],
+                                   atol=1e-3)
+        np.testing.assert_allclose(log["robot_positions"], live["robot_positions"], atol=5e-3)
+        np.testing.assert_allclose(log["gaze"][:, [0, 1, 2, 6, 7, 8]],
+                                   live["gaze"][:, [0, 1, 2, 6, 7, 8]], atol=1e-2)
+        difference = np.abs(log["image"].astype(int) - live["image"].astype(int)).mean()
+        assert difference < 3.0  # The robot holds still while the gripper opens.
