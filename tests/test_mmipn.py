@@ -12,7 +12,6 @@ from mirage_drake.mmipn import dataset as ds
 from mirage_drake.mmipn.estimator import MmipnEstimator
 from mirage_drake.mmipn.evaluate import (
     BASELINES,
-    DEFAULT_CHECKPOINT,
     METRIC_KEYS,
     add_ablation_parser,
     add_evaluate_parser,
@@ -231,12 +230,13 @@ def test_evaluate_json_has_the_documented_keys(tiny, tmp_path):
     json.dumps(result)
 
 
-def test_evaluate_without_default_checkpoint_says_how_to_make_it(tiny):
+def test_evaluate_without_default_checkpoint_says_how_to_make_it(tiny, tmp_path, monkeypatch):
     """Without --model and no packaged checkpoint, evaluate explains how to train one."""
-    if DEFAULT_CHECKPOINT.exists():
-        pytest.skip("a packaged checkpoint exists")
+    import mirage_drake.mmipn.evaluate as evaluate_module
+
+    monkeypatch.setattr(evaluate_module, "DEFAULT_CHECKPOINT", tmp_path / "default_mmipn.pt")
     with pytest.raises(MirageError, match="mirage train"):
-        evaluate(tiny)
+        evaluate_module.evaluate(tiny)
 
 
 def test_metrics_of_a_perfect_estimate(tiny):
