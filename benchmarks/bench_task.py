@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 
-from mirage_drake.scenario import LoadScenario
+from mirage_drake.scenario import CONDITIONS, LoadScenario
 from mirage_drake.sim import RunTask
 
 
@@ -23,7 +23,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     rows = []
-    for condition in ("baseline", "va", "mmipn", "mirage"):
+    for condition in CONDITIONS:
         scenario = LoadScenario(data=f"teleop: {{condition: {condition}}}")
         run = RunTask(scenario, blocks=args.blocks, operator=args.operator, seed=args.seed)
         s = run.summary

@@ -20,6 +20,7 @@ import time
 from pathlib import Path
 
 from mirage_drake.errors import MirageError
+from mirage_drake.scenario import CONDITIONS
 
 
 def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
@@ -269,7 +270,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     teleop = commands.add_parser("teleop", help="drive the robot from the Meshcat page")
     _add_scenario_arguments(teleop)
-    teleop.add_argument("--condition", choices=("baseline", "va", "mmipn", "mirage"),
+    teleop.add_argument("--condition", choices=CONDITIONS,
                         default="baseline", help="the paper's condition (default: baseline)")
     teleop.add_argument("--source", choices=("meshcat", "network"), default="meshcat",
                         help="keyboard/gamepad in the Meshcat page, or a headset over the "
@@ -286,7 +287,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     sim = commands.add_parser("sim", help="run the tele-grasping task with a simulated operator")
     _add_scenario_arguments(sim)
-    sim.add_argument("--condition", choices=("baseline", "va", "mmipn", "mirage"),
+    sim.add_argument("--condition", choices=CONDITIONS,
                      default="baseline", help="the paper's condition (default: baseline)")
     sim.add_argument("--blocks", type=int, default=1, help="blocks of four trials (default 1)")
     sim.add_argument("--operator", default="expert",
