@@ -43,6 +43,23 @@ def _load_scenario(args):
     return scenario
 
 
+def _add_execution_arguments(parser: argparse.ArgumentParser) -> None:
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=1,
+                       help="runs at once in a local process pool (default 1: in this process)")
+    where.add_argument("--ray", metavar="auto|ADDRESS",
+                       help="run on Ray: 'auto' starts a local cluster, or a cluster address "
+                       "(needs the ray extra)")
+
+
+def _execution(args) -> dict:
+    import os
+
+    if args.ray is not None:  # A local Ray cluster gets every core.
+        return {"workers": os.cpu_count() or 1, "ray": args.ray}
+    return {"workers": args.workers, "ray": None}
+
+
 def _make_meshcat(args):
     from pydrake.geometry import Meshcat, MeshcatParams
 
@@ -244,7 +261,25 @@ def _cmd_dataset(args) -> int:
     GenerateDataset(scenario, args.out, subjects=args.subjects,
                     samples_per_subject=args.samples_per_subject, seed=args.seed,
                     operator=args.operator,
-                    progress=lambda line: print(line, file=sys.stderr, flush=True))
+                    progress=lambda line: print(line, file=sys.stderr, flush=True),
+                    **_execution(args))
+    return 0
+
+
+def _cmd_study(args) -> int:
+    from mirage_drake.study.runner import STUDY_TABLE, RunStudy
+
+    scenario = _load_scenario(args)
+    print(f"mirage study: {args.participants} participants x 4 conditions x {args.blocks} "
+          f"block(s), operator {args.operator}, seed {args.seed} -> {args.out}", file=sys.stderr)
+    table = RunStudy(scenario, args.out, participants=args.participants, blocks=args.blocks,
+                     seed=args.seed, operator=args.operator, **_execution(args))
+    means = table.groupby("condition", sort=False)[
+        ["success_rate", "mean_grasp_time_s", "hand_path_length_m"]].mean()
+    print(means.reindex([c for c in CONDITIONS if c in means.index]).to_string(
+        float_format=lambda x: f"{x:.3f}"))
+    print(f"wrote {args.out / STUDY_TABLE}; analyse it with: mirage analyze {args.out}",
+          file=sys.stderr)
     return 0
 
 
@@ -315,7 +350,23 @@ def build_parser() -> argparse.ArgumentParser:
     dataset.add_argument("--from-recording", type=Path, nargs="+", metavar="FILE.mcap",
                          help="rebuild the samples from mirage sim recordings instead (one "
                          "subject per file)")
+    _add_execution_arguments(dataset)
     dataset.set_defaults(run=_cmd_dataset)
+
+    study = commands.add_parser("study", help="the paper's 2x2 study with simulated participants")
+    study.add_argument("--participants", type=int, default=16, help="default 16 (the paper)")
+    study.add_argument("--blocks", type=int, default=10,
+                       help="blocks of four trials per condition (default 10, the paper)")
+    study.add_argument("--seed", type=int, default=0,
+                       help="the study's seed: the same seed gives the same table (default 0)")
+    study.add_argument("--operator", default="novice",
+                       help="operator population: novice, expert, or a YAML file (default "
+                       "novice: the paper's participants were mostly new to VR teleoperation)")
+    study.add_argument("--out", type=Path, required=True,
+                       help="study folder; an existing one is resumed")
+    study.add_argument("--scenario", type=Path, help="scenario YAML file (default: packaged)")
+    _add_execution_arguments(study)
+    study.set_defaults(run=_cmd_study)
 
     from mirage_drake.mmipn.evaluate import add_ablation_parser, add_evaluate_parser
     from mirage_drake.mmipn.train import add_train_parser

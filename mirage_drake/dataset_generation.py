@@ -46,14 +46,37 @@ class CapturingGraspPlanner(GraspPlanner):
         return self._inner.Plan(request)
 
 
+def _CollectSubject(job: tuple[int, int, str, int, str]) -> list[dict]:
+    """One subject's samples (a worker's job): runs the task until it has enough decisions."""
+    from mirage_drake.grasp_planning import VerticalGraspPlanner
+    from mirage_drake.scenario import LoadScenario
+    from mirage_drake.sim import RunTask
+
+    subject, subject_seed, scenario_text, samples_per_subject, operator = job
+    scenario = LoadScenario(data=scenario_text)
+    planner = CapturingGraspPlanner(
+        VerticalGraspPlanner(scenario.teleop.grasp.grasp_height), subject)
+    blocks = math.ceil(samples_per_subject / len(scenario.cubes.cubes)) + 1
+    RunTask(scenario, blocks=blocks, operator=operator, seed=subject_seed,
+            grasp_planner=planner, on_target=planner.SetTarget,
+            stop_when=lambda: len(planner.samples) >= samples_per_subject)
+    return planner.samples[:samples_per_subject]
+
+
 def GenerateDataset(scenario: Scenario, out: str | Path, *, subjects: int,
                     samples_per_subject: int, seed: int, operator: str = "expert",
-                    progress: Callable[[str], None] | None = None) -> Path:
+                    progress: Callable[[str], None] | None = None, workers: int = 1,
+                    ray: str | None = None) -> Path:
     """Runs the task for each subject until it has made ``samples_per_subject`` grasp
-    decisions, and writes the dataset (``mirage_drake.mmipn.dataset`` format) to ``out``."""
-    from mirage_drake.grasp_planning import VerticalGraspPlanner
+    decisions, and writes the dataset (``mirage_drake.mmipn.dataset`` format) to ``out``.
+
+    The subjects are independent runs: ``workers`` and ``ray`` spread them as ``mirage study``
+    does (``mirage_drake.study.execution.RunJobs``); the dataset is the same either way.
+    """
+    from pydrake.common.yaml import yaml_dump_typed
+
     from mirage_drake.mmipn.dataset import DatasetWriter, DefaultMeta
-    from mirage_drake.sim import RunTask
+    from mirage_drake.study.execution import RunJobs
 
     say = progress or (lambda line: None)
     meta = DefaultMeta(
@@ -62,18 +85,19 @@ def GenerateDataset(scenario: Scenario, out: str | Path, *, subjects: int,
         seed=seed, profiles=[f"{operator}_subject{s}" for s in range(subjects)],
         headset_to_robot_matrix=np.reshape(scenario.teleop.mapping.headset_to_robot, (3, 3)))
     subject_seeds = np.random.SeedSequence(seed).generate_state(subjects)
+    scenario_text = yaml_dump_typed(scenario)
+    jobs = [(subject, int(subject_seeds[subject]), scenario_text, samples_per_subject, operator)
+            for subject in range(subjects)]
+    by_subject = {}
+    for job, samples in RunJobs(_CollectSubject, jobs, workers=workers, ray=ray,
+                                description="dataset subjects", show_progress=False,
+                                label=lambda job: f"subject {job[0]}"):
+        by_subject[job[0]] = samples
+        say(f"subject {job[0] + 1}/{subjects}: {len(samples)} samples")
     with DatasetWriter(out, meta=meta) as writer:
-        for subject in range(subjects):
-            planner = CapturingGraspPlanner(
-                VerticalGraspPlanner(scenario.teleop.grasp.grasp_height), subject)
-            blocks = math.ceil(samples_per_subject / 4) + 1
-            RunTask(scenario, blocks=blocks, operator=operator, seed=int(subject_seeds[subject]),
-                    grasp_planner=planner, on_target=planner.SetTarget,
-                    stop_when=lambda p=planner: len(p.samples) >= samples_per_subject)
-            for sample in planner.samples[:samples_per_subject]:
+        for subject in range(subjects):  # In subject order, whichever finished first.
+            for sample in by_subject[subject]:
                 writer.add(sample)
-            count = min(len(planner.samples), samples_per_subject)
-            say(f"subject {subject + 1}/{subjects}: {count} samples")
     print(f"wrote {out}", file=sys.stderr)
     return Path(out)
 

@@ -23,3 +23,11 @@ class RecordingError(MirageError, RuntimeError):
 
 class NetworkError(MirageError, RuntimeError):
     """A headset connection failed: unreachable server, refused hello, malformed message."""
+
+
+class StudyError(MirageError, RuntimeError):
+    """A study could not be run, resumed or analysed (bad settings, failed runs, bad table)."""
+
+
+class HardwareError(MirageError, RuntimeError):
+    """A robot or gripper link failed: refused connection, timeout, garbled or refused reply."""

@@ -92,6 +92,7 @@ def RunTask(
     grasp_planner=None,
     on_target: Callable[[int], None] | None = None,
     stop_when: Callable[[], bool] | None = None,
+    participant_seed: int | None = None,
 ) -> TaskRun:
     """Runs ``blocks`` blocks of the task under ``scenario.teleop.condition``.
 
@@ -108,6 +109,8 @@ def RunTask(
         grasp_planner: Overrides the condition's grasp planner (see MakeTeleopDiagram).
         on_target: Called with the target's index (-1: none) whenever the prompt changes.
         stop_when: Checked after every attempt; True ends the run there (dataset making).
+        participant_seed: Draws the participant from the operator population (default: from
+            ``seed``). A study gives one participant the same value in every condition.
     """
     from mirage_drake.operator_model.profile import LoadOperatorProfile, ParticipantProfile
     from mirage_drake.systems.simulated_operator import SimulatedOperator
@@ -115,8 +118,9 @@ def RunTask(
     seed = scenario.seed if seed is None else seed
     scenario.seed = seed
     task_seed, operator_seed, placement_seed = np.random.SeedSequence(seed).spawn(3)
-    profile = ParticipantProfile(LoadOperatorProfile(operator),
-                                 int(operator_seed.generate_state(1)[0]))
+    if participant_seed is None:
+        participant_seed = int(operator_seed.generate_state(1)[0])
+    profile = ParticipantProfile(LoadOperatorProfile(operator), int(participant_seed))
     source = SimulatedOperator(
         profile, calibration=HeadsetCalibration(scenario), k_m=scenario.teleop.mapping.k_m,
         eye_position_R=np.asarray(scenario.camera.eye_position),

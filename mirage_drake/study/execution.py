@@ -1,0 +1,158 @@
+"""Runs independent jobs in this process, a local process pool, or a Ray cluster: one code path.
+
+``mirage study`` and ``mirage dataset`` hand their runs here. A job is a picklable argument of
+a top-level function; results come back in completion order with their job. A job that raises
+does not stop the others: the failures are raised together (``StudyError``) once every other
+job has finished, so nothing finished is lost.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import sys
+import traceback
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from typing import Any
+
+from mirage_drake.errors import StudyError
+
+__all__ = ["RunJobs"]
+
+
+def _OneThreadPerWorker() -> None:
+    """Each worker is one run: numerical libraries must not spawn a thread per core each."""
+    for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
+        os.environ[name] = "1"
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def _Call(function: Callable, job: Any) -> tuple[bool, Any]:
+    """Runs one job; an exception comes back as its traceback text (picklable everywhere)."""
+    try:
+        return True, function(job)
+    except Exception:  # noqa: BLE001 - reported with the job, after the others finish.
+        return False, traceback.format_exc()
+
+
+def _Progress(total: int, done: int, description: str, show: bool):
+    from tqdm import tqdm
+
+    # tqdm's rate (and so its ETA) counts only the jobs finished in this session.
+    return tqdm(total=total, initial=done, desc=description, unit="run", file=sys.stderr,
+                disable=not show, dynamic_ncols=True)
+
+
+def RunJobs(
+    function: Callable[[Any], Any],
+    jobs: Sequence[Any],
+    *,
+    workers: int = 1,
+    ray: str | None = None,
+    description: str = "runs",
+    already_done: int = 0,
+    show_progress: bool = True,
+    label: Callable[[Any], str] = str,
+) -> Iterator[tuple[Any, Any]]:
+    """Yields ``(job, function(job))`` as each job finishes.
+
+    Args:
+        function: A top-level function (workers import it by name).
+        jobs: Its arguments, picklable.
+        workers: Processes on this machine (1: in this process). With ``ray``, the most runs
+            Ray runs at once on a local cluster it starts.
+        ray: ``"auto"`` starts a local Ray cluster; any other value is a cluster address for
+            ``ray.init(address=...)``. Needs the ``ray`` extra (``pip install mirage-drake[ray]``).
+        description: The progress bar's label.
+        already_done: Jobs finished before (a resumed study): the bar starts there.
+        show_progress: Draws a progress bar with an ETA on stderr.
+        label: Names a job in error messages.
+
+    Raises:
+        StudyError: ``workers`` < 1, Ray is missing or unreachable, or some jobs failed (after
+            the others have finished; the message has each failure's traceback).
+    """
+    if workers < 1:
+        raise StudyError(f"--workers must be at least 1, got {workers}.")
+    jobs = list(jobs)
+    failures: list[str] = []
+    with _Progress(len(jobs) + already_done, already_done, description, show_progress) as bar:
+        if ray is not None:
+            outcomes = _RunOnRay(function, jobs, ray, workers)
+        elif workers == 1:
+            outcomes = _RunHere(function, jobs)
+        else:
+            outcomes = _RunOnPool(function, jobs, workers)
+        for job, (ok, value) in outcomes:
+            bar.update(1)
+            if ok:
+                yield job, value
+            else:
+                failures.append(f"{label(job)} failed:\n{value}")
+    if failures:
+        raise StudyError(f"{len(failures)} of {len(jobs)} {description} failed; the others are "
+                         "kept (run the same command again to retry these).\n\n"
+                         + "\n".join(failures))
+
+
+def _RunHere(function, jobs) -> Iterator[tuple[Any, tuple[bool, Any]]]:
+    # One torch thread, as in a worker: the same seed gives the same numbers either way.
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        for job in jobs:
+            yield job, _Call(function, job)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _RunOnPool(function, jobs, workers) -> Iterator[tuple[Any, tuple[bool, Any]]]:
+    # spawn, not fork: forking a process that holds Drake's and torch's threads is unsafe.
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=min(workers, max(len(jobs), 1)), mp_context=context,
+                             initializer=_OneThreadPerWorker) as pool:
+        pending = {pool.submit(_Call, function, job): job for job in jobs}
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in finished:
+                yield pending.pop(future), future.result()
+
+
+def _RunOnRay(function, jobs, address, workers) -> Iterator[tuple[Any, tuple[bool, Any]]]:
+    try:
+        import ray
+    except ImportError as e:
+        raise StudyError("--ray needs Ray: pip install 'mirage-drake[ray]' (or pip install "
+                         "ray), or use --workers N for a local process pool.") from e
+    started_here = not ray.is_initialized()
+    if started_here:
+        try:
+            if address == "auto":
+                # "auto" here means a fresh local cluster (Ray's own "auto" would only connect).
+                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            else:
+                ray.init(address=address, log_to_driver=False)
+        except Exception as e:  # noqa: BLE001 - Ray raises many types for a bad address.
+            raise StudyError(f"Could not start or reach the Ray cluster {address!r}: {e}. "
+                             "Check the address (ray status on the head node) or use --ray "
+                             "auto for a local one.") from e
+    try:
+        remote = ray.remote(num_cpus=1)(_RayCall)
+        pending = {remote.remote(function, job): job for job in jobs}
+        while pending:
+            finished, _ = ray.wait(list(pending), num_returns=1)
+            for ref in finished:
+                yield pending.pop(ref), ray.get(ref)
+    finally:
+        if started_here:
+            ray.shutdown()
+
+
+def _RayCall(function, job):
+    _OneThreadPerWorker()
+    return _Call(function, job)

@@ -1,0 +1,191 @@
+"""``mirage study``: the paper's 2x2 within-subjects study, run with simulated participants.
+
+Each virtual participant is drawn from the operator population (``ParticipantProfile``) from
+its own seed and runs the four conditions in its row of a balanced Latin square, ``blocks``
+blocks of four trials each. A participant sees the same cube layouts and prompts in every
+condition (common random numbers: one task seed per participant), so the differences between
+its conditions come from the systems alone. The operator model never learns the condition.
+
+Layout of ``--out``::
+
+    study.json            the settings (a resumed study must use the same)
+    runs/<run>.mcap       every modality of one participant x condition
+    runs/<run>.json       its row of the table, written atomically when the run has finished
+    study.csv             the tidy table: one row per participant x condition
+
+A run is the unit of work: a killed study loses only the runs in flight, and the same command
+on the same ``--out`` runs only what is missing.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mirage_drake.errors import StudyError
+from mirage_drake.scenario import CONDITIONS, LoadScenario, Scenario
+from mirage_drake.study.execution import RunJobs
+from mirage_drake.study.latin_square import ConditionOrder
+
+__all__ = ["StudyRun", "PlanStudy", "RunStudy", "STUDY_TABLE", "TABLE_METRICS"]
+
+STUDY_TABLE = "study.csv"
+SETTINGS_FILE = "study.json"
+RUNS_FOLDER = "runs"
+# The run summary's task metrics, in the order of ``mirage sim --json``. Wall time is left out
+# of the table: it measures this machine, not the participant (it stays in runs/<run>.json).
+TABLE_METRICS = ("attempts", "successes", "success_rate", "perfect_blocks", "bad_blocks",
+                 "mean_grasp_time_s", "mean_block_time_s", "hand_path_length_m",
+                 "distance_per_success_m", "hand_speed_m_s", "sim_time_s")
+
+
+@dataclass(frozen=True)
+class StudyRun:
+    """One participant x condition: what a worker needs to run it."""
+
+    participant: int  # From 1.
+    order: tuple[str, ...]  # The participant's condition order (its Latin-square row).
+    condition: str
+    task_seed: int  # Cube layouts, prompts and motor noise: the same in every condition.
+    participant_seed: int  # Who the participant is: the same in every condition.
+    blocks: int
+    operator: str
+
+    @property
+    def position(self) -> int:
+        """Where the condition comes in the participant's order (from 1)."""
+        return self.order.index(self.condition) + 1
+
+    @property
+    def name(self) -> str:
+        return f"p{self.participant:02d}_{self.position}_{self.condition}"
+
+
+def PlanStudy(*, participants: int, blocks: int, seed: int, operator: str,
+              conditions: tuple[str, ...] = CONDITIONS) -> list[StudyRun]:
+    """Every run of the study, participant by participant, each in its condition order."""
+    if participants < 1 or blocks < 1:
+        raise StudyError(f"--participants and --blocks must be at least 1, got "
+                         f"{participants} and {blocks}.")
+    runs = []
+    for participant in range(1, participants + 1):
+        task_seed, participant_seed = (
+            int(x) for x in np.random.SeedSequence([seed, participant]).generate_state(2))
+        order = tuple(ConditionOrder(conditions, participant))
+        runs += [StudyRun(participant, order, condition, task_seed, participant_seed, blocks,
+                          operator) for condition in order]
+    return runs
+
+
+def _WriteAtomically(path: Path, text: str) -> None:
+    """Readers see the old file or the whole new one, never a part (crash or kill)."""
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(temporary, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(temporary, path)
+
+
+def _ExecuteRun(job: tuple[dict, str, str]) -> dict:
+    """Runs one participant x condition in a worker, records it, and writes its row."""
+    from mirage_drake.sim import RunTask
+    from mirage_drake.teleop import MMIPN_CONDITIONS, VA_CONDITIONS
+
+    run_fields, scenario_text, out = job
+    run = StudyRun(**{**run_fields, "order": tuple(run_fields["order"])})
+    scenario = LoadScenario(data=scenario_text)
+    scenario.teleop.condition = run.condition
+    runs = Path(out) / RUNS_FOLDER
+    recording = runs / f"{run.name}.mcap"
+    partial = runs / f".{run.name}.mcap.partial"
+    result = RunTask(scenario, blocks=run.blocks, operator=run.operator, seed=run.task_seed,
+                     participant_seed=run.participant_seed, record=str(partial))
+    os.replace(partial, recording)
+    summary = result.summary
+    row = {"participant": run.participant, "order": "-".join(run.order),
+           "position": run.position, "condition": run.condition,
+           "va": int(run.condition in VA_CONDITIONS),
+           "mmipn": int(run.condition in MMIPN_CONDITIONS),
+           "operator": run.operator, "blocks": run.blocks,
+           **{key: summary[key] for key in TABLE_METRICS},
+           "recording": f"{RUNS_FOLDER}/{recording.name}"}
+    _WriteAtomically(runs / f"{run.name}.json",
+                     json.dumps({"row": row, "wall_time_s": summary["wall_time_s"]}, indent=1))
+    return row
+
+
+def _Settings(participants, blocks, seed, operator, scenario_text) -> dict:
+    return {"participants": participants, "blocks": blocks, "seed": seed,
+            "operator": operator, "conditions": list(CONDITIONS), "scenario": scenario_text}
+
+
+def _CheckOrWriteSettings(out: Path, settings: dict) -> None:
+    path = out / SETTINGS_FILE
+    if path.exists():
+        try:
+            stored = json.loads(path.read_text())
+        except json.JSONDecodeError as e:
+            raise StudyError(f"{path} is not valid JSON ({e}); it is not a mirage study folder, "
+                             "or it was edited: use a new --out.") from e
+        changed = [key for key in settings if stored.get(key) != settings[key]]
+        if changed:
+            raise StudyError(f"{out} holds a study with other settings ({', '.join(changed)} "
+                             "differ). Resume it with the same settings, or use a new --out.")
+        return
+    _WriteAtomically(path, json.dumps(settings, indent=1))
+
+
+def _FinishedRow(out: Path, run: StudyRun) -> dict | None:
+    path = out / RUNS_FOLDER / f"{run.name}.json"
+    if not path.exists():
+        return None
+    return json.loads(path.read_text())["row"]
+
+
+def RunStudy(scenario: Scenario, out: str | os.PathLike, *, participants: int = 16,
+             blocks: int = 10, seed: int = 0, operator: str = "novice", workers: int = 1,
+             ray: str | None = None, show_progress: bool = True):
+    """Runs (or resumes) the study into ``out`` and returns its table (a pandas DataFrame).
+
+    Args:
+        scenario: Everything but the condition, which each run sets.
+        out: The study folder (see the module's docstring); resumed when it exists.
+        participants: Virtual participants, drawn from ``operator``'s population.
+        blocks: Blocks of four trials per condition (the paper: 10).
+        seed: The study's seed: the same seed gives the same table.
+        operator: An operator profile name or a YAML file.
+        workers, ray: Where the runs go (see ``RunJobs``).
+        show_progress: A progress bar with an ETA on stderr.
+
+    Raises:
+        StudyError: bad settings, a folder holding another study, or failed runs (the others
+            are kept; running again retries the failed ones).
+    """
+    import pandas as pd
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from mirage_drake.operator_model.profile import LoadOperatorProfile
+
+    LoadOperatorProfile(operator)  # A bad profile fails here, not in every worker.
+    if Path(operator).suffix in (".yaml", ".yml"):
+        operator = str(Path(operator).resolve())
+    out = Path(out)
+    plan = PlanStudy(participants=participants, blocks=blocks, seed=seed, operator=operator)
+    (out / RUNS_FOLDER).mkdir(parents=True, exist_ok=True)
+    scenario_text = yaml_dump_typed(scenario)
+    _CheckOrWriteSettings(out, _Settings(participants, blocks, seed, operator, scenario_text))
+    rows = {run.name: _FinishedRow(out, run) for run in plan}
+    todo = [run for run in plan if rows[run.name] is None]
+    jobs = [(asdict(run), scenario_text, str(out)) for run in todo]
+    for job, row in RunJobs(_ExecuteRun, jobs, workers=workers, ray=ray, description="study runs",
+                            already_done=len(plan) - len(todo), show_progress=show_progress,
+                            label=lambda job: StudyRun(**job[0]).name):
+        rows[StudyRun(**job[0]).name] = row
+    table = pd.DataFrame([rows[run.name] for run in plan])
+    _WriteAtomically(out / STUDY_TABLE, table.to_csv(index=False))
+    return table
