@@ -368,6 +368,13 @@ def build_parser() -> argparse.ArgumentParser:
     _add_execution_arguments(study)
     study.set_defaults(run=_cmd_study)
 
+    from mirage_drake.study import analyze_cli
+
+    analyze = commands.add_parser(
+        "analyze", help="the paper's statistics, box plots and report for a study table")
+    analyze_cli.add_arguments(analyze)
+    analyze.set_defaults(run=analyze_cli.run)
+
     from mirage_drake.mmipn.evaluate import add_ablation_parser, add_evaluate_parser
     from mirage_drake.mmipn.train import add_train_parser
     from mirage_drake.network.client import add_vr_client_parser
