@@ -188,6 +188,49 @@ class TeleopConfig:
 
 
 CONDITIONS = ("baseline", "va", "mmipn", "mirage")
+GRIPPER_INTERFACES = ("socket", "none")
+
+
+@dataclass(kw_only=True)
+class UrRtdeConfig:
+    """The UR5e over RTDE (ur-rtde's RTDEControlInterface and RTDEReceiveInterface)."""
+
+    robot_ip: str = "127.0.0.1"  # The controller (127.0.0.1: `mirage emulate-ur`).
+    # servoJ's lookahead time (s, 0.03-0.2): it smooths the trajectory by looking ahead; a
+    # longer one is smoother but lags the operator more.
+    servo_lookahead_time: float = 0.1
+    # servoJ's proportional gain (100-2000): higher follows the target more closely but can
+    # oscillate or trip the robot's safety on jerky input; lower is softer and lags.
+    servo_gain: float = 300.0
+    # Hz: the controller stops the program if the driver goes quiet for longer than 1 / this.
+    watchdog_min_frequency: float = 10.0
+    # s of wall time the robot's clock may stand still before the stream counts as lost.
+    max_state_age: float = 0.1
+
+
+@dataclass(kw_only=True)
+class RobotiqConfig:
+    """The Robotiq 2F-85 through its URCap socket on the controller."""
+
+    interface: str = "socket"  # socket (URCap, port 63352) or none (no gripper).
+    host: str = ""  # Default: the robot's address (the URCap runs on the controller).
+    port: int = 63352
+    speed: int = 255  # 0-255 (20-150 mm/s).
+    force: int = 100  # 0-255 (20-235 N).
+
+
+@dataclass(kw_only=True)
+class HardwareConfig:
+    """The real station (``MakeStation(..., hardware=True)``)."""
+
+    ur5e: UrRtdeConfig = field(default_factory=UrRtdeConfig)
+    gripper: RobotiqConfig = field(default_factory=RobotiqConfig)
+    # An OpenCV capture for camera.rgb_image: a device index ("0"), a file or a stream URL.
+    # Empty: no camera, and the station has no camera.rgb_image port (MMIPN needs one).
+    camera: str = ""
+    # Where the cubes are (m, base frame), one [x, y, z] per cube of `cubes.cubes`. Empty:
+    # the placement the seed gives, as in the simulation (lay them out to match).
+    objects_positions: list[list[float]] = field(default_factory=list)
 
 
 @dataclass(kw_only=True)
@@ -203,6 +246,7 @@ class Scenario:
     camera: CameraConfig = field(default_factory=CameraConfig)
     visualization: VisualizationConfig = field(default_factory=VisualizationConfig)
     teleop: TeleopConfig = field(default_factory=TeleopConfig)
+    hardware: HardwareConfig = field(default_factory=HardwareConfig)
 
 
 def LoadScenario(*, filename: str | Path | None = None, data: str | None = None) -> Scenario:
@@ -313,3 +357,21 @@ def ValidateScenario(scenario: Scenario) -> None:
     check(tele.grasp.speed > 0, "teleop.grasp.speed", "must be > 0 m/s", tele.grasp.speed)
     check(scenario.visualization.publish_period > 0, "visualization.publish_period",
           "must be > 0 s", scenario.visualization.publish_period)
+    hw = scenario.hardware
+    check(0.03 <= hw.ur5e.servo_lookahead_time <= 0.2, "hardware.ur5e.servo_lookahead_time",
+          "must be in [0.03, 0.2] s (servoJ's range)", hw.ur5e.servo_lookahead_time)
+    check(100 <= hw.ur5e.servo_gain <= 2000, "hardware.ur5e.servo_gain",
+          "must be in [100, 2000] (servoJ's range)", hw.ur5e.servo_gain)
+    check(hw.ur5e.watchdog_min_frequency > 0, "hardware.ur5e.watchdog_min_frequency",
+          "must be > 0 Hz", hw.ur5e.watchdog_min_frequency)
+    check(hw.ur5e.max_state_age >= 0.01, "hardware.ur5e.max_state_age", "must be >= 0.01 s",
+          hw.ur5e.max_state_age)
+    check(hw.gripper.interface in GRIPPER_INTERFACES, "hardware.gripper.interface",
+          f"must be one of {GRIPPER_INTERFACES} (Modbus is not supported yet)",
+          hw.gripper.interface)
+    for name in ("speed", "force"):
+        check(0 <= getattr(hw.gripper, name) <= 255, f"hardware.gripper.{name}",
+              "must be in [0, 255]", getattr(hw.gripper, name))
+    check(not hw.objects_positions or (len(hw.objects_positions) == len(c.cubes) and all(
+        len(p) == 3 for p in hw.objects_positions)), "hardware.objects_positions",
+          f"needs one [x, y, z] per cube ({len(c.cubes)}) or nothing", hw.objects_positions)

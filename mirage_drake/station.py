@@ -63,18 +63,25 @@ RENDERER_NAME = "mirage_vtk"
 GRIPPER_MAX_SPEED = 0.15  # m/s, the 2F-85's fastest closing speed (Robotiq datasheet).
 
 
-def MakeStation(scenario: Scenario, meshcat: Meshcat | None = None) -> Diagram:
-    """Builds the simulated station described by ``scenario``.
+def MakeStation(scenario: Scenario, meshcat: Meshcat | None = None, *,
+                hardware: bool = False) -> Diagram:
+    """Builds the simulated station described by ``scenario``, or the real one.
 
     Args:
         scenario: From ``LoadScenario``. Its seed places the cubes.
         meshcat: If given, the station draws itself there (illustration, and optionally the
             collision geometry and contact forces, per ``scenario.visualization``).
+        hardware: Connects to the UR5e and gripper of ``scenario.hardware`` instead, with the
+            same ports (see ``mirage_drake.hardware.station``).
 
     Returns:
         A Diagram named "station" with the ports listed in this module's docstring. Its plant
         is ``station.GetSubsystemByName("plant")``.
     """
+    if hardware:
+        from mirage_drake.hardware.station import MakeHardwareStation
+
+        return MakeHardwareStation(scenario, meshcat)
     builder = DiagramBuilder()
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(

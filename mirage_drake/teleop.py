@@ -14,7 +14,7 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer
 
-from mirage_drake.errors import MirageError
+from mirage_drake.errors import MirageError, ScenarioError
 from mirage_drake.frames import HeadsetToRobot
 from mirage_drake.grasp_planning import GraspPlanner, VerticalGraspPlanner
 from mirage_drake.models.ur5e import UR5E_POSITION_LOWER, UR5E_POSITION_UPPER
@@ -69,6 +69,7 @@ def MakeTeleopDiagram(
     """
     teleop = scenario.teleop
     dt = scenario.time_step
+    planner_needs_image = grasp_planner is None and teleop.condition in MMIPN_CONDITIONS
     if grasp_planner is None:
         if teleop.condition in MMIPN_CONDITIONS:
             from mirage_drake.mmipn_grasp_planner import MmipnGraspPlanner
@@ -123,7 +124,13 @@ def MakeTeleopDiagram(
     builder.Connect(X_measured, mode.GetInputPort("X_RT_measured"))
     builder.Connect(station.GetOutputPort("objects.positions"),
                     mode.GetInputPort("objects_positions"))
-    builder.Connect(station.GetOutputPort("camera.rgb_image"), mode.GetInputPort("camera_image"))
+    if station.HasOutputPort("camera.rgb_image"):
+        builder.Connect(station.GetOutputPort("camera.rgb_image"),
+                        mode.GetInputPort("camera_image"))
+    elif planner_needs_image:
+        raise ScenarioError(f"Condition {teleop.condition} uses MMIPN, which needs the "
+                            "operator's view, but the station has no camera.rgb_image: set "
+                            "hardware.camera to an OpenCV capture, or run baseline or va.")
 
     guard = builder.AddNamedSystem("command_guard", CommandGuard(
         workspace=teleop.guard.workspace, max_speed=teleop.guard.max_tcp_speed,
@@ -156,6 +163,11 @@ def MakeTeleopDiagram(
         "position_measured": station.GetOutputPort("ur5e.position_measured"),
     })
 
+    # A stale operator stream stops a real arm at the station (servoStop), not only here.
+    if station.HasInputPort("ur5e.hold") and source.HasOutputPort("stale"):
+        builder.Connect(source.GetOutputPort("stale"), station.GetInputPort("ur5e.hold"))
+    if station.HasOutputPort("ur5e.status"):
+        builder.ExportOutput(station.GetOutputPort("ur5e.status"), "ur5e.status")
     builder.ExportOutput(operator, "operator_input")
     for name in ("ur5e.position_measured", "ur5e.velocity_estimated",
                  "gripper.position_measured", "objects.positions"):

@@ -12,6 +12,17 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 
+def LimitStep(current: np.ndarray, goal: np.ndarray, max_step: np.ndarray) -> np.ndarray:
+    """The point toward ``goal`` at most ``max_step`` (per joint) away from ``current``.
+
+    The whole step is scaled (not each joint on its own), so a limited move keeps its
+    direction and the TCP stays on its path.
+    """
+    step = goal - current
+    ratio = np.max(np.abs(step) / max_step)
+    return current + (step / ratio if ratio > 1.0 else step)
+
+
 class PositionServo(LeafSystem):
     """Samples, validates and rate-limits a position command; outputs a desired state.
 
@@ -81,12 +92,8 @@ class PositionServo(LeafSystem):
         target, rejected = x[: self._n], x[2 * self._n]
         command = self.GetInputPort("position_commanded").Eval(context)
         if np.all(np.isfinite(command)):
-            goal = np.clip(command, self._lower, self._upper)
-            step = goal - target
-            # Scale the whole step (not each joint on its own), so a limited move keeps its
-            # direction and the TCP stays on its path.
-            ratio = np.max(np.abs(step) / self._max_step)
-            new_target = target + (step / ratio if ratio > 1.0 else step)
+            new_target = LimitStep(target, np.clip(command, self._lower, self._upper),
+                                   self._max_step)
         else:
             new_target, rejected = target, rejected + 1
         discrete_state.get_mutable_vector(self._state).set_value(

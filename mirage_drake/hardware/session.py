@@ -1,0 +1,80 @@
+"""``mirage hardware``: the teleoperation diagram on the real station, in real time.
+
+The session prints every change of the arm's status; after a fault (protective or emergency
+stop, a lost link, a stopped program) the arm stays stopped until the operator clears the
+cause and types ``r`` + Enter to re-arm. Ctrl-C (or ``--duration``) stops the arm and the
+control program before exiting.
+"""
+
+from __future__ import annotations
+
+import select
+import sys
+from collections.abc import Callable
+
+from pydrake.geometry import Meshcat
+from pydrake.systems.analysis import Simulator
+
+from mirage_drake.errors import HardwareError
+from mirage_drake.hardware.station import MakeHardwareStation
+from mirage_drake.scenario import Scenario
+from mirage_drake.teleop import MakeTeleopDiagram
+
+__all__ = ["RunHardwareSession", "STEP"]
+
+STEP = 0.05  # s between status checks.
+
+
+def _RearmRequested() -> bool:
+    """True when a line starting with ``r`` is waiting on stdin (never blocks)."""
+    if sys.stdin is None or sys.stdin.closed or not sys.stdin.isatty():
+        return False
+    try:
+        ready, _, _ = select.select([sys.stdin], [], [], 0)
+    except (OSError, ValueError):
+        return False
+    return bool(ready) and sys.stdin.readline().strip().lower().startswith("r")
+
+
+def RunHardwareSession(scenario: Scenario, meshcat: Meshcat | None,
+                       make_source: Callable[[], object], *, duration: float | None = None,
+                       say: Callable[[str], None] | None = None) -> int:
+    """Connects, runs until ``duration`` seconds or Ctrl-C, stops the arm; returns 0, or 1
+    when the session ended in a fault."""
+    say = say or (lambda line: print(line, file=sys.stderr, flush=True))
+    station = MakeHardwareStation(scenario, meshcat)
+    driver = station.GetSubsystemByName("ur5e_driver")
+    driver_context = None
+    try:
+        diagram = MakeTeleopDiagram(scenario, meshcat, make_source(), station=station)
+        simulator = Simulator(diagram)
+        simulator.set_target_realtime_rate(1.0)
+        root = simulator.get_mutable_context()
+        driver_context = driver.GetMyMutableContextFromRoot(root)
+        simulator.Initialize()
+        if meshcat is not None:
+            say(f"Meshcat: {meshcat.web_url()}")
+        end = float("inf") if duration is None else duration
+        last = None
+        while root.get_time() < end:
+            simulator.AdvanceTo(min(end, root.get_time() + STEP))
+            status = driver.GetStatus(driver_context)
+            if (status.mode, status.message) != last:
+                last = (status.mode, status.message)
+                say(f"[{root.get_time():8.2f} s] arm {status.mode}: {status.message}")
+                if status.mode == "fault":
+                    say("clear the cause (pendant), then type r + Enter to re-arm")
+            if status.mode == "fault" and _RearmRequested():
+                try:
+                    driver.Rearm(driver_context)
+                except HardwareError as e:
+                    say(f"re-arm refused: {e}")
+    except KeyboardInterrupt:
+        say("stopping (Ctrl-C)")
+    finally:
+        driver.Stop()
+        if station.HasSubsystemNamed("gripper_driver"):
+            station.GetSubsystemByName("gripper_driver").Close()
+    if driver_context is None:
+        return 1
+    return 1 if driver.GetStatus(driver_context).mode == "fault" else 0

@@ -1,0 +1,211 @@
+"""The hardware station: a UR5e over RTDE and a Robotiq 2F-85, with the simulated ports.
+
+``MakeStation(scenario, meshcat, hardware=True)`` builds it; ``MakeTeleopDiagram(...,
+station=...)`` drives it exactly as it drives the simulation. Ports (as the simulated station):
+
+    input  ur5e.position (6)          servoJ targets, 500 Hz (UrRtdeDriver)
+    input  gripper.command (1, m)     the Robotiq URCap socket (RobotiqGripperDriver)
+    input  ur5e.hold (1)              1 stops the arm (a stale operator stream); optional
+    output ur5e.position_measured, ur5e.velocity_estimated, ur5e.commands_rejected
+    output ur5e.status (UrDriverStatus)
+    output gripper.position_measured (1, m)
+    output camera.rgb_image           only when hardware.camera names an OpenCV capture
+    output objects.positions ((n, 3)) the scenario's known placement
+
+Meshcat, when given, shows the measured robot (a MultibodyPlant used for its geometry only).
+"""
+
+from __future__ import annotations
+
+import socket
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Box, Meshcat, Rgba, SceneGraph
+from pydrake.math import RigidTransform
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import (
+    ConstantValueSource,
+    ConstantVectorSource,
+    MatrixGain,
+    Multiplexer,
+    PassThrough,
+)
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
+
+from mirage_drake.errors import HardwareError
+from mirage_drake.models.robotiq_2f85 import AddRobotiq2F85
+from mirage_drake.models.scene import AddTable, sample_cube_poses
+from mirage_drake.models.ur5e import (
+    UR5E_POSITION_LOWER,
+    UR5E_POSITION_UPPER,
+    UR5E_VELOCITY_LIMIT,
+    AddUr5e,
+)
+from mirage_drake.scenario import Scenario, ValidateScenario
+from mirage_drake.systems.opencv_camera import OpenCvCamera
+from mirage_drake.systems.robotiq_gripper_driver import RobotiqGripperDriver
+from mirage_drake.systems.ur_rtde_driver import UrRtdeDriver
+
+__all__ = ["ConnectUr5e", "ConnectGripper", "MakeHardwareStation", "KnownObjectPositions",
+           "RTDE_FREQUENCY"]
+
+RTDE_FREQUENCY = 500.0  # Hz, the e-Series rate: one servoJ target per 2 ms.
+RTDE_PORT = 30004
+
+
+def _CheckReachable(host: str, port: int, what: str, timeout: float = 2.0) -> None:
+    """A plain TCP connect first: ur-rtde would wait long, or throw a bare RuntimeError."""
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            pass
+    except OSError as e:
+        raise HardwareError(
+            f"Cannot reach the {what} at {host}:{port} ({e}). Check that the robot is on, on "
+            "this network (ping it) and in remote control; for a dry run, start `mirage "
+            "emulate-ur` and use --robot-ip 127.0.0.1.") from e
+
+
+def ConnectUr5e(scenario: Scenario):
+    """Connects ur-rtde's receive and control interfaces (uploads the control program) and
+    turns the watchdog on. Returns ``(control, receive)``.
+
+    Raises:
+        HardwareError: ur-rtde is missing, the robot is unreachable or refuses.
+    """
+    config = scenario.hardware.ur5e
+    try:
+        import rtde_control
+        import rtde_receive
+    except ImportError as e:
+        raise HardwareError("The hardware station needs ur-rtde: pip install "
+                            "'mirage-drake[hardware]' (ur-rtde 1.6.5).") from e
+    _CheckReachable(config.robot_ip, RTDE_PORT, "UR controller's RTDE interface")
+    try:
+        receive = rtde_receive.RTDEReceiveInterface(config.robot_ip, RTDE_FREQUENCY)
+        control = rtde_control.RTDEControlInterface(config.robot_ip, RTDE_FREQUENCY)
+        control.setWatchdog(config.watchdog_min_frequency)
+    except RuntimeError as e:
+        raise HardwareError(f"The UR controller at {config.robot_ip} refused the RTDE session "
+                            f"({e}). Put it in remote control, release the brakes, and check "
+                            "that no other program holds RTDE.") from e
+    return control, receive
+
+
+def ConnectGripper(scenario: Scenario, *, activate_timeout: float = 10.0):
+    """The activated Robotiq link, or None for ``hardware.gripper.interface: none``."""
+    from mirage_drake.hardware.robotiq_socket import RobotiqSocketGripper
+
+    config = scenario.hardware.gripper
+    if config.interface == "none":
+        return None
+    host = config.host or scenario.hardware.ur5e.robot_ip
+    _CheckReachable(host, config.port, "Robotiq URCap socket")
+    gripper = RobotiqSocketGripper(host, config.port).connect()
+    gripper.activate(timeout=activate_timeout)
+    return gripper
+
+
+def KnownObjectPositions(scenario: Scenario) -> np.ndarray:
+    """The cubes' centres (n, 3): ``hardware.objects_positions``, else the seeded placement."""
+    if scenario.hardware.objects_positions:
+        return np.array(scenario.hardware.objects_positions, dtype=float)
+    poses = sample_cube_poses(scenario.cubes, np.random.default_rng(scenario.seed))
+    return np.array([X.translation() for X in poses])
+
+
+def MakeHardwareStation(scenario: Scenario, meshcat: Meshcat | None = None, *, control=None,
+                        receive=None, gripper=None) -> Diagram:
+    """Builds the hardware station (see the module's docstring).
+
+    Args:
+        scenario: Its ``hardware`` section says where the robot, gripper and camera are.
+        meshcat: Shows the measured robot and the known cubes.
+        control, receive, gripper: Already connected links (else ``ConnectUr5e`` and
+            ``ConnectGripper`` connect them). The gripper may be None (no gripper).
+    """
+    ValidateScenario(scenario)
+    if control is None or receive is None:
+        control, receive = ConnectUr5e(scenario)
+        gripper = ConnectGripper(scenario) if gripper is None else gripper
+    hw = scenario.hardware
+    period = 1.0 / RTDE_FREQUENCY
+    builder = DiagramBuilder()
+    arm = builder.AddNamedSystem("ur5e_driver", UrRtdeDriver(
+        control, receive, period=period, lower=UR5E_POSITION_LOWER, upper=UR5E_POSITION_UPPER,
+        max_speed=UR5E_VELOCITY_LIMIT, servo_lookahead_time=hw.ur5e.servo_lookahead_time,
+        servo_gain=hw.ur5e.servo_gain, max_state_age=hw.ur5e.max_state_age))
+    builder.ExportInput(arm.GetInputPort("position"), "ur5e.position")
+    builder.ExportInput(arm.GetInputPort("hold"), "ur5e.hold")
+    builder.ExportOutput(arm.GetOutputPort("position_measured"), "ur5e.position_measured")
+    builder.ExportOutput(arm.GetOutputPort("velocity_estimated"), "ur5e.velocity_estimated")
+    builder.ExportOutput(arm.GetOutputPort("commands_rejected"), "ur5e.commands_rejected")
+    builder.ExportOutput(arm.GetOutputPort("status"), "ur5e.status")
+
+    if gripper is not None:
+        hand = builder.AddNamedSystem("gripper_driver", RobotiqGripperDriver(
+            gripper, speed=hw.gripper.speed, force=hw.gripper.force))
+        builder.ExportInput(hand.GetInputPort("command"), "gripper.command")
+        opening = hand.GetOutputPort("position_measured")
+    else:  # No gripper: the command goes nowhere, the opening stays as configured.
+        sink = builder.AddNamedSystem("gripper_absent", PassThrough(1))
+        builder.ExportInput(sink.get_input_port(), "gripper.command")
+        opening = builder.AddNamedSystem("gripper_opening", ConstantVectorSource(
+            [scenario.gripper.initial_opening])).get_output_port()
+    builder.ExportOutput(opening, "gripper.position_measured")
+
+    if hw.camera:
+        camera = builder.AddNamedSystem("camera", OpenCvCamera(
+            hw.camera, width=scenario.camera.width, height=scenario.camera.height))
+        builder.ExportOutput(camera.GetOutputPort("rgb_image"), "camera.rgb_image")
+
+    objects = KnownObjectPositions(scenario)
+    known = builder.AddNamedSystem("object_positions",
+                                   ConstantValueSource(AbstractValue.Make(objects)))
+    builder.ExportOutput(known.get_output_port(), "objects.positions")
+
+    if meshcat is not None:
+        _ShowMeasuredRobot(builder, scenario, meshcat, arm.GetOutputPort("position_measured"),
+                           opening, objects)
+    station = builder.Build()
+    station.set_name("station")
+    return station
+
+
+def _ShowMeasuredRobot(builder, scenario, meshcat, q_measured, opening, objects) -> None:
+    """Draws the robot at its measured joints and opening; the cubes where they are known."""
+    from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+
+    scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
+    # Used for its geometry only.
+    plant = MultibodyPlant(0.0)
+    plant.RegisterAsSourceForSceneGraph(scene_graph)
+    ur5e = AddUr5e(plant, (scenario.arm.kp, scenario.arm.kd))
+    AddRobotiq2F85(plant, ur5e.flange_frame)
+    AddTable(plant, scenario.table)
+    plant.Finalize()
+    # Plant positions: the six joints, then each finger at half the opening.
+    joints = builder.AddNamedSystem("measured_positions", Multiplexer([6, 1]))
+    builder.Connect(q_measured, joints.get_input_port(0))
+    builder.Connect(opening, joints.get_input_port(1))
+    split = np.zeros((8, 7))
+    split[:6, :6] = np.eye(6)
+    split[6:, 6] = 0.5
+    to_plant = builder.AddNamedSystem("measured_to_plant_positions", MatrixGain(split))
+    builder.Connect(joints.get_output_port(), to_plant.get_input_port())
+    to_pose = builder.AddNamedSystem("measured_to_geometry",
+                                     MultibodyPositionToGeometryPose(plant))
+    builder.Connect(to_plant.get_output_port(), to_pose.get_input_port())
+    builder.Connect(to_pose.get_output_port(),
+                    scene_graph.get_source_pose_port(plant.get_source_id()))
+    MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
+        publish_period=scenario.visualization.publish_period, role=Role.kIllustration,
+        prefix="illustration"))
+    size = scenario.cubes.size
+    for cube, position in zip(scenario.cubes.cubes, objects, strict=True):
+        path = f"known_objects/{cube.name}"
+        meshcat.SetObject(path, Box(size, size, size), Rgba(*cube.rgba))
+        meshcat.SetTransform(path, RigidTransform(position))
+    # Not added to the diagram (it would integrate a falling arm): pydrake keeps it alive
+    # with the pose system that refers to it.

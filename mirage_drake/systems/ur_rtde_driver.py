@@ -1,0 +1,258 @@
+"""UrRtdeDriver: streams joint targets to a UR controller with servoJ and reads its state.
+
+The hardware station's arm. Every period (2 ms, the e-Series RTDE rate) an unrestricted update
+reads the robot through ``RTDEReceiveInterface`` and, when it is safe, sends one servoJ target
+through ``RTDEControlInterface``. Side effects live in that update; the outputs are pure
+functions of the state it stores.
+
+Safety at this boundary, whatever the diagram upstream does:
+- Nothing is commanded before the first measured state, and the first target is that state.
+- A target is sent only if it is finite; it is clipped to the joint limits and moves at most
+  ``max_speed * period`` from the previous target (the step scaled as a whole), so the robot
+  never gets a jump. A non-finite command is rejected (counted) and the last target held.
+- ``hold`` = 1 (a stale operator stream) sends servoStop and keeps holding the measured state;
+  when it clears, streaming resumes from the measured state.
+- A protective or emergency stop (safety status bits), a program that stopped (the watchdog,
+  a servoJ refused), a lost connection, or a measured state that stops changing: servoStop if
+  possible, then ``fault``. Nothing is sent until ``Rearm()``; re-armed, the driver starts
+  over from the measured state, never toward the target it had before the fault.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from mirage_drake.errors import HardwareError
+from mirage_drake.immutable import Immutable
+from mirage_drake.systems.position_servo import LimitStep
+
+__all__ = ["UrDriverStatus", "UrRtdeDriver", "PROTECTIVE_STOP_BIT", "EMERGENCY_STOP_BITS"]
+
+PROTECTIVE_STOP_BIT = 2  # safety_status_bits (UR RTDE guide).
+EMERGENCY_STOP_BITS = (7, 8, 9)  # Emergency stopped, robot e-stop, system e-stop.
+WAITING, STREAMING, HOLDING, FAULT = "waiting", "streaming", "holding", "fault"
+
+
+@dataclass(frozen=True)
+class UrDriverStatus(Immutable):
+    """What the driver knows and did; the ``ur5e.status`` output."""
+
+    mode: str = WAITING  # waiting | streaming | holding | fault
+    message: str = "waiting for the first measured state"
+    q_measured: np.ndarray | None = None
+    qd_measured: np.ndarray | None = None
+    target: np.ndarray | None = None  # The last target sent (None: none yet).
+    robot_timestamp: float = -1.0  # The controller's clock at the last measured state (s).
+    fresh_at: float = -1.0  # Wall clock (monotonic) when the robot's clock last advanced.
+    commands_sent: int = 0
+    commands_rejected: int = 0
+    faults: tuple[str, ...] = ()  # Every fault since start, in order.
+
+    @property
+    def armed(self) -> bool:
+        return self.mode in (STREAMING, HOLDING)
+
+
+def _bit(bits: int, index: int) -> bool:
+    return bool((int(bits) >> index) & 1)
+
+
+class UrRtdeDriver(LeafSystem):
+    """The UR5e over RTDE (ur-rtde), with the ports of the simulated arm.
+
+    Ports:
+        input ``position`` (6, rad): the joint target (the station's ``ur5e.position``).
+        input ``hold`` (1, optional): 1 stops the arm (servoStop) and holds it.
+        output ``position_measured`` (6, rad), ``velocity_estimated`` (6, rad/s): the robot's.
+        output ``commands_rejected`` (1): non-finite commands ignored.
+        output ``status`` (UrDriverStatus).
+    """
+
+    def __init__(self, control, receive, *, period: float, lower: np.ndarray,
+                 upper: np.ndarray, max_speed: np.ndarray, servo_lookahead_time: float,
+                 servo_gain: float, max_state_age: float, clock=time.monotonic):
+        """
+        Args:
+            control, receive: Connected ``rtde_control.RTDEControlInterface`` and
+                ``rtde_receive.RTDEReceiveInterface`` (or objects with the same methods).
+            period: The servo period (s): servoJ's ``time`` argument.
+            lower, upper, max_speed: Joint limits (rad, rad/s) a target must respect.
+            servo_lookahead_time: servoJ's lookahead (0.03-0.2 s): longer is smoother but lags.
+            servo_gain: servoJ's proportional gain (100-2000): higher tracks closer but may
+                oscillate.
+            max_state_age: Wall seconds the robot's clock may stand still before the link
+                counts as lost.
+            clock: The wall clock (seconds), replaceable for tests of staleness.
+        """
+        super().__init__()
+        self._control, self._receive = control, receive
+        self._period = float(period)
+        self._lower, self._upper = np.asarray(lower, float), np.asarray(upper, float)
+        self._max_step = np.asarray(max_speed, float) * self._period
+        self._lookahead, self._gain = float(servo_lookahead_time), float(servo_gain)
+        self._max_state_age = float(max_state_age)
+        self._clock = clock
+        self.DeclareVectorInputPort("position", 6)
+        self.DeclareVectorInputPort("hold", 1)
+        self._status = self.DeclareAbstractState(AbstractValue.Make(UrDriverStatus()))
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._Tick)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._Tick)
+        state = {self.abstract_state_ticket(self._status)}
+        self.DeclareVectorOutputPort("position_measured", 6, self._CalcQ,
+                                     prerequisites_of_calc=state)
+        self.DeclareVectorOutputPort("velocity_estimated", 6, self._CalcQd,
+                                     prerequisites_of_calc=state)
+        self.DeclareVectorOutputPort(
+            "commands_rejected", 1,
+            lambda c, o: o.SetAtIndex(0, self.GetStatus(c).commands_rejected),
+            prerequisites_of_calc=state)
+        self.DeclareAbstractOutputPort(
+            "status", lambda: AbstractValue.Make(UrDriverStatus()),
+            lambda c, o: o.set_value(self.GetStatus(c)), prerequisites_of_calc=state)
+
+    def GetStatus(self, context) -> UrDriverStatus:
+        return context.get_abstract_state(self._status).get_value()
+
+    def Rearm(self, context) -> None:
+        """Takes the arm out of ``fault`` once its cause is cleared (on the pendant, or
+        the robot reachable again): reconnects, restarts the control program, and starts
+        over from the measured state.
+
+        Raises:
+            HardwareError: the robot is still stopped or unreachable (the message says which).
+        """
+        status = self.GetStatus(context)
+        try:
+            if not self._receive.isConnected():
+                self._receive.reconnect()
+            bits = int(self._receive.getSafetyStatusBits())
+            if _bit(bits, PROTECTIVE_STOP_BIT) or any(_bit(bits, b) for b in EMERGENCY_STOP_BITS):
+                raise HardwareError("The robot is still in a protective or emergency stop: "
+                                    "clear it on the teach pendant, then re-arm.")
+            if not self._control.isConnected():
+                self._control.reconnect()
+            if not self._control.isProgramRunning():
+                self._control.reuploadScript()
+        except HardwareError:
+            raise
+        except Exception as e:  # noqa: BLE001 - ur-rtde raises RuntimeError and more.
+            raise HardwareError(f"Could not re-arm the UR5e: {e}. Check that it is powered, "
+                                "in remote control and reachable, then re-arm.") from e
+        context.get_mutable_abstract_state(self._status).set_value(UrDriverStatus(
+            faults=status.faults, commands_sent=status.commands_sent,
+            commands_rejected=status.commands_rejected,
+            message="re-armed: waiting for the measured state"))
+
+    def Stop(self) -> None:
+        """Stops the arm and the control program (end of a session). Never raises."""
+        for call in (lambda: self._control.servoStop(), lambda: self._control.stopScript()):
+            try:
+                call()
+            except Exception:  # noqa: BLE001 - the link may be gone already.
+                pass
+
+    # ---------------------------------------------------------------- the tick
+
+    def _Tick(self, context, state) -> None:
+        status = context.get_abstract_state(self._status).get_value()
+        status = self._Step(context, status)
+        state.get_mutable_abstract_state(self._status).set_value(status)
+
+    def _Step(self, context, status: UrDriverStatus) -> UrDriverStatus:
+        if status.mode == FAULT:
+            self._control_kick()
+            return status
+        try:
+            measured = self._Read(status)
+        except _Fault as fault:
+            return self._Fault(status, str(fault))
+        status = replace(status, **measured)
+        q = status.q_measured
+        if status.mode == WAITING:
+            # The first target is the measured state: no jump at activation.
+            return self._Send(replace(status, mode=STREAMING, message="streaming"), q)
+        hold = self.GetInputPort("hold")
+        if hold.HasValue(context) and hold.Eval(context)[0] > 0.5:
+            if status.mode != HOLDING:
+                self._Call("servoStop", lambda: self._control.servoStop())
+                status = replace(status, mode=HOLDING, message="holding: operator stream stale")
+            self._control_kick()
+            return replace(status, target=q)  # Resumes from where the arm stopped.
+        if status.mode == HOLDING:
+            status = replace(status, mode=STREAMING, message="streaming")
+        command = self.GetInputPort("position").Eval(context)
+        if not np.all(np.isfinite(command)):
+            self._control_kick()
+            return replace(status, commands_rejected=status.commands_rejected + 1)
+        previous = status.target if status.target is not None else q
+        goal = np.clip(command, self._lower, self._upper)
+        return self._Send(status, LimitStep(previous, goal, self._max_step))
+
+    def _Read(self, status: UrDriverStatus) -> dict:
+        receive = self._receive
+        try:
+            if not receive.isConnected():
+                raise _Fault("lost the connection to the robot (RTDE receive)")
+            q = np.array(receive.getActualQ(), dtype=float)
+            qd = np.array(receive.getActualQd(), dtype=float)
+            bits = int(receive.getSafetyStatusBits())
+            stamp = float(receive.getTimestamp())
+        except _Fault:
+            raise
+        except Exception as e:  # noqa: BLE001 - ur-rtde raises RuntimeError on a dead link.
+            raise _Fault(f"reading the robot failed: {e}") from e
+        if _bit(bits, PROTECTIVE_STOP_BIT):
+            raise _Fault("protective stop")
+        if any(_bit(bits, b) for b in EMERGENCY_STOP_BITS):
+            raise _Fault("emergency stop")
+        if q.shape != (6,) or not np.all(np.isfinite(q)) or not np.all(np.isfinite(qd)):
+            raise _Fault(f"the robot sent an invalid joint state {q.tolist()}")
+        now = self._clock()
+        fresh_at = now if stamp != status.robot_timestamp or status.fresh_at < 0 else \
+            status.fresh_at
+        if now - fresh_at > self._max_state_age:
+            raise _Fault(f"the robot's state has not changed for {now - fresh_at:.3f} s "
+                         "(stale RTDE stream)")
+        return {"q_measured": q, "qd_measured": qd, "robot_timestamp": stamp,
+                "fresh_at": fresh_at}
+
+    def _Send(self, status: UrDriverStatus, target: np.ndarray) -> UrDriverStatus:
+        # servoJ's speed and acceleration are unused by the controller in servo mode.
+        ok = self._Call("servoJ", lambda: self._control.servoJ(
+            target.tolist(), 0.0, 0.0, self._period, self._lookahead, self._gain))
+        if not ok:
+            return self._Fault(status, "the robot refused servoJ: its control program stopped "
+                                       "(watchdog, protective stop, or stopped from the pendant)")
+        return replace(status, target=target, commands_sent=status.commands_sent + 1)
+
+    def _Fault(self, status: UrDriverStatus, reason: str) -> UrDriverStatus:
+        self._Call("servoStop", lambda: self._control.servoStop())
+        message = f"fault: {reason}. The arm is stopped; clear the cause, then re-arm."
+        return replace(status, mode=FAULT, message=message, faults=status.faults + (reason,))
+
+    def _Call(self, name: str, call) -> bool:
+        try:
+            return bool(call())
+        except Exception:  # noqa: BLE001 - a dead link; the next read reports it.
+            return False
+
+    def _control_kick(self) -> None:
+        # Keeps the watchdog fed while nothing is streamed (it stops the program otherwise).
+        self._Call("kickWatchdog", lambda: self._control.kickWatchdog())
+
+    def _CalcQ(self, context, output) -> None:
+        q = self.GetStatus(context).q_measured
+        output.SetFromVector(q if q is not None else np.full(6, np.nan))
+
+    def _CalcQd(self, context, output) -> None:
+        qd = self.GetStatus(context).qd_measured
+        output.SetFromVector(qd if qd is not None else np.zeros(6))
+
+
+class _Fault(Exception):
+    """A reason to stop streaming, found while reading the robot."""
