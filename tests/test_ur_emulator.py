@@ -1,18 +1,28 @@
 """The UR controller emulator against the real ur-rtde client and raw loopback sockets."""
 
+import json
+import os
 import socket
 import struct
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from mirage_drake.hardware.rtde_protocol import Command, pack_packet
-from mirage_drake.hardware.ur_emulator import UrEmulator, UrEmulatorProcess
+from mirage_drake.hardware.ur_emulator import (
+    JOINT_ACCELERATION_LIMIT,
+    UrEmulator,
+    UrEmulatorProcess,
+)
 from mirage_drake.kinematics import ur5e_forward_kinematics
+from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS, UR5E_VELOCITY_LIMIT
 
 Q = [0.1, -1.2, 1.3, -1.4, -1.5, 0.6]
-EPHEMERAL = {"rtde_port": 0, "dashboard_port": 0, "script_ports": (0, 0, 0)}
+EPHEMERAL = {"rtde_port": 0, "dashboard_port": 0, "script_ports": (0, 0, 0), "gripper_port": 0}
 
 
 def _port_free(port):
@@ -68,7 +78,8 @@ def test_real_rtde_receive_reads_emulated_state(rtde_receive):
     if not _port_free(30004):
         pytest.skip("port 30004 on 127.0.0.1 is busy")
     # The binding holds the GIL while it blocks, so the emulator runs in a child process.
-    with UrEmulatorProcess(initial_q=Q, dashboard_port=0, script_ports=(0, 0, 0)) as emulator:
+    with UrEmulatorProcess(initial_q=Q, dashboard_port=0, script_ports=(0, 0, 0),
+                           gripper_port=0) as emulator:
         start = time.monotonic()
         receiver = rtde_receive.RTDEReceiveInterface("127.0.0.1")
         try:
@@ -100,8 +111,8 @@ def test_real_rtde_receive_reads_emulated_state(rtde_receive):
 
 def test_dashboard_answers_robotmode():
     """The dashboard greets, answers robotmode and the other common commands, and hangs up."""
-    with UrEmulator(**EPHEMERAL) as emulator, socket.create_connection(
-            ("127.0.0.1", emulator.dashboard_port), timeout=2.0) as s:
+    with UrEmulator(protective_stop_unlock_delay=0.1, **EPHEMERAL) as emulator, \
+            socket.create_connection(("127.0.0.1", emulator.dashboard_port), timeout=2.0) as s:
         f = s.makefile("rwb")
         assert f.readline() == b"Connected: Universal Robots Dashboard Server\n"
 
@@ -127,7 +138,10 @@ def test_dashboard_answers_robotmode():
         assert ask("robotmode") == "Robotmode: RUNNING"
         emulator.trigger_protective_stop()
         assert ask("safetystatus") == "Safetystatus: PROTECTIVE_STOP"
+        assert ask("unlock protective stop").startswith("Cannot unlock protective stop")
+        time.sleep(0.15)
         assert ask("unlock protective stop") == "Protective stop releasing"
+        assert ask("safetystatus") == "Safetystatus: NORMAL"
         assert ask("close safety popup") == "closing safety popup"
         assert ask("no such command").startswith("could not understand")
         assert ask("quit") == "Disconnected"
@@ -180,3 +194,374 @@ def test_stop_closes_ports():
         with pytest.raises(ConnectionRefusedError):
             socket.create_connection(("127.0.0.1", port), timeout=2.0).close()
         assert _port_free(port)
+
+
+def _emulate_args(*argv):
+    import argparse
+
+    from mirage_drake.hardware import emulate_cli
+
+    parser = argparse.ArgumentParser()
+    emulate_cli.add_arguments(parser)
+    return emulate_cli, parser.parse_args(list(argv))
+
+
+def test_emulate_cli_runs_and_reports_a_busy_port(capsys):
+    """`mirage emulate-ur` prints its ports, stops after --duration, and explains a busy port."""
+    ephemeral = ["--rtde-port", "0", "--dashboard-port", "0", "--script-ports", "0", "0", "0",
+                 "--gripper-port", "0"]
+    cli, args = _emulate_args(*ephemeral, "--duration", "0.2", "--initial-q", *map(str, Q))
+    assert args.initial_q == Q
+    assert cli.run(args) == 0
+    assert "RTDE" in capsys.readouterr().out
+    _, defaults = _emulate_args()
+    np.testing.assert_allclose(defaults.initial_q, UR5E_HOME_POSITIONS)
+    assert (defaults.rtde_port, defaults.dashboard_port, defaults.gripper_port) == (
+        30004, 29999, 63352)
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen(1)
+        port = taken.getsockname()[1]
+        cli, args = _emulate_args(*ephemeral[:-2], "--gripper-port", str(port),
+                                  "--duration", "0")
+        assert cli.run(args) == 2
+    err = capsys.readouterr().err
+    assert f"127.0.0.1:{port}" in err and "in use" in err and "Traceback" not in err
+
+
+# ------------------------------------------------------------------------------------------------
+# The real RTDEControlInterface. ur-rtde fixes the RTDE (30004), dashboard (29999) and script
+# (30003) ports, and its constructor can block without a timeout, so each scenario runs in a
+# subprocess (``python tests/test_ur_emulator.py NAME``) that hosts the emulator in a child of
+# its own and prints its findings as JSON; pytest kills it if it hangs.
+
+STANDARD_PORTS = (30004, 29999, 30001, 30002, 30003)
+TARGET_OFFSET = np.array([0.5, -0.3, 0.4, 0.6, -0.5, 1.0])
+
+
+def _run_scenario(name, timeout=30.0):
+    pytest.importorskip("rtde_control", reason="needs ur-rtde (pip install ur-rtde==1.6.5)")
+    busy = [port for port in STANDARD_PORTS if not _port_free(port)]
+    if busy:
+        pytest.skip(f"ur-rtde needs the standard UR ports; busy on 127.0.0.1: {busy}")
+    root = Path(__file__).resolve().parent.parent
+    env = {**os.environ,
+           "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+    try:
+        done = subprocess.run([sys.executable, __file__, name], capture_output=True, text=True,
+                              timeout=timeout, cwd=root, env=env)
+    except subprocess.TimeoutExpired as exc:
+        pytest.fail(f"scenario {name} hung for {timeout} s; output:\n{exc.stdout}\n{exc.stderr}")
+    lines = [line for line in done.stdout.splitlines() if line.startswith("RESULT ")]
+    assert done.returncode == 0 and lines, (
+        f"scenario {name} failed (rc {done.returncode}):\n{done.stdout}\n{done.stderr}")
+    return json.loads(lines[-1][len("RESULT "):])
+
+
+def _stream_servo(control, receiver, target, seconds):
+    """servoJ at 500 Hz; returns the receive side's samples (timestamp, q, qd) and the results."""
+    samples, results = [], []
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        t_start = control.initPeriod()
+        results.append(control.servoJ(list(target), 0.5, 0.5, 0.002, 0.1, 300))
+        samples.append((receiver.getTimestamp(), receiver.getActualQ(), receiver.getActualQd()))
+        control.waitPeriod(t_start)
+    return samples, results
+
+
+def _wait_for(predicate, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.002)
+    return bool(predicate())
+
+
+def _scenario_servo(emulator, rtde_control, rtde_receive):
+    start = time.monotonic()
+    control = rtde_control.RTDEControlInterface("127.0.0.1")
+    out = {"construct_s": time.monotonic() - start, "running": control.isProgramRunning()}
+    receiver = rtde_receive.RTDEReceiveInterface("127.0.0.1")
+    target = np.array(Q) + TARGET_OFFSET
+    samples, results = _stream_servo(control, receiver, target, 1.0)
+    out["results"] = [all(results), len(results)]
+    out["samples"] = [[t, list(q), list(qd)] for t, q, qd in samples]
+    out["final_q"] = receiver.getActualQ()
+    out["emulator_target_q"] = list(emulator.get("target_q"))
+    out["commands_received"] = emulator.get("commands_received")
+    # servoStop while moving fast toward a far target: the arm decelerates to rest short of it.
+    far = np.array(out["final_q"]) - 3.0 * np.sign(TARGET_OFFSET)
+    _stream_servo(control, receiver, far, 0.25)
+    out["speed_before_stop"] = max(abs(v) for v in receiver.getActualQd())
+    out["servo_stop"] = control.servoStop(4.0)
+    t_stop = time.monotonic()
+    out["rest"] = _wait_for(lambda: not any(receiver.getActualQd()), 2.0)
+    out["stop_s"] = time.monotonic() - t_stop
+    out["q_after_stop"] = receiver.getActualQ()
+    out["tcp_after_stop"] = receiver.getActualTCPPose()
+    out["far"] = list(far)
+    out["stop_script"] = control.stopScript()
+    out["running_after_stop"] = control.isProgramRunning()
+    out["servo_after_stop"] = control.servoJ(list(target), 0.5, 0.5, 0.002, 0.1, 300)
+    out["runtime_state"] = receiver.getRuntimeState()
+    out["events"] = emulator.events
+    control.disconnect()
+    receiver.disconnect()
+    return out
+
+
+def _scenario_watchdog(emulator, rtde_control, rtde_receive):
+    control = rtde_control.RTDEControlInterface("127.0.0.1")
+    receiver = rtde_receive.RTDEReceiveInterface("127.0.0.1")
+    # 4 Hz leaves room for the stalls of a loaded machine (seen: 180 ms on 2 shared cores).
+    out = {"set": control.setWatchdog(4.0)}
+    for _ in range(60):  # Kicked at 100 Hz for 0.6 s: nothing happens.
+        control.kickWatchdog()
+        time.sleep(0.01)
+    out["running_while_kicked"] = control.isProgramRunning()
+    out["expired_while_kicked"] = emulator.get("watchdog_expired")
+    out["events_while_kicked"] = emulator.events
+    t_last = time.monotonic()
+    out["stopped"] = _wait_for(
+        lambda: receiver.getRuntimeState() == 1 and not control.isProgramRunning(), 2.0)
+    out["stop_after_s"] = time.monotonic() - t_last
+    out["running"] = control.isProgramRunning()
+    out["expired"] = emulator.get("watchdog_expired")
+    out["servo"] = control.servoJ(Q, 0.5, 0.5, 0.002, 0.1, 300)
+    out["events"] = emulator.events
+    control.disconnect()
+    receiver.disconnect()
+    return out
+
+
+def _scenario_protective(emulator, rtde_control, rtde_receive):
+    control = rtde_control.RTDEControlInterface("127.0.0.1")
+    receiver = rtde_receive.RTDEReceiveInterface("127.0.0.1")
+    target = np.array(Q) + TARGET_OFFSET
+    _stream_servo(control, receiver, target, 0.2)
+    out = {"moving": max(abs(v) for v in receiver.getActualQd())}
+    emulator.call("trigger_protective_stop")
+    out["halted"] = _wait_for(lambda: not any(receiver.getActualQd()), 0.1)
+    out["protective"] = receiver.isProtectiveStopped()
+    out["bits"] = receiver.getSafetyStatusBits()
+    out["safety_mode"] = receiver.getSafetyMode()
+    q_stopped = receiver.getActualQ()
+    samples, results = _stream_servo(control, receiver, target, 0.2)
+    out["servo_results"] = results
+    out["q_drift"] = float(np.max(np.abs(np.array(receiver.getActualQ()) - q_stopped)))
+    out["running_stopped"] = control.isProgramRunning()
+    dashboard = dashboard_client.DashboardClient("127.0.0.1")
+    dashboard.connect()
+    try:
+        dashboard.unlockProtectiveStop()
+        out["early_unlock"] = "accepted"
+    except RuntimeError as exc:
+        out["early_unlock"] = str(exc)
+    time.sleep(1.0)
+    dashboard.unlockProtectiveStop()
+    _wait_for(lambda: not receiver.isProtectiveStopped(), 0.2)
+    out["protective_after_unlock"] = receiver.isProtectiveStopped()
+    out["bits_after_unlock"] = receiver.getSafetyStatusBits()
+    out["running_after_unlock"] = control.isProgramRunning()
+    out["servo_after_unlock"] = control.servoJ(list(target), 0.5, 0.5, 0.002, 0.1, 300)
+    out["reupload"] = control.reuploadScript()
+    out["running_after_reupload"] = _wait_for(control.isProgramRunning, 5.0)
+    q_before = np.array(receiver.getActualQ())
+    _, results = _stream_servo(control, receiver, target, 0.3)
+    out["servo_after_reupload"] = all(results)
+    out["moved_after_reupload"] = float(np.max(np.abs(np.array(receiver.getActualQ()) - q_before)))
+    # Emergency stop: robot powered off, bit 7; released and powered back on.
+    emulator.call("trigger_emergency_stop", True)
+    _wait_for(lambda: receiver.isEmergencyStopped() and not control.isProgramRunning(), 0.2)
+    out["estop"] = [receiver.isEmergencyStopped(), receiver.getRobotMode(),
+                    receiver.getSafetyStatusBits(), control.isProgramRunning()]
+    emulator.call("release_emergency_stop")
+    _wait_for(lambda: receiver.getRobotMode() == 7, 0.2)
+    out["released"] = [receiver.isEmergencyStopped(), receiver.getRobotMode(),
+                       receiver.getSafetyStatusBits()]
+    out["events"] = emulator.events
+    dashboard.disconnect()
+    control.disconnect()
+    receiver.disconnect()
+    return out
+
+
+def _scenario_reconnect(emulator, rtde_control, rtde_receive):
+    # ur-rtde 1.6.5's RTDEControlInterface reconnects by itself when its RTDE socket drops, and
+    # against this emulator that loops and then segfaults the process within a second (even
+    # when only the RTDE socket drops), so the control client here disconnects before the drop
+    # and leaves its script running: the new client must stop it, as after a crash.
+    control = rtde_control.RTDEControlInterface("127.0.0.1")
+    control.disconnect()
+    receiver = rtde_receive.RTDEReceiveInterface("127.0.0.1")
+    dashboard = dashboard_client.DashboardClient("127.0.0.1")
+    dashboard.connect()
+    out = {"dropped": emulator.call("drop_connections")}
+    out["receiver_noticed"] = _wait_for(lambda: not receiver.isConnected(), 3.0)
+    try:
+        dashboard.robotmode()
+        out["dashboard_noticed"] = not dashboard.isConnected()
+    except RuntimeError:
+        out["dashboard_noticed"] = True
+    out["emulator_running"] = emulator.get("running")
+    out["script_running"] = emulator.get("program_running")
+    # A new control interface finds the old script still running: stop, dashboard stop, upload.
+    start = time.monotonic()
+    control2 = rtde_control.RTDEControlInterface("127.0.0.1")
+    out["reconstruct_s"] = time.monotonic() - start
+    out["running"] = control2.isProgramRunning()
+    out["receiver_reconnect"] = receiver.reconnect()
+    q0 = np.array(receiver.getActualQ())
+    _, results = _stream_servo(control2, receiver, q0 + 0.1, 0.3)
+    out["servo"] = all(results)
+    out["moved"] = float(np.max(np.abs(np.array(receiver.getActualQ()) - q0)))
+    control2.servoStop(10.0)
+    _wait_for(lambda: not any(receiver.getActualQd()), 1.0)
+    # Packet delay: how long a change of the emulated state takes to show on the receive side.
+    latencies = {}
+    for delay in (0.0, 0.2, 0.0):
+        emulator.call("set_packet_delay", delay)
+        time.sleep(delay + 0.05)
+        q_new = [round(v, 3) + 0.01 * (len(latencies) + 1) for v in receiver.getActualQ()]
+        t_set = time.monotonic()
+        emulator.set_actual_q(q_new)
+        _wait_for(lambda q=q_new: receiver.getActualQ() == q, 1.0)
+        latencies[len(latencies)] = time.monotonic() - t_set
+    out["latencies"] = latencies
+    # A short data pause: the clients stay connected and data resumes.
+    t_before = receiver.getTimestamp()
+    emulator.call("pause_data", 0.5)
+    time.sleep(0.25)
+    out["frozen"] = receiver.getTimestamp() - t_before < 0.05
+    time.sleep(0.5)
+    out["resumed"] = receiver.getTimestamp() - t_before > 0.5 and receiver.isConnected()
+    out["events"] = emulator.events
+    control2.stopScript()
+    control2.disconnect()
+    receiver.disconnect()
+    return out
+
+
+SCENARIOS = {f.__name__[len("_scenario_"):]: f for f in
+             (_scenario_servo, _scenario_watchdog, _scenario_protective, _scenario_reconnect)}
+
+
+def _scenario_main(name):
+    global dashboard_client
+    import dashboard_client
+    import rtde_control
+    import rtde_receive
+
+    with UrEmulatorProcess(initial_q=Q, gripper_port=0,
+                           protective_stop_unlock_delay=1.0) as emulator:
+        result = SCENARIOS[name](emulator, rtde_control, rtde_receive)
+    print("RESULT " + json.dumps(result), flush=True)
+    os._exit(0)  # Skip ur-rtde's destructors: they may wait on the vanished emulator.
+
+
+def test_control_construct_servo_and_stop():
+    """servoJ at 500 Hz tracks the target within the UR5e's limits; servoStop and stopScript."""
+    r = _run_scenario("servo")
+    assert r["construct_s"] < 5.0 and r["running"]
+    assert r["results"][0] and r["results"][1] >= 300
+    assert r["commands_received"] >= r["results"][1]
+    target = np.array(Q) + TARGET_OFFSET
+    np.testing.assert_allclose(r["emulator_target_q"], target)
+    np.testing.assert_allclose(r["final_q"], target, atol=0.02)
+    t = np.array([s[0] for s in r["samples"]])
+    qd = np.array([s[2] for s in r["samples"]])
+    assert np.all(np.abs(qd) <= UR5E_VELOCITY_LIMIT + 1e-9)
+    assert np.max(np.abs(qd)) > 0.9 * np.pi  # The 1 rad joint reaches the speed limit.
+    # Acceleration over >= 20 ms windows (the samples jitter by a cycle) stays within the limit.
+    later = np.searchsorted(t, t + 0.02)
+    window = np.flatnonzero(later < len(t))
+    qdd = (qd[later[window]] - qd[window]) / (t[later[window]] - t[window])[:, None]
+    assert 0.5 * JOINT_ACCELERATION_LIMIT < np.max(np.abs(qdd)) <= 1.15 * JOINT_ACCELERATION_LIMIT
+    # servoStop: 4 rad/s^2 from ~pi rad/s stops in ~0.8 s, short of the far target.
+    assert r["speed_before_stop"] > 1.0 and r["servo_stop"] and r["rest"]
+    assert 0.3 < r["stop_s"] < 1.5
+    assert np.max(np.abs(np.array(r["q_after_stop"]) - r["far"])) > 0.3
+    X = ur5e_forward_kinematics(r["q_after_stop"])  # The TCP pose followed the joints.
+    np.testing.assert_allclose(r["tcp_after_stop"][:3], X[:3, 3], atol=1e-9)
+    assert not r["running_after_stop"] and r["runtime_state"] == 1
+    assert r["servo_after_stop"] is False
+    assert "program stopped by stopScript" in r["events"]
+
+
+def test_control_watchdog_stops_the_program():
+    """setWatchdog(4 Hz), kicked, then not: the program stops after ~250 ms, servoJ fails."""
+    r = _run_scenario("watchdog")
+    assert r["set"], r
+    assert r["running_while_kicked"] and r["expired_while_kicked"] == 0, r
+    assert r["stopped"] and 0.2 < r["stop_after_s"] < 0.8
+    assert not r["running"] and r["expired"] == 1, r
+    assert r["servo"] is False
+    assert "watchdog expired" in r["events"]
+
+
+def test_control_protective_stop_unlock_and_reupload():
+    """Protective stop halts the arm and refuses commands; unlock, re-upload, move again."""
+    r = _run_scenario("protective")
+    assert r["moving"] > 0.5 and r["halted"]
+    assert r["protective"] and r["bits"] & 0b100 and r["safety_mode"] == 3
+    assert not any(r["servo_results"]) and r["q_drift"] == 0.0
+    assert not r["running_stopped"]
+    assert "Cannot unlock" in r["early_unlock"]
+    assert not r["protective_after_unlock"] and r["bits_after_unlock"] == 1
+    assert not r["running_after_unlock"] and r["servo_after_unlock"] is False
+    assert r["reupload"] and r["running_after_reupload"]
+    assert r["servo_after_reupload"] and r["moved_after_reupload"] > 0.05
+    estopped, mode, bits, running = r["estop"]
+    assert estopped and mode == 3 and bits & (1 << 7) and not running
+    assert r["released"] == [False, 7, 1]
+    assert "protective stop unlock refused: too soon after the stop" in r["events"]
+    assert "protective stop" in r["events"] and "emergency stop" in r["events"]
+
+
+def test_control_drop_connections_reconnect_and_packet_delay():
+    """drop_connections: clients notice, a new client takes over; the delay shows in latency."""
+    r = _run_scenario("reconnect")
+    assert r["dropped"] == 2  # The receiver's RTDE and the dashboard.
+    assert r["receiver_noticed"] and r["dashboard_noticed"] and r["emulator_running"]
+    assert r["script_running"]
+    assert r["reconstruct_s"] < 5.0 and r["running"] and r["receiver_reconnect"]
+    assert r["servo"] and r["moved"] > 0.02
+    latencies = r["latencies"]
+    assert latencies["0"] < 0.1 and latencies["2"] < 0.1
+    assert 0.18 < latencies["1"] < 0.4
+    assert r["frozen"] and r["resumed"]
+    started = [e for e in r["events"] if e == "program rtde_control started"]
+    assert len(started) == 2
+
+
+if __name__ == "__main__":
+    _scenario_main(sys.argv[1])
+
+
+def test_emergency_stop_release_through_the_dashboard():
+    """E-stop powers the arm off; after release, dashboard power on + brake release run it."""
+    with UrEmulator(**EPHEMERAL) as emulator, socket.create_connection(
+            ("127.0.0.1", emulator.dashboard_port), timeout=2.0) as s:
+        f = s.makefile("rwb")
+        f.readline()
+
+        def ask(command):
+            f.write(command.encode() + b"\n")
+            f.flush()
+            return f.readline().decode().rstrip("\n")
+
+        emulator.trigger_emergency_stop(True)
+        assert emulator.safety_status_bits & (1 << 7) and emulator.robot_mode == 3
+        assert ask("safetystatus") == "Safetystatus: ROBOT_EMERGENCY_STOP"
+        ask("power on")
+        assert ask("robotmode") == "Robotmode: POWER_OFF"  # Refused while pressed.
+        emulator.trigger_emergency_stop(False)
+        assert ask("safetystatus") == "Safetystatus: NORMAL"
+        assert ask("robotmode") == "Robotmode: POWER_OFF"  # Released, still off.
+        ask("power on")
+        assert ask("robotmode") == "Robotmode: IDLE"
+        ask("brake release")
+        assert ask("robotmode") == "Robotmode: RUNNING"
+        assert emulator.events == ["emergency stop", "emergency stop released"]

@@ -6,12 +6,31 @@ It serves, on loopback or any host, in daemon threads:
   the types UR assigns, start/pause, and data packages at the requested rate (at most 500 Hz).
   Input data packages from clients are decoded and kept (``input_values``).
 * The dashboard server (port 29999): its line protocol, with the replies ur-rtde expects.
-* The script ports (30001-30003): accepted, and whatever URScript arrives is recorded
-  (``received_scripts``); nothing runs it.
+* The script ports (30001-30003): whatever URScript arrives is recorded (``received_scripts``).
+  A complete ``def rtde_control(): ... end`` program (ur-rtde's control script) "starts": the
+  emulator does not interpret URScript, it models that script by its register behaviour (below).
+* The Robotiq URCap gripper socket (port 63352): ``GET``/``SET`` of the 2F-85's variables.
 
-First slice: the arm holds its joint positions (``set_actual_q`` moves it by hand). The TCP pose
-is the UR5e flange pose in the controller base frame (no TCP offset), as a rotation vector.
-See ``shared/UR_PROTOCOLS.md`` for the wire facts this follows.
+The modelled control script runs in a 2 ms loop, like the real one: ``output_int_register_0``
+is 1 (ready) while ``input_int_register_0`` is 0, a command id there is executed once and
+answered 2 (done) until the client writes 0 again; the realtime commands (servoJ 11, speedJ 9)
+are applied every cycle and answered ready. Supported ids: servoJ 11, speedJ 9, speedStop 15,
+servoStop 16, triggerProtectiveStop 31, stopL 33, stopJ 34, setWatchdog 35, stopScript 255;
+any other id is answered done without effect (and recorded in ``events``), so commands that
+compute a result (IK, Jacobian) return garbage here and moveJ/moveL do not move. The watchdog
+(setWatchdog, then kickWatchdog or any other command at that rate) stops the program when
+``input_int_register_0`` goes unwritten for longer than 1 / min_frequency.
+
+Arm model: joint positions and velocities integrate in the same loop. servoJ tracks its target
+with a first-order lag of time constant ``lookahead_time * 300 / gain`` (0.1 s with ur-rtde's
+defaults 0.1 s and 300; a larger gain or a shorter lookahead tracks tighter), the velocity
+clipped to ``UR5E_VELOCITY_LIMIT`` and to what can still be braked at the acceleration limit,
+the acceleration to ``JOINT_ACCELERATION_LIMIT``. The servoJ speed and acceleration arguments
+are ignored, as on the real controller. Stops (servoStop, stopJ, program stop) decelerate at
+the requested rate; protective and emergency stops halt the arm at once.
+
+The TCP pose is the UR5e flange pose in the controller base frame (no TCP offset), as a rotation
+vector. See ``shared/UR_PROTOCOLS.md`` for the wire facts this follows.
 
 The ur-rtde Python bindings hold the GIL while they block (the ``RTDEReceiveInterface``
 constructor waits for the handshake replies), so a ur-rtde client in the same process as a
@@ -21,8 +40,11 @@ with ``UrEmulatorProcess`` (same constructor, state calls go over a pipe).
 
 from __future__ import annotations
 
+import collections
 import contextlib
+import math
 import multiprocessing
+import re
 import select
 import socket
 import struct
@@ -43,8 +65,20 @@ from mirage_drake.hardware.rtde_protocol import (
     recipe_format,
 )
 from mirage_drake.kinematics import ur5e_forward_kinematics
+from mirage_drake.models.ur5e import (
+    UR5E_HOME_POSITIONS,
+    UR5E_POSITION_LOWER,
+    UR5E_POSITION_UPPER,
+    UR5E_VELOCITY_LIMIT,
+)
 
-__all__ = ["ROBOT_MODE_NAMES", "SAFETY_MODE_NAMES", "UrEmulator", "UrEmulatorProcess"]
+__all__ = [
+    "JOINT_ACCELERATION_LIMIT",
+    "ROBOT_MODE_NAMES",
+    "SAFETY_MODE_NAMES",
+    "UrEmulator",
+    "UrEmulatorProcess",
+]
 
 ROBOT_MODE_NAMES = {
     -1: "NO_CONTROLLER",
@@ -78,19 +112,50 @@ ROBOT_MODE_IDLE = 5
 ROBOT_MODE_RUNNING = 7
 SAFETY_MODE_NORMAL = 1
 SAFETY_MODE_PROTECTIVE_STOP = 3
+SAFETY_MODE_ROBOT_EMERGENCY_STOP = 7
 RUNTIME_STOPPED = 1
 RUNTIME_PLAYING = 2
 RUNTIME_PAUSED = 4
 JOINT_MODE_RUNNING = 253
 
+# Joint acceleration limit of the arm model (rad/s^2): ur-rtde clamps joint accelerations to
+# 40 rad/s^2 (its UR_JOINT_ACCELERATION_MAX); ``mirage_drake.models.ur5e`` has no such limit.
+JOINT_ACCELERATION_LIMIT = 40.0
+_PROGRAM_STOP_DECELERATION = 10.0  # rad/s^2, when the program ends while the arm moves.
+_SERVO_TAU_MIN = 0.004  # s; the servo lag never goes below two control cycles.
+
+_CYCLE_S = 0.002  # The controller's 500 Hz cycle: control script and arm model step.
 _MAX_RATE_HZ = 500.0
 _POLL_S = 0.1  # How often idle threads look at the stop flag.
 _MAX_PACKET_PAYLOAD = 4096  # Larger packets are a protocol error: the connection is dropped.
+
+# Control-script command ids (ur-rtde's rtde_control.script).
+CMD_SPEEDJ = 9
+CMD_SERVOJ = 11
+CMD_SPEED_STOP = 15
+CMD_SERVO_STOP = 16
+CMD_PROTECTIVE_STOP = 31
+CMD_STOPL = 33
+CMD_STOPJ = 34
+CMD_SET_WATCHDOG = 35
+CMD_STOP_SCRIPT = 255
+# Ids the script treats as realtime: applied every cycle and answered "ready", not "done".
+_REALTIME_COMMANDS = {6, 9, 10, 11, 24, 25, 26, 27, 38, 58, 66, 67, 68, 69, 70, 71}
+_SCRIPT_READY = 1
+_SCRIPT_DONE = 2
+_PROGRAM = re.compile(r"^def\s+(\w+)\s*\(\s*\)\s*:.*?^end\b", re.MULTILINE | re.DOTALL)
+_UNLOCK_TOO_EARLY = ("Cannot unlock protective stop until 5s after occurrence. "
+                     "Always inspect cause of protective stop before unlocking")
 
 
 def _rotation_vector(R: np.ndarray) -> np.ndarray:
     angle_axis = RotationMatrix(R).ToAngleAxis()
     return angle_axis.angle() * angle_axis.axis()
+
+
+def _flange_pose(q: np.ndarray) -> np.ndarray:
+    X = ur5e_forward_kinematics(q)
+    return np.concatenate([X[:3, 3], _rotation_vector(X[:3, :3])])
 
 
 def _zero_of(type_name: str):
@@ -104,12 +169,167 @@ class _ProtocolError(Exception):
     """A client sent something that cannot be framed; its connection is dropped."""
 
 
+class _ArmModel:
+    """Joint positions and velocities under servo, speed and braking commands (one cycle a step).
+
+    Not thread-safe: the emulator calls it with its lock held.
+    """
+
+    def __init__(self, q: np.ndarray):
+        self.q = q.copy()
+        self.qd = np.zeros(6)
+        self.target_q = q.copy()
+        self.mode = "hold"  # hold, servo, speed or brake.
+        self.tau = 0.1
+        self.target_qd = np.zeros(6)
+        self.acceleration = JOINT_ACCELERATION_LIMIT
+        self.deceleration = JOINT_ACCELERATION_LIMIT
+
+    def servo(self, q: Sequence[float], lookahead_time: float, gain: float) -> None:
+        self.target_q = np.asarray(q, dtype=float)
+        lookahead = min(max(float(lookahead_time), 0.03), 0.2)
+        gain = min(max(float(gain), 100.0), 2000.0)
+        self.tau = max(_SERVO_TAU_MIN, lookahead * 300.0 / gain)
+        self.mode = "servo"
+
+    def speed(self, qd: Sequence[float], acceleration: float) -> None:
+        self.target_qd = np.clip(np.asarray(qd, dtype=float), -UR5E_VELOCITY_LIMIT,
+                                 UR5E_VELOCITY_LIMIT)
+        self.acceleration = self._rate(acceleration)
+        self.mode = "speed"
+
+    def brake(self, deceleration: float) -> None:
+        self.deceleration = self._rate(deceleration)
+        self.mode = "brake"
+
+    def halt(self) -> None:
+        """Stops the arm within the cycle (protective and emergency stops)."""
+        self.qd = np.zeros(6)
+        self.target_q = self.q.copy()
+        self.mode = "hold"
+
+    @staticmethod
+    def _rate(value: float) -> float:
+        value = float(value)
+        if not math.isfinite(value) or value <= 0:
+            return JOINT_ACCELERATION_LIMIT
+        return min(value, JOINT_ACCELERATION_LIMIT)
+
+    def step(self, dt: float) -> bool:
+        """Advances by dt seconds; returns whether the joints moved."""
+        if self.mode == "servo":
+            error = self.target_q - self.q
+            braking = np.sqrt(2.0 * JOINT_ACCELERATION_LIMIT * np.abs(error))
+            limit = np.minimum(UR5E_VELOCITY_LIMIT, braking)
+            wanted = np.clip(error / max(self.tau, dt), -limit, limit)
+            accel = JOINT_ACCELERATION_LIMIT
+        elif self.mode == "speed":
+            wanted, accel = self.target_qd, self.acceleration
+        else:
+            wanted = np.zeros(6)
+            accel = self.deceleration if self.mode == "brake" else JOINT_ACCELERATION_LIMIT
+        if not self.qd.any() and not wanted.any():
+            if self.mode == "brake":
+                self.mode = "hold"
+            return False
+        step = accel * dt
+        qd = self.qd + np.clip(wanted - self.qd, -step, step)
+        q = self.q + 0.5 * (self.qd + qd) * dt
+        if self.mode == "servo":  # Never step past the target within one cycle.
+            error = self.target_q - self.q
+            overshoot = (np.sign(self.target_q - q) != np.sign(error)) & (error != 0)
+            q = np.where(overshoot, self.target_q, q)
+        at_limit = (q <= UR5E_POSITION_LOWER) | (q >= UR5E_POSITION_UPPER)
+        q = np.clip(q, UR5E_POSITION_LOWER, UR5E_POSITION_UPPER)
+        qd = np.where(at_limit, 0.0, qd)
+        qd[np.abs(qd) < 1e-9] = 0.0
+        self.q, self.qd = q, qd
+        return True
+
+
+# Robotiq 2F-85 as its URCap presents it.
+_GRIPPER_STROKE_M = 0.085  # Opening at POS 0; POS 255 is closed (linear in between here).
+_GRIPPER_SPEED_MM_S = (20.0, 150.0)  # At SPE 0 and 255.
+_GRIPPER_VARIABLES = ("ACT", "GTO", "ATR", "ADR", "FOR", "SPE", "POS", "STA", "PRE", "OBJ", "FLT")
+_GRIPPER_WRITABLE = ("ACT", "GTO", "ATR", "ADR", "FOR", "SPE", "POS")
+
+
+class _GripperModel:
+    """The 2F-85 behind the Robotiq URCap's socket: activation, motion, object detection.
+
+    Not thread-safe: the emulator calls it with its lock held.
+    """
+
+    def __init__(self, activation_time: float = 0.5):
+        self.activation_time = activation_time
+        self.values = dict.fromkeys(_GRIPPER_VARIABLES, 0)
+        self.values.update(SPE=255, FOR=255)
+        self.position = 0.0  # POS as a float, 0 (open) to 255 (closed).
+        self.activated_at: float | None = None
+        self.object_width: float | None = None
+
+    def set(self, name: str, value: int, now: float) -> None:
+        value = min(max(value, 0), 255)
+        v = self.values
+        if name == "ACT":
+            if value and not v["ACT"]:
+                self.activated_at = now
+                v["STA"] = 1
+            elif not value:
+                self.activated_at = None
+                v.update(STA=0, GTO=0, OBJ=0)
+            v["ACT"] = int(bool(value))
+        elif name == "POS":
+            v["POS"] = value  # The request; PRE echoes it, the reported POS is the actual one.
+            v["PRE"] = value
+            v["OBJ"] = 0
+        elif name == "GTO":
+            v["GTO"] = int(bool(value))
+            if value:
+                v["OBJ"] = 0
+        else:
+            v[name] = value
+
+    def get(self, name: str) -> int:
+        if name == "POS":
+            return int(round(self.position))
+        return self.values[name]
+
+    def opening(self) -> float:
+        return _GRIPPER_STROKE_M * (1.0 - self.position / 255.0)
+
+    def step(self, dt: float, now: float) -> None:
+        v = self.values
+        if v["STA"] == 1 and self.activated_at is not None:
+            if now - self.activated_at >= self.activation_time:
+                v["STA"] = 3
+            return
+        if v["STA"] != 3 or not v["GTO"] or v["OBJ"] != 0:
+            return
+        target = float(v["PRE"])
+        low, high = _GRIPPER_SPEED_MM_S
+        speed = (low + (high - low) * v["SPE"] / 255.0) / (_GRIPPER_STROKE_M * 1e3) * 255.0
+        move = float(np.clip(target - self.position, -speed * dt, speed * dt))
+        closing = move > 0
+        self.position += move
+        if closing and self.object_width is not None:
+            contact = 255.0 * (1.0 - self.object_width / _GRIPPER_STROKE_M)
+            if self.position >= contact and contact < target:
+                self.position = max(contact, self.position - move)
+                v["OBJ"] = 2
+                return
+        if abs(target - self.position) < 1e-9:
+            v["OBJ"] = 3
+
+
 class UrEmulator:
-    """Emulates a UR controller's RTDE, dashboard and script servers (see the module docstring).
+    """Emulates a UR controller's RTDE, dashboard, script and gripper servers (module docstring).
 
     A port of 0 binds an ephemeral port; the bound ports are available after ``start()`` as
-    ``rtde_port``, ``dashboard_port`` and ``script_ports``. Use as a context manager, or call
-    ``start()`` and ``stop()``.
+    ``rtde_port``, ``dashboard_port``, ``script_ports`` and ``gripper_port`` (None: no gripper
+    socket). Use as a context manager, or call ``start()`` and ``stop()``.
+    ``protective_stop_unlock_delay`` is how long after a protective stop an unlock is refused
+    (5 s on a real e-Series); ``gripper_activation_time`` how long STA stays 1 after ACT=1.
     """
 
     def __init__(
@@ -118,67 +338,92 @@ class UrEmulator:
         rtde_port: int = 30004,
         dashboard_port: int = 29999,
         script_ports: Sequence[int] = (30001, 30002, 30003),
-        initial_q: Sequence[float] = (0.0, -1.5707963267948966, 1.5707963267948966,
-                                      -1.5707963267948966, -1.5707963267948966, 0.0),
+        initial_q: Sequence[float] = tuple(UR5E_HOME_POSITIONS),
         controller_version: tuple[int, int, int, int] = (5, 11, 1, 108318),
         serial_number: str = "20205500000",
+        gripper_port: int | None = 63352,
+        protective_stop_unlock_delay: float = 5.0,
+        gripper_activation_time: float = 0.5,
     ):
         if not serial_number.isdigit():
             raise ValueError("serial_number must be digits only (ur-rtde checks it)")
         self.host = host
-        self._requested_ports = (rtde_port, dashboard_port, tuple(script_ports))
+        self._requested_ports = (rtde_port, dashboard_port, tuple(script_ports), gripper_port)
         self.rtde_port = rtde_port
         self.dashboard_port = dashboard_port
         self.script_ports = tuple(script_ports)
+        self.gripper_port = gripper_port
         self.controller_version = tuple(int(v) for v in controller_version)
         self.serial_number = serial_number
+        self.protective_stop_unlock_delay = float(protective_stop_unlock_delay)
 
         self._lock = threading.Lock()
         self._stop_event = threading.Event()
         self._listeners: list[socket.socket] = []
-        self._connections: set[socket.socket] = set()
+        self._connections: dict[socket.socket, str] = {}  # Open connections and their server.
         self._threads: list[threading.Thread] = []
         self._started = False
         self._t0 = time.monotonic()
 
         # Emulated controller state (guarded by _lock).
-        self._q = np.zeros(6)
-        self._tcp_pose = np.zeros(6)
-        self.set_actual_q(initial_q)
+        q = np.asarray(initial_q, dtype=float).reshape(-1)
+        self._check_q(q)
+        self._arm = _ArmModel(q)
+        self._tcp_pose = _flange_pose(q)
+        self._gripper = _GripperModel(gripper_activation_time)
         self._robot_mode = ROBOT_MODE_RUNNING
         self._safety_mode = SAFETY_MODE_NORMAL
         self._emergency_stopped = False
+        self._protective_stop_time = -math.inf
         self._runtime_state = RUNTIME_STOPPED
         self._loaded_program: str | None = None
+        self._control_script = False  # Whether the running program is ur-rtde's script.
+        self._executing = False
+        self._watchdog_period: float | None = None
+        self._last_int0_write = 0.0
+        self._commands_received = 0
+        self._watchdog_expired = 0
+        self._events: list[str] = []
         self._inputs: dict[str, object] = {}
         self._outputs: dict[str, object] = {}
         self._input_owner: dict[str, int] = {}
         self._scripts: list[list[str]] = []
         self._dashboard_log: list[str] = []
+        self._packet_delay = 0.0
+        self._paused_until = 0.0
+        self._cycle_time = 0.0
 
     # ---------------------------------------------------------------- lifecycle
 
     def start(self) -> UrEmulator:
-        """Binds every port and starts the server threads; raises OSError if a port is busy."""
+        """Binds every port and starts the server threads.
+
+        Raises OSError naming the port when one cannot be bound (busy: EADDRINUSE).
+        """
         if self._started:
             raise RuntimeError("UrEmulator already started")
         self._stop_event.clear()
-        rtde_req, dash_req, script_req = self._requested_ports
+        rtde_req, dash_req, script_req, gripper_req = self._requested_ports
         try:
             rtde = self._listen(rtde_req)
             dash = self._listen(dash_req)
             scripts = [self._listen(port) for port in script_req]
+            gripper = self._listen(gripper_req) if gripper_req is not None else None
         except OSError:
             self._close_listeners()
             raise
         self.rtde_port = rtde.getsockname()[1]
         self.dashboard_port = dash.getsockname()[1]
         self.script_ports = tuple(s.getsockname()[1] for s in scripts)
+        self.gripper_port = gripper.getsockname()[1] if gripper is not None else None
         self._t0 = time.monotonic()
+        self._spawn(self._control_loop, "control")
         self._spawn(self._accept_loop, rtde, self._serve_rtde, "rtde")
         self._spawn(self._accept_loop, dash, self._serve_dashboard, "dashboard")
         for listener in scripts:
             self._spawn(self._accept_loop, listener, self._serve_script, "script")
+        if gripper is not None:
+            self._spawn(self._accept_loop, gripper, self._serve_gripper, "gripper")
         self._started = True
         return self
 
@@ -186,11 +431,7 @@ class UrEmulator:
         """Closes every port and connection and joins the threads."""
         self._stop_event.set()
         self._close_listeners()
-        with self._lock:
-            connections = list(self._connections)
-        for conn in connections:
-            with contextlib.suppress(OSError):
-                conn.shutdown(socket.SHUT_RDWR)
+        self._shutdown_connections()
         deadline = time.monotonic() + timeout
         for thread in list(self._threads):
             if thread is not threading.current_thread():
@@ -209,23 +450,43 @@ class UrEmulator:
         """Whether the servers are up."""
         return self._started and not self._stop_event.is_set()
 
+    def clock(self) -> float:
+        """The controller time (s since start) that data packages carry as ``timestamp``."""
+        return time.monotonic() - self._t0
+
     # ---------------------------------------------------------------- emulated state
+
+    @staticmethod
+    def _check_q(q: np.ndarray) -> None:
+        if q.shape != (6,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"q must be 6 finite joint angles, got {q}")
 
     @property
     def actual_q(self) -> np.ndarray:
         """The emulated joint positions (rad)."""
         with self._lock:
-            return self._q.copy()
+            return self._arm.q.copy()
+
+    @property
+    def actual_qd(self) -> np.ndarray:
+        """The emulated joint velocities (rad/s)."""
+        with self._lock:
+            return self._arm.qd.copy()
+
+    @property
+    def target_q(self) -> np.ndarray:
+        """The servo target (rad): the latest servoJ target, else the current position."""
+        with self._lock:
+            return self._arm.target_q.copy()
 
     def set_actual_q(self, q: Sequence[float]) -> None:
-        """Moves the emulated arm to q (rad); the TCP pose follows."""
+        """Moves the emulated arm to q (rad) at once and holds it there; the TCP pose follows."""
         q = np.asarray(q, dtype=float).reshape(-1)
-        if q.shape != (6,) or not np.all(np.isfinite(q)):
-            raise ValueError(f"q must be 6 finite joint angles, got {q}")
-        X = ur5e_forward_kinematics(q)
-        pose = np.concatenate([X[:3, 3], _rotation_vector(X[:3, :3])])
+        self._check_q(q)
+        pose = _flange_pose(q)
         with self._lock:
-            self._q = q.copy()
+            self._arm.q = q.copy()
+            self._arm.halt()
             self._tcp_pose = pose
 
     @property
@@ -245,27 +506,142 @@ class UrEmulator:
             return self._safety_mode
 
     @property
+    def safety_status_bits(self) -> int:
+        with self._lock:
+            return self._safety_status_bits()
+
+    @property
     def runtime_state(self) -> int:
         with self._lock:
             return self._runtime_state
 
-    def trigger_protective_stop(self) -> None:
-        """Puts the emulated robot in protective stop (cleared by `unlock protective stop`)."""
+    @property
+    def program_running(self) -> bool:
+        """Whether a program plays (runtime_state 2)."""
         with self._lock:
-            self._safety_mode = SAFETY_MODE_PROTECTIVE_STOP
-            if self._runtime_state == RUNTIME_PLAYING:
-                self._runtime_state = RUNTIME_PAUSED
+            return self._runtime_state == RUNTIME_PLAYING
+
+    @property
+    def commands_received(self) -> int:
+        """How many servoJ commands clients have sent (one per data package carrying id 11)."""
+        with self._lock:
+            return self._commands_received
+
+    @property
+    def watchdog_expired(self) -> int:
+        """How many times the RTDE watchdog stopped the program."""
+        with self._lock:
+            return self._watchdog_expired
+
+    @property
+    def events(self) -> list[str]:
+        """What happened, in order: "program started", "watchdog expired", "protective stop"..."""
+        with self._lock:
+            return list(self._events)
+
+    def _event(self, text: str) -> None:
+        self._events.append(text)
+
+    # ---------------------------------------------------------------- faults
+
+    def trigger_protective_stop(self) -> None:
+        """Protective stop: the arm halts, the program stops, motion is refused until unlocked.
+
+        After ``unlock_protective_stop`` (or the dashboard's ``unlock protective stop``) the
+        program is not running: ur-rtde must re-upload its script (``reuploadScript``).
+        """
+        with self._lock:
+            self._protective_stop_locked()
+
+    def _protective_stop_locked(self) -> None:
+        self._safety_mode = SAFETY_MODE_PROTECTIVE_STOP
+        self._protective_stop_time = time.monotonic()
+        self._arm.halt()
+        self._stop_program_locked(None)
+        self._event("protective stop")
+
+    def unlock_protective_stop(self) -> bool:
+        """Clears a protective stop; False while it is too recent (see the constructor)."""
+        with self._lock:
+            return self._unlock_protective_stop_locked()
+
+    def _unlock_protective_stop_locked(self) -> bool:
+        if self._safety_mode != SAFETY_MODE_PROTECTIVE_STOP:
+            return True
+        if time.monotonic() - self._protective_stop_time < self.protective_stop_unlock_delay:
+            self._event("protective stop unlock refused: too soon after the stop")
+            return False
+        self._safety_mode = SAFETY_MODE_NORMAL
+        self._event("protective stop unlocked")
+        return True
 
     def trigger_emergency_stop(self, engaged: bool = True) -> None:
-        """Engages (or releases) the emulated emergency stop."""
+        """Presses (True) or releases (False) the emergency stop.
+
+        Pressing halts the arm, stops the program and powers the arm off. Releasing clears the
+        safety state only: the arm stays off until the dashboard's ``power on`` and
+        ``brake release`` (or use ``release_emergency_stop``).
+        """
         with self._lock:
-            self._emergency_stopped = engaged
             if engaged:
-                self._safety_mode = 7
+                self._emergency_stopped = True
+                self._safety_mode = SAFETY_MODE_ROBOT_EMERGENCY_STOP
+                self._arm.halt()
+                self._stop_program_locked(None)
                 self._robot_mode = ROBOT_MODE_POWER_OFF
-                self._runtime_state = RUNTIME_STOPPED
-            else:
+                self._event("emergency stop")
+            elif self._emergency_stopped:
+                self._emergency_stopped = False
                 self._safety_mode = SAFETY_MODE_NORMAL
+                self._event("emergency stop released")
+
+    def release_emergency_stop(self) -> None:
+        """Releases the emergency stop, powers the arm on and releases the brakes."""
+        self.trigger_emergency_stop(False)
+        with self._lock:
+            if self._safety_mode == SAFETY_MODE_NORMAL:
+                self._robot_mode = ROBOT_MODE_RUNNING
+
+    def drop_connections(self, servers: Sequence[str] | None = None) -> int:
+        """Closes every client connection at once (listeners stay up); returns how many.
+
+        ``servers`` limits it to some of "rtde", "dashboard", "script" and "gripper".
+        """
+        known = {"rtde", "dashboard", "script", "gripper"}
+        if servers is not None and not set(servers) <= known:
+            raise ValueError(f"servers must be among {sorted(known)}, got {servers}")
+        count = self._shutdown_connections(servers)
+        with self._lock:
+            self._event(f"dropped {count} connections")
+        return count
+
+    def set_packet_delay(self, seconds: float) -> None:
+        """Delays every outgoing RTDE data package by seconds (0: off)."""
+        seconds = float(seconds)
+        if not math.isfinite(seconds) or seconds < 0:
+            raise ValueError(f"packet delay must be >= 0 s, got {seconds}")
+        with self._lock:
+            self._packet_delay = seconds
+
+    def pause_data(self, seconds: float) -> None:
+        """Sends no RTDE data packages for seconds (ur-rtde gives up after about 2.5 s)."""
+        with self._lock:
+            self._paused_until = time.monotonic() + float(seconds)
+
+    def set_gripper_object(self, width_m: float | None) -> None:
+        """Puts an object of that width between the fingers (None: nothing), for OBJ 2."""
+        with self._lock:
+            self._gripper.object_width = None if width_m is None else float(width_m)
+
+    @property
+    def gripper_state(self) -> dict[str, object]:
+        """The emulated gripper's variables and its opening (m)."""
+        with self._lock:
+            state = {name: self._gripper.get(name) for name in _GRIPPER_VARIABLES}
+            state["opening_m"] = self._gripper.opening()
+            return state
+
+    # ---------------------------------------------------------------- RTDE state
 
     @property
     def input_values(self) -> dict[str, object]:
@@ -301,14 +677,17 @@ class UrEmulator:
     def _snapshot(self) -> dict[str, object]:
         """Every output value that is not zero by default (caller must not hold _lock)."""
         with self._lock:
-            q = self._q.tolist()
+            arm = self._arm
+            q = arm.q.tolist()
             pose = self._tcp_pose.tolist()
             powered = self._robot_mode >= 4
             playing = self._runtime_state == RUNTIME_PLAYING
             values: dict[str, object] = {
-                "timestamp": time.monotonic() - self._t0,
-                "target_q": q,
+                "timestamp": self._cycle_time,  # The time of the cycle this state is from.
+                "target_q": arm.target_q.tolist() if arm.mode == "servo" else q,
+                "target_qd": arm.qd.tolist(),
                 "actual_q": q,
+                "actual_qd": arm.qd.tolist(),
                 "actual_TCP_pose": pose,
                 "target_TCP_pose": pose,
                 "robot_mode": self._robot_mode,
@@ -331,6 +710,104 @@ class UrEmulator:
             values.update(self._outputs)
         return values
 
+    # ---------------------------------------------------------------- the control script
+
+    def _start_program_locked(self, name: str) -> None:
+        if (self._robot_mode != ROBOT_MODE_RUNNING or self._safety_mode != SAFETY_MODE_NORMAL
+                or self._emergency_stopped):
+            self._event(f"program {name} not started: robot not running or not in normal "
+                        f"safety mode")
+            return
+        self._runtime_state = RUNTIME_PLAYING
+        self._loaded_program = name
+        self._control_script = name == "rtde_control"
+        self._executing = False
+        self._watchdog_period = None
+        if self._control_script:
+            self._outputs["output_int_register_0"] = _SCRIPT_READY
+        self._event(f"program {name} started")
+
+    def _stop_program_locked(self, reason: str | None) -> None:
+        was_playing = self._runtime_state in (RUNTIME_PLAYING, RUNTIME_PAUSED)
+        self._runtime_state = RUNTIME_STOPPED
+        self._control_script = False
+        self._watchdog_period = None
+        self._outputs["output_int_register_0"] = 0
+        if self._arm.mode in ("servo", "speed"):
+            self._arm.brake(_PROGRAM_STOP_DECELERATION)
+        if was_playing and reason:
+            self._event(reason)
+
+    def _run_script_cycle_locked(self, now: float) -> None:
+        """One cycle of ur-rtde's control script, by its register behaviour."""
+        if self._watchdog_period is not None and (
+                now - self._last_int0_write > self._watchdog_period):
+            self._watchdog_expired += 1
+            self._event("watchdog expired")
+            self._event(f"input_int_register_0 unwritten for "
+                        f"{(now - self._last_int0_write) * 1e3:.0f} ms")
+            self._stop_program_locked("program stopped by the RTDE watchdog")
+            return
+        inputs = self._inputs
+        cmd = int(inputs.get("input_int_register_0", 0))
+
+        def double(i: int) -> float:
+            return float(inputs.get(f"input_double_register_{i}", 0.0))
+
+        if cmd in _REALTIME_COMMANDS:
+            if cmd == CMD_SERVOJ:
+                self._arm.servo([double(i) for i in range(6)], double(9), double(10))
+            elif cmd == CMD_SPEEDJ:
+                self._arm.speed([double(i) for i in range(6)], double(6))
+            elif f"unsupported realtime command {cmd}" not in self._events:
+                self._event(f"unsupported realtime command {cmd}")
+            self._outputs["output_int_register_0"] = _SCRIPT_READY
+        elif cmd == 0:
+            self._executing = False
+            self._outputs["output_int_register_0"] = _SCRIPT_READY
+        elif not self._executing:
+            self._executing = True
+            if cmd == CMD_STOP_SCRIPT:
+                self._stop_program_locked("program stopped by stopScript")
+                return
+            if cmd == CMD_PROTECTIVE_STOP:
+                self._protective_stop_locked()
+                return
+            if cmd in (CMD_SERVO_STOP, CMD_SPEED_STOP, CMD_STOPJ, CMD_STOPL):
+                self._arm.brake(double(0))
+            elif cmd == CMD_SET_WATCHDOG:
+                frequency = double(0)
+                self._watchdog_period = 1.0 / frequency if frequency > 0 else None
+                self._last_int0_write = now
+                self._event(f"watchdog set to {frequency:g} Hz")
+            else:
+                self._event(f"unsupported command {cmd} (answered done without effect)")
+            self._outputs["output_int_register_0"] = _SCRIPT_DONE
+
+    def _control_loop(self, label: str) -> None:
+        """The controller's 2 ms cycle: the control script, then the arm and gripper models."""
+        last = time.monotonic()
+        next_cycle = last + _CYCLE_S
+        while not self._stop_event.is_set():
+            delay = next_cycle - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            now = time.monotonic()
+            dt = min(now - last, 10 * _CYCLE_S)
+            last = now
+            next_cycle += _CYCLE_S
+            if next_cycle < now:
+                next_cycle = now + _CYCLE_S
+            with self._lock:
+                self._cycle_time = now - self._t0
+                if self._control_script and self._runtime_state == RUNTIME_PLAYING:
+                    self._run_script_cycle_locked(now)
+                if self._safety_mode != SAFETY_MODE_NORMAL or self._robot_mode != 7:
+                    self._arm.halt()
+                if self._arm.step(dt):  # ~50 us: inside the lock, so q and pose always match.
+                    self._tcp_pose = _flange_pose(self._arm.q)
+                self._gripper.step(dt, now)
+
     # ---------------------------------------------------------------- sockets
 
     def _listen(self, port: int) -> socket.socket:
@@ -339,9 +816,10 @@ class UrEmulator:
         try:
             listener.bind((self.host, port))
             listener.listen(8)
-        except OSError:
+        except OSError as exc:
             listener.close()
-            raise
+            raise OSError(exc.errno, f"cannot listen on {self.host}:{port}: {exc.strerror}") \
+                from exc
         listener.settimeout(_POLL_S)
         self._listeners.append(listener)
         return listener
@@ -351,6 +829,15 @@ class UrEmulator:
             with contextlib.suppress(OSError):
                 listener.close()
         self._listeners = []
+
+    def _shutdown_connections(self, servers: Sequence[str] | None = None) -> int:
+        with self._lock:
+            connections = [conn for conn, label in self._connections.items()
+                           if servers is None or label in servers]
+        for conn in connections:
+            with contextlib.suppress(OSError):
+                conn.shutdown(socket.SHUT_RDWR)
+        return len(connections)
 
     def _spawn(self, target, *args) -> None:
         name = f"UrEmulator-{args[-1]}" if args and isinstance(args[-1], str) else "UrEmulator"
@@ -369,7 +856,7 @@ class UrEmulator:
             conn.setblocking(True)
             conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             with self._lock:
-                self._connections.add(conn)
+                self._connections[conn] = label
             self._threads = [t for t in self._threads if t.is_alive()]
             self._spawn(self._run_connection, conn, serve, f"{label}-conn")
 
@@ -380,16 +867,14 @@ class UrEmulator:
             pass  # A misbehaving or vanished client only loses its own connection.
         finally:
             with self._lock:
-                self._connections.discard(conn)
+                self._connections.pop(conn, None)
                 for name in [n for n, owner in self._input_owner.items() if owner == id(conn)]:
                     del self._input_owner[name]
             with contextlib.suppress(OSError):
                 conn.close()
 
-    # ---------------------------------------------------------------- dashboard, script
-
-    def _serve_dashboard(self: UrEmulator, conn: socket.socket) -> None:
-        conn.sendall(b"Connected: Universal Robots Dashboard Server\n")
+    def _lines(self, conn: socket.socket, limit: int = 65536):
+        """Yields the lines a client sends (without the newline) until it hangs up."""
         buffer = b""
         while not self._stop_event.is_set():
             readable, _, _ = select.select([conn], [], [], _POLL_S)
@@ -399,20 +884,27 @@ class UrEmulator:
             if not data:
                 return
             buffer += data
-            if len(buffer) > 65536:
-                raise _ProtocolError("dashboard line too long")
+            if len(buffer) > limit:
+                raise _ProtocolError("line too long")
             while b"\n" in buffer:
                 raw, buffer = buffer.split(b"\n", 1)
-                answer, hang_up = _dashboard_reply(self, raw.decode("utf-8", "replace"))
-                conn.sendall(answer.encode() + b"\n")
-                if hang_up:
-                    return
+                yield raw.decode("utf-8", "replace").rstrip("\r")
 
+    # ---------------------------------------------------------------- dashboard, script, gripper
 
-    def _serve_script(self: UrEmulator, conn: socket.socket) -> None:
+    def _serve_dashboard(self, conn: socket.socket) -> None:
+        conn.sendall(b"Connected: Universal Robots Dashboard Server\n")
+        for line in self._lines(conn):
+            answer, hang_up = _dashboard_reply(self, line)
+            conn.sendall(answer.encode() + b"\n")
+            if hang_up:
+                return
+
+    def _serve_script(self, conn: socket.socket) -> None:
         with self._lock:
             chunks: list[str] = []
             self._scripts.append(chunks)
+        pending = ""
         while not self._stop_event.is_set():
             readable, _, _ = select.select([conn], [], [], _POLL_S)
             if not readable:
@@ -420,8 +912,21 @@ class UrEmulator:
             data = conn.recv(65536)
             if not data:
                 return
+            text = data.decode("utf-8", "replace")
+            pending = (pending + text)[-1_000_000:]
             with self._lock:
-                chunks.append(data.decode("utf-8", "replace"))
+                chunks.append(text)
+                end = 0
+                for match in _PROGRAM.finditer(pending):
+                    # A new program replaces the running one, as on the controller.
+                    self._stop_program_locked(None)
+                    self._start_program_locked(match.group(1))
+                    end = match.end()
+                pending = pending[end:]
+
+    def _serve_gripper(self, conn: socket.socket) -> None:
+        for line in self._lines(conn, limit=4096):
+            conn.sendall(_gripper_reply(self, line))
 
     # ---------------------------------------------------------------- RTDE
 
@@ -433,6 +938,8 @@ class UrEmulator:
             timeout = _POLL_S
             if session.streaming:
                 timeout = min(timeout, max(0.0, session.next_send - now))
+            if session.delayed:
+                timeout = min(timeout, max(0.0, session.delayed[0][0] - now))
             readable, _, _ = select.select([conn], [], [], timeout)
             if readable:
                 data = conn.recv(65536)
@@ -448,6 +955,7 @@ class UrEmulator:
                     payload = bytes(buffer[HEADER.size:size])
                     del buffer[:size]
                     session.handle(command, payload)
+            session.send_due()
             if session.streaming and time.monotonic() >= session.next_send:
                 session.send_data()
 
@@ -459,12 +967,15 @@ class _RtdeSession:
         self.emulator = emulator
         self.conn = conn
         self.protocol_version = 1
-        self.recipe_count = 0
+        # The controller numbers output and input recipes separately, each from 1; ur-rtde
+        # relies on it (it sends its n-th input recipe as id n, ignoring the reply's id).
+        self.recipe_counts = {"output": 0, "input": 0}
         self.outputs: list[tuple[int, list[str], list[str], struct.Struct]] = []
         self.inputs: dict[int, tuple[list[str], list[str], struct.Struct]] = {}
         self.period = 1.0 / _MAX_RATE_HZ
         self.streaming = False
         self.next_send = 0.0
+        self.delayed: collections.deque[tuple[float, bytes]] = collections.deque()
 
     def reply(self, command: int, payload: bytes = b"") -> None:
         self.conn.sendall(pack_packet(command, payload))
@@ -497,9 +1008,9 @@ class _RtdeSession:
             self.receive_inputs(payload)
         # Text messages from the client and unknown packet types are ignored.
 
-    def next_recipe_id(self) -> int:
-        self.recipe_count = min(self.recipe_count + 1, 255)
-        return self.recipe_count
+    def next_recipe_id(self, direction: str) -> int:
+        self.recipe_counts[direction] = min(self.recipe_counts[direction] + 1, 255)
+        return self.recipe_counts[direction]
 
     def setup_outputs(self, payload: bytes) -> None:
         if self.protocol_version >= 2:
@@ -512,7 +1023,7 @@ class _RtdeSession:
         if not names or "NOT_FOUND" in types:
             self.reply(Command.CONTROL_PACKAGE_SETUP_OUTPUTS, b"\x00" + ",".join(types).encode())
             return
-        recipe_id = self.next_recipe_id()
+        recipe_id = self.next_recipe_id("output")
         self.outputs.append((recipe_id, names, types, recipe_format(types)))
         self.reply(Command.CONTROL_PACKAGE_SETUP_OUTPUTS,
                    bytes([recipe_id]) + ",".join(types).encode())
@@ -537,7 +1048,7 @@ class _RtdeSession:
         if not ok:
             self.reply(Command.CONTROL_PACKAGE_SETUP_INPUTS, b"\x00" + ",".join(types).encode())
             return
-        recipe_id = self.next_recipe_id()
+        recipe_id = self.next_recipe_id("input")
         self.inputs[recipe_id] = (names, types, recipe_format(types))
         self.reply(Command.CONTROL_PACKAGE_SETUP_INPUTS,
                    bytes([recipe_id]) + ",".join(types).encode())
@@ -562,8 +1073,27 @@ class _RtdeSession:
                 i += 1
         with self.emulator._lock:
             self.emulator._inputs.update(values)
+            if "input_int_register_0" in values:
+                self.emulator._last_int0_write = time.monotonic()
+                if values["input_int_register_0"] == CMD_SERVOJ:
+                    self.emulator._commands_received += 1
+
+    def send_due(self) -> None:
+        """Sends the delayed data packages whose time has come."""
+        now = time.monotonic()
+        due = []
+        while self.delayed and self.delayed[0][0] <= now:
+            due.append(self.delayed.popleft()[1])
+        if due:
+            self.conn.sendall(b"".join(due))
 
     def send_data(self) -> None:
+        with self.emulator._lock:
+            delay = self.emulator._packet_delay
+            paused = time.monotonic() < self.emulator._paused_until
+        if paused:
+            self.schedule_next()
+            return
         snapshot = self.emulator._snapshot()
         packets = []
         for recipe_id, names, types, fmt in self.outputs:
@@ -577,14 +1107,23 @@ class _RtdeSession:
                 else:
                     flat.append(value)
             packets.append(pack_packet(Command.DATA_PACKAGE, fmt.pack(*flat)))
-        self.conn.sendall(b"".join(packets))
+        if delay > 0:
+            self.delayed.append((time.monotonic() + delay, b"".join(packets)))
+        else:  # Delay off: what was held back goes out now, in order.
+            held = [packet for _, packet in self.delayed]
+            self.delayed.clear()
+            self.conn.sendall(b"".join([*held, *packets]))
+        self.schedule_next()
+
+    def schedule_next(self) -> None:
         now = time.monotonic()
         self.next_send += self.period
         if self.next_send < now - 10 * self.period:  # Fell far behind: do not burst to catch up.
             self.next_send = now + self.period
 
 
-# -------------------------------------------------------------------- dashboard and script ports
+
+# -------------------------------------------------------------------- dashboard, script, gripper
 
 def _dashboard_reply(emulator: UrEmulator, line: str) -> tuple[str, bool]:
     """The dashboard server's answer to one command line, and whether to hang up after it."""
@@ -622,19 +1161,22 @@ def _dashboard_reply(emulator: UrEmulator, line: str) -> tuple[str, bool]:
                 e._robot_mode = ROBOT_MODE_IDLE
             return "Powering on", False
         if lower == "power off":
+            e._arm.halt()
+            e._stop_program_locked("program stopped by power off")
             e._robot_mode = ROBOT_MODE_POWER_OFF
-            e._runtime_state = RUNTIME_STOPPED
             return "Powering off", False
         if lower == "brake release":
             if e._robot_mode >= ROBOT_MODE_IDLE:
                 e._robot_mode = ROBOT_MODE_RUNNING
             return "Brake releasing", False
         if lower == "unlock protective stop":
-            if e._safety_mode == SAFETY_MODE_PROTECTIVE_STOP:
-                e._safety_mode = SAFETY_MODE_NORMAL
+            if not e._unlock_protective_stop_locked():
+                return _UNLOCK_TOO_EARLY, False
             return "Protective stop releasing", False
         if lower == "close safety popup":
             return "closing safety popup", False
+        if lower.startswith("popup "):
+            return "showing popup", False
         if lower == "close popup":
             return "closing popup", False
         if lower == "restart safety":
@@ -645,10 +1187,11 @@ def _dashboard_reply(emulator: UrEmulator, line: str) -> tuple[str, bool]:
         if lower == "play":
             if program is None or e._robot_mode != ROBOT_MODE_RUNNING:
                 return "Failed to execute: play", False
-            e._runtime_state = RUNTIME_PLAYING
+            e._runtime_state = RUNTIME_PLAYING  # A loaded .urp "plays"; nothing is modelled.
+            e._control_script = False
             return "Starting program", False
         if lower == "stop":
-            e._runtime_state = RUNTIME_STOPPED
+            e._stop_program_locked("program stopped by the dashboard")
             return "Stopped", False
         if lower == "pause":
             if e._runtime_state != RUNTIME_PLAYING:
@@ -656,8 +1199,8 @@ def _dashboard_reply(emulator: UrEmulator, line: str) -> tuple[str, bool]:
             e._runtime_state = RUNTIME_PAUSED
             return "Pausing program", False
         if lower.startswith("load "):
+            e._stop_program_locked(None)
             e._loaded_program = command[5:].strip()
-            e._runtime_state = RUNTIME_STOPPED
             return f"Loading program: {e._loaded_program}", False
         if lower == "get loaded program":
             return (f"Loaded program: {program}" if program else "No program loaded"), False
@@ -668,6 +1211,34 @@ def _dashboard_reply(emulator: UrEmulator, line: str) -> tuple[str, bool]:
         return f"could not understand: '{command}'", False
 
 
+def _gripper_reply(emulator: UrEmulator, line: str) -> bytes:
+    """The Robotiq URCap's answer to one line: ``VAR value``, ``ack`` (no newline) or ``?``."""
+    words = line.split()
+    if not words:
+        return b""
+    verb = words[0].upper()
+    g = emulator._gripper
+    with emulator._lock:
+        if verb == "GET" and len(words) == 2 and words[1].upper() in _GRIPPER_VARIABLES:
+            name = words[1].upper()
+            return f"{name} {g.get(name)}\n".encode()
+        if verb == "SET" and len(words) >= 3 and len(words) % 2 == 1:
+            pairs = []
+            for name, text in zip(words[1::2], words[2::2], strict=True):
+                try:
+                    value = float(text)
+                except ValueError:
+                    return b"?\n"
+                if name.upper() not in _GRIPPER_WRITABLE or not math.isfinite(value):
+                    return b"?\n"
+                pairs.append((name.upper(), int(round(value))))
+            now = time.monotonic()
+            for name, value in pairs:
+                g.set(name, value, now)
+            return b"ack"
+    return b"?\n"
+
+
 def _emulator_process_main(conn, kwargs) -> None:
     """Child process of UrEmulatorProcess: runs a UrEmulator and answers calls over the pipe."""
     try:
@@ -675,7 +1246,8 @@ def _emulator_process_main(conn, kwargs) -> None:
     except Exception as exc:  # Reported to the parent, which raises it.
         conn.send(("error", exc))
         return
-    conn.send(("ok", (emulator.rtde_port, emulator.dashboard_port, emulator.script_ports)))
+    conn.send(("ok", (emulator.rtde_port, emulator.dashboard_port, emulator.script_ports,
+                      emulator.gripper_port)))
     try:
         while True:
             try:
@@ -711,7 +1283,7 @@ class UrEmulatorProcess:
         self._conn = None
         self._pipe_lock = threading.Lock()
         self.host = kwargs.get("host", "127.0.0.1")
-        self.rtde_port = self.dashboard_port = None
+        self.rtde_port = self.dashboard_port = self.gripper_port = None
         self.script_ports: tuple[int, ...] = ()
 
     def start(self) -> UrEmulatorProcess:
@@ -730,7 +1302,7 @@ class UrEmulatorProcess:
         if status == "error":
             self._kill()
             raise value
-        self.rtde_port, self.dashboard_port, self.script_ports = value
+        self.rtde_port, self.dashboard_port, self.script_ports, self.gripper_port = value
         return self
 
     def _request(self, kind: str, name: str = "", args: tuple = ()):
@@ -757,6 +1329,10 @@ class UrEmulatorProcess:
     @property
     def actual_q(self) -> np.ndarray:
         return self.get("actual_q")
+
+    @property
+    def events(self) -> list[str]:
+        return self.get("events")
 
     def stop(self, timeout: float = 5.0) -> None:
         """Stops the emulator (its ports close) and ends the child."""

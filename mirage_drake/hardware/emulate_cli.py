@@ -1,0 +1,82 @@
+"""``mirage emulate-ur``: run the UR controller emulator until Ctrl-C, for ur-rtde clients.
+
+The lead registers it in ``cli.py``: ``add_arguments(subparser)``, then ``run(args)``.
+ur-rtde always uses ports 30004 (RTDE), 29999 (dashboard) and 30003 (script), so change those
+only for clients of your own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import errno
+import sys
+import time
+
+from mirage_drake.hardware.ur_emulator import UrEmulator
+from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS
+
+__all__ = ["add_arguments", "run"]
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Adds the emulator's options to a (sub)parser."""
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="address to listen on (default 127.0.0.1; 0.0.0.0 for all)")
+    parser.add_argument("--rtde-port", type=int, default=30004, help="RTDE port (30004)")
+    parser.add_argument("--dashboard-port", type=int, default=29999,
+                        help="dashboard server port (29999)")
+    parser.add_argument("--script-ports", type=int, nargs=3, default=[30001, 30002, 30003],
+                        metavar=("PRIMARY", "SECONDARY", "REALTIME"),
+                        help="URScript ports (30001 30002 30003)")
+    parser.add_argument("--gripper-port", type=int, default=63352,
+                        help="Robotiq URCap gripper socket port (63352; -1 for none)")
+    parser.add_argument("--initial-q", type=float, nargs=6, metavar="Q",
+                        default=[float(v) for v in UR5E_HOME_POSITIONS],
+                        help="initial joint positions (rad; default the home pose)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="seconds to run (default: until Ctrl-C)")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Runs the emulator; returns the exit status (2 when a port cannot be bound)."""
+    if args.duration is not None and args.duration < 0:
+        print("error: --duration must be >= 0 seconds", file=sys.stderr)
+        return 2
+    gripper_port = None if args.gripper_port < 0 else args.gripper_port
+    emulator = UrEmulator(host=args.host, rtde_port=args.rtde_port,
+                          dashboard_port=args.dashboard_port, script_ports=args.script_ports,
+                          gripper_port=gripper_port, initial_q=args.initial_q)
+    try:
+        emulator.start()
+    except OSError as exc:
+        hint = ("another emulator or robot bridge is probably running: stop it, or pick other "
+                "ports with --rtde-port/--dashboard-port/--script-ports/--gripper-port"
+                if exc.errno == errno.EADDRINUSE else "check --host")
+        print(f"error: {exc.strerror} ({hint})", file=sys.stderr)
+        return 2
+    try:
+        print(f"UR emulator on {args.host}: RTDE {emulator.rtde_port}, dashboard "
+              f"{emulator.dashboard_port}, script {', '.join(map(str, emulator.script_ports))}, "
+              f"gripper {emulator.gripper_port or 'off'}", flush=True)
+        print("Connect e.g. rtde_control.RTDEControlInterface("
+              f"{args.host!r}); Ctrl-C to stop.", flush=True)
+        deadline = None if args.duration is None else time.monotonic() + args.duration
+        while deadline is None or time.monotonic() < deadline:
+            time.sleep(0.1 if deadline is None else max(0.0, min(0.1, deadline -
+                                                                   time.monotonic())))
+    except KeyboardInterrupt:
+        print("stopping", flush=True)
+    finally:
+        emulator.stop()
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Standalone entry point: ``python -m mirage_drake.hardware.emulate_cli``."""
+    parser = argparse.ArgumentParser(prog="mirage emulate-ur", description=__doc__.split("\n")[0])
+    add_arguments(parser)
+    return run(parser.parse_args(argv))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,184 @@
+"""The Robotiq URCap socket of the UR emulator, through RobotiqSocketGripper and raw sockets."""
+
+import socket
+import threading
+import time
+
+import pytest
+
+from mirage_drake.errors import HardwareError
+from mirage_drake.hardware.robotiq_socket import (
+    OBJECT_AT_TARGET,
+    OBJECT_DETECTED_CLOSING,
+    RobotiqSocketGripper,
+    opening_to_position,
+)
+from mirage_drake.hardware.ur_emulator import UrEmulator
+from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING
+
+EPHEMERAL = {"rtde_port": 0, "dashboard_port": 0, "script_ports": (0, 0, 0), "gripper_port": 0,
+             "gripper_activation_time": 0.2}
+
+
+@pytest.fixture
+def emulator():
+    with UrEmulator(**EPHEMERAL) as emulator:
+        yield emulator
+
+
+def _wait(predicate, timeout):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(0.005)
+    return predicate()
+
+
+def _ask(f, line):
+    f.write(line.encode() + b"\n")
+    f.flush()
+
+
+def test_raw_protocol_replies(emulator):
+    """GET answers 'VAR value', SET exactly 'ack', floats round, unknown names and garbage '?'."""
+    with socket.create_connection(("127.0.0.1", emulator.gripper_port), timeout=2.0) as s:
+        f = s.makefile("rwb")
+        _ask(f, "GET STA")
+        assert f.readline() == b"STA 0\n"
+        _ask(f, "SET ACT 1")
+        assert s.recv(3) == b"ack"
+        _ask(f, "GET STA")
+        assert f.readline() == b"STA 1\n"  # Activating.
+        assert _wait(lambda: emulator.gripper_state["STA"] == 3, 1.0)
+        _ask(f, "SET POS 127.6 SPE 255 FOR 10 GTO 1")
+        assert s.recv(3) == b"ack"
+        _ask(f, "GET PRE")
+        assert f.readline() == b"PRE 128\n"  # The request, rounded, echoed at once.
+        _ask(f, "GET FLT")
+        assert f.readline() == b"FLT 0\n"
+        _ask(f, "GET XYZ")
+        assert f.readline() == b"?\n"
+        _ask(f, "SET POS banana")
+        assert f.readline() == b"?\n"
+        _ask(f, "\x00\xff garbage \x7f")
+        assert f.readline() == b"?\n"
+        _ask(f, "GET POS")
+        assert f.readline().startswith(b"POS ")
+    assert emulator.running
+
+
+def test_activate_move_and_reach_target(emulator):
+    """activate() returns once STA is 3; move() returns at once and POS reaches the target."""
+    with RobotiqSocketGripper("127.0.0.1", emulator.gripper_port, timeout=1.0) as gripper:
+        start = time.monotonic()
+        gripper.activate(timeout=3.0)
+        assert 0.15 < time.monotonic() - start < 2.0  # The activation time is modelled.
+        assert gripper.state().activated
+        start = time.monotonic()
+        gripper.move(200, speed=255, force=100)
+        assert time.monotonic() - start < 0.005  # Non-blocking.
+        assert _wait(lambda: gripper.state().position > 10, 0.5)
+        assert gripper.object_status() == 0 or gripper.position() >= 200
+        # Full speed is 150 mm/s, so 200/255 of the 85 mm stroke takes ~0.44 s.
+        assert _wait(lambda: gripper.object_status() == OBJECT_AT_TARGET, 2.0)
+        elapsed = time.monotonic() - start
+        assert 0.3 < elapsed < 1.5
+        assert gripper.position() == 200
+        assert gripper.opening() == pytest.approx(GRIPPER_MAX_OPENING * (1 - 200 / 255))
+        # Opening in metres, slowly (20 mm/s at speed 0): moving, then there.
+        gripper.move(opening_m=0.08, speed=0)
+        assert _wait(lambda: gripper.state().requested == opening_to_position(0.08), 0.5)
+        time.sleep(0.2)
+        assert gripper.object_status() == 0
+        assert 0 < gripper.state().age_s < 0.1
+        assert emulator.gripper_state["POS"] > opening_to_position(0.08)
+
+
+def test_object_detection(emulator):
+    """Closing on a set object width stops there with OBJ 2."""
+    emulator.set_gripper_object(0.04)
+    with RobotiqSocketGripper("127.0.0.1", emulator.gripper_port) as gripper:
+        gripper.activate(timeout=3.0)
+        gripper.move(255)
+        assert _wait(lambda: gripper.object_status() == OBJECT_DETECTED_CLOSING, 2.0)
+        assert gripper.opening() == pytest.approx(0.04, abs=GRIPPER_MAX_OPENING / 255)
+        assert gripper.position() < 255
+
+
+def test_move_from_a_fast_loop_does_not_block():
+    """move() and state() never wait on the socket, even when each reply takes 50 ms."""
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(1)
+        requests = []
+
+        def slow_urcap():
+            conn, _ = server.accept()
+            with conn:
+                f = conn.makefile("rwb")
+                for line in f:
+                    requests.append(line.decode().strip())
+                    time.sleep(0.05)
+                    words = line.decode().split()
+                    f.write(b"ack" if words[0] == "SET" else f"{words[1]} 0\n".encode())
+                    f.flush()
+
+        thread = threading.Thread(target=slow_urcap, daemon=True)
+        thread.start()
+        with RobotiqSocketGripper("127.0.0.1", server.getsockname()[1], timeout=1.0) as gripper:
+            durations = []
+            end = time.monotonic() + 0.5
+            i = 0
+            while time.monotonic() < end:
+                start = time.perf_counter()
+                gripper.move(i % 256, speed=100, force=50)
+                gripper.state()
+                durations.append(time.perf_counter() - start)
+                i += 1
+                time.sleep(0.002)
+            assert max(durations) < 0.02  # Far below one 50 ms round trip.
+            assert sorted(durations)[len(durations) // 2] < 0.001
+        assert any(r.startswith("SET POS") and "SPE 100 FOR 50 GTO 1" in r for r in requests)
+
+
+def test_refused_connection_is_a_clear_error():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    with pytest.raises(HardwareError, match="refused"):
+        RobotiqSocketGripper("127.0.0.1", port, timeout=0.5).connect()
+
+
+def test_garbled_replies_are_a_clear_error():
+    """A server that is not the URCap gives HardwareError on connect, not a hang."""
+    with socket.socket() as server:
+        server.bind(("127.0.0.1", 0))
+        server.listen(1)
+
+        def babble():
+            conn, _ = server.accept()
+            with conn:
+                conn.recv(100)
+                conn.sendall(b"HTTP/1.1 400 Bad Request\n")
+                time.sleep(1.0)
+
+        thread = threading.Thread(target=babble, daemon=True)
+        thread.start()
+        with pytest.raises(HardwareError, match="garbled"):
+            RobotiqSocketGripper("127.0.0.1", server.getsockname()[1], timeout=0.5).connect()
+        thread.join(2.0)
+
+
+def test_lost_connection_is_reported(emulator):
+    """When the emulator drops the socket, state() says so and the getters raise."""
+    with RobotiqSocketGripper("127.0.0.1", emulator.gripper_port, timeout=0.5) as gripper:
+        assert gripper.state().connected
+        emulator.drop_connections()
+        assert _wait(lambda: gripper.state().error is not None, 2.0)
+        assert not gripper.state().connected
+        with pytest.raises(HardwareError):
+            gripper.position()
+    # The listener stays up: a new client connects.
+    with RobotiqSocketGripper("127.0.0.1", emulator.gripper_port) as gripper:
+        assert gripper.position() == 0
