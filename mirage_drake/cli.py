@@ -156,15 +156,10 @@ def _run_in_real_time(simulator, duration) -> None:
         pass
 
 
-def _cmd_teleop(args) -> int:
-    from pydrake.systems.analysis import Simulator
+def _make_operator_source(args, scenario, meshcat):
+    """The operator source ``--source`` names (teleop and hardware share it)."""
+    from mirage_drake.teleop import HeadsetCalibration
 
-    from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
-    from mirage_drake.teleop import HeadsetCalibration, MakeTeleopDiagram
-
-    scenario = _load_scenario(args)
-    scenario.teleop.condition = args.condition
-    meshcat = _make_meshcat(args)
     if args.source == "network":
         from mirage_drake.network.server import WebXRPageServer
         from mirage_drake.systems.network_operator_source import NetworkOperatorSource
@@ -176,22 +171,76 @@ def _cmd_teleop(args) -> int:
         page = WebXRPageServer(args.host)
         print(f"Headset server: {source.url} (protocol: docs/headset_protocol.md)")
         print(f"WebXR page: {page.page_url(source.url, args.token)}")
-    else:
-        source = MeshcatTeleopSource(meshcat, calibration=HeadsetCalibration(scenario))
+        return source
+    if args.source == "replay":
+        from mirage_drake.systems.replay_operator_source import ReplayOperatorSource
+
+        if not args.replay:
+            raise MirageError("--source replay needs --replay FILE.mcap (a mirage sim --record "
+                              "or mirage teleop recording).")
+        return ReplayOperatorSource(str(args.replay))
+    from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
+
+    source = MeshcatTeleopSource(meshcat, calibration=HeadsetCalibration(scenario))
+    print("Open the Meshcat page, click into it, and drive with the keys in its control panel:")
+    for name in source.button_names:
+        print(f"  {name}")
+    print("or a gamepad: left stick moves, right stick up/down and yaw, right bumper = "
+          "clutch, A = grasp.")
+    return source
+
+
+def _add_source_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--source", choices=("meshcat", "network", "replay"), default="meshcat",
+                        help="keyboard/gamepad in the Meshcat page, a headset over the network "
+                        "protocol, or a recorded session (--replay)")
+    parser.add_argument("--replay", type=Path, metavar="FILE.mcap",
+                        help="--source replay: the recording whose operator input to play")
+    parser.add_argument("--token", help="--source network: the shared token")
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="--source network: interface to listen on (default: this machine)")
+    parser.add_argument("--headset-port", type=int, default=0,
+                        help="--source network: WebSocket port (default: a free one)")
+
+
+def _cmd_teleop(args) -> int:
+    from pydrake.systems.analysis import Simulator
+
+    from mirage_drake.teleop import MakeTeleopDiagram
+
+    scenario = _load_scenario(args)
+    scenario.teleop.condition = args.condition
+    meshcat = _make_meshcat(args)
+    source = _make_operator_source(args, scenario, meshcat)
     diagram = MakeTeleopDiagram(scenario, meshcat, source)
     simulator = Simulator(diagram)
     simulator.Initialize()
     print(f"Meshcat: {meshcat.web_url()}  (condition {args.condition}; Ctrl-C to stop)")
-    if args.source == "meshcat":
-        print("Open the page, click into it, and drive with the keys in its control panel:")
-        for name in source.button_names:
-            print(f"  {name}")
-        print("or a gamepad: left stick moves, right stick up/down and yaw, right bumper = "
-              "clutch, A = grasp.")
     sys.stdout.flush()
     with _replay_to_html(meshcat, args.html):
         _run_in_real_time(simulator, args.duration)
     return 0
+
+
+def _cmd_hardware(args) -> int:
+    from mirage_drake.hardware.session import RunHardwareSession
+
+    scenario = _load_scenario(args)
+    scenario.teleop.condition = args.condition
+    hw = scenario.hardware
+    hw.ur5e.robot_ip = args.robot_ip
+    if args.gripper_port is not None:
+        hw.gripper.port = args.gripper_port
+    if args.no_gripper:
+        hw.gripper.interface = "none"
+    if args.camera is not None:
+        hw.camera = args.camera
+    meshcat = _make_meshcat(args)
+    print(f"mirage hardware: UR5e at {args.robot_ip}, condition {args.condition}, source "
+          f"{args.source}", file=sys.stderr)
+    return RunHardwareSession(scenario, meshcat,
+                              lambda: _make_operator_source(args, scenario, meshcat),
+                              duration=args.duration)
 
 
 SUMMARY_KEYS = ("condition", "blocks", "attempts", "successes", "success_rate", "perfect_blocks",
@@ -307,18 +356,36 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_arguments(teleop)
     teleop.add_argument("--condition", choices=CONDITIONS,
                         default="baseline", help="the paper's condition (default: baseline)")
-    teleop.add_argument("--source", choices=("meshcat", "network"), default="meshcat",
-                        help="keyboard/gamepad in the Meshcat page, or a headset over the "
-                        "network protocol")
-    teleop.add_argument("--token", help="--source network: the shared token")
-    teleop.add_argument("--host", default="127.0.0.1",
-                        help="--source network: interface to listen on (default: this machine)")
-    teleop.add_argument("--headset-port", type=int, default=0,
-                        help="--source network: WebSocket port (default: a free one)")
+    _add_source_arguments(teleop)
     _add_meshcat_arguments(teleop)
     teleop.add_argument("--duration", type=float,
                         help="simulated seconds to run (default: until Ctrl-C)")
     teleop.set_defaults(run=_cmd_teleop)
+
+    hardware = commands.add_parser(
+        "hardware", help="run the teleoperation diagram on a real UR5e (or mirage emulate-ur)")
+    _add_scenario_arguments(hardware)
+    hardware.add_argument("--robot-ip", required=True,
+                          help="the UR controller's address (127.0.0.1: mirage emulate-ur)")
+    hardware.add_argument("--gripper-port", type=int,
+                          help="the Robotiq URCap socket's port (default 63352)")
+    hardware.add_argument("--no-gripper", action="store_true", help="run without a gripper")
+    hardware.add_argument("--camera", help="OpenCV capture for the operator's view (device "
+                          "index, file or URL; MMIPN needs one)")
+    hardware.add_argument("--condition", choices=CONDITIONS, default="baseline",
+                          help="the paper's condition (default: baseline)")
+    _add_source_arguments(hardware)
+    _add_meshcat_arguments(hardware)
+    hardware.add_argument("--duration", type=float,
+                          help="seconds to run (default: until Ctrl-C)")
+    hardware.set_defaults(run=_cmd_hardware)
+
+    from mirage_drake.hardware import emulate_cli
+
+    emulate = commands.add_parser(
+        "emulate-ur", help="a UR controller emulator on loopback, for dry runs and tests")
+    emulate_cli.add_arguments(emulate)
+    emulate.set_defaults(run=emulate_cli.run)
 
     sim = commands.add_parser("sim", help="run the tele-grasping task with a simulated operator")
     _add_scenario_arguments(sim)

@@ -205,7 +205,7 @@ class UrRtdeConfig:
     # Hz: the controller stops the program if the driver goes quiet for longer than 1 / this.
     watchdog_min_frequency: float = 10.0
     # s of wall time the robot's clock may stand still before the stream counts as lost.
-    max_state_age: float = 0.1
+    max_state_age: float = 0.25  # (ur-rtde itself gives up only after 2.5 s.)
 
 
 @dataclass(kw_only=True)

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
-from pydrake.systems.primitives import Demultiplexer
+from pydrake.systems.primitives import Adder, Demultiplexer
 
 from mirage_drake.errors import MirageError, ScenarioError
 from mirage_drake.frames import HeadsetToRobot
@@ -118,7 +118,15 @@ def MakeTeleopDiagram(
                         admittance.GetInputPort("objects_positions"))
         builder.Connect(mode.GetOutputPort("supervised"), admittance.GetInputPort("suspended"))
         direct_target = admittance.GetOutputPort("X_RT_commanded")
-    builder.Connect(mode.GetOutputPort("supervised"), mapping.GetInputPort("reanchor"))
+    if station.HasOutputPort("ur5e.halted"):
+        # A real arm that stopped (fault, stale operator): the target follows the measured
+        # pose until it streams again, so it never resumes toward a stale target.
+        reanchor = builder.AddNamedSystem("reanchor_any", Adder(2, 1))
+        builder.Connect(mode.GetOutputPort("supervised"), reanchor.get_input_port(0))
+        builder.Connect(station.GetOutputPort("ur5e.halted"), reanchor.get_input_port(1))
+        builder.Connect(reanchor.get_output_port(), mapping.GetInputPort("reanchor"))
+    else:
+        builder.Connect(mode.GetOutputPort("supervised"), mapping.GetInputPort("reanchor"))
     builder.Connect(operator, mode.GetInputPort("operator_input"))
     builder.Connect(direct_target, mode.GetInputPort("X_RT_commanded"))
     builder.Connect(X_measured, mode.GetInputPort("X_RT_measured"))

@@ -7,7 +7,7 @@ station=...)`` drives it exactly as it drives the simulation. Ports (as the simu
     input  gripper.command (1, m)     the Robotiq URCap socket (RobotiqGripperDriver)
     input  ur5e.hold (1)              1 stops the arm (a stale operator stream); optional
     output ur5e.position_measured, ur5e.velocity_estimated, ur5e.commands_rejected
-    output ur5e.status (UrDriverStatus)
+    output ur5e.status (UrDriverStatus), ur5e.halted (1 unless streaming)
     output gripper.position_measured (1, m)
     output camera.rgb_image           only when hardware.camera names an OpenCV capture
     output objects.positions ((n, 3)) the scenario's known placement
@@ -68,8 +68,8 @@ def _CheckReachable(host: str, port: int, what: str, timeout: float = 2.0) -> No
 
 
 def ConnectUr5e(scenario: Scenario):
-    """Connects ur-rtde's receive and control interfaces (uploads the control program) and
-    turns the watchdog on. Returns ``(control, receive)``.
+    """Connects ur-rtde's receive and control interfaces (uploads the control program).
+    Returns ``(control, receive)``; the driver turns the watchdog on when it starts streaming.
 
     Raises:
         HardwareError: ur-rtde is missing, the robot is unreachable or refuses.
@@ -85,7 +85,6 @@ def ConnectUr5e(scenario: Scenario):
     try:
         receive = rtde_receive.RTDEReceiveInterface(config.robot_ip, RTDE_FREQUENCY)
         control = rtde_control.RTDEControlInterface(config.robot_ip, RTDE_FREQUENCY)
-        control.setWatchdog(config.watchdog_min_frequency)
     except RuntimeError as e:
         raise HardwareError(f"The UR controller at {config.robot_ip} refused the RTDE session "
                             f"({e}). Put it in remote control, release the brakes, and check "
@@ -135,13 +134,15 @@ def MakeHardwareStation(scenario: Scenario, meshcat: Meshcat | None = None, *, c
     arm = builder.AddNamedSystem("ur5e_driver", UrRtdeDriver(
         control, receive, period=period, lower=UR5E_POSITION_LOWER, upper=UR5E_POSITION_UPPER,
         max_speed=UR5E_VELOCITY_LIMIT, servo_lookahead_time=hw.ur5e.servo_lookahead_time,
-        servo_gain=hw.ur5e.servo_gain, max_state_age=hw.ur5e.max_state_age))
+        servo_gain=hw.ur5e.servo_gain, max_state_age=hw.ur5e.max_state_age,
+        watchdog_min_frequency=hw.ur5e.watchdog_min_frequency))
     builder.ExportInput(arm.GetInputPort("position"), "ur5e.position")
     builder.ExportInput(arm.GetInputPort("hold"), "ur5e.hold")
     builder.ExportOutput(arm.GetOutputPort("position_measured"), "ur5e.position_measured")
     builder.ExportOutput(arm.GetOutputPort("velocity_estimated"), "ur5e.velocity_estimated")
     builder.ExportOutput(arm.GetOutputPort("commands_rejected"), "ur5e.commands_rejected")
     builder.ExportOutput(arm.GetOutputPort("status"), "ur5e.status")
+    builder.ExportOutput(arm.GetOutputPort("halted"), "ur5e.halted")
 
     if gripper is not None:
         hand = builder.AddNamedSystem("gripper_driver", RobotiqGripperDriver(
@@ -182,7 +183,8 @@ def _ShowMeasuredRobot(builder, scenario, meshcat, q_measured, opening, objects)
     plant = MultibodyPlant(0.0)
     plant.RegisterAsSourceForSceneGraph(scene_graph)
     ur5e = AddUr5e(plant, (scenario.arm.kp, scenario.arm.kd))
-    AddRobotiq2F85(plant, ur5e.flange_frame)
+    AddRobotiq2F85(plant, ur5e.flange_frame, pad_friction=scenario.gripper.pad_friction,
+                   finger_pd_gains=(scenario.gripper.kp, scenario.gripper.kd))
     AddTable(plant, scenario.table)
     plant.Finalize()
     # Plant positions: the six joints, then each finger at half the opening.

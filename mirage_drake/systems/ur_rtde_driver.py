@@ -62,6 +62,14 @@ def _bit(bits: int, index: int) -> bool:
     return bool((int(bits) >> index) & 1)
 
 
+def _StopCauseOf(bits: int) -> str | None:
+    if any(_bit(bits, b) for b in EMERGENCY_STOP_BITS):
+        return "emergency stop"
+    if _bit(bits, PROTECTIVE_STOP_BIT):
+        return "protective stop"
+    return None
+
+
 class UrRtdeDriver(LeafSystem):
     """The UR5e over RTDE (ur-rtde), with the ports of the simulated arm.
 
@@ -70,12 +78,16 @@ class UrRtdeDriver(LeafSystem):
         input ``hold`` (1, optional): 1 stops the arm (servoStop) and holds it.
         output ``position_measured`` (6, rad), ``velocity_estimated`` (6, rad/s): the robot's.
         output ``commands_rejected`` (1): non-finite commands ignored.
+        output ``halted`` (1): 1 unless streaming (waiting, holding or fault). The teleop
+            diagram re-anchors its target on the measured pose meanwhile, so streaming never
+            resumes toward a target set while the arm stood still.
         output ``status`` (UrDriverStatus).
     """
 
     def __init__(self, control, receive, *, period: float, lower: np.ndarray,
                  upper: np.ndarray, max_speed: np.ndarray, servo_lookahead_time: float,
-                 servo_gain: float, max_state_age: float, clock=time.monotonic):
+                 servo_gain: float, max_state_age: float, watchdog_min_frequency: float,
+                 clock=time.monotonic):
         """
         Args:
             control, receive: Connected ``rtde_control.RTDEControlInterface`` and
@@ -87,6 +99,9 @@ class UrRtdeDriver(LeafSystem):
                 oscillate.
             max_state_age: Wall seconds the robot's clock may stand still before the link
                 counts as lost.
+            watchdog_min_frequency: The control program stops if this system writes to the
+                robot less often (Hz). Set when streaming starts (building the diagram between
+                connecting and the first tick must not trip it).
             clock: The wall clock (seconds), replaceable for tests of staleness.
         """
         super().__init__()
@@ -96,11 +111,22 @@ class UrRtdeDriver(LeafSystem):
         self._max_step = np.asarray(max_speed, float) * self._period
         self._lookahead, self._gain = float(servo_lookahead_time), float(servo_gain)
         self._max_state_age = float(max_state_age)
+        self._watchdog_min_frequency = float(watchdog_min_frequency)
         self._clock = clock
         self.DeclareVectorInputPort("position", 6)
         self.DeclareVectorInputPort("hold", 1)
-        self._status = self.DeclareAbstractState(AbstractValue.Make(UrDriverStatus()))
-        self.DeclareInitializationUnrestrictedUpdateEvent(self._Tick)
+        # The state starts with a real measurement: the systems downstream anchor on it at
+        # initialization, before this system's own first tick.
+        try:
+            first = replace(UrDriverStatus(), **self._Read(UrDriverStatus()))
+        except _Fault as fault:
+            raise HardwareError(
+                f"Could not read the UR5e's state: {fault}. Check that the robot is powered, "
+                "out of any stop, and in remote control.") from fault
+        self._status = self.DeclareAbstractState(AbstractValue.Make(first))
+        # At initialization only read: streaming (and the watchdog) starts at the first
+        # periodic tick, after the initialization publishes (Meshcat's first one is slow).
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._Refresh)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period, 0.0, self._Tick)
         state = {self.abstract_state_ticket(self._status)}
         self.DeclareVectorOutputPort("position_measured", 6, self._CalcQ,
@@ -110,6 +136,10 @@ class UrRtdeDriver(LeafSystem):
         self.DeclareVectorOutputPort(
             "commands_rejected", 1,
             lambda c, o: o.SetAtIndex(0, self.GetStatus(c).commands_rejected),
+            prerequisites_of_calc=state)
+        self.DeclareVectorOutputPort(
+            "halted", 1,
+            lambda c, o: o.SetAtIndex(0, float(self.GetStatus(c).mode != STREAMING)),
             prerequisites_of_calc=state)
         self.DeclareAbstractOutputPort(
             "status", lambda: AbstractValue.Make(UrDriverStatus()),
@@ -130,14 +160,25 @@ class UrRtdeDriver(LeafSystem):
         try:
             if not self._receive.isConnected():
                 self._receive.reconnect()
-            bits = int(self._receive.getSafetyStatusBits())
-            if _bit(bits, PROTECTIVE_STOP_BIT) or any(_bit(bits, b) for b in EMERGENCY_STOP_BITS):
-                raise HardwareError("The robot is still in a protective or emergency stop: "
-                                    "clear it on the teach pendant, then re-arm.")
+            # The receive side lags the controller by a few packets: give a stop just cleared
+            # a moment to show.
+            deadline = self._clock() + 0.5
+            while (cause := self._StopCause()) is not None and self._clock() < deadline:
+                time.sleep(0.01)
+            if cause is not None:
+                raise HardwareError(f"The robot is still in a {cause}: clear it on the teach "
+                                    "pendant, then re-arm.")
             if not self._control.isConnected():
                 self._control.reconnect()
             if not self._control.isProgramRunning():
                 self._control.reuploadScript()
+                # Commands fail until the robot reports the program running (a few packets).
+                deadline = self._clock() + 2.0
+                while not self._control.isProgramRunning() and self._clock() < deadline:
+                    time.sleep(0.01)
+                if not self._control.isProgramRunning():
+                    raise HardwareError("The UR5e's control program did not start: check the "
+                                        "pendant (remote control, no popup), then re-arm.")
         except HardwareError:
             raise
         except Exception as e:  # noqa: BLE001 - ur-rtde raises RuntimeError and more.
@@ -149,14 +190,24 @@ class UrRtdeDriver(LeafSystem):
             message="re-armed: waiting for the measured state"))
 
     def Stop(self) -> None:
-        """Stops the arm and the control program (end of a session). Never raises."""
-        for call in (lambda: self._control.servoStop(), lambda: self._control.stopScript()):
+        """Stops the arm and the control program and closes the links (end of a session).
+        Never raises."""
+        for call in (lambda: self._control.servoStop(), lambda: self._control.stopScript(),
+                     lambda: self._control.disconnect(), lambda: self._receive.disconnect()):
             try:
                 call()
             except Exception:  # noqa: BLE001 - the link may be gone already.
                 pass
 
     # ---------------------------------------------------------------- the tick
+
+    def _Refresh(self, context, state) -> None:
+        status = context.get_abstract_state(self._status).get_value()
+        try:
+            status = replace(status, **self._Read(status))
+        except _Fault as fault:
+            status = self._Fault(status, str(fault))
+        state.get_mutable_abstract_state(self._status).set_value(status)
 
     def _Tick(self, context, state) -> None:
         status = context.get_abstract_state(self._status).get_value()
@@ -174,6 +225,8 @@ class UrRtdeDriver(LeafSystem):
         status = replace(status, **measured)
         q = status.q_measured
         if status.mode == WAITING:
+            self._Call("setWatchdog",
+                       lambda: self._control.setWatchdog(self._watchdog_min_frequency))
             # The first target is the measured state: no jump at activation.
             return self._Send(replace(status, mode=STREAMING, message="streaming"), q)
         hold = self.GetInputPort("hold")
@@ -206,10 +259,8 @@ class UrRtdeDriver(LeafSystem):
             raise
         except Exception as e:  # noqa: BLE001 - ur-rtde raises RuntimeError on a dead link.
             raise _Fault(f"reading the robot failed: {e}") from e
-        if _bit(bits, PROTECTIVE_STOP_BIT):
-            raise _Fault("protective stop")
-        if any(_bit(bits, b) for b in EMERGENCY_STOP_BITS):
-            raise _Fault("emergency stop")
+        if (cause := _StopCauseOf(bits)) is not None:
+            raise _Fault(cause)
         if q.shape != (6,) or not np.all(np.isfinite(q)) or not np.all(np.isfinite(qd)):
             raise _Fault(f"the robot sent an invalid joint state {q.tolist()}")
         now = self._clock()
@@ -221,13 +272,24 @@ class UrRtdeDriver(LeafSystem):
         return {"q_measured": q, "qd_measured": qd, "robot_timestamp": stamp,
                 "fresh_at": fresh_at}
 
+    def _StopCause(self) -> str | None:
+        """"protective stop", "emergency stop", or None, from the robot's safety status."""
+        return _StopCauseOf(int(self._receive.getSafetyStatusBits()))
+
     def _Send(self, status: UrDriverStatus, target: np.ndarray) -> UrDriverStatus:
         # servoJ's speed and acceleration are unused by the controller in servo mode.
         ok = self._Call("servoJ", lambda: self._control.servoJ(
             target.tolist(), 0.0, 0.0, self._period, self._lookahead, self._gain))
         if not ok:
-            return self._Fault(status, "the robot refused servoJ: its control program stopped "
-                                       "(watchdog, protective stop, or stopped from the pendant)")
+            # Name the stop if the robot reports one (the refusal can come first).
+            try:
+                deadline = self._clock() + 0.05
+                while (cause := self._StopCause()) is None and self._clock() < deadline:
+                    time.sleep(0.002)
+            except Exception:  # noqa: BLE001 - a dead link: reported as the refusal.
+                cause = None
+            return self._Fault(status, cause or "the robot refused servoJ: its control program "
+                               "stopped (the watchdog, or stopped from the pendant)")
         return replace(status, target=target, commands_sent=status.commands_sent + 1)
 
     def _Fault(self, status: UrDriverStatus, reason: str) -> UrDriverStatus:

@@ -1,0 +1,290 @@
+"""The hardware station and the teleop diagram on it, end to end against the UR emulator.
+
+Everything between the diagram and the wire is real: the station's systems, ur-rtde 1.6.5's
+``RTDEControlInterface`` and ``RTDEReceiveInterface`` (RTDE, dashboard, script upload, the
+control script's register protocol, the watchdog) and the Robotiq URCap socket. The emulator
+(``mirage emulate-ur``, in a child process: ur-rtde's bindings hold the GIL while they block)
+stands in for the controller; what it leaves untested is listed in the README (Hardware).
+"""
+
+from __future__ import annotations
+
+import faulthandler
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+
+from mirage_drake.errors import HardwareError
+from mirage_drake.hardware.station import MakeHardwareStation
+from mirage_drake.kinematics import ur5e_forward_kinematics
+from mirage_drake.operator_input import OperatorInput
+from mirage_drake.scenario import LoadScenario
+from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
+from mirage_drake.teleop import MakeTeleopDiagram
+
+pytest.importorskip("rtde_control", reason="needs ur-rtde (pip install ur-rtde==1.6.5)")
+from mirage_drake.hardware.ur_emulator import UrEmulatorProcess  # noqa: E402
+
+STANDARD_PORTS = (30004, 29999, 30001, 30002, 30003, 63352)
+HAND_START = np.array([0.0, 1.2, 0.3])
+# The watchdog's period is tested in test_ur_emulator; here a 2-core machine under load can stall
+# a process for over 100 ms, which must not end a test about something else.
+def _scenario(gripper: bool = True):
+    interface = "socket" if gripper else "none"
+    return LoadScenario(data="hardware: {ur5e: {watchdog_min_frequency: 2.0}, "
+                        f"gripper: {{interface: {interface}}}}}")
+Q0 = [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]  # The scenario's start pose.
+
+
+def _port_free(port: int) -> bool:
+    with socket.socket() as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+@pytest.fixture
+def robot():
+    """An emulated UR5e + 2F-85 on the standard ports of 127.0.0.1 (ur-rtde cannot use others)."""
+    busy = [port for port in STANDARD_PORTS if not _port_free(port)]
+    if busy:
+        pytest.skip(f"ur-rtde needs the standard UR ports; busy on 127.0.0.1: {busy}")
+    # ur-rtde's control constructor waits without a timeout: a hang must fail the run, loudly.
+    faulthandler.dump_traceback_later(240, exit=True)
+    emulator = UrEmulatorProcess(initial_q=Q0, protective_stop_unlock_delay=0.0,
+                                 gripper_activation_time=0.05).start()
+    try:
+        yield emulator
+    finally:
+        emulator.stop()
+        faulthandler.cancel_dump_traceback_later()
+
+
+class HardwareRig:
+    """The teleop diagram on the hardware station, run in real time (the emulator is live)."""
+
+    def __init__(self, script, gripper=False):
+        self.scenario = _scenario(gripper)
+        self.station = MakeHardwareStation(self.scenario)
+        self.diagram = MakeTeleopDiagram(self.scenario, source=ScriptedOperatorSource(script),
+                                         station=self.station)
+        self.driver = self.station.GetSubsystemByName("ur5e_driver")
+        self.simulator = Simulator(self.diagram)
+        self.simulator.set_target_realtime_rate(1.0)
+        self.context = self.simulator.get_mutable_context()
+        self.driver_context = self.driver.GetMyMutableContextFromRoot(self.context)
+        self.simulator.Initialize()
+
+    def status(self):
+        return self.driver.GetStatus(self.driver_context)
+
+    def advance_by(self, seconds):
+        self.simulator.AdvanceTo(self.context.get_time() + seconds)
+
+    def close(self):
+        self.driver.Stop()
+        if self.station.HasSubsystemNamed("gripper_driver"):
+            self.station.GetSubsystemByName("gripper_driver").Close()
+
+
+def _forward(hand_at):
+    """Clutch held from 0.1 s; the hand moves 10 cm forward (robot +y: 3 cm) over ``hand_at``."""
+    t0, t1 = hand_at
+
+    def script(t):
+        s = float(np.clip((t - t0) / (t1 - t0), 0.0, 1.0))
+        return OperatorInput(controller_position=HAND_START + [0, 0, 0.1 * s], grip=t > 0.1)
+    return script
+
+
+def _flange(q):
+    return ur5e_forward_kinematics(np.asarray(q))[:3, 3]
+
+
+def test_hardware_station_exports_the_simulated_ports_and_streams_from_the_measured_pose(
+        robot, station):
+    rig = HardwareRig(_forward((0.3, 1.3)), gripper=True)
+    try:
+        names = {"inputs": set(), "outputs": set()}
+        for system, key in ((rig.station, "hw"), (station, "sim")):
+            ins = {system.get_input_port(i).get_name() for i in range(system.num_input_ports())}
+            outs = {system.get_output_port(i).get_name()
+                    for i in range(system.num_output_ports())}
+            names["inputs"].add((key, frozenset(ins)))
+            names["outputs"].add((key, frozenset(outs)))
+        hw_in, sim_in = (dict(names["inputs"])[k] for k in ("hw", "sim"))
+        hw_out, sim_out = (dict(names["outputs"])[k] for k in ("hw", "sim"))
+        assert sim_in <= hw_in and hw_in - sim_in == {"ur5e.hold"}
+        # No camera configured: no camera.rgb_image; the driver adds its status.
+        assert sim_out - hw_out == {"camera.rgb_image"}
+        assert hw_out - sim_out == {"ur5e.status", "ur5e.halted"}
+
+        # Initialized, nothing sent yet; the first target is the measured pose.
+        assert rig.status().mode == "waiting" and rig.status().commands_sent == 0
+        rig.advance_by(0.001)
+        assert rig.status().mode == "streaming", rig.status().message
+        assert rig.status().commands_sent == 1
+        np.testing.assert_allclose(robot.get("target_q"), Q0, atol=1e-9)
+        rig.advance_by(3.0)
+        status = rig.status()
+        assert status.mode == "streaming", (status.message, robot.events)
+        assert status.commands_sent >= 1400  # 500 Hz for 3 s, in real time.
+        assert robot.get("commands_received") >= status.commands_sent - 5
+        moved = _flange(robot.actual_q) - _flange(Q0)
+        np.testing.assert_allclose(moved, [0, 0.03, 0], atol=3e-3)
+        measured = rig.diagram.GetOutputPort("ur5e.position_measured").Eval(rig.context)
+        np.testing.assert_allclose(measured, robot.actual_q, atol=2e-3)
+        # The gripper went through the URCap socket: the mode switcher holds it open.
+        assert robot.get("gripper_state")["ACT"] == 1
+    finally:
+        rig.close()
+
+
+def test_a_dropped_connection_stops_the_station_and_says_so(robot):
+    rig = HardwareRig(_forward((0.3, 3.0)))
+    try:
+        rig.advance_by(0.8)
+        assert rig.status().mode == "streaming"
+        robot.call("drop_connections", ["rtde"])
+        rig.advance_by(0.5)  # No exception: the driver reports it.
+        status = rig.status()
+        assert status.mode == "fault"
+        assert "connection" in status.message or "stale" in status.message or \
+            "refused" in status.message, status.message
+        assert rig.diagram.GetOutputPort("ur5e.status").Eval(rig.context).mode == "fault"
+        sent = status.commands_sent
+        rig.advance_by(0.5)
+        assert rig.status().commands_sent == sent  # Nothing more is sent until re-armed.
+    finally:
+        rig.close()
+
+
+def test_after_an_emergency_stop_nothing_moves_until_rearmed_and_then_no_jump(robot):
+    rig = HardwareRig(_forward((0.3, 2.5)))
+    try:
+        rig.advance_by(1.0)
+        robot.call("trigger_emergency_stop", True)
+        rig.advance_by(0.3)
+        assert rig.status().mode == "fault" and "emergency" in rig.status().message
+        q_stopped = robot.actual_q
+        rig.advance_by(2.0)  # The operator's hand goes on moving: the arm must not.
+        np.testing.assert_allclose(robot.actual_q, q_stopped, atol=1e-9)
+        with pytest.raises(HardwareError, match="emergency"):
+            rig.driver.Rearm(rig.driver_context)  # Still pressed.
+        robot.call("release_emergency_stop")
+        rig.driver.Rearm(rig.driver_context)
+        before = robot.get("commands_received")
+        rig.advance_by(0.004)
+        assert rig.status().mode == "streaming", (rig.status().message, robot.events)
+        # Re-armed, streaming restarts at the measured pose, not at the hand's target: within
+        # 4 ms (two ticks) the target is at most two speed-limited steps from it.
+        assert robot.get("commands_received") > before
+        np.testing.assert_allclose(robot.get("target_q"), q_stopped, atol=2 * np.pi * 0.002)
+        rig.advance_by(1.0)
+        assert rig.status().mode == "streaming", rig.status().message
+        # The target was re-anchored while the arm stood still: no catch-up motion.
+        step = np.abs(robot.actual_q - q_stopped).max()
+        assert step < 0.02, f"the arm moved {step:.3f} rad after re-arming"
+        assert rig.status().faults == ("emergency stop",)
+    finally:
+        rig.close()
+
+
+def test_a_protective_stop_is_reported_and_needs_a_rearm(robot):
+    rig = HardwareRig(_forward((0.3, 1.0)))
+    try:
+        rig.advance_by(0.5)
+        robot.call("trigger_protective_stop")
+        rig.advance_by(0.3)
+        assert rig.status().mode == "fault" and "protective" in rig.status().message
+        assert robot.get("program_running") is False
+        robot.call("unlock_protective_stop")
+        rig.driver.Rearm(rig.driver_context)  # Re-uploads the control program.
+        rig.advance_by(0.5)
+        assert rig.status().mode == "streaming", rig.status().message
+        assert robot.get("program_running") is True
+    finally:
+        rig.close()
+
+
+def test_a_stale_operator_stream_stops_the_arm_and_holds_it(robot):
+    scenario = _scenario(gripper=False)
+    station = MakeHardwareStation(scenario)
+    diagram = MakeTeleopDiagram(scenario, source=ScriptedOperatorSource(_forward((0.3, 3.0))),
+                                station=station)
+    driver = station.GetSubsystemByName("ur5e_driver")
+    simulator = Simulator(diagram)
+    simulator.set_target_realtime_rate(1.0)
+    context = simulator.get_mutable_context()
+    hold = diagram.GetSubsystemByName("station").GetInputPort("ur5e.hold")
+    station_context = station.GetMyMutableContextFromRoot(context)
+    hold.FixValue(station_context, [0.0])  # What NetworkOperatorSource's stale would say.
+    try:
+        simulator.Initialize()
+        simulator.AdvanceTo(1.5)
+        assert np.abs(robot.get("actual_qd")).max() > 1e-3  # Moving with the hand.
+        hold.FixValue(station_context, [1.0])  # The stream went stale.
+        simulator.AdvanceTo(2.0)
+        status = driver.GetStatus(driver.GetMyContextFromRoot(context))
+        assert status.mode == "holding"
+        assert "servo stop" in " ".join(robot.events).lower() or \
+            np.abs(robot.get("actual_qd")).max() < 1e-6
+        q_held = robot.actual_q
+        simulator.AdvanceTo(2.5)
+        np.testing.assert_allclose(robot.actual_q, q_held, atol=1e-6)
+        assert robot.get("program_running") is True  # The watchdog was kept fed.
+        hold.FixValue(station_context, [0.0])  # The stream is back: streaming resumes.
+        simulator.AdvanceTo(3.0)
+        assert driver.GetStatus(driver.GetMyContextFromRoot(context)).mode == "streaming"
+    finally:
+        driver.Stop()
+
+
+def test_mirage_hardware_with_an_unreachable_robot_says_what_to_do():
+    done = subprocess.run(
+        [sys.executable, "-m", "mirage_drake.cli", "hardware", "--robot-ip", "127.0.0.2",
+         "--no-gripper", "--duration", "1"], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    assert "Cannot reach" in done.stderr and "mirage emulate-ur" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
+def test_a_replayed_session_drives_the_emulated_robot_from_the_cli(robot, tmp_path):
+    """mirage hardware --source replay: a recorded operator drives the arm; the CLI ends
+    cleanly after --duration, stopping the arm and its program."""
+    from dataclasses import replace
+
+    from mirage_drake.recording import (
+        OPERATOR_INPUT_SCHEMA,
+        RecordingWriter,
+        encode_operator_input,
+    )
+
+    log = tmp_path / "hand.mcap"
+    script = _forward((0.3, 1.3))
+    with RecordingWriter(str(log), metadata={"condition": "baseline"}) as writer:
+        for k in range(int(2.5 * 90)):
+            t = k / 90
+            writer.write("/operator/input", t, encode_operator_input(replace(script(t), time=t)),
+                         schema=OPERATOR_INPUT_SCHEMA)
+    relaxed = tmp_path / "relaxed_watchdog.yaml"
+    relaxed.write_text("hardware: {ur5e: {watchdog_min_frequency: 2.0}}\n")
+    start = time.monotonic()
+    done = subprocess.run(
+        [sys.executable, "-m", "mirage_drake.cli", "hardware", "--robot-ip", "127.0.0.1",
+         "--no-gripper", "--source", "replay", "--replay", str(log), "--duration", "3",
+         "--scenario", str(relaxed)],
+        capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert time.monotonic() - start >= 3.0  # Real time.
+    assert "arm streaming" in done.stderr
+    np.testing.assert_allclose(_flange(robot.actual_q) - _flange(Q0), [0, 0.03, 0], atol=4e-3)
+    assert robot.get("program_running") is False  # stopScript at the end.
