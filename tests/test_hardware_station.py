@@ -143,7 +143,11 @@ def test_hardware_station_exports_the_simulated_ports_and_streams_from_the_measu
         measured = rig.diagram.GetOutputPort("ur5e.position_measured").Eval(rig.context)
         np.testing.assert_allclose(measured, robot.actual_q, atol=2e-3)
         # The gripper went through the URCap socket: the mode switcher holds it open.
-        assert robot.get("gripper_state")["ACT"] == 1
+        gripper = robot.get("gripper_state")
+        assert gripper["ACT"] == 1
+        opening = rig.diagram.GetOutputPort("gripper.position_measured").Eval(rig.context)[0]
+        assert abs(opening - gripper["opening_m"]) < 0.002
+        assert opening > 0.08  # Held open, as commanded.
     finally:
         rig.close()
 
@@ -161,8 +165,11 @@ def test_a_dropped_connection_stops_the_station_and_says_so(robot):
             "refused" in status.message, status.message
         assert rig.diagram.GetOutputPort("ur5e.status").Eval(rig.context).mode == "fault"
         sent = status.commands_sent
-        rig.advance_by(0.5)
+        rig.advance_by(1.5)
         assert rig.status().commands_sent == sent  # Nothing more is sent until re-armed.
+        rig.driver.Rearm(rig.driver_context)  # The controller is still there: reconnects.
+        rig.advance_by(0.5)
+        assert rig.status().mode == "streaming", (rig.status().message, robot.events)
     finally:
         rig.close()
 
@@ -288,3 +295,47 @@ def test_a_replayed_session_drives_the_emulated_robot_from_the_cli(robot, tmp_pa
     assert "arm streaming" in done.stderr
     np.testing.assert_allclose(_flange(robot.actual_q) - _flange(Q0), [0, 0.03, 0], atol=4e-3)
     assert robot.get("program_running") is False  # stopScript at the end.
+
+
+def test_a_configured_camera_feeds_camera_rgb_image_and_mmipn_needs_one(robot, tmp_path):
+    import cv2
+
+    from mirage_drake.errors import ScenarioError
+
+    video = tmp_path / "view.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (320, 240))
+    for k in range(30):  # A red frame with a moving white square (OpenCV frames are BGR).
+        frame = np.zeros((240, 320, 3), np.uint8)
+        frame[:, :, 2] = 200
+        frame[100:140, 10 * k % 280:10 * k % 280 + 40] = 255
+        writer.write(frame)
+    writer.release()
+    scenario = LoadScenario(data=f"hardware: {{camera: '{video}', gripper: {{interface: none}}}}")
+    station = MakeHardwareStation(scenario)
+    try:
+        simulator = Simulator(station)
+        context = simulator.get_mutable_context()
+        station.GetInputPort("ur5e.position").FixValue(context, Q0)
+        station.GetInputPort("gripper.command").FixValue(context, [0.085])
+        simulator.Initialize()
+        deadline = time.monotonic() + 10
+        image = station.GetOutputPort("camera.rgb_image").Eval(context).data
+        while image.max() == 0 and time.monotonic() < deadline:
+            simulator.AdvanceTo(context.get_time() + 0.1)
+            image = station.GetOutputPort("camera.rgb_image").Eval(context).data
+        assert image.shape == (160, 160, 3)
+        red = image[:, :, 0].astype(int) - image[:, :, 2]
+        assert np.median(red) > 150  # Converted to RGB, resized to the scenario's camera.
+    finally:
+        station.GetSubsystemByName("ur5e_driver").Stop()
+        station.GetSubsystemByName("camera").Close()
+
+    no_camera = _scenario(gripper=False)
+    no_camera.teleop.condition = "mmipn"
+    station = MakeHardwareStation(no_camera)
+    try:
+        with pytest.raises(ScenarioError, match="hardware.camera"):
+            MakeTeleopDiagram(no_camera, source=ScriptedOperatorSource(_forward((0.3, 1.0))),
+                              station=station)
+    finally:
+        station.GetSubsystemByName("ur5e_driver").Stop()
