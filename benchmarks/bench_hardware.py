@@ -1,0 +1,132 @@
+"""Timing of the hardware loop against the UR emulator: period jitter and missed 2 ms deadlines.
+
+Three loops stream servoJ to ``mirage emulate-ur`` (started here, in a child process) through
+the real ur-rtde client, one after the other in one process, each for ``--seconds``:
+
+1. compared: ur-rtde's own loop in plain Python (``initPeriod``/``servoJ``/``waitPeriod``, the
+   way its examples stream), holding the pose;
+2. the hardware station alone in Drake's Simulator at real-time rate 1, holding the pose;
+3. the whole teleoperation diagram on the hardware station, driven by a scripted hand.
+
+The time of every servoJ call is taken where it leaves this process (a pass-through around
+ur-rtde's control interface), so the figures are what the controller receives. Jitter is
+|period - 2 ms|; a missed deadline is a period over 3 ms (the controller then repeats its last
+target for a cycle).
+
+Run: python benchmarks/bench_hardware.py [--seconds 60]
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+
+from mirage_drake.hardware.station import ConnectUr5e, MakeHardwareStation
+from mirage_drake.hardware.ur_emulator import UrEmulatorProcess
+from mirage_drake.operator_input import OperatorInput
+from mirage_drake.scenario import LoadScenario
+from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
+from mirage_drake.teleop import MakeTeleopDiagram
+
+PERIOD = 0.002
+LATE = 0.003
+
+
+class TimedControl:
+    """ur-rtde's RTDEControlInterface, passing every call through; stamps each servoJ."""
+
+    def __init__(self, control):
+        self._control = control
+        self.stamps: list[float] = []
+
+    def servoJ(self, *args):  # noqa: N802 - ur-rtde's name.
+        self.stamps.append(time.perf_counter())
+        return self._control.servoJ(*args)
+
+    def __getattr__(self, name):
+        return getattr(self._control, name)
+
+
+def _figures(name: str, stamps: list[float]) -> str:
+    periods = np.diff(np.asarray(stamps))
+    if periods.size == 0:
+        return f"{name:44s} no servoJ sent"
+    jitter = np.abs(periods - PERIOD) * 1e6
+    late = int(np.sum(periods > LATE))
+    return (f"{name:44s} {periods.size:7d} {np.median(periods) * 1e3:7.3f} "
+            f"{np.percentile(jitter, 99):9.0f} {np.max(periods) * 1e3:8.1f} "
+            f"{late:6d} ({100 * late / periods.size:.2f} %)")
+
+
+def _plain_loop(control, seconds: float, q) -> list[float]:
+    timed = TimedControl(control)
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        start = control.initPeriod()
+        timed.servoJ(list(q), 0.0, 0.0, PERIOD, 0.1, 300.0)
+        control.waitPeriod(start)
+    return timed.stamps
+
+
+def _station_loop(scenario, control, receive, seconds: float, teleop: bool) -> list[float]:
+    timed = TimedControl(control)
+    station = MakeHardwareStation(scenario, control=timed, receive=receive)
+    if teleop:
+        def hand(t):  # Clutch held, the hand circles slowly: the arm keeps moving.
+            p = np.array([0.05 * np.sin(0.5 * t), 1.2, 0.3 + 0.05 * np.cos(0.5 * t) - 0.05])
+            return OperatorInput(controller_position=p, grip=True)
+        system = MakeTeleopDiagram(scenario, source=ScriptedOperatorSource(hand),
+                                   station=station)
+    else:
+        system = station
+    simulator = Simulator(system)
+    simulator.set_target_realtime_rate(1.0)
+    context = simulator.get_mutable_context()
+    if not teleop:
+        q = receive.getActualQ()
+        station.GetInputPort("ur5e.position").FixValue(context, q)
+        station.GetInputPort("gripper.command").FixValue(context, [0.085])
+    simulator.Initialize()
+    simulator.AdvanceTo(seconds)
+    driver = station.GetSubsystemByName("ur5e_driver")
+    status = driver.GetStatus(driver.GetMyContextFromRoot(context))
+    if status.mode != "streaming":
+        print(f"  (ended {status.mode}: {status.message})")
+    control.servoStop()
+    return timed.stamps
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--seconds", type=float, default=60.0)
+    args = parser.parse_args()
+    # A 2 Hz watchdog: a stall must show in the figures, not end the run.
+    scenario = LoadScenario(data="hardware: {gripper: {interface: none}, "
+                            "ur5e: {watchdog_min_frequency: 2.0}}")
+    q0 = scenario.arm.initial_positions
+    emulator = UrEmulatorProcess(initial_q=q0, gripper_port=None).start()
+    try:
+        control, receive = ConnectUr5e(scenario)
+        rows = [("compared: ur-rtde initPeriod/waitPeriod loop", _plain_loop(control, args.seconds,
+                                                                           q0))]
+        rows.append(("hardware station alone (Simulator, RTF 1)",
+                     _station_loop(scenario, control, receive, args.seconds, teleop=False)))
+        rows.append(("teleop diagram on the hardware station",
+                     _station_loop(scenario, control, receive, args.seconds, teleop=True)))
+        control.stopScript()
+        control.disconnect()
+        receive.disconnect()
+    finally:
+        emulator.stop()
+    print(f"hardware loop against the UR emulator, {args.seconds:g} s each, servoJ at 500 Hz")
+    print(f"{'loop':44s} {'periods':>7s} {'p50 ms':>7s} {'jit99 us':>9s} {'max ms':>8s} "
+          f"{'missed (> 3 ms)':>15s}")
+    for name, stamps in rows:
+        print(_figures(name, stamps))
+
+
+if __name__ == "__main__":
+    main()
