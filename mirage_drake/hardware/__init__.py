@@ -1,7 +1,10 @@
-"""Hardware interfaces for the UR5e (issue 6, in progress).
+"""The real station and its test bed.
 
-So far: ``ur_emulator.UrEmulator``, a UR controller emulator that speaks RTDE and the dashboard
-protocol well enough for the real ur-rtde receive client (``rtde_protocol`` holds the wire
-format). The control side (servoJ through the script port), the hardware station and the
-Robotiq socket are not written yet.
+- ``station``: ``MakeHardwareStation`` (``MakeStation(..., hardware=True)``), the UR5e over RTDE
+  (ur-rtde) and the Robotiq 2F-85 over its URCap socket, with the simulated station's ports.
+- ``session``: ``mirage hardware``, the teleoperation diagram on it in real time.
+- ``robotiq_socket``: a non-blocking client of the Robotiq URCap socket (port 63352).
+- ``ur_emulator``: ``mirage emulate-ur``, a UR controller emulator that speaks RTDE, the
+  dashboard server, the script port (ur-rtde's control script modelled by its registers) and
+  the Robotiq socket, with faults to inject; ``rtde_protocol`` holds the RTDE wire format.
 """
