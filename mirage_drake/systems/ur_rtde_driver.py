@@ -111,6 +111,7 @@ class UrRtdeDriver(LeafSystem):
         self._max_step = np.asarray(max_speed, float) * self._period
         self._lookahead, self._gain = float(servo_lookahead_time), float(servo_gain)
         self._max_state_age = float(max_state_age)
+        self._linked = True  # False once a lost link was closed here (Rearm reconnects).
         self._watchdog_min_frequency = float(watchdog_min_frequency)
         self._clock = clock
         self.DeclareVectorInputPort("position", 6)
@@ -158,7 +159,7 @@ class UrRtdeDriver(LeafSystem):
         """
         status = self.GetStatus(context)
         try:
-            if not self._receive.isConnected():
+            if not self._linked or not self._receive.isConnected():
                 self._receive.reconnect()
             # The receive side lags the controller by a few packets: give a stop just cleared
             # a moment to show.
@@ -168,8 +169,9 @@ class UrRtdeDriver(LeafSystem):
             if cause is not None:
                 raise HardwareError(f"The robot is still in a {cause}: clear it on the teach "
                                     "pendant, then re-arm.")
-            if not self._control.isConnected():
+            if not self._linked or not self._control.isConnected():
                 self._control.reconnect()
+            self._linked = True
             if not self._control.isProgramRunning():
                 self._control.reuploadScript()
                 # Commands fail until the robot reports the program running (a few packets).
@@ -192,6 +194,9 @@ class UrRtdeDriver(LeafSystem):
     def Stop(self) -> None:
         """Stops the arm and the control program and closes the links (end of a session).
         Never raises."""
+        if not self._linked:
+            return
+        self._linked = False
         for call in (lambda: self._control.servoStop(), lambda: self._control.stopScript(),
                      lambda: self._control.disconnect(), lambda: self._receive.disconnect()):
             try:
@@ -215,8 +220,7 @@ class UrRtdeDriver(LeafSystem):
         state.get_mutable_abstract_state(self._status).set_value(status)
 
     def _Step(self, context, status: UrDriverStatus) -> UrDriverStatus:
-        if status.mode == FAULT:
-            self._control_kick()
+        if status.mode == FAULT:  # Nothing is sent (a kick on a dropped link would block).
             return status
         try:
             measured = self._Read(status)
@@ -256,8 +260,10 @@ class UrRtdeDriver(LeafSystem):
             bits = int(receive.getSafetyStatusBits())
             stamp = float(receive.getTimestamp())
         except _Fault:
+            self._Disconnect()
             raise
         except Exception as e:  # noqa: BLE001 - ur-rtde raises RuntimeError on a dead link.
+            self._Disconnect()
             raise _Fault(f"reading the robot failed: {e}") from e
         if (cause := _StopCauseOf(bits)) is not None:
             raise _Fault(cause)
@@ -267,10 +273,20 @@ class UrRtdeDriver(LeafSystem):
         fresh_at = now if stamp != status.robot_timestamp or status.fresh_at < 0 else \
             status.fresh_at
         if now - fresh_at > self._max_state_age:
+            self._Disconnect()
             raise _Fault(f"the robot's state has not changed for {now - fresh_at:.3f} s "
                          "(stale RTDE stream)")
         return {"q_measured": q, "qd_measured": qd, "robot_timestamp": stamp,
                 "fresh_at": fresh_at}
+
+    def _Disconnect(self) -> None:
+        """After a lost link: ur-rtde's control interface would reconnect on its own and
+        loop (seen to crash the process against the emulator); Rearm reconnects instead."""
+        if not self._linked:
+            return
+        self._linked = False  # ur-rtde calls on a disconnected interface can block for good.
+        self._Call("disconnect", lambda: self._control.disconnect())
+        self._Call("disconnect", lambda: self._receive.disconnect())
 
     def _StopCause(self) -> str | None:
         """"protective stop", "emergency stop", or None, from the robot's safety status."""
@@ -293,7 +309,8 @@ class UrRtdeDriver(LeafSystem):
         return replace(status, target=target, commands_sent=status.commands_sent + 1)
 
     def _Fault(self, status: UrDriverStatus, reason: str) -> UrDriverStatus:
-        self._Call("servoStop", lambda: self._control.servoStop())
+        if self._linked:
+            self._Call("servoStop", lambda: self._control.servoStop())
         message = f"fault: {reason}. The arm is stopped; clear the cause, then re-arm."
         return replace(status, mode=FAULT, message=message, faults=status.faults + (reason,))
 
