@@ -304,8 +304,10 @@ def _scenario_servo(emulator, rtde_control, rtde_receive):
     out["far"] = list(far)
     out["stop_script"] = control.stopScript()
     out["running_after_stop"] = control.isProgramRunning()
-    out["servo_after_stop"] = control.servoJ(list(target), 0.5, 0.5, 0.002, 0.1, 300)
+    # Read before the next servoJ: a command on a stopped program may make ur-rtde upload its
+    # script again, and the state would then race with that upload.
     out["runtime_state"] = receiver.getRuntimeState()
+    out["servo_after_stop"] = control.servoJ(list(target), 0.5, 0.5, 0.002, 0.1, 300)
     out["events"] = emulator.events
     control.disconnect()
     receiver.disconnect()
