@@ -10,7 +10,6 @@ stands in for the controller; what it leaves untested is listed in the README (H
 from __future__ import annotations
 
 import faulthandler
-import socket
 import subprocess
 import sys
 import time
@@ -28,9 +27,8 @@ from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 from mirage_drake.teleop import MakeTeleopDiagram
 
 pytest.importorskip("rtde_control", reason="needs ur-rtde (pip install ur-rtde==1.6.5)")
-from mirage_drake.hardware.ur_emulator import UrEmulatorProcess  # noqa: E402
+from mirage_drake.hardware.ur_emulator import BusyPorts, UrEmulatorProcess  # noqa: E402
 
-STANDARD_PORTS = (30004, 29999, 30001, 30002, 30003, 63352)
 HAND_START = np.array([0.0, 1.2, 0.3])
 # The watchdog's period is tested in test_ur_emulator; here a 2-core machine under load can stall
 # a process for over 100 ms, which must not end a test about something else.
@@ -41,20 +39,10 @@ def _scenario(gripper: bool = True):
 Q0 = [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]  # The scenario's start pose.
 
 
-def _port_free(port: int) -> bool:
-    with socket.socket() as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
 @pytest.fixture
 def robot():
     """An emulated UR5e + 2F-85 on the standard ports of 127.0.0.1 (ur-rtde cannot use others)."""
-    busy = [port for port in STANDARD_PORTS if not _port_free(port)]
+    busy = BusyPorts()
     if busy:
         pytest.skip(f"ur-rtde needs the standard UR ports; busy on 127.0.0.1: {busy}")
     # ur-rtde's control constructor waits without a timeout: a hang must fail the run, loudly.

@@ -15,6 +15,8 @@ import pytest
 from mirage_drake.hardware.rtde_protocol import Command, pack_packet
 from mirage_drake.hardware.ur_emulator import (
     JOINT_ACCELERATION_LIMIT,
+    STANDARD_PORTS,
+    BusyPorts,
     UrEmulator,
     UrEmulatorProcess,
 )
@@ -25,14 +27,6 @@ Q = [0.1, -1.2, 1.3, -1.4, -1.5, 0.6]
 EPHEMERAL = {"rtde_port": 0, "dashboard_port": 0, "script_ports": (0, 0, 0), "gripper_port": 0}
 
 
-def _port_free(port):
-    with socket.socket() as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
 
 
 def _recv_packet(sock):
@@ -75,7 +69,7 @@ def rtde_receive():
 def test_real_rtde_receive_reads_emulated_state(rtde_receive):
     """The real RTDEReceiveInterface connects and reads the emulated joints and modes exactly."""
     # ur-rtde hard-codes RTDE port 30004; the dashboard and script ports are not used by it.
-    if not _port_free(30004):
+    if BusyPorts([30004]):
         pytest.skip("port 30004 on 127.0.0.1 is busy")
     # The binding holds the GIL while it blocks, so the emulator runs in a child process.
     with UrEmulatorProcess(initial_q=Q, dashboard_port=0, script_ports=(0, 0, 0),
@@ -193,7 +187,7 @@ def test_stop_closes_ports():
     for port in ports:
         with pytest.raises(ConnectionRefusedError):
             socket.create_connection(("127.0.0.1", port), timeout=2.0).close()
-        assert _port_free(port)
+        assert not BusyPorts([port])
 
 
 def _emulate_args(*argv):
@@ -235,13 +229,13 @@ def test_emulate_cli_runs_and_reports_a_busy_port(capsys):
 # subprocess (``python tests/test_ur_emulator.py NAME``) that hosts the emulator in a child of
 # its own and prints its findings as JSON; pytest kills it if it hangs.
 
-STANDARD_PORTS = (30004, 29999, 30001, 30002, 30003)
+RTDE_CLIENT_PORTS = STANDARD_PORTS[:5]  # The control scenarios run without the gripper.
 TARGET_OFFSET = np.array([0.5, -0.3, 0.4, 0.6, -0.5, 1.0])
 
 
 def _run_scenario(name, timeout=30.0):
     pytest.importorskip("rtde_control", reason="needs ur-rtde (pip install ur-rtde==1.6.5)")
-    busy = [port for port in STANDARD_PORTS if not _port_free(port)]
+    busy = BusyPorts(RTDE_CLIENT_PORTS)
     if busy:
         pytest.skip(f"ur-rtde needs the standard UR ports; busy on 127.0.0.1: {busy}")
     root = Path(__file__).resolve().parent.parent

@@ -73,12 +73,33 @@ from mirage_drake.models.ur5e import (
 )
 
 __all__ = [
+    "BusyPorts",
+    "STANDARD_PORTS",
     "JOINT_ACCELERATION_LIMIT",
     "ROBOT_MODE_NAMES",
     "SAFETY_MODE_NAMES",
     "UrEmulator",
     "UrEmulatorProcess",
 ]
+
+# The controller's ports: RTDE, dashboard, script (primary, secondary, real-time), Robotiq URCap.
+# ur-rtde's clients use them and cannot be pointed elsewhere.
+STANDARD_PORTS = (30004, 29999, 30001, 30002, 30003, 63352)
+
+
+def BusyPorts(ports=STANDARD_PORTS, host: str = "127.0.0.1") -> list[int]:
+    """The ports of ``ports`` that cannot be bound on ``host`` (another emulator or robot
+    driver holds them)."""
+    busy = []
+    for port in ports:
+        with socket.socket() as s:
+            s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+            try:
+                s.bind((host, port))
+            except OSError:
+                busy.append(port)
+    return busy
+
 
 ROBOT_MODE_NAMES = {
     -1: "NO_CONTROLLER",
