@@ -107,6 +107,15 @@ def MakeTeleopDiagram(
         grasp_planner, speed=teleop.grasp.speed, open_seconds=teleop.grasp.open_seconds,
         close_seconds=teleop.grasp.close_seconds, lift_height=teleop.grasp.lift_height,
         history_rate=teleop.headset_rate, period=dt))
+    # While a supervised grasp runs, or a real arm stands still (fault, stale operator), the
+    # mapping follows the measured pose and the admittance holds its offset at zero, so control
+    # never resumes toward a target set meanwhile.
+    assistance_paused = mode.GetOutputPort("supervised")
+    if station.HasOutputPort("ur5e.halted"):
+        paused = builder.AddNamedSystem("supervised_or_halted", Adder(2, 1))
+        builder.Connect(mode.GetOutputPort("supervised"), paused.get_input_port(0))
+        builder.Connect(station.GetOutputPort("ur5e.halted"), paused.get_input_port(1))
+        assistance_paused = paused.get_output_port()
     if teleop.condition in VA_CONDITIONS:
         adm = teleop.admittance
         admittance = builder.AddNamedSystem("admittance", VirtualAdmittance(
@@ -116,17 +125,9 @@ def MakeTeleopDiagram(
         builder.Connect(direct_target, admittance.GetInputPort("X_RT_desired"))
         builder.Connect(station.GetOutputPort("objects.positions"),
                         admittance.GetInputPort("objects_positions"))
-        builder.Connect(mode.GetOutputPort("supervised"), admittance.GetInputPort("suspended"))
+        builder.Connect(assistance_paused, admittance.GetInputPort("suspended"))
         direct_target = admittance.GetOutputPort("X_RT_commanded")
-    if station.HasOutputPort("ur5e.halted"):
-        # A real arm that stopped (fault, stale operator): the target follows the measured
-        # pose until it streams again, so it never resumes toward a stale target.
-        reanchor = builder.AddNamedSystem("reanchor_any", Adder(2, 1))
-        builder.Connect(mode.GetOutputPort("supervised"), reanchor.get_input_port(0))
-        builder.Connect(station.GetOutputPort("ur5e.halted"), reanchor.get_input_port(1))
-        builder.Connect(reanchor.get_output_port(), mapping.GetInputPort("reanchor"))
-    else:
-        builder.Connect(mode.GetOutputPort("supervised"), mapping.GetInputPort("reanchor"))
+    builder.Connect(assistance_paused, mapping.GetInputPort("reanchor"))
     builder.Connect(operator, mode.GetInputPort("operator_input"))
     builder.Connect(direct_target, mode.GetInputPort("X_RT_commanded"))
     builder.Connect(X_measured, mode.GetInputPort("X_RT_measured"))

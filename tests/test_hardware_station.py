@@ -32,10 +32,11 @@ from mirage_drake.hardware.ur_emulator import BusyPorts, UrEmulatorProcess  # no
 HAND_START = np.array([0.0, 1.2, 0.3])
 # The watchdog's period is tested in test_ur_emulator; here a 2-core machine under load can stall
 # a process for over 100 ms, which must not end a test about something else.
-def _scenario(gripper: bool = True):
+def _scenario(gripper: bool = True, condition: str = "baseline"):
     interface = "socket" if gripper else "none"
     return LoadScenario(data="hardware: {ur5e: {watchdog_min_frequency: 2.0}, "
-                        f"gripper: {{interface: {interface}}}}}")
+                        f"gripper: {{interface: {interface}}}}}\n"
+                        f"teleop: {{condition: {condition}}}")
 Q0 = [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]  # The scenario's start pose.
 
 
@@ -59,8 +60,8 @@ def robot():
 class HardwareRig:
     """The teleop diagram on the hardware station, run in real time (the emulator is live)."""
 
-    def __init__(self, script, gripper=False):
-        self.scenario = _scenario(gripper)
+    def __init__(self, script, gripper=False, condition="baseline"):
+        self.scenario = _scenario(gripper, condition)
         self.station = MakeHardwareStation(self.scenario)
         self.diagram = MakeTeleopDiagram(self.scenario, source=ScriptedOperatorSource(script),
                                          station=self.station)
@@ -162,8 +163,9 @@ def test_a_dropped_connection_stops_the_station_and_says_so(robot):
         rig.close()
 
 
-def test_after_an_emergency_stop_nothing_moves_until_rearmed_and_then_no_jump(robot):
-    rig = HardwareRig(_forward((0.3, 2.5)))
+@pytest.mark.parametrize("condition", ["baseline", "va"])  # va: the admittance pauses too.
+def test_after_an_emergency_stop_nothing_moves_until_rearmed_and_then_no_jump(robot, condition):
+    rig = HardwareRig(_forward((0.3, 2.5)), condition=condition)
     try:
         rig.advance_by(1.0)
         robot.call("trigger_emergency_stop", True)
