@@ -116,6 +116,7 @@ def MakeTeleopDiagram(
         builder.Connect(mode.GetOutputPort("supervised"), paused.get_input_port(0))
         builder.Connect(station.GetOutputPort("ur5e.halted"), paused.get_input_port(1))
         assistance_paused = paused.get_output_port()
+        builder.Connect(station.GetOutputPort("ur5e.halted"), mode.GetInputPort("abort"))
     if teleop.condition in VA_CONDITIONS:
         adm = teleop.admittance
         admittance = builder.AddNamedSystem("admittance", VirtualAdmittance(

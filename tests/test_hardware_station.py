@@ -329,3 +329,29 @@ def test_a_configured_camera_feeds_camera_rgb_image_and_mmipn_needs_one(robot, t
                               station=station)
     finally:
         station.GetSubsystemByName("ur5e_driver").Stop()
+
+
+def test_a_fault_during_a_supervised_grasp_ends_it_and_rearming_does_not_resume_it(robot):
+    def script(t):  # Hand still, clutch off; the grasp button at 0.5 s: a vertical descent.
+        return OperatorInput(controller_position=HAND_START, button_a=0.5 < t < 0.7)
+
+    rig = HardwareRig(script)
+    try:
+        rig.advance_by(1.5)
+        supervised = rig.diagram.GetOutputPort("supervised")
+        assert supervised.Eval(rig.context)[0] == 1.0  # Descending.
+        robot.call("trigger_protective_stop")
+        rig.advance_by(0.3)
+        assert rig.status().mode == "fault"
+        assert supervised.Eval(rig.context)[0] == 0.0  # The grasp ended where it was.
+        q_stopped = robot.actual_q
+        rig.advance_by(1.5)  # The descent would have gone on meanwhile.
+        robot.call("unlock_protective_stop")
+        rig.driver.Rearm(rig.driver_context)
+        rig.advance_by(1.0)
+        assert rig.status().mode == "streaming", rig.status().message
+        assert supervised.Eval(rig.context)[0] == 0.0
+        step = np.abs(robot.actual_q - q_stopped).max()
+        assert step < 0.02, f"the arm moved {step:.3f} rad after re-arming"
+    finally:
+        rig.close()

@@ -73,7 +73,9 @@ class ModeSwitcher(LeafSystem):
         input ``operator_input`` (OperatorInput), ``X_RT_commanded`` (RigidTransform, the
             direct-control target), ``X_RT_measured`` (RigidTransform), ``objects_positions``
             ((n, 3)), ``camera_image`` (ImageRgb8U; optional, evaluated only at a grasp
-            request when the planner asks for it).
+            request when the planner asks for it), ``abort`` (1; optional): while 1 (a real
+            arm halted by a fault or a stale operator) no grasp starts and a running one ends
+            where it is, the gripper as it was, so it never resumes along a stale trajectory.
         output ``X_RT_desired`` (RigidTransform), ``gripper_command`` (1, m), ``supervised``
             (1), ``grasp_target`` (3, m; NaN before the first grasp).
     """
@@ -91,6 +93,7 @@ class ModeSwitcher(LeafSystem):
         self.DeclareAbstractInputPort("X_RT_measured", AbstractValue.Make(RigidTransform()))
         self.DeclareAbstractInputPort("objects_positions", AbstractValue.Make(np.zeros((0, 3))))
         self.DeclareAbstractInputPort("camera_image", AbstractValue.Make(ImageRgb8U()))
+        self.DeclareVectorInputPort("abort", 1)
         self._state = self.DeclareAbstractState(AbstractValue.Make(_ModeState()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
         ticket = {self.abstract_state_ticket(self._state), self.time_ticket(),
@@ -137,7 +140,14 @@ class ModeSwitcher(LeafSystem):
         pressed = bool(message.button_a) and message.is_finite()
         rising = pressed and not state.button_a_was_down
         state = replace(state, button_a_was_down=pressed)
-        if state.mode == SUPERVISED:
+        abort_port = self.GetInputPort("abort")
+        aborted = abort_port.HasValue(context) and abort_port.Eval(context)[0] > 0.5
+        if aborted:
+            if state.mode == SUPERVISED:
+                active = self._active_segment(context)
+                gripper = (active[0] if active is not None else state.segments[-1]).gripper
+                state = replace(state, mode=DIRECT, segments=(), gripper=gripper)
+        elif state.mode == SUPERVISED:
             if self._active_segment(context) is None:
                 last = state.segments[-1]
                 state = replace(state, mode=DIRECT, segments=(), gripper=last.gripper)
