@@ -139,7 +139,15 @@ def test_move_from_a_fast_loop_does_not_block():
                 time.sleep(0.002)
             assert max(durations) < 0.02  # Far below one 50 ms round trip.
             assert sorted(durations)[len(durations) // 2] < 0.001
-        assert any(r.startswith("SET POS") and "SPE 100 FOR 50 GTO 1" in r for r in requests)
+
+            def move_sent():
+                return any(r.startswith("SET POS") and "SPE 100 FOR 50 GTO 1" in r
+                           for r in list(requests))
+            # The worker sends the latest move between its (slow) polls: give it a few.
+            deadline = time.monotonic() + 3.0
+            while not move_sent() and time.monotonic() < deadline:
+                time.sleep(0.01)
+        assert move_sent()
 
 
 def test_refused_connection_is_a_clear_error():
