@@ -197,12 +197,9 @@ class UrRtdeDriver(LeafSystem):
         if not self._linked:
             return
         self._linked = False
-        for call in (lambda: self._control.servoStop(), lambda: self._control.stopScript(),
-                     lambda: self._control.disconnect(), lambda: self._receive.disconnect()):
-            try:
-                call()
-            except Exception:  # noqa: BLE001 - the link may be gone already.
-                pass
+        for method in (self._control.servoStop, self._control.stopScript,
+                       self._control.disconnect, self._receive.disconnect):
+            _Call(method)
 
     # ---------------------------------------------------------------- the tick
 
@@ -229,14 +226,13 @@ class UrRtdeDriver(LeafSystem):
         status = replace(status, **measured)
         q = status.q_measured
         if status.mode == WAITING:
-            self._Call("setWatchdog",
-                       lambda: self._control.setWatchdog(self._watchdog_min_frequency))
+            _Call(self._control.setWatchdog, self._watchdog_min_frequency)
             # The first target is the measured state: no jump at activation.
             return self._Send(replace(status, mode=STREAMING, message="streaming"), q)
         hold = self.GetInputPort("hold")
         if hold.HasValue(context) and hold.Eval(context)[0] > 0.5:
             if status.mode != HOLDING:
-                self._Call("servoStop", lambda: self._control.servoStop())
+                _Call(self._control.servoStop)
                 status = replace(status, mode=HOLDING, message="holding: operator stream stale")
             self._control_kick()
             return replace(status, target=q)  # Resumes from where the arm stopped.
@@ -285,8 +281,8 @@ class UrRtdeDriver(LeafSystem):
         if not self._linked:
             return
         self._linked = False  # ur-rtde calls on a disconnected interface can block for good.
-        self._Call("disconnect", lambda: self._control.disconnect())
-        self._Call("disconnect", lambda: self._receive.disconnect())
+        _Call(self._control.disconnect)
+        _Call(self._receive.disconnect)
 
     def _StopCause(self) -> str | None:
         """"protective stop", "emergency stop", or None, from the robot's safety status."""
@@ -294,8 +290,8 @@ class UrRtdeDriver(LeafSystem):
 
     def _Send(self, status: UrDriverStatus, target: np.ndarray) -> UrDriverStatus:
         # servoJ's speed and acceleration are unused by the controller in servo mode.
-        ok = self._Call("servoJ", lambda: self._control.servoJ(
-            target.tolist(), 0.0, 0.0, self._period, self._lookahead, self._gain))
+        ok = _Call(self._control.servoJ, target.tolist(), 0.0, 0.0, self._period,
+                   self._lookahead, self._gain)
         if not ok:
             # Name the stop if the robot reports one (the refusal can come first).
             try:
@@ -310,19 +306,13 @@ class UrRtdeDriver(LeafSystem):
 
     def _Fault(self, status: UrDriverStatus, reason: str) -> UrDriverStatus:
         if self._linked:
-            self._Call("servoStop", lambda: self._control.servoStop())
+            _Call(self._control.servoStop)
         message = f"fault: {reason}. The arm is stopped; clear the cause, then re-arm."
         return replace(status, mode=FAULT, message=message, faults=status.faults + (reason,))
 
-    def _Call(self, name: str, call) -> bool:
-        try:
-            return bool(call())
-        except Exception:  # noqa: BLE001 - a dead link; the next read reports it.
-            return False
-
     def _control_kick(self) -> None:
         # Keeps the watchdog fed while nothing is streamed (it stops the program otherwise).
-        self._Call("kickWatchdog", lambda: self._control.kickWatchdog())
+        _Call(self._control.kickWatchdog)
 
     def _CalcQ(self, context, output) -> None:
         q = self.GetStatus(context).q_measured
@@ -331,6 +321,14 @@ class UrRtdeDriver(LeafSystem):
     def _CalcQd(self, context, output) -> None:
         qd = self.GetStatus(context).qd_measured
         output.SetFromVector(qd if qd is not None else np.zeros(6))
+
+
+def _Call(method, *args) -> bool:
+    """Calls ur-rtde; an exception (a dead link) counts as a refusal: the next read reports it."""
+    try:
+        return bool(method(*args))
+    except Exception:  # noqa: BLE001 - ur-rtde raises RuntimeError and more.
+        return False
 
 
 class _Fault(Exception):
