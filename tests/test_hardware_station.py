@@ -183,6 +183,11 @@ def test_after_an_emergency_stop_nothing_moves_until_rearmed_and_then_no_jump(ro
         assert rig.status().mode == "streaming", (rig.status().message, robot.events)
         # Re-armed, streaming restarts at the measured pose, not at the hand's target: within
         # 4 ms (two ticks) the target is at most two speed-limited steps from it.
+        # The driver sent them; the emulator (another process, on a loaded machine) may take a
+        # moment to read them off the socket.
+        deadline = time.monotonic() + 5.0
+        while robot.get("commands_received") <= before and time.monotonic() < deadline:
+            time.sleep(0.01)
         assert robot.get("commands_received") > before
         np.testing.assert_allclose(robot.get("target_q"), q_stopped, atol=2 * np.pi * 0.002)
         rig.advance_by(1.0)
