@@ -94,6 +94,16 @@ def _forward(hand_at):
     return script
 
 
+def _eventually(predicate, timeout=5.0):
+    """Whether ``predicate`` holds within ``timeout`` s of wall time (for the emulator's side)."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 def _flange(q):
     return ur5e_forward_kinematics(np.asarray(q))[:3, 3]
 
@@ -121,12 +131,14 @@ def test_hardware_station_exports_the_simulated_ports_and_streams_from_the_measu
         rig.advance_by(0.001)
         assert rig.status().mode == "streaming", rig.status().message
         assert rig.status().commands_sent == 1
+        # The emulator is another process: give it a moment to read the command off the socket.
+        assert _eventually(lambda: robot.get("commands_received") >= 1)
         np.testing.assert_allclose(robot.get("target_q"), Q0, atol=1e-9)
         rig.advance_by(3.0)
         status = rig.status()
         assert status.mode == "streaming", (status.message, robot.events)
         assert status.commands_sent >= 1400  # 500 Hz for 3 s, in real time.
-        assert robot.get("commands_received") >= status.commands_sent - 5
+        assert _eventually(lambda: robot.get("commands_received") >= status.commands_sent - 5)
         moved = _flange(robot.actual_q) - _flange(Q0)
         np.testing.assert_allclose(moved, [0, 0.03, 0], atol=3e-3)
         measured = rig.diagram.GetOutputPort("ur5e.position_measured").Eval(rig.context)
@@ -185,10 +197,7 @@ def test_after_an_emergency_stop_nothing_moves_until_rearmed_and_then_no_jump(ro
         # 4 ms (two ticks) the target is at most two speed-limited steps from it.
         # The driver sent them; the emulator (another process, on a loaded machine) may take a
         # moment to read them off the socket.
-        deadline = time.monotonic() + 5.0
-        while robot.get("commands_received") <= before and time.monotonic() < deadline:
-            time.sleep(0.01)
-        assert robot.get("commands_received") > before
+        assert _eventually(lambda: robot.get("commands_received") > before)
         np.testing.assert_allclose(robot.get("target_q"), q_stopped, atol=2 * np.pi * 0.002)
         rig.advance_by(1.0)
         assert rig.status().mode == "streaming", rig.status().message
@@ -289,7 +298,7 @@ def test_a_replayed_session_drives_the_emulated_robot_from_the_cli(robot, tmp_pa
     assert time.monotonic() - start >= 3.0  # Real time.
     assert "arm streaming" in done.stderr
     np.testing.assert_allclose(_flange(robot.actual_q) - _flange(Q0), [0, 0.03, 0], atol=4e-3)
-    assert robot.get("program_running") is False  # stopScript at the end.
+    assert _eventually(lambda: robot.get("program_running") is False)  # stopScript at the end.
 
 
 def test_a_configured_camera_feeds_camera_rgb_image_and_mmipn_needs_one(robot, tmp_path):

@@ -77,7 +77,7 @@ def test_activate_move_and_reach_target(emulator):
         assert gripper.state().activated
         start = time.monotonic()
         gripper.move(200, speed=255, force=100)
-        assert time.monotonic() - start < 0.005  # Non-blocking.
+        assert time.monotonic() - start < 0.05  # Non-blocking (the stroke takes ~0.44 s).
         assert _wait(lambda: gripper.state().position > 10, 0.5)
         assert gripper.object_status() == 0 or gripper.position() >= 200
         # Full speed is 150 mm/s, so 200/255 of the 85 mm stroke takes ~0.44 s.
@@ -91,7 +91,7 @@ def test_activate_move_and_reach_target(emulator):
         assert _wait(lambda: gripper.state().requested == opening_to_position(0.08), 0.5)
         time.sleep(0.2)
         assert gripper.object_status() == 0
-        assert 0 < gripper.state().age_s < 0.1
+        assert 0 < gripper.state().age_s < 0.5  # Polled, not the state at activation.
         assert emulator.gripper_state["POS"] > opening_to_position(0.08)
 
 
