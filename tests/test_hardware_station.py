@@ -241,20 +241,20 @@ def test_a_stale_operator_stream_stops_the_arm_and_holds_it(robot):
     try:
         simulator.Initialize()
         simulator.AdvanceTo(1.5)
-        assert np.abs(robot.get("actual_qd")).max() > 1e-3  # Moving with the hand.
+        assert np.abs(robot.get("actual_qd")).max() > 1e-3, robot.events  # Moving with the hand.
         hold.FixValue(station_context, [1.0])  # The stream went stale.
         simulator.AdvanceTo(2.0)
         status = driver.GetStatus(driver.GetMyContextFromRoot(context))
-        assert status.mode == "holding"
-        assert "servo stop" in " ".join(robot.events).lower() or \
-            np.abs(robot.get("actual_qd")).max() < 1e-6
+        assert status.mode == "holding", (status.message, robot.events)
+        assert _eventually(lambda: np.abs(robot.get("actual_qd")).max() < 1e-6), robot.events
         q_held = robot.actual_q
         simulator.AdvanceTo(2.5)
         np.testing.assert_allclose(robot.actual_q, q_held, atol=1e-6)
-        assert robot.get("program_running") is True  # The watchdog was kept fed.
+        assert robot.get("program_running") is True, robot.events  # The watchdog was kept fed.
         hold.FixValue(station_context, [0.0])  # The stream is back: streaming resumes.
         simulator.AdvanceTo(3.0)
-        assert driver.GetStatus(driver.GetMyContextFromRoot(context)).mode == "streaming"
+        status = driver.GetStatus(driver.GetMyContextFromRoot(context))
+        assert status.mode == "streaming", (status.message, robot.events)
     finally:
         driver.Stop()
 

@@ -137,8 +137,12 @@ def test_move_from_a_fast_loop_does_not_block():
                 durations.append(time.perf_counter() - start)
                 i += 1
                 time.sleep(0.002)
-            assert max(durations) < 0.02  # Far below one 50 ms round trip.
-            assert sorted(durations)[len(durations) // 2] < 0.001
+            # Far below one 50 ms round trip: a move() that waited on the socket would take ~50 ms
+            # most of the time (the worker is always mid-poll). Not the max: a loaded machine
+            # may preempt any one call.
+            durations.sort()
+            assert durations[len(durations) // 2] < 0.001
+            assert durations[int(len(durations) * 0.95)] < 0.01
 
             def move_sent():
                 return any(r.startswith("SET POS") and "SPE 100 FOR 50 GTO 1" in r

@@ -344,6 +344,9 @@ def _scenario_protective(emulator, rtde_control, rtde_receive):
     out["bits"] = receiver.getSafetyStatusBits()
     out["safety_mode"] = receiver.getSafetyMode()
     q_stopped = receiver.getActualQ()
+    # The control interface reads the program state over its own RTDE link, which may lag the
+    # receiver's on a loaded machine: until it sees the stop, ur-rtde still reports success.
+    _wait_for(lambda: not control.isProgramRunning(), 1.0)
     samples, results = _stream_servo(control, receiver, target, 0.2)
     out["servo_results"] = results
     out["q_drift"] = float(np.max(np.abs(np.array(receiver.getActualQ()) - q_stopped)))
