@@ -442,8 +442,11 @@ def build_parser() -> argparse.ArgumentParser:
     analyze_cli.add_arguments(analyze)
     analyze.set_defaults(run=analyze_cli.run)
 
-    from mirage_drake.mmipn.evaluate import add_ablation_parser, add_evaluate_parser
-    from mirage_drake.mmipn.train import add_train_parser
+    from mirage_drake.mmipn.commands import (
+        add_ablation_parser,
+        add_evaluate_parser,
+        add_train_parser,
+    )
     from mirage_drake.network.client import add_vr_client_parser
 
     add_train_parser(commands)

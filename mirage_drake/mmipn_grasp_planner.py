@@ -17,7 +17,7 @@ from mirage_drake.grasp_planning import GraspPlanner, GraspRequest, last_frames
 
 def DefaultCheckpoint() -> Path:
     """The small MMIPN checkpoint shipped in the package (see the README for its recipe)."""
-    from mirage_drake.mmipn.evaluate import DEFAULT_CHECKPOINT
+    from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT
 
     return Path(DEFAULT_CHECKPOINT)
 

@@ -46,3 +46,13 @@ def test_teleop_command_starts_meshcat_and_lists_the_keys(capsys):
     assert main(["teleop", "--condition", "va", "--duration", "0.2"]) == 0
     out = capsys.readouterr().out
     assert "http://" in out and "G: grip (clutch) on/off" in out and "Space: grasp" in out
+
+
+def test_help_does_not_import_torch():
+    """`mirage --help` and flag parsing stay fast: torch loads only for the MMIPN commands."""
+    code = ("import sys; from mirage_drake.cli import build_parser; "
+            "build_parser().parse_args(['train', '--data', 'd', '--out', 'm.pt']); "
+            "print(sorted(m for m in ('torch', 'cv2') if m in sys.modules))")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          check=True)
+    assert done.stdout.strip() == "[]"

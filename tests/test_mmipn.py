@@ -9,12 +9,11 @@ import torch
 
 from mirage_drake.errors import MirageError
 from mirage_drake.mmipn import dataset as ds
+from mirage_drake.mmipn.commands import add_ablation_parser, add_evaluate_parser, add_train_parser
 from mirage_drake.mmipn.estimator import MmipnEstimator
 from mirage_drake.mmipn.evaluate import (
     BASELINES,
     METRIC_KEYS,
-    add_ablation_parser,
-    add_evaluate_parser,
     baselines,
     evaluate,
     format_table,
@@ -24,7 +23,6 @@ from mirage_drake.mmipn.evaluate import (
 )
 from mirage_drake.mmipn.model import MMIPN, MODALITIES, MMIPNSelect, ModelConfigError
 from mirage_drake.mmipn.train import (
-    add_train_parser,
     load_checkpoint,
     predict,
     save_checkpoint,

@@ -33,9 +33,9 @@ import numpy as np
 from mirage_drake.errors import MirageError
 from mirage_drake.mmipn.dataset import GazeRaysInRobotFrame, SubsetArrays, load_dataset
 from mirage_drake.mmipn.model import MODALITIES
-from mirage_drake.mmipn.train import SPLITS, load_checkpoint, predict, split_indices, train
+from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT
+from mirage_drake.mmipn.train import load_checkpoint, predict, split_indices, train
 
-DEFAULT_CHECKPOINT = Path(__file__).with_name("default_mmipn.pt")
 METRIC_KEYS = ("mae_mm", "mse_mm2", "mape_pct", "selection_accuracy")
 BASELINES = ("vertical", "nearest_gripper", "nearest_gaze")
 _PAPER_NAMES = {None: ("MMIPN", "all modalities"), "gaze": ("MMIPN-1", "without gaze"),
@@ -206,19 +206,6 @@ def _json_safe(value):
 # ---------------------------------------------------------------------------------------------
 # CLI hooks.
 
-def add_ablation_parser(subparsers) -> argparse.ArgumentParser:
-    """Adds ``mirage ablation``; sets ``run=run_ablation``."""
-    parser = subparsers.add_parser("ablation", help="the MMIPN modality ablation (Table 1)")
-    parser.add_argument("--data", type=Path, required=True, help="dataset directory")
-    parser.add_argument("--epochs", type=int, default=100)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--split", choices=SPLITS, default="sample")
-    parser.add_argument("--no-select", action="store_true", help="skip the select variant")
-    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    parser.set_defaults(run=run_ablation)
-    return parser
-
-
 def run_ablation(args: argparse.Namespace) -> int:
     result = ablation(args.data, epochs=args.epochs, seed=args.seed, split=args.split,
                       include_select=not args.no_select, progress=not args.json)
@@ -229,16 +216,6 @@ def run_ablation(args: argparse.Namespace) -> int:
               f"{result['n_test']} test samples, {result['epochs']} epochs, seed {result['seed']}")
         print(format_table(result["rows"]))
     return 0
-
-
-def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
-    """Adds ``mirage evaluate``; sets ``run=run_evaluate``."""
-    parser = subparsers.add_parser("evaluate", help="an MMIPN checkpoint against the baselines")
-    parser.add_argument("--data", type=Path, required=True, help="dataset directory")
-    parser.add_argument("--model", type=Path, help=f"checkpoint (default: {DEFAULT_CHECKPOINT})")
-    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
-    parser.set_defaults(run=run_evaluate)
-    return parser
 
 
 def run_evaluate(args: argparse.Namespace) -> int:

@@ -28,9 +28,8 @@ import torch
 from torch import nn
 
 from mirage_drake.errors import MirageError
+from mirage_drake.mmipn.names import MODALITIES, VARIANTS
 
-MODALITIES = ("image", "robot", "objects", "gaze")
-VARIANTS = ("mmipn", "select")
 _NORMALISATION_NAMES = ("robot_positions", "objects_positions", "gaze", "target_position")
 _NORMALISATION_SIZES = {"robot_positions": 3, "objects_positions": 3, "gaze": 12,
                         "target_position": 3}

@@ -28,17 +28,16 @@ from mirage_drake.mmipn.dataset import (
     load_dataset,
 )
 from mirage_drake.mmipn.model import (
-    MODALITIES,
     BuildModel,
     MmipnConfig,
     ModalitiesWithout,
     ModelConfigError,
     ModelInputs,
 )
+from mirage_drake.mmipn.names import SPLITS
 
 CHECKPOINT_FORMAT = "mirage_drake.mmipn.checkpoint"
 CHECKPOINT_VERSION = 1
-SPLITS = ("sample", "subject")
 
 
 def _arrays(data) -> dict:
@@ -260,26 +259,6 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[torch.nn.Module, MmipnConf
 
 # ---------------------------------------------------------------------------------------------
 # CLI hooks.
-
-def add_train_parser(subparsers) -> argparse.ArgumentParser:
-    """Adds ``mirage train`` to an argparse subparsers object; sets ``run=run_train``."""
-    parser = subparsers.add_parser("train", help="train MMIPN on a grasp-intention dataset")
-    parser.add_argument("--data", type=Path, required=True, help="dataset directory")
-    parser.add_argument("--out", type=Path, required=True, help="checkpoint to write (.pt)")
-    parser.add_argument("--drop", choices=MODALITIES, help="leave one modality out")
-    parser.add_argument("--variant", choices=("mmipn", "select"), default="mmipn",
-                        help="the paper's regression, or attention over the objects")
-    parser.add_argument("--epochs", type=int, default=100)
-    parser.add_argument("--batch", type=int, default=8)
-    parser.add_argument("--lr", type=float, default=0.005)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--split", choices=SPLITS, default="sample",
-                        help="held-out part by sample or by subject")
-    parser.add_argument("--val-fraction", type=float, default=0.2)
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
-    parser.set_defaults(run=run_train)
-    return parser
-
 
 def run_train(args: argparse.Namespace) -> int:
     """Trains, saves the checkpoint, prints the held-out MAE; returns the exit status."""

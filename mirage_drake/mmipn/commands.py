@@ -1,0 +1,66 @@
+"""``mirage train``, ``mirage ablation`` and ``mirage evaluate``: their flags, without torch.
+
+The command line declares every command's flags at start-up; torch (over a second to import) is
+loaded only when one of these commands runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT, MODALITIES, SPLITS, VARIANTS
+
+__all__ = ["add_ablation_parser", "add_evaluate_parser", "add_train_parser"]
+
+
+def _run(module: str, function: str):
+    """A ``run`` hook that imports ``module`` (and so torch) only when the command runs."""
+    def run(args: argparse.Namespace) -> int:
+        import importlib
+
+        return getattr(importlib.import_module(module), function)(args)
+    return run
+
+
+def add_train_parser(subparsers) -> argparse.ArgumentParser:
+    """Adds ``mirage train`` to an argparse subparsers object."""
+    parser = subparsers.add_parser("train", help="train MMIPN on a grasp-intention dataset")
+    parser.add_argument("--data", type=Path, required=True, help="dataset directory")
+    parser.add_argument("--out", type=Path, required=True, help="checkpoint to write (.pt)")
+    parser.add_argument("--drop", choices=MODALITIES, help="leave one modality out")
+    parser.add_argument("--variant", choices=VARIANTS, default="mmipn",
+                        help="the paper's regression, or attention over the objects")
+    parser.add_argument("--epochs", type=int, default=100)
+    parser.add_argument("--batch", type=int, default=8)
+    parser.add_argument("--lr", type=float, default=0.005)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--split", choices=SPLITS, default="sample",
+                        help="held-out part by sample or by subject")
+    parser.add_argument("--val-fraction", type=float, default=0.2)
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.set_defaults(run=_run("mirage_drake.mmipn.train", "run_train"))
+    return parser
+
+
+def add_ablation_parser(subparsers) -> argparse.ArgumentParser:
+    """Adds ``mirage ablation``."""
+    parser = subparsers.add_parser("ablation", help="the MMIPN modality ablation (Table 1)")
+    parser.add_argument("--data", type=Path, required=True, help="dataset directory")
+    parser.add_argument("--epochs", type=int, default=100)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--split", choices=SPLITS, default="sample")
+    parser.add_argument("--no-select", action="store_true", help="skip the select variant")
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    parser.set_defaults(run=_run("mirage_drake.mmipn.evaluate", "run_ablation"))
+    return parser
+
+
+def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
+    """Adds ``mirage evaluate``."""
+    parser = subparsers.add_parser("evaluate", help="an MMIPN checkpoint against the baselines")
+    parser.add_argument("--data", type=Path, required=True, help="dataset directory")
+    parser.add_argument("--model", type=Path, help=f"checkpoint (default: {DEFAULT_CHECKPOINT})")
+    parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    parser.set_defaults(run=_run("mirage_drake.mmipn.evaluate", "run_evaluate"))
+    return parser
