@@ -229,8 +229,15 @@ def _cmd_hardware(args) -> int:
     scenario.teleop.condition = args.condition
     hw = scenario.hardware
     hw.ur5e.robot_ip = args.robot_ip
+    if args.gripper_interface is not None:
+        hw.gripper.interface = args.gripper_interface
+    if args.gripper_device is not None:
+        hw.gripper.interface, hw.gripper.modbus_device = "modbus", args.gripper_device
     if args.gripper_port is not None:
-        hw.gripper.port = args.gripper_port
+        if hw.gripper.interface == "modbus":
+            hw.gripper.rs485_port = args.gripper_port
+        else:
+            hw.gripper.port = args.gripper_port
     if args.no_gripper:
         hw.gripper.interface = "none"
     if args.camera is not None:
@@ -367,8 +374,15 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_arguments(hardware)
     hardware.add_argument("--robot-ip", required=True,
                           help="the UR controller's address (127.0.0.1: mirage emulate-ur)")
+    hardware.add_argument("--gripper-interface", choices=("socket", "modbus"),
+                          help="the Robotiq URCap socket, or Modbus RTU (default: the scenario's, "
+                          "socket)")
     hardware.add_argument("--gripper-port", type=int,
-                          help="the Robotiq URCap socket's port (default 63352)")
+                          help="the gripper's TCP port: the URCap socket's (default 63352), or "
+                          "with modbus the RS485 URCap's (default 54321)")
+    hardware.add_argument("--gripper-device", metavar="DEVICE",
+                          help="Modbus RTU over this serial device (e.g. /dev/ttyUSB0) instead "
+                          "of the tool's RS-485 over TCP; implies --gripper-interface modbus")
     hardware.add_argument("--no-gripper", action="store_true", help="run without a gripper")
     hardware.add_argument("--camera", help="OpenCV capture for the operator's view (device "
                           "index, file or URL; MMIPN needs one)")

@@ -188,7 +188,7 @@ class TeleopConfig:
 
 
 CONDITIONS = ("baseline", "va", "mmipn", "mirage")
-GRIPPER_INTERFACES = ("socket", "none")
+GRIPPER_INTERFACES = ("socket", "modbus", "none")
 
 
 @dataclass(kw_only=True)
@@ -210,11 +210,20 @@ class UrRtdeConfig:
 
 @dataclass(kw_only=True)
 class RobotiqConfig:
-    """The Robotiq 2F-85 through its URCap socket on the controller."""
+    """The Robotiq 2F-85: through its URCap socket on the controller, or over Modbus RTU."""
 
-    interface: str = "socket"  # socket (URCap, port 63352) or none (no gripper).
-    host: str = ""  # Default: the robot's address (the URCap runs on the controller).
-    port: int = 63352
+    # socket (the Robotiq URCap's socket, port 63352), modbus (Modbus RTU: a serial device, or
+    # the tool's RS-485 forwarded over TCP by the RS485 URCap) or none (no gripper).
+    interface: str = "socket"
+    host: str = ""  # Default: the robot's address (the URCaps run on the controller).
+    port: int = 63352  # socket: the URCap socket's port.
+    # modbus: a serial device (a USB-RS485 adapter, e.g. /dev/ttyUSB0); empty: the tool's
+    # RS-485 over TCP at host:rs485_port (the RS485 URCap; stop the Robotiq URCap's own gripper
+    # service first: both would drive the same line).
+    modbus_device: str = ""
+    rs485_port: int = 54321
+    slave_id: int = 9  # The gripper's Modbus id (Robotiq's default).
+    baudrate: int = 115200  # Serial only (on the tool connector, set it in PolyScope's Tool I/O).
     speed: int = 255  # 0-255 (20-150 mm/s).
     force: int = 100  # 0-255 (20-235 N).
 
@@ -367,8 +376,9 @@ def ValidateScenario(scenario: Scenario) -> None:
     check(hw.ur5e.max_state_age >= 0.01, "hardware.ur5e.max_state_age", "must be >= 0.01 s",
           hw.ur5e.max_state_age)
     check(hw.gripper.interface in GRIPPER_INTERFACES, "hardware.gripper.interface",
-          f"must be one of {GRIPPER_INTERFACES} (Modbus is not supported yet)",
-          hw.gripper.interface)
+          f"must be one of {GRIPPER_INTERFACES}", hw.gripper.interface)
+    check(1 <= hw.gripper.slave_id <= 247, "hardware.gripper.slave_id",
+          "must be a Modbus slave id, 1-247 (the 2F-85's default is 9)", hw.gripper.slave_id)
     for name in ("speed", "force"):
         check(0 <= getattr(hw.gripper, name) <= 255, f"hardware.gripper.{name}",
               "must be in [0, 255]", getattr(hw.gripper, name))

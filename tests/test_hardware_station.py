@@ -19,6 +19,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from mirage_drake.errors import HardwareError
+from mirage_drake.hardware.robotiq_link import opening_to_position
 from mirage_drake.hardware.station import MakeHardwareStation
 from mirage_drake.kinematics import ur5e_forward_kinematics
 from mirage_drake.operator_input import OperatorInput
@@ -32,10 +33,11 @@ from mirage_drake.hardware.ur_emulator import BusyPorts, UrEmulatorProcess  # no
 HAND_START = np.array([0.0, 1.2, 0.3])
 # The watchdog's period is tested in test_ur_emulator; here a 2-core machine under load can stall
 # a process for over 100 ms, which must not end a test about something else.
-def _scenario(gripper: bool = True, condition: str = "baseline"):
-    interface = "socket" if gripper else "none"
+def _scenario(gripper: bool | str = True, condition: str = "baseline", rs485_port: int = 0):
+    """``gripper``: True (the URCap socket), False (none) or an interface name."""
+    interface = {True: "socket", False: "none"}.get(gripper, gripper)
     return LoadScenario(data="hardware: {ur5e: {watchdog_min_frequency: 2.0}, "
-                        f"gripper: {{interface: {interface}}}}}\n"
+                        f"gripper: {{interface: {interface}, rs485_port: {rs485_port}}}}}\n"
                         f"teleop: {{condition: {condition}}}")
 Q0 = [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]  # The scenario's start pose.
 
@@ -49,7 +51,7 @@ def robot():
     # ur-rtde's control constructor waits without a timeout: a hang must fail the run, loudly.
     faulthandler.dump_traceback_later(240, exit=True)
     emulator = UrEmulatorProcess(initial_q=Q0, protective_stop_unlock_delay=0.0,
-                                 gripper_activation_time=0.05).start()
+                                 gripper_activation_time=0.05, rs485_port=0).start()
     try:
         yield emulator
     finally:
@@ -60,8 +62,8 @@ def robot():
 class HardwareRig:
     """The teleop diagram on the hardware station, run in real time (the emulator is live)."""
 
-    def __init__(self, script, gripper=False, condition="baseline"):
-        self.scenario = _scenario(gripper, condition)
+    def __init__(self, script, gripper=False, condition="baseline", rs485_port=0):
+        self.scenario = _scenario(gripper, condition, rs485_port)
         self.station = MakeHardwareStation(self.scenario)
         self.diagram = MakeTeleopDiagram(self.scenario, source=ScriptedOperatorSource(script),
                                          station=self.station)
@@ -205,6 +207,26 @@ def test_after_an_emergency_stop_nothing_moves_until_rearmed_and_then_no_jump(ro
         step = np.abs(robot.actual_q - q_stopped).max()
         assert step < 0.02, f"the arm moved {step:.3f} rad after re-arming"
         assert rig.status().faults == ("emergency stop",)
+    finally:
+        rig.close()
+
+
+def test_the_gripper_over_modbus_rtu_drives_the_same_port(robot):
+    """interface: modbus (the tool's RS-485 over TCP, as the RS485 URCap forwards it)."""
+    rig = HardwareRig(_forward((0.3, 1.0)), gripper="modbus", rs485_port=robot.rs485_port)
+    try:
+        assert rig.station.HasSubsystemNamed("gripper_driver")
+        rig.advance_by(0.5)
+        assert rig.status().mode == "streaming", (rig.status().message, robot.events)
+        gripper = robot.get("gripper_state")
+        assert gripper["ACT"] == 1 and gripper["STA"] == 3  # Activated over Modbus.
+        # The mode switcher's opening reached the gripper, and its measured opening came back.
+        command = rig.diagram.GetSubsystemByName("station").GetInputPort(
+            "gripper.command").Eval(rig.station.GetMyContextFromRoot(rig.context))[0]
+        assert gripper["PRE"] == opening_to_position(command)
+        assert _eventually(lambda: abs(robot.get("gripper_state")["opening_m"] - rig.diagram
+                                       .GetOutputPort("gripper.position_measured")
+                                       .Eval(rig.context)[0]) < 0.002)
     finally:
         rig.close()
 

@@ -67,6 +67,8 @@ def test_badly_typed_field_is_named(data, named):
         ("cubes: {size: 0.2}", "cubes.size"),
         ("cubes: {placement: {min_separation: 0.01}}", "cubes.placement.min_separation"),
         ("gripper: {initial_opening: 0.2}", "gripper.initial_opening"),
+        ("hardware: {gripper: {interface: usb}}", "hardware.gripper.interface"),
+        ("hardware: {gripper: {interface: modbus, slave_id: 300}}", "hardware.gripper.slave_id"),
     ],
 )
 def test_out_of_range_value_is_named(data, named):

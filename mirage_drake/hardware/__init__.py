@@ -3,8 +3,11 @@
 - ``station``: ``MakeHardwareStation`` (``MakeStation(..., hardware=True)``), the UR5e over RTDE
   (ur-rtde) and the Robotiq 2F-85 over its URCap socket, with the simulated station's ports.
 - ``session``: ``mirage hardware``, the teleoperation diagram on it in real time.
-- ``robotiq_socket``: a non-blocking client of the Robotiq URCap socket (port 63352).
+- ``robotiq_socket``, ``robotiq_modbus``: non-blocking clients of the Robotiq 2F-85, through the
+  URCap socket (port 63352) or over Modbus RTU (a serial device, or the tool's RS-485 over TCP);
+  ``robotiq_link`` holds what they share (the worker thread, the state).
 - ``ur_emulator``: ``mirage emulate-ur``, a UR controller emulator that speaks RTDE, the
   dashboard server, the script port (ur-rtde's control script modelled by its registers) and
-  the Robotiq socket, with faults to inject; ``rtde_protocol`` holds the RTDE wire format.
+  the Robotiq socket and Modbus RTU, with faults to inject; ``rtde_protocol`` holds the RTDE
+  wire format.
 """

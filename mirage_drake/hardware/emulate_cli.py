@@ -30,6 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="URScript ports (30001 30002 30003)")
     parser.add_argument("--gripper-port", type=int, default=63352,
                         help="Robotiq URCap gripper socket port (63352; -1 for none)")
+    parser.add_argument("--rs485-port", type=int, default=None,
+                        help="the gripper's Modbus RTU over TCP, as the RS485 URCap serves the "
+                             "tool's RS-485 (default 54321 with the standard --gripper-port, "
+                             "off when that is changed; -1 for none)")
     parser.add_argument("--initial-q", type=float, nargs=6, metavar="Q",
                         default=[float(v) for v in UR5E_HOME_POSITIONS],
                         help="initial joint positions (rad; default the home pose)")
@@ -43,21 +47,28 @@ def run(args: argparse.Namespace) -> int:
         print("error: --duration must be >= 0 seconds", file=sys.stderr)
         return 2
     gripper_port = None if args.gripper_port < 0 else args.gripper_port
+    rs485_port = args.rs485_port
+    if rs485_port is None:  # Tests that move the gripper socket off 63352 stay off 54321 too.
+        rs485_port = 54321 if args.gripper_port == 63352 else -1
+    rs485_port = None if rs485_port < 0 else rs485_port
     emulator = UrEmulator(host=args.host, rtde_port=args.rtde_port,
                           dashboard_port=args.dashboard_port, script_ports=args.script_ports,
-                          gripper_port=gripper_port, initial_q=args.initial_q)
+                          gripper_port=gripper_port, rs485_port=rs485_port,
+                          initial_q=args.initial_q)
     try:
         emulator.start()
     except OSError as exc:
         hint = ("another emulator or robot bridge is probably running: stop it, or pick other "
-                "ports with --rtde-port/--dashboard-port/--script-ports/--gripper-port"
+                "ports with --rtde-port/--dashboard-port/--script-ports/--gripper-port/"
+                "--rs485-port"
                 if exc.errno == errno.EADDRINUSE else "check --host")
         print(f"error: {exc.strerror} ({hint})", file=sys.stderr)
         return 2
     try:
         print(f"UR emulator on {args.host}: RTDE {emulator.rtde_port}, dashboard "
               f"{emulator.dashboard_port}, script {', '.join(map(str, emulator.script_ports))}, "
-              f"gripper {emulator.gripper_port or 'off'}", flush=True)
+              f"gripper {emulator.gripper_port or 'off'}, gripper Modbus RTU (RS-485 over TCP) "
+              f"{emulator.rs485_port or 'off'}", flush=True)
         print("Connect e.g. rtde_control.RTDEControlInterface("
               f"{args.host!r}); Ctrl-C to stop.", flush=True)
         deadline = None if args.duration is None else time.monotonic() + args.duration

@@ -4,7 +4,7 @@
 station=...)`` drives it exactly as it drives the simulation. Ports (as the simulated station):
 
     input  ur5e.position (6)          servoJ targets, 500 Hz (UrRtdeDriver)
-    input  gripper.command (1, m)     the Robotiq URCap socket (RobotiqGripperDriver)
+    input  gripper.command (1, m)     the Robotiq URCap socket or Modbus RTU (RobotiqGripperDriver)
     input  ur5e.hold (1)              1 stops the arm (a stale operator stream); optional
     output ur5e.position_measured, ur5e.velocity_estimated, ur5e.commands_rejected
     output ur5e.status (UrDriverStatus), ur5e.halted (1 unless streaming)
@@ -93,16 +93,30 @@ def ConnectUr5e(scenario: Scenario):
 
 
 def ConnectGripper(scenario: Scenario, *, activate_timeout: float = 10.0):
-    """The activated Robotiq link, or None for ``hardware.gripper.interface: none``."""
-    from mirage_drake.hardware.robotiq_socket import RobotiqSocketGripper
-
+    """The activated Robotiq link (URCap socket or Modbus RTU), or None for
+    ``hardware.gripper.interface: none``."""
     config = scenario.hardware.gripper
     if config.interface == "none":
         return None
     host = config.host or scenario.hardware.ur5e.robot_ip
-    _CheckReachable(host, config.port, "Robotiq URCap socket")
-    gripper = RobotiqSocketGripper(host, config.port).connect()
-    gripper.activate(timeout=activate_timeout)
+    if config.interface == "modbus":
+        from mirage_drake.hardware.robotiq_modbus import RobotiqModbusGripper
+
+        where = ({"device": config.modbus_device} if config.modbus_device
+                 else {"host": host, "port": config.rs485_port})
+        gripper = RobotiqModbusGripper(**where, slave_id=config.slave_id,
+                                       baudrate=config.baudrate)
+    else:
+        from mirage_drake.hardware.robotiq_socket import RobotiqSocketGripper
+
+        _CheckReachable(host, config.port, "Robotiq URCap socket")
+        gripper = RobotiqSocketGripper(host, config.port)
+    gripper.connect()
+    try:
+        gripper.activate(timeout=activate_timeout)
+    except HardwareError:
+        gripper.close()
+        raise
     return gripper
 
 

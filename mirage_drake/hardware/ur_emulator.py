@@ -10,6 +10,10 @@ It serves, on loopback or any host, in daemon threads:
   A complete ``def rtde_control(): ... end`` program (ur-rtde's control script) "starts": the
   emulator does not interpret URScript, it models that script by its register behaviour (below).
 * The Robotiq URCap gripper socket (port 63352): ``GET``/``SET`` of the 2F-85's variables.
+* The same gripper as a Modbus RTU slave (id 9): raw RS-485 bytes over TCP, as the RS485 URCap
+  serves the tool connector (``rs485_port``, 54321 on a robot; off unless asked for), or over
+  a pseudo-terminal for serial clients (``open_modbus_pty``). Function 16 writes the action
+  request (0x03E8), functions 4 and 3 read the status (0x07D0), as the 2F-85 manual gives them.
 
 The modelled control script runs in a 2 ms loop, like the real one: ``output_int_register_0``
 is 1 (ready) while ``input_int_register_0`` is 0, a command id there is executed once and
@@ -44,6 +48,7 @@ import collections
 import contextlib
 import math
 import multiprocessing
+import os
 import re
 import select
 import socket
@@ -55,6 +60,12 @@ from collections.abc import Sequence
 import numpy as np
 from pydrake.math import RotationMatrix
 
+from mirage_drake.hardware.robotiq_modbus import (
+    ACTION_REQUEST_REGISTER,
+    GRIPPER_STATUS_REGISTER,
+    crc16_modbus,
+    with_crc,
+)
 from mirage_drake.hardware.rtde_protocol import (
     HEADER,
     TYPE_FORMATS,
@@ -273,6 +284,9 @@ _GRIPPER_STROKE_M = 0.085  # Opening at POS 0; POS 255 is closed (linear in betw
 _GRIPPER_SPEED_MM_S = (20.0, 150.0)  # At SPE 0 and 255.
 _GRIPPER_VARIABLES = ("ACT", "GTO", "ATR", "ADR", "FOR", "SPE", "POS", "STA", "PRE", "OBJ", "FLT")
 _GRIPPER_WRITABLE = ("ACT", "GTO", "ATR", "ADR", "FOR", "SPE", "POS")
+_MODBUS_SLAVE_ID = 9
+_RTU_GAP_S = 0.25  # Silence that ends an incomplete frame (a real slave: 3.5 characters).
+_RTU_MAX_FRAME = 256
 
 
 class _GripperModel:
@@ -347,8 +361,10 @@ class UrEmulator:
     """Emulates a UR controller's RTDE, dashboard, script and gripper servers (module docstring).
 
     A port of 0 binds an ephemeral port; the bound ports are available after ``start()`` as
-    ``rtde_port``, ``dashboard_port``, ``script_ports`` and ``gripper_port`` (None: no gripper
-    socket). Use as a context manager, or call ``start()`` and ``stop()``.
+    ``rtde_port``, ``dashboard_port``, ``script_ports``, ``gripper_port`` (None: no gripper
+    socket) and ``rs485_port`` (the gripper's Modbus RTU over TCP; None, the default: off, so
+    that emulators on ephemeral ports never bind the robot's 54321). Use as a context manager,
+    or call ``start()`` and ``stop()``.
     ``protective_stop_unlock_delay`` is how long after a protective stop an unlock is refused
     (5 s on a real e-Series); ``gripper_activation_time`` how long STA stays 1 after ACT=1.
     """
@@ -365,15 +381,18 @@ class UrEmulator:
         gripper_port: int | None = 63352,
         protective_stop_unlock_delay: float = 5.0,
         gripper_activation_time: float = 0.5,
+        rs485_port: int | None = None,
     ):
         if not serial_number.isdigit():
             raise ValueError("serial_number must be digits only (ur-rtde checks it)")
         self.host = host
-        self._requested_ports = (rtde_port, dashboard_port, tuple(script_ports), gripper_port)
+        self._requested_ports = (rtde_port, dashboard_port, tuple(script_ports), gripper_port,
+                                 rs485_port)
         self.rtde_port = rtde_port
         self.dashboard_port = dashboard_port
         self.script_ports = tuple(script_ports)
         self.gripper_port = gripper_port
+        self.rs485_port = rs485_port
         self.controller_version = tuple(int(v) for v in controller_version)
         self.serial_number = serial_number
         self.protective_stop_unlock_delay = float(protective_stop_unlock_delay)
@@ -424,12 +443,13 @@ class UrEmulator:
         if self._started:
             raise RuntimeError("UrEmulator already started")
         self._stop_event.clear()
-        rtde_req, dash_req, script_req, gripper_req = self._requested_ports
+        rtde_req, dash_req, script_req, gripper_req, rs485_req = self._requested_ports
         try:
             rtde = self._listen(rtde_req)
             dash = self._listen(dash_req)
             scripts = [self._listen(port) for port in script_req]
             gripper = self._listen(gripper_req) if gripper_req is not None else None
+            rs485 = self._listen(rs485_req) if rs485_req is not None else None
         except OSError:
             self._close_listeners()
             raise
@@ -437,6 +457,7 @@ class UrEmulator:
         self.dashboard_port = dash.getsockname()[1]
         self.script_ports = tuple(s.getsockname()[1] for s in scripts)
         self.gripper_port = gripper.getsockname()[1] if gripper is not None else None
+        self.rs485_port = rs485.getsockname()[1] if rs485 is not None else None
         self._t0 = time.monotonic()
         self._spawn(self._control_loop, "control")
         self._spawn(self._accept_loop, rtde, self._serve_rtde, "rtde")
@@ -445,6 +466,8 @@ class UrEmulator:
             self._spawn(self._accept_loop, listener, self._serve_script, "script")
         if gripper is not None:
             self._spawn(self._accept_loop, gripper, self._serve_gripper, "gripper")
+        if rs485 is not None:
+            self._spawn(self._accept_loop, rs485, self._serve_rs485, "rs485")
         self._started = True
         return self
 
@@ -626,9 +649,9 @@ class UrEmulator:
     def drop_connections(self, servers: Sequence[str] | None = None) -> int:
         """Closes every client connection at once (listeners stay up); returns how many.
 
-        ``servers`` limits it to some of "rtde", "dashboard", "script" and "gripper".
+        ``servers`` limits it to some of "rtde", "dashboard", "script", "gripper" and "rs485".
         """
-        known = {"rtde", "dashboard", "script", "gripper"}
+        known = {"rtde", "dashboard", "script", "gripper", "rs485"}
         if servers is not None and not set(servers) <= known:
             raise ValueError(f"servers must be among {sorted(known)}, got {servers}")
         count = self._shutdown_connections(servers)
@@ -653,6 +676,21 @@ class UrEmulator:
         """Puts an object of that width between the fingers (None: nothing), for OBJ 2."""
         with self._lock:
             self._gripper.object_width = None if width_m is None else float(width_m)
+
+    def open_modbus_pty(self) -> str:
+        """Serves the gripper's Modbus RTU on a new pseudo-terminal; returns its path.
+
+        A serial client (pyserial) opens the path as it would a USB-RS485 adapter. It is served
+        until ``stop()``.
+        """
+        if not self._started:
+            raise RuntimeError("start() the UrEmulator before opening a Modbus pty")
+        import tty  # POSIX only, as are ptys.
+
+        master, slave = os.openpty()
+        tty.setraw(slave)  # No echo, no line editing: bytes as on the RS-485 line.
+        self._spawn(self._serve_pty, master, slave, "modbus-pty")
+        return os.ttyname(slave)
 
     @property
     def gripper_state(self) -> dict[str, object]:
@@ -948,6 +986,34 @@ class UrEmulator:
     def _serve_gripper(self, conn: socket.socket) -> None:
         for line in self._lines(conn, limit=4096):
             conn.sendall(_gripper_reply(self, line))
+
+    def _serve_rs485(self, conn: socket.socket) -> None:
+        self._serve_modbus(conn, lambda: conn.recv(4096), conn.sendall)
+
+    def _serve_pty(self, master: int, slave: int, label: str) -> None:
+        try:  # The slave end stays open here, so a client's close is no EOF (EIO) for us.
+            self._serve_modbus(master, lambda: os.read(master, 4096),
+                               lambda data: os.write(master, data))
+        except OSError:
+            pass
+        finally:
+            os.close(master)
+            os.close(slave)
+
+    def _serve_modbus(self, stream, read, write) -> None:
+        """Answers the RTU frames read from a byte stream (select()-able) until it ends."""
+        buffer, last = b"", time.monotonic()
+        while not self._stop_event.is_set():
+            readable, _, _ = select.select([stream], [], [], _RTU_GAP_S / 5 if buffer else _POLL_S)
+            now = time.monotonic()
+            if readable:
+                data = read()
+                if not data:
+                    return
+                buffer, last = buffer + data, now
+            buffer, replies = _modbus_replies(self, buffer, quiet=now - last >= _RTU_GAP_S)
+            for reply in replies:
+                write(reply)
 
     # ---------------------------------------------------------------- RTDE
 
@@ -1260,6 +1326,72 @@ def _gripper_reply(emulator: UrEmulator, line: str) -> bytes:
     return b"?\n"
 
 
+def _modbus_replies(emulator: UrEmulator, buffer: bytes, quiet: bool) -> tuple[bytes, list]:
+    """Takes the complete RTU frames off the buffer; returns what is left and the replies.
+
+    Frame lengths follow from their function (3, 4: 8 bytes; 16: 9 + its byte count); a frame
+    of another function ends when the line goes ``quiet``. As on a real slave, a bad CRC, a
+    frame for another slave and an incomplete frame at silence get no reply, and a bad frame
+    discards the rest of the burst.
+    """
+    replies = []
+    while len(buffer) >= 2:
+        function = buffer[1]
+        length = {3: 8, 4: 8}.get(function)
+        if function == 16:
+            length = 9 + buffer[6] if len(buffer) >= 7 else None
+        if length is None or len(buffer) < length:
+            if not quiet and len(buffer) < _RTU_MAX_FRAME:
+                break  # More to come.
+            length = len(buffer) if function not in (3, 4, 16) else 0
+        frame, buffer = buffer[:length], buffer[length:]
+        if len(frame) < 4 or crc16_modbus(frame) != 0:
+            return b"", replies  # Garbage: drop the burst.
+        if frame[0] in (0, _MODBUS_SLAVE_ID):  # 0: a broadcast, obeyed but not answered.
+            reply = _modbus_reply(emulator, frame[:-2])
+            if frame[0]:
+                replies.append(with_crc(reply))
+    if quiet and len(buffer) < 2:
+        buffer = b""
+    return buffer, replies
+
+
+def _modbus_reply(emulator: UrEmulator, pdu: bytes) -> bytes:
+    """The gripper's answer (without its CRC) to one frame (without its CRC)."""
+    slave, function = pdu[0], pdu[1]
+
+    def exception(code: int) -> bytes:
+        return bytes([slave, function | 0x80, code])
+
+    if function not in (3, 4, 16):
+        return exception(1)
+    address, count = struct.unpack(">HH", pdu[2:6])
+    base = GRIPPER_STATUS_REGISTER if function != 16 else ACTION_REQUEST_REGISTER
+    if not 1 <= count <= (123 if function == 16 else 125):
+        return exception(3)
+    if address < base or address + count > base + 3:
+        return exception(2)
+    offset = 2 * (address - base)
+    g = emulator._gripper
+    with emulator._lock:
+        v = {name: g.get(name) for name in _GRIPPER_VARIABLES}
+        if function != 16:
+            status = bytes([v["ACT"] | v["GTO"] << 3 | v["STA"] << 4 | v["OBJ"] << 6, 0,
+                            v["FLT"], v["PRE"], v["POS"], 0])
+            return bytes([slave, function, 2 * count]) + status[offset:offset + 2 * count]
+        if pdu[6] != 2 * count or len(pdu) != 7 + 2 * count:
+            return exception(3)
+        request = bytearray([v["ACT"] | v["GTO"] << 3 | v["ATR"] << 4 | v["ADR"] << 5, 0, 0,
+                             v["PRE"], v["SPE"], v["FOR"]])
+        request[offset:offset + 2 * count] = pdu[7:]
+        flags, now = request[0], time.monotonic()
+        g.set("ACT", flags & 1, now)  # First: clearing it resets GTO.
+        for name, value in (("ATR", flags >> 4 & 1), ("ADR", flags >> 5 & 1), ("SPE", request[4]),
+                            ("FOR", request[5]), ("POS", request[3]), ("GTO", flags >> 3 & 1)):
+            g.set(name, value, now)
+    return pdu[:6]
+
+
 def _emulator_process_main(conn, kwargs) -> None:
     """Child process of UrEmulatorProcess: runs a UrEmulator and answers calls over the pipe."""
     try:
@@ -1268,7 +1400,7 @@ def _emulator_process_main(conn, kwargs) -> None:
         conn.send(("error", exc))
         return
     conn.send(("ok", (emulator.rtde_port, emulator.dashboard_port, emulator.script_ports,
-                      emulator.gripper_port)))
+                      emulator.gripper_port, emulator.rs485_port)))
     try:
         while True:
             try:
@@ -1304,7 +1436,7 @@ class UrEmulatorProcess:
         self._conn = None
         self._pipe_lock = threading.Lock()
         self.host = kwargs.get("host", "127.0.0.1")
-        self.rtde_port = self.dashboard_port = self.gripper_port = None
+        self.rtde_port = self.dashboard_port = self.gripper_port = self.rs485_port = None
         self.script_ports: tuple[int, ...] = ()
 
     def start(self) -> UrEmulatorProcess:
@@ -1323,7 +1455,8 @@ class UrEmulatorProcess:
         if status == "error":
             self._kill()
             raise value
-        self.rtde_port, self.dashboard_port, self.script_ports, self.gripper_port = value
+        (self.rtde_port, self.dashboard_port, self.script_ports, self.gripper_port,
+         self.rs485_port) = value
         return self
 
     def _request(self, kind: str, name: str = "", args: tuple = ()):

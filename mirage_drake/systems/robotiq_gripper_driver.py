@@ -1,6 +1,7 @@
 """RobotiqGripperDriver: the station's ``gripper.command`` to a real Robotiq 2F-85.
 
-The gripper link (``RobotiqSocketGripper``) owns its socket in a background thread, so this
+The gripper link (``RobotiqSocketGripper`` or ``RobotiqModbusGripper``) owns its socket or serial
+line in a background thread, so this
 system's periodic update only hands it the latest target and copies the latest polled opening
 into the Context: the 500 Hz loop never waits on the gripper.
 """
@@ -26,7 +27,8 @@ class RobotiqGripperDriver(LeafSystem):
 
     def __init__(self, gripper, *, speed: int, force: int, period: float = 0.01,
                  initial_opening: float = GRIPPER_MAX_OPENING):
-        """``gripper``: a connected, activated ``RobotiqSocketGripper``."""
+        """``gripper``: a connected, activated ``RobotiqSocketGripper`` or
+        ``RobotiqModbusGripper``."""
         super().__init__()
         self._gripper, self._speed, self._force = gripper, int(speed), int(force)
         self.DeclareVectorInputPort("command", 1)
