@@ -31,10 +31,16 @@ class MmipnGraspPlanner(GraspPlanner):
     y_max]; a network asked about inputs unlike its training data can answer anything) is not
     followed: the planner falls back to grasping straight below the gripper and counts it in
     ``fallbacks``.
+
+    ``snap_radius`` (m, beyond the paper): an estimate within it (x, y) of a known object's
+    centre grasps that centre, counted in ``snapped``. The network then only has to pick the
+    object; where it is comes from ``objects.positions``, which the planner is given anyway.
+    0 keeps the paper's behaviour: the grasp goes to the estimate.
     """
 
     def __init__(self, checkpoint: str | Path | None = None, *, grasp_height: float = 0.013,
-                 workspace: tuple[float, float, float, float] = (-0.55, 0.55, 0.15, 0.85)):
+                 workspace: tuple[float, float, float, float] = (-0.55, 0.55, 0.15, 0.85),
+                 snap_radius: float = 0.0):
         from mirage_drake.mmipn.estimator import MmipnEstimator
 
         path = Path(checkpoint) if checkpoint is not None else DefaultCheckpoint()
@@ -48,6 +54,8 @@ class MmipnGraspPlanner(GraspPlanner):
         self._workspace = np.asarray(workspace, dtype=float)
         self.estimates: list[np.ndarray] = []  # Every estimate made, for logs and tests.
         self.fallbacks = 0  # Estimates not followed (outside the workspace or non-finite).
+        self._snap_radius = float(snap_radius)
+        self.snapped = 0  # Estimates replaced by the centre of the object they were near.
 
     def Plan(self, request: GraspRequest) -> np.ndarray:
         image = None
@@ -65,4 +73,19 @@ class MmipnGraspPlanner(GraspPlanner):
                 and y0 <= estimate[1] <= y1):
             self.fallbacks += 1
             estimate = request.X_RT.translation()  # Straight below the gripper.
+        elif self._snap_radius > 0:
+            estimate = self._Snap(estimate, np.asarray(request.objects_positions, dtype=float))
         return np.array([estimate[0], estimate[1], self._grasp_height])
+
+    def _Snap(self, estimate: np.ndarray, objects: np.ndarray) -> np.ndarray:
+        """The nearest object's centre if it is within ``snap_radius`` (x, y), else estimate."""
+        objects = objects.reshape(-1, 3)
+        objects = objects[np.all(np.isfinite(objects), axis=1)]
+        if not len(objects):
+            return estimate
+        distances = np.linalg.norm(objects[:, :2] - estimate[:2], axis=1)
+        nearest = int(np.argmin(distances))
+        if distances[nearest] > self._snap_radius:
+            return estimate
+        self.snapped += 1
+        return objects[nearest]

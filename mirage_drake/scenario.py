@@ -174,6 +174,17 @@ class SupervisedGraspConfig:
 
 
 @dataclass(kw_only=True)
+class MmipnConfig:
+    """The MMIPN grasp planner of conditions mmipn and mirage."""
+
+    checkpoint: str = ""  # A `mirage train` checkpoint (.pt); empty: the packaged one.
+    # m: an estimate within this distance (x, y) of a known object's centre grasps that
+    # object's centre instead (the network picks the object, the known position places the
+    # grasp); 0: the grasp goes to the estimate as it is, as in the paper.
+    snap_radius: float = 0.0
+
+
+@dataclass(kw_only=True)
 class TeleopConfig:
     """The teleoperation pipeline and the paper's condition."""
 
@@ -185,6 +196,7 @@ class TeleopConfig:
     admittance: AdmittanceConfig = field(default_factory=AdmittanceConfig)
     guard: GuardConfig = field(default_factory=GuardConfig)
     grasp: SupervisedGraspConfig = field(default_factory=SupervisedGraspConfig)
+    mmipn: MmipnConfig = field(default_factory=MmipnConfig)
 
 
 CONDITIONS = ("baseline", "va", "mmipn", "mirage")
@@ -364,6 +376,8 @@ def ValidateScenario(scenario: Scenario) -> None:
     check(tele.guard.max_joint_speed <= 3.1416, "teleop.guard.max_joint_speed",
           "must not exceed the UR5e's 180 deg/s (3.1416 rad/s)", tele.guard.max_joint_speed)
     check(tele.grasp.speed > 0, "teleop.grasp.speed", "must be > 0 m/s", tele.grasp.speed)
+    check(0 <= tele.mmipn.snap_radius <= 0.2, "teleop.mmipn.snap_radius",
+          "must be in [0, 0.2] m (0: grasp at the estimate as it is)", tele.mmipn.snap_radius)
     check(scenario.visualization.publish_period > 0, "visualization.publish_period",
           "must be > 0 s", scenario.visualization.publish_period)
     hw = scenario.hardware

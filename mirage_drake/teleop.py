@@ -75,7 +75,9 @@ def MakeTeleopDiagram(
             from mirage_drake.mmipn_grasp_planner import MmipnGraspPlanner
 
             box = teleop.guard.workspace
-            grasp_planner = MmipnGraspPlanner(grasp_height=teleop.grasp.grasp_height,
+            grasp_planner = MmipnGraspPlanner(teleop.mmipn.checkpoint or None,
+                                              snap_radius=teleop.mmipn.snap_radius,
+                                              grasp_height=teleop.grasp.grasp_height,
                                               workspace=(box[0], box[1], box[2], box[3]))
         else:
             grasp_planner = VerticalGraspPlanner(teleop.grasp.grasp_height)

@@ -35,6 +35,33 @@ def test_an_estimate_outside_the_workspace_falls_back_to_vertical():
     assert planner.fallbacks == 3
 
 
+def test_snap_radius_grasps_the_centre_of_the_object_the_estimate_is_near():
+    """With snap_radius an estimate near a cube grasps the cube's centre; one far from every
+    cube, or a fallback, is left as it is; 0 (the default) never snaps."""
+    from pydrake.math import RigidTransform
+
+    from mirage_drake.grasp_planning import GraspRequest
+
+    cubes = np.array([[0.0, 0.5, 0.025], [0.12, 0.5, 0.025], [np.nan, np.nan, np.nan]])
+    request = GraspRequest(time=0.0, X_RT=RigidTransform([0.3, 0.4, 0.2]),
+                           objects_positions=cubes, robot_positions=np.zeros((3, 3)),
+                           gaze=np.zeros((3, 12)),
+                           camera_image=lambda: np.zeros((160, 160, 3), np.uint8))
+    snapping = MmipnGraspPlanner(snap_radius=0.04)
+    plain = MmipnGraspPlanner()
+    cases = [([0.09, 0.48, 0.02], [0.12, 0.5]),  # 3.6 cm from the second cube: its centre.
+             ([0.06, 0.45, 0.02], [0.06, 0.45]),  # 7 cm from both: the estimate.
+             ([0.9, 0.5, 0.02], [0.3, 0.4])]  # Outside the workspace: below the gripper.
+    for estimate, expected in cases:
+        for planner in (snapping, plain):
+            planner._estimator.estimate = lambda *args, e=estimate: np.array(e)
+        np.testing.assert_allclose(snapping.Plan(request), [*expected, 0.013])
+        plain_expected = expected if estimate[0] > 0.55 else estimate[:2]
+        np.testing.assert_allclose(plain.Plan(request), [*plain_expected, 0.013])
+    assert (snapping.snapped, snapping.fallbacks) == (1, 1)
+    assert (plain.snapped, plain.fallbacks) == (0, 1)
+
+
 def test_the_packaged_checkpoint_loads():
     """The small default checkpoint ships in the package and loads."""
     assert DefaultCheckpoint().is_file()
