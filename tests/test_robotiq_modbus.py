@@ -11,6 +11,7 @@ import threading
 import time
 
 import pytest
+from test_robotiq_socket import assert_move_and_state_never_block
 
 from mirage_drake.errors import HardwareError
 from mirage_drake.hardware.robotiq_modbus import (
@@ -294,20 +295,7 @@ def test_move_from_a_fast_loop_does_not_block():
 
     port, requests = _fake_slave(slow)
     with RobotiqModbusGripper(host="127.0.0.1", port=port, timeout=1.0) as gripper:
-        durations = []
-        end = time.monotonic() + 0.5
-        i = 0
-        while time.monotonic() < end:
-            start = time.perf_counter()
-            gripper.move(i % 256, speed=100, force=50)
-            gripper.state()
-            durations.append(time.perf_counter() - start)
-            i += 1
-            time.sleep(0.002)
-        # Percentiles, not the max: a loaded machine may preempt any one call.
-        durations.sort()
-        assert durations[len(durations) // 2] < 0.001
-        assert durations[int(len(durations) * 0.95)] < 0.01
+        assert_move_and_state_never_block(gripper)
 
         def move_sent():
             return any(r[1] == 16 and r[11:13] == bytes([100, 50]) for r in list(requests))

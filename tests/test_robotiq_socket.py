@@ -106,6 +106,25 @@ def test_object_detection(emulator):
         assert gripper.position() < 255
 
 
+def assert_move_and_state_never_block(gripper, seconds=0.5):
+    """Calls move() and state() from a 500 Hz-like loop against a slave that takes 50 ms per
+    reply: a call that waited on the link would take ~50 ms most of the time (the worker is
+    always mid-poll). Percentiles, not the max: a loaded machine may preempt any one call."""
+    durations = []
+    end = time.monotonic() + seconds
+    i = 0
+    while time.monotonic() < end:
+        start = time.perf_counter()
+        gripper.move(i % 256, speed=100, force=50)
+        gripper.state()
+        durations.append(time.perf_counter() - start)
+        i += 1
+        time.sleep(0.002)
+    durations.sort()
+    assert durations[len(durations) // 2] < 0.001
+    assert durations[int(len(durations) * 0.95)] < 0.01
+
+
 def test_move_from_a_fast_loop_does_not_block():
     """move() and state() never wait on the socket, even when each reply takes 50 ms."""
     with socket.socket() as server:
@@ -127,22 +146,7 @@ def test_move_from_a_fast_loop_does_not_block():
         thread = threading.Thread(target=slow_urcap, daemon=True)
         thread.start()
         with RobotiqSocketGripper("127.0.0.1", server.getsockname()[1], timeout=1.0) as gripper:
-            durations = []
-            end = time.monotonic() + 0.5
-            i = 0
-            while time.monotonic() < end:
-                start = time.perf_counter()
-                gripper.move(i % 256, speed=100, force=50)
-                gripper.state()
-                durations.append(time.perf_counter() - start)
-                i += 1
-                time.sleep(0.002)
-            # Far below one 50 ms round trip: a move() that waited on the socket would take ~50 ms
-            # most of the time (the worker is always mid-poll). Not the max: a loaded machine
-            # may preempt any one call.
-            durations.sort()
-            assert durations[len(durations) // 2] < 0.001
-            assert durations[int(len(durations) * 0.95)] < 0.01
+            assert_move_and_state_never_block(gripper)
 
             def move_sent():
                 return any(r.startswith("SET POS") and "SPE 100 FOR 50 GTO 1" in r
