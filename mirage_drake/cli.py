@@ -222,13 +222,17 @@ def _cmd_teleop(args) -> int:
     return 0
 
 
-def _cmd_hardware(args) -> int:
-    from mirage_drake.hardware.session import RunHardwareSession
-
+def _hardware_scenario(args):
+    """The scenario with ``mirage hardware``'s flags applied."""
     scenario = _load_scenario(args)
     scenario.teleop.condition = args.condition
     hw = scenario.hardware
     hw.ur5e.robot_ip = args.robot_ip
+    given = [flag for flag, value in (("--gripper-interface", args.gripper_interface),
+                                      ("--gripper-device", args.gripper_device),
+                                      ("--gripper-port", args.gripper_port)) if value is not None]
+    if args.no_gripper and given:
+        raise MirageError(f"--no-gripper runs without a gripper: leave out {', '.join(given)}.")
     if args.gripper_interface is not None:
         hw.gripper.interface = args.gripper_interface
     if args.gripper_device is not None:
@@ -242,6 +246,13 @@ def _cmd_hardware(args) -> int:
         hw.gripper.interface = "none"
     if args.camera is not None:
         hw.camera = args.camera
+    return scenario
+
+
+def _cmd_hardware(args) -> int:
+    from mirage_drake.hardware.session import RunHardwareSession
+
+    scenario = _hardware_scenario(args)
     meshcat = _make_meshcat(args)
     print(f"mirage hardware: UR5e at {args.robot_ip}, condition {args.condition}, source "
           f"{args.source}", file=sys.stderr)

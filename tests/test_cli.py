@@ -56,3 +56,24 @@ def test_help_does_not_import_torch():
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           check=True)
     assert done.stdout.strip() == "[]"
+
+
+def test_hardware_gripper_flags_set_the_scenario(capsys):
+    """`mirage hardware`'s gripper flags choose the interface and where it is."""
+    from mirage_drake.cli import _hardware_scenario, build_parser
+
+    def gripper(*flags):
+        args = build_parser().parse_args(["hardware", "--robot-ip", "10.0.0.2", *flags])
+        return _hardware_scenario(args).hardware.gripper
+
+    default = gripper()
+    assert (default.interface, default.port) == ("socket", 63352)
+    assert gripper("--gripper-port", "63000").port == 63000
+    modbus = gripper("--gripper-interface", "modbus", "--gripper-port", "54000")
+    assert (modbus.interface, modbus.rs485_port, modbus.modbus_device) == ("modbus", 54000, "")
+    serial = gripper("--gripper-device", "/dev/ttyUSB0")
+    assert (serial.interface, serial.modbus_device) == ("modbus", "/dev/ttyUSB0")
+    assert gripper("--no-gripper").interface == "none"
+    assert main(["hardware", "--robot-ip", "10.0.0.2", "--no-gripper", "--gripper-device",
+                 "/dev/ttyUSB0"]) == 2
+    assert "leave out --gripper-device" in capsys.readouterr().err
