@@ -12,7 +12,8 @@ gripper model, side by side in one process:
    emulator's pseudo-terminal: no baud-rate delay, so an upper bound for a real line).
 
 The poll time is taken around each poll; on a real 115200-baud line a Modbus poll adds about
-2.3 ms of wire time (27 bytes at 10 bits each, both ways), the URCap socket goes over Ethernet.
+2.3 ms of wire time (19 bytes at 10 bits each, and the silences that end RTU frames), while the
+URCap socket goes over Ethernet.
 
 Run: python benchmarks/bench_gripper.py [--seconds 5]
 """
