@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 import pytest
+from polling import wait_until
 from pydrake.systems.analysis import Simulator
 
 from mirage_drake.errors import HardwareError
@@ -96,16 +97,6 @@ def _forward(hand_at):
     return script
 
 
-def _eventually(predicate, timeout=5.0):
-    """Whether ``predicate`` holds within ``timeout`` s of wall time (for the emulator's side)."""
-    deadline = time.monotonic() + timeout
-    while not predicate():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.01)
-    return True
-
-
 def _flange(q):
     return ur5e_forward_kinematics(np.asarray(q))[:3, 3]
 
@@ -134,13 +125,13 @@ def test_hardware_station_exports_the_simulated_ports_and_streams_from_the_measu
         assert rig.status().mode == "streaming", rig.status().message
         assert rig.status().commands_sent == 1
         # The emulator is another process: give it a moment to read the command off the socket.
-        assert _eventually(lambda: robot.get("commands_received") >= 1)
+        assert wait_until(lambda: robot.get("commands_received") >= 1)
         np.testing.assert_allclose(robot.get("target_q"), Q0, atol=1e-9)
         rig.advance_by(3.0)
         status = rig.status()
         assert status.mode == "streaming", (status.message, robot.events)
         assert status.commands_sent >= 1400  # 500 Hz for 3 s, in real time.
-        assert _eventually(lambda: robot.get("commands_received") >= status.commands_sent - 5)
+        assert wait_until(lambda: robot.get("commands_received") >= status.commands_sent - 5)
         moved = _flange(robot.actual_q) - _flange(Q0)
         np.testing.assert_allclose(moved, [0, 0.03, 0], atol=3e-3)
         measured = rig.diagram.GetOutputPort("ur5e.position_measured").Eval(rig.context)
@@ -199,7 +190,7 @@ def test_after_an_emergency_stop_nothing_moves_until_rearmed_and_then_no_jump(ro
         # 4 ms (two ticks) the target is at most two speed-limited steps from it.
         # The driver sent them; the emulator (another process, on a loaded machine) may take a
         # moment to read them off the socket.
-        assert _eventually(lambda: robot.get("commands_received") > before)
+        assert wait_until(lambda: robot.get("commands_received") > before)
         np.testing.assert_allclose(robot.get("target_q"), q_stopped, atol=2 * np.pi * 0.002)
         rig.advance_by(1.0)
         assert rig.status().mode == "streaming", rig.status().message
@@ -224,7 +215,7 @@ def test_the_gripper_over_modbus_rtu_drives_the_same_port(robot):
         command = rig.diagram.GetSubsystemByName("station").GetInputPort(
             "gripper.command").Eval(rig.station.GetMyContextFromRoot(rig.context))[0]
         assert gripper["PRE"] == opening_to_position(command)
-        assert _eventually(lambda: abs(robot.get("gripper_state")["opening_m"] - rig.diagram
+        assert wait_until(lambda: abs(robot.get("gripper_state")["opening_m"] - rig.diagram
                                        .GetOutputPort("gripper.position_measured")
                                        .Eval(rig.context)[0]) < 0.002)
     finally:
@@ -268,7 +259,7 @@ def test_a_stale_operator_stream_stops_the_arm_and_holds_it(robot):
         simulator.AdvanceTo(2.0)
         status = driver.GetStatus(driver.GetMyContextFromRoot(context))
         assert status.mode == "holding", (status.message, robot.events)
-        assert _eventually(lambda: np.abs(robot.get("actual_qd")).max() < 1e-6), robot.events
+        assert wait_until(lambda: np.abs(robot.get("actual_qd")).max() < 1e-6), robot.events
         q_held = robot.actual_q
         simulator.AdvanceTo(2.5)
         np.testing.assert_allclose(robot.actual_q, q_held, atol=1e-6)
@@ -320,7 +311,7 @@ def test_a_replayed_session_drives_the_emulated_robot_from_the_cli(robot, tmp_pa
     assert time.monotonic() - start >= 3.0  # Real time.
     assert "arm streaming" in done.stderr
     np.testing.assert_allclose(_flange(robot.actual_q) - _flange(Q0), [0, 0.03, 0], atol=4e-3)
-    assert _eventually(lambda: robot.get("program_running") is False)  # stopScript at the end.
+    assert wait_until(lambda: robot.get("program_running") is False)  # stopScript at the end.
 
 
 def test_a_configured_camera_feeds_camera_rgb_image_and_mmipn_needs_one(robot, tmp_path):

@@ -11,6 +11,7 @@ import threading
 import time
 
 import pytest
+from polling import wait_until
 from test_robotiq_socket import assert_move_and_state_never_block
 
 from mirage_drake.errors import HardwareError
@@ -26,26 +27,7 @@ from mirage_drake.hardware.robotiq_modbus import (
     with_crc,
 )
 from mirage_drake.hardware.robotiq_socket import RobotiqSocketGripper
-from mirage_drake.hardware.ur_emulator import UrEmulator
 from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING
-
-EPHEMERAL = {"rtde_port": 0, "dashboard_port": 0, "script_ports": (0, 0, 0), "gripper_port": 0,
-             "rs485_port": 0, "gripper_activation_time": 0.2}
-
-
-@pytest.fixture
-def emulator():
-    with UrEmulator(**EPHEMERAL) as emulator:
-        yield emulator
-
-
-def _wait(predicate, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return predicate()
 
 
 def _tcp(emulator):
@@ -143,7 +125,7 @@ def test_raw_frames(emulator):
     assert reply[:8] == bytes.fromhex("09 10 03 E8 00 03 01 30")
     assert reply[8:11] == bytes([9, 4, 2]) and reply[11] & 0x31 == 0x11  # ACT 1, STA 1.
     assert crc16_modbus(reply[8:]) == 0
-    assert _wait(lambda: emulator.gripper_state["STA"] == 3, 2.0)
+    assert wait_until(lambda: emulator.gripper_state["STA"] == 3, 2.0)
     # Function 3 reads the same registers (the manual's other example).
     raw.ask(bytes.fromhex("09 03 07 D0 00 01 85 CF"))
     assert raw.read(7)[:5] == bytes([9, 3, 2, 0x31, 0])
@@ -185,13 +167,13 @@ def test_activate_move_and_reach_target_over_tcp(emulator):
         start = time.monotonic()
         gripper.move(200, speed=255, force=100)
         assert time.monotonic() - start < 0.05  # Non-blocking (the stroke takes ~0.44 s).
-        assert _wait(lambda: gripper.object_status() == OBJECT_AT_TARGET, 3.0)
+        assert wait_until(lambda: gripper.object_status() == OBJECT_AT_TARGET, 3.0)
         assert gripper.position() == 200
         assert gripper.opening() == pytest.approx(GRIPPER_MAX_OPENING * (1 - 200 / 255))
         state = emulator.gripper_state
         assert (state["SPE"], state["FOR"], state["GTO"], state["ACT"]) == (255, 100, 1, 1)
         gripper.move(opening_m=0.08, speed=0)
-        assert _wait(lambda: gripper.state().requested == opening_to_position(0.08), 1.0)
+        assert wait_until(lambda: gripper.state().requested == opening_to_position(0.08), 1.0)
         assert 0 <= gripper.state().age_s < 0.5
 
 
@@ -201,7 +183,7 @@ def test_object_detection_over_tcp(emulator):
     with _tcp(emulator) as gripper:
         gripper.activate(timeout=3.0)
         gripper.move(255)
-        assert _wait(lambda: gripper.object_status() == OBJECT_DETECTED_CLOSING, 3.0)
+        assert wait_until(lambda: gripper.object_status() == OBJECT_DETECTED_CLOSING, 3.0)
         assert gripper.opening() == pytest.approx(0.04, abs=GRIPPER_MAX_OPENING / 255)
         assert gripper.position() < 255
 
@@ -212,7 +194,7 @@ def test_one_gripper_two_protocols(emulator):
             RobotiqSocketGripper("127.0.0.1", emulator.gripper_port) as urcap:
         modbus.activate(timeout=3.0)
         modbus.move(100)
-        assert _wait(lambda: urcap.object_status() == OBJECT_AT_TARGET, 3.0)
+        assert wait_until(lambda: urcap.object_status() == OBJECT_AT_TARGET, 3.0)
         assert urcap.position() == 100 and urcap.state().activated
 
 
@@ -220,7 +202,7 @@ def test_move_before_activation_does_not_activate(emulator):
     """A move leaves rACT as the gripper reports it, as the socket's SET POS leaves ACT."""
     with _tcp(emulator) as gripper:
         gripper.move(200)
-        assert _wait(lambda: emulator.gripper_state["GTO"] == 1, 1.0)
+        assert wait_until(lambda: emulator.gripper_state["GTO"] == 1, 1.0)
         time.sleep(0.1)
         assert emulator.gripper_state["ACT"] == 0 and emulator.gripper_state["POS"] == 0
 
@@ -233,7 +215,7 @@ def test_serial_transport_over_a_pty(emulator):
     with RobotiqModbusGripper(device=path, timeout=1.0) as gripper:
         gripper.activate(timeout=3.0)
         gripper.move(opening_m=0.05)
-        assert _wait(lambda: gripper.object_status() == OBJECT_AT_TARGET, 3.0)
+        assert wait_until(lambda: gripper.object_status() == OBJECT_AT_TARGET, 3.0)
         assert gripper.opening() == pytest.approx(0.05, abs=GRIPPER_MAX_OPENING / 255)
     with RobotiqModbusGripper(device=path, timeout=1.0) as gripper:  # Reopens.
         assert gripper.position() == opening_to_position(0.05)
@@ -299,7 +281,7 @@ def test_move_from_a_fast_loop_does_not_block():
 
         def move_sent():
             return any(r[1] == 16 and r[11:13] == bytes([100, 50]) for r in list(requests))
-        assert _wait(move_sent, 3.0)
+        assert wait_until(move_sent, 3.0)
 
 
 def test_refused_connection_is_a_clear_error():
@@ -361,7 +343,7 @@ def test_lost_connection_is_reported(emulator):
     with _tcp(emulator) as gripper:
         assert gripper.state().connected
         assert emulator.drop_connections(["rs485"]) == 1
-        assert _wait(lambda: gripper.state().error is not None, 3.0)
+        assert wait_until(lambda: gripper.state().error is not None, 3.0)
         assert not gripper.state().connected
         with pytest.raises(HardwareError):
             gripper.position()

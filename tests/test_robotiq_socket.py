@@ -5,6 +5,7 @@ import threading
 import time
 
 import pytest
+from polling import wait_until
 
 from mirage_drake.errors import HardwareError
 from mirage_drake.hardware.robotiq_socket import (
@@ -13,26 +14,7 @@ from mirage_drake.hardware.robotiq_socket import (
     RobotiqSocketGripper,
     opening_to_position,
 )
-from mirage_drake.hardware.ur_emulator import UrEmulator
 from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING
-
-EPHEMERAL = {"rtde_port": 0, "dashboard_port": 0, "script_ports": (0, 0, 0), "gripper_port": 0,
-             "gripper_activation_time": 0.2}
-
-
-@pytest.fixture
-def emulator():
-    with UrEmulator(**EPHEMERAL) as emulator:
-        yield emulator
-
-
-def _wait(predicate, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return predicate()
 
 
 def _ask(f, line):
@@ -50,7 +32,7 @@ def test_raw_protocol_replies(emulator):
         assert s.recv(3) == b"ack"
         _ask(f, "GET STA")
         assert f.readline() == b"STA 1\n"  # Activating.
-        assert _wait(lambda: emulator.gripper_state["STA"] == 3, 1.0)
+        assert wait_until(lambda: emulator.gripper_state["STA"] == 3, 1.0)
         _ask(f, "SET POS 127.6 SPE 255 FOR 10 GTO 1")
         assert s.recv(3) == b"ack"
         _ask(f, "GET PRE")
@@ -78,17 +60,17 @@ def test_activate_move_and_reach_target(emulator):
         start = time.monotonic()
         gripper.move(200, speed=255, force=100)
         assert time.monotonic() - start < 0.05  # Non-blocking (the stroke takes ~0.44 s).
-        assert _wait(lambda: gripper.state().position > 10, 0.5)
+        assert wait_until(lambda: gripper.state().position > 10, 0.5)
         assert gripper.object_status() == 0 or gripper.position() >= 200
         # Full speed is 150 mm/s, so 200/255 of the 85 mm stroke takes ~0.44 s.
-        assert _wait(lambda: gripper.object_status() == OBJECT_AT_TARGET, 2.0)
+        assert wait_until(lambda: gripper.object_status() == OBJECT_AT_TARGET, 2.0)
         elapsed = time.monotonic() - start
         assert 0.3 < elapsed < 1.5
         assert gripper.position() == 200
         assert gripper.opening() == pytest.approx(GRIPPER_MAX_OPENING * (1 - 200 / 255))
         # Opening in metres, slowly (20 mm/s at speed 0): moving, then there.
         gripper.move(opening_m=0.08, speed=0)
-        assert _wait(lambda: gripper.state().requested == opening_to_position(0.08), 0.5)
+        assert wait_until(lambda: gripper.state().requested == opening_to_position(0.08), 0.5)
         time.sleep(0.2)
         assert gripper.object_status() == 0
         assert 0 < gripper.state().age_s < 0.5  # Polled, not the state at activation.
@@ -101,7 +83,7 @@ def test_object_detection(emulator):
     with RobotiqSocketGripper("127.0.0.1", emulator.gripper_port) as gripper:
         gripper.activate(timeout=3.0)
         gripper.move(255)
-        assert _wait(lambda: gripper.object_status() == OBJECT_DETECTED_CLOSING, 2.0)
+        assert wait_until(lambda: gripper.object_status() == OBJECT_DETECTED_CLOSING, 2.0)
         assert gripper.opening() == pytest.approx(0.04, abs=GRIPPER_MAX_OPENING / 255)
         assert gripper.position() < 255
 
@@ -191,7 +173,7 @@ def test_lost_connection_is_reported(emulator):
     with RobotiqSocketGripper("127.0.0.1", emulator.gripper_port, timeout=0.5) as gripper:
         assert gripper.state().connected
         emulator.drop_connections()
-        assert _wait(lambda: gripper.state().error is not None, 2.0)
+        assert wait_until(lambda: gripper.state().error is not None, 2.0)
         assert not gripper.state().connected
         with pytest.raises(HardwareError):
             gripper.position()

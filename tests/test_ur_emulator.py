@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from polling import wait_until
 
 from mirage_drake.hardware.rtde_protocol import Command, pack_packet
 from mirage_drake.hardware.ur_emulator import (
@@ -264,15 +265,6 @@ def _stream_servo(control, receiver, target, seconds):
     return samples, results
 
 
-def _wait_for(predicate, timeout):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.002)
-    return bool(predicate())
-
-
 def _scenario_servo(emulator, rtde_control, rtde_receive):
     start = time.monotonic()
     control = rtde_control.RTDEControlInterface("127.0.0.1")
@@ -291,7 +283,7 @@ def _scenario_servo(emulator, rtde_control, rtde_receive):
     out["speed_before_stop"] = max(abs(v) for v in receiver.getActualQd())
     out["servo_stop"] = control.servoStop(4.0)
     t_stop = time.monotonic()
-    out["rest"] = _wait_for(lambda: not any(receiver.getActualQd()), 2.0)
+    out["rest"] = wait_until(lambda: not any(receiver.getActualQd()), 2.0)
     out["stop_s"] = time.monotonic() - t_stop
     out["q_after_stop"] = receiver.getActualQ()
     out["tcp_after_stop"] = receiver.getActualTCPPose()
@@ -320,7 +312,7 @@ def _scenario_watchdog(emulator, rtde_control, rtde_receive):
     out["expired_while_kicked"] = emulator.get("watchdog_expired")
     out["events_while_kicked"] = emulator.events
     t_last = time.monotonic()
-    out["stopped"] = _wait_for(
+    out["stopped"] = wait_until(
         lambda: receiver.getRuntimeState() == 1 and not control.isProgramRunning(), 2.0)
     out["stop_after_s"] = time.monotonic() - t_last
     out["running"] = control.isProgramRunning()
@@ -339,14 +331,14 @@ def _scenario_protective(emulator, rtde_control, rtde_receive):
     _stream_servo(control, receiver, target, 0.2)
     out = {"moving": max(abs(v) for v in receiver.getActualQd())}
     emulator.call("trigger_protective_stop")
-    out["halted"] = _wait_for(lambda: not any(receiver.getActualQd()), 0.1)
+    out["halted"] = wait_until(lambda: not any(receiver.getActualQd()), 0.1)
     out["protective"] = receiver.isProtectiveStopped()
     out["bits"] = receiver.getSafetyStatusBits()
     out["safety_mode"] = receiver.getSafetyMode()
     q_stopped = receiver.getActualQ()
     # The control interface reads the program state over its own RTDE link, which may lag the
     # receiver's on a loaded machine: until it sees the stop, ur-rtde still reports success.
-    _wait_for(lambda: not control.isProgramRunning(), 1.0)
+    wait_until(lambda: not control.isProgramRunning(), 1.0)
     samples, results = _stream_servo(control, receiver, target, 0.2)
     out["servo_results"] = results
     out["q_drift"] = float(np.max(np.abs(np.array(receiver.getActualQ()) - q_stopped)))
@@ -360,24 +352,24 @@ def _scenario_protective(emulator, rtde_control, rtde_receive):
         out["early_unlock"] = str(exc)
     time.sleep(1.0)
     dashboard.unlockProtectiveStop()
-    _wait_for(lambda: not receiver.isProtectiveStopped(), 0.2)
+    wait_until(lambda: not receiver.isProtectiveStopped(), 0.2)
     out["protective_after_unlock"] = receiver.isProtectiveStopped()
     out["bits_after_unlock"] = receiver.getSafetyStatusBits()
     out["running_after_unlock"] = control.isProgramRunning()
     out["servo_after_unlock"] = control.servoJ(list(target), 0.5, 0.5, 0.002, 0.1, 300)
     out["reupload"] = control.reuploadScript()
-    out["running_after_reupload"] = _wait_for(control.isProgramRunning, 5.0)
+    out["running_after_reupload"] = wait_until(control.isProgramRunning, 5.0)
     q_before = np.array(receiver.getActualQ())
     _, results = _stream_servo(control, receiver, target, 0.3)
     out["servo_after_reupload"] = all(results)
     out["moved_after_reupload"] = float(np.max(np.abs(np.array(receiver.getActualQ()) - q_before)))
     # Emergency stop: robot powered off, bit 7; released and powered back on.
     emulator.call("trigger_emergency_stop", True)
-    _wait_for(lambda: receiver.isEmergencyStopped() and not control.isProgramRunning(), 0.2)
+    wait_until(lambda: receiver.isEmergencyStopped() and not control.isProgramRunning(), 0.2)
     out["estop"] = [receiver.isEmergencyStopped(), receiver.getRobotMode(),
                     receiver.getSafetyStatusBits(), control.isProgramRunning()]
     emulator.call("release_emergency_stop")
-    _wait_for(lambda: receiver.getRobotMode() == 7, 0.2)
+    wait_until(lambda: receiver.getRobotMode() == 7, 0.2)
     out["released"] = [receiver.isEmergencyStopped(), receiver.getRobotMode(),
                        receiver.getSafetyStatusBits()]
     out["events"] = emulator.events
@@ -398,7 +390,7 @@ def _scenario_reconnect(emulator, rtde_control, rtde_receive):
     dashboard = dashboard_client.DashboardClient("127.0.0.1")
     dashboard.connect()
     out = {"dropped": emulator.call("drop_connections")}
-    out["receiver_noticed"] = _wait_for(lambda: not receiver.isConnected(), 3.0)
+    out["receiver_noticed"] = wait_until(lambda: not receiver.isConnected(), 3.0)
     try:
         dashboard.robotmode()
         out["dashboard_noticed"] = not dashboard.isConnected()
@@ -417,7 +409,7 @@ def _scenario_reconnect(emulator, rtde_control, rtde_receive):
     out["servo"] = all(results)
     out["moved"] = float(np.max(np.abs(np.array(receiver.getActualQ()) - q0)))
     control2.servoStop(10.0)
-    _wait_for(lambda: not any(receiver.getActualQd()), 1.0)
+    wait_until(lambda: not any(receiver.getActualQd()), 1.0)
     # Packet delay: how long a change of the emulated state takes to show on the receive side.
     latencies = {}
     for delay in (0.0, 0.2, 0.0):
@@ -426,7 +418,7 @@ def _scenario_reconnect(emulator, rtde_control, rtde_receive):
         q_new = [round(v, 3) + 0.01 * (len(latencies) + 1) for v in receiver.getActualQ()]
         t_set = time.monotonic()
         emulator.set_actual_q(q_new)
-        _wait_for(lambda q=q_new: receiver.getActualQ() == q, 1.0)
+        wait_until(lambda q=q_new: receiver.getActualQ() == q, 1.0)
         latencies[len(latencies)] = time.monotonic() - t_set
     out["latencies"] = latencies
     # A short data pause: the clients stay connected and data resumes.

@@ -36,7 +36,9 @@ __all__ = [
     "position_to_opening",
 ]
 
-_POLLED = ("POS", "OBJ", "STA", "ACT", "PRE", "FLT")
+# One GET each, so a poll is not one snapshot: the status first, the position last, so that a
+# poll that reads "at the target" (OBJ 3) or "stopped on an object" also has the final position.
+_POLLED = ("OBJ", "STA", "ACT", "PRE", "FLT", "POS")
 _REPLY = re.compile(r"([A-Z]{3}) (-?\d+)")
 
 
