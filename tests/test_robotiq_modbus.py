@@ -15,14 +15,16 @@ from polling import wait_until
 from test_robotiq_socket import assert_move_and_state_never_block
 
 from mirage_drake.errors import HardwareError
-from mirage_drake.hardware.robotiq_modbus import (
+from mirage_drake.hardware.robotiq_link import (
     OBJECT_AT_TARGET,
     OBJECT_DETECTED_CLOSING,
+    opening_to_position,
+)
+from mirage_drake.hardware.robotiq_modbus import (
     RobotiqModbusGripper,
     action_request_frame,
     crc16_modbus,
     decode_status,
-    opening_to_position,
     read_status_frame,
     with_crc,
 )

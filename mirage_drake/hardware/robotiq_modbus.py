@@ -24,30 +24,17 @@ import struct
 import time
 
 from mirage_drake.errors import HardwareError
-from mirage_drake.hardware.robotiq_link import (
-    OBJECT_AT_TARGET,
-    OBJECT_DETECTED_CLOSING,
-    OBJECT_DETECTED_OPENING,
-    OBJECT_MOVING,
-    GripperState,
-    RobotiqGripperBase,
-    opening_to_position,
-)
+from mirage_drake.hardware.robotiq_link import RobotiqGripperBase
 
+# The state, OBJ constants and position conversions are robotiq_link's.
 __all__ = [
     "ACTION_REQUEST_REGISTER",
     "GRIPPER_STATUS_REGISTER",
     "MODBUS_EXCEPTIONS",
-    "OBJECT_AT_TARGET",
-    "OBJECT_DETECTED_CLOSING",
-    "OBJECT_DETECTED_OPENING",
-    "OBJECT_MOVING",
-    "GripperState",
     "RobotiqModbusGripper",
     "action_request_frame",
     "crc16_modbus",
     "decode_status",
-    "opening_to_position",
     "read_status_frame",
     "with_crc",
 ]
@@ -225,6 +212,9 @@ class RobotiqModbusGripper(RobotiqGripperBase):
             self._transport = _SerialTransport(self.device, self.baudrate, self.timeout)
         else:
             self._transport = _TcpTransport(self.host, self.port, self.timeout)
+        # Bytes left in an adapter's or bridge's buffer from before. Not needed per request: a
+        # timeout or a bad reply ends the link, so no late reply can arrive on a live one.
+        self._transport.discard_input()
 
     def _close_transport(self) -> None:
         if self._transport is not None:
@@ -268,7 +258,6 @@ class RobotiqModbusGripper(RobotiqGripperBase):
             raise HardwareError(f"{type(self).__name__} is not connected: call connect() first")
         function = request[1]
         try:
-            transport.discard_input()  # A late reply to a request that timed out.
             transport.send(request)
             reply = b""
             deadline = time.monotonic() + self.timeout
