@@ -281,6 +281,52 @@ def _equals_earlier(candidate: list[float], earlier: list[list[float]]) -> bool:
     return False
 
 
+def _singular_wrist_q6(R: list[list[float]], p5x: float, p5y: float, p5z: float,
+                       s1: float, c1: float, q6_reference: float) -> float | None:
+    """q6 at the wrist singularity: the reference if the arm can reach the pose with it,
+    otherwise the nearest q6 that it can (None if none can).
+
+    With sin(q5) = 0 the flange pose fixes only q2 + q3 + q4 + q6; q6 moves frame 4's origin
+    on a circle of radius d5 in the arm's plane, p4 = p5 + d5 (sin q6 x6 + cos q6 y6), so its
+    squared distance from the shoulder is D^2 = |P0|^2 + d5^2 + 2 d5 rho cos(q6 - psi) (P0:
+    the wrist centre in the plane; x6, y6 lie in the plane, orthonormal). The planar two-link
+    chain reaches D only within [|a2| - |a3|, |a2| + |a3|]: near a stretched or folded elbow
+    the reference q6 may put D outside it although other values of q6 reach the pose. The
+    nearest admissible q6 then lies on the boundary of that arc.
+    """
+    dh = UR5E_DH
+    (r00, r01, _), (r10, r11, _), (r20, r21, _) = R
+    p0x, p0y = c1 * p5x + s1 * p5y, p5z - dh.d1
+    # Plane components (along x1 = (c1, s1, 0) and y1 = z) of the flange's x and y axes.
+    alpha = p0x * (c1 * r00 + s1 * r10) + p0y * r20
+    beta = p0x * (c1 * r01 + s1 * r11) + p0y * r21
+    rho = math.hypot(alpha, beta)
+    base = p0x * p0x + p0y * p0y + dh.d5 * dh.d5
+    d_min, d_max = abs(dh.a2) - abs(dh.a3), abs(dh.a2) + abs(dh.a3)
+    d_min, d_max = min(abs(d_min), d_max), max(abs(d_min), d_max)
+
+    def reachable(q6: float) -> bool:
+        d_squared = base + 2.0 * dh.d5 * (math.sin(q6) * alpha + math.cos(q6) * beta)
+        return d_min * d_min * (1.0 - _CLIP_TOL) <= d_squared <= d_max * d_max * (1.0 + _CLIP_TOL)
+
+    if reachable(q6_reference):
+        return q6_reference
+    if rho < 1e-12:  # D does not depend on q6: no q6 helps.
+        return None
+    psi = math.atan2(alpha, beta)
+    candidates = []
+    for bound in (d_min, d_max):
+        u = (bound * bound - base) / (2.0 * dh.d5 * rho)
+        if -1.0 <= u <= 1.0:
+            half_width = math.acos(u)
+            candidates += [psi + half_width, psi - half_width]
+    candidates = [q6_reference + _wrap(q6 - q6_reference) for q6 in candidates]
+    candidates = [q6 for q6 in candidates if reachable(q6)]
+    if not candidates:
+        return None
+    return min(candidates, key=lambda q6: abs(q6 - q6_reference))
+
+
 def _solve(R: list[list[float]], p: list[float], q6_reference: float) -> list[list[float]]:
     """Closed-form IK on float inputs; see ``solve_ur5e_ik``.
 
@@ -333,7 +379,9 @@ def _solve(R: list[list[float]], p: list[float], q6_reference: float) -> list[li
                 if not math.isfinite(q6_reference):
                     continue
                 q5 = math.atan2(0.0, z_z1)
-                q6 = q6_reference
+                q6 = _singular_wrist_q6(R, p5x, p5y, p5z, s1, c1, q6_reference)
+                if q6 is None:
+                    continue
             else:
                 q5 = math.atan2(wrist_sign * sin_q5_abs, z_z1)
                 q6 = math.atan2(-wrist_sign * y_z1, wrist_sign * x_z1)

@@ -340,3 +340,36 @@ def test_non_float64_pose_array_is_accepted(dtype):
     expected = solve_ur5e_ik(X.astype(dtype).astype(float))
     np.testing.assert_array_equal(solutions, expected)
     assert np.any(_same_modulo_2pi(solutions, q, 1e-5))
+
+
+def test_wrist_singularity_near_a_stretched_elbow_still_yields_solutions():
+    """Issue 16's reproduction: q5 = 0 with an almost straight elbow, and a q6 reference that
+    the pose cannot use (it would need a longer arm). The solver takes the nearest q6 that
+    reaches the pose instead of returning nothing."""
+    q = np.array([-2.6377, 2.4579, -0.067, -2.1772, 0.0, -1.9595])
+    X = ur5e_forward_kinematics(q)
+    solutions = solve_ur5e_ik(X, q6_reference=-1.9495)
+    assert len(solutions) >= 1
+    _assert_pose_close(ur5e_forward_kinematics(solutions), X)
+    assert np.all(np.abs(solutions[:, 5] - -1.9495) < 0.01)  # As near the reference as it can.
+    assert closest_ik_solution(X, q + [0, 0, 0, 0, 0, 0.01]) is not None
+
+
+def test_every_reachable_singular_wrist_pose_yields_solutions_for_any_reference():
+    """Poses made by FK with q5 = 0 or pi are reachable by construction: whatever the q6
+    reference, the solver returns solutions that reproduce them, and keeps the reference
+    whenever the pose can use it."""
+    rng = np.random.default_rng(16)
+    for _ in range(400):
+        q = rng.uniform(-np.pi, np.pi, 6)
+        q[2] = rng.choice([rng.uniform(-0.15, 0.15), rng.uniform(-np.pi, np.pi)])
+        q[4] = rng.choice([0.0, np.pi])
+        X = ur5e_forward_kinematics(q)
+        reference = rng.uniform(-np.pi, np.pi)
+        solutions = solve_ur5e_ik(X, q6_reference=reference)
+        assert len(solutions) >= 1, (q, reference)
+        _assert_pose_close(ur5e_forward_kinematics(solutions), X)
+        own = solve_ur5e_ik(X, q6_reference=q[5])  # q's own q6 is always usable.
+        singular = np.abs(np.sin(own[:, 4])) < 1e-9  # The other shoulder's wrist is regular.
+        assert np.any(singular)
+        np.testing.assert_allclose(own[singular, 5], _wrap(q[5]), atol=1e-9)
