@@ -12,7 +12,10 @@ once, and it finishes the chunk in progress at least every ``flush_period_s`` of
 the next write, and from a background thread while nothing is written). A process killed with
 SIGKILL therefore leaves a file whose complete records reach to within about that period of the
 kill. Such a file has no footer: ``read_recording`` reads it with the streaming reader, keeps
-every complete record and reports ``truncated=True``.
+every complete record and reports ``truncated=True``. Tools that seek (mcap's ``SeekingReader``,
+which ``mcap.reader.make_reader`` returns for a file, and others that read the summary) need the
+footer; ``RecoverRecording`` (``mirage recover``) rewrites a cut file with its index, summary and
+footer.
 
 JSON has no NaN or infinity: non-finite numbers are written as ``null`` and the decoders here
 turn them back into NaN.
@@ -24,16 +27,17 @@ import base64
 import datetime
 import json
 import math
+import os
 import threading
 import time
 import weakref
-from collections.abc import Iterable, Mapping
-from dataclasses import fields
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.records import Channel, Footer, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 from pydrake.common.eigen_geometry import Quaternion
@@ -46,6 +50,7 @@ from mirage_drake.operator_input import OperatorInput
 METADATA_NAME = "mirage"  # The name of the MCAP metadata record that holds the session's.
 RECORDING_FORMAT = "mirage-mcap-1"  # Written into the metadata as "recording_format".
 MESSAGE_ENCODING = "json"
+CHUNK_SIZE = 32 * 1024  # Bytes of uncompressed messages per chunk (RecordingWriter's default).
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 SCHEMA_ENCODING = "jsonschema"
 
@@ -435,7 +440,7 @@ class RecordingWriter:
         path: str | Path,
         metadata: Mapping[str, Any] | None = None,
         *,
-        chunk_size: int = 32 * 1024,
+        chunk_size: int = CHUNK_SIZE,
         flush_period_s: float = 0.25,
     ):
         if flush_period_s <= 0:
@@ -697,52 +702,240 @@ def read_recording(path: str | Path) -> Recording:
         RecordingError: The file is missing, unreadable, empty or not an MCAP file.
     """
     path = Path(path)
+    with _OpenMcap(path) as file:
+        return _Read(path, _CompleteRecords(file))
+
+
+def _OpenMcap(path: Path):
+    """``path`` opened for reading at its start, once its first bytes are the MCAP magic.
+
+    Raises:
+        RecordingError: The file is missing, unreadable, empty or not an MCAP file.
+    """
     try:
         file = open(path, "rb")
     except FileNotFoundError as e:
         raise RecordingError(f"No recording at {path}: the file does not exist.") from e
     except OSError as e:
         raise RecordingError(f"Cannot read the recording {path}: {e}.") from e
-    with file:
-        head = file.read(len(MCAP_MAGIC))
+    head = file.read(len(MCAP_MAGIC))
+    if head != MCAP_MAGIC:
+        file.close()
         if not head:
             raise RecordingError(f"{path} is empty: it is not an MCAP recording.")
-        if head != MCAP_MAGIC:
-            raise RecordingError(
-                f"{path} is not an MCAP recording (it does not start with the MCAP magic bytes)."
-            )
-        file.seek(0)
-        return _Read(path, StreamReader(file, validate_crcs=True).records)
+        raise RecordingError(
+            f"{path} is not an MCAP recording (it does not start with the MCAP magic bytes)."
+        )
+    file.seek(0)
+    return file
 
 
-def _Read(path: Path, records: Iterable) -> Recording:
+class _CompleteRecords:
+    """The complete records of an MCAP stream in file order (chunks opened), up to a cut.
+
+    Iterate once; afterwards ``truncated`` says whether the file was cut and ``error`` why.
+    """
+
+    def __init__(self, file):
+        self._records = StreamReader(file, validate_crcs=True).records
+        self.footer = False
+        self.error: str | None = None
+
+    def __iter__(self):
+        try:
+            for record in self._records:
+                if isinstance(record, Footer):
+                    self.footer = True
+                yield record
+        except Exception as e:  # Past the magic, any failure is a cut: EndOfFile, a short
+            # record (struct.error), a broken chunk (CRC, zstd, lz4), a bad trailing magic.
+            name = type(e).__name__
+            if name == "error":  # struct.error, zlib.error: name the module.
+                name = f"{type(e).__module__}.error"
+            self.error = f"{name}: {e}" if str(e) else name
+        if self.error is None and not self.footer:
+            self.error = "no footer"
+
+    @property
+    def truncated(self) -> bool:
+        """True when reading stopped before a valid footer."""
+        return self.error is not None
+
+
+def _Read(path: Path, records: _CompleteRecords) -> Recording:
     channels: dict[int, Channel] = {}
     schemas: dict[int, Schema] = {}
     messages: dict[int, list[tuple[int, bytes]]] = {}
     metadata: dict[str, str] = {}
-    footer = False
-    error = None
-    try:
-        for record in records:
-            if isinstance(record, Message):
-                messages.setdefault(record.channel_id, []).append((record.log_time, record.data))
-            elif isinstance(record, Channel):
-                channels[record.id] = record
-            elif isinstance(record, Schema):
-                schemas[record.id] = record
-            elif isinstance(record, Metadata):
-                if record.name == METADATA_NAME:
-                    metadata.update(record.metadata)
-            elif isinstance(record, Footer):
-                footer = True
-    except Exception as e:  # Past the magic, any failure is a cut: EndOfFile, a short
-        # record (struct.error), a broken chunk (CRC, zstd, lz4), a bad trailing magic.
-        error = f"{type(e).__name__}: {e}" if str(e) else type(e).__name__
-    truncated = error is not None or not footer
-    if truncated and error is None:
-        error = "no footer"
+    for record in records:
+        if isinstance(record, Message):
+            messages.setdefault(record.channel_id, []).append((record.log_time, record.data))
+        elif isinstance(record, Channel):
+            channels[record.id] = record
+        elif isinstance(record, Schema):
+            schemas[record.id] = record
+        elif isinstance(record, Metadata):
+            if record.name == METADATA_NAME:
+                metadata.update(record.metadata)
     # A message whose channel record was lost cannot be named: drop it.
     messages = {cid: items for cid, items in messages.items() if cid in channels}
     return Recording(
-        path, metadata, truncated, error if truncated else None, channels, schemas, messages
+        path, metadata, records.truncated, records.error, channels, schemas, messages
     )
+
+
+# --- Recovering a cut file ---------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class RecoverySummary:
+    """What ``RecoverRecording`` read and wrote.
+
+    Attributes:
+        input_path: The file read.
+        output_path: The complete MCAP file written.
+        truncated: True when the input was cut (no valid footer); False for a complete input,
+            which is rewritten all the same.
+        error: Why reading the input stopped, when ``truncated`` (e.g. "EndOfFile",
+            "no footer"); else None.
+        message_count: Messages written (every complete message of the input whose channel
+            is known).
+        topics: The topics of the channels written, sorted.
+        schema_count: Schemas written.
+        metadata_count: Metadata records written (every one, not only "mirage").
+        attachment_count: Attachment records written.
+        dropped_message_count: Complete messages left out because their channel record was
+            lost (0 for any file RecordingWriter wrote: a channel precedes its messages).
+    """
+
+    input_path: Path
+    output_path: Path
+    truncated: bool
+    error: str | None
+    message_count: int
+    topics: list[str]
+    schema_count: int
+    metadata_count: int
+    attachment_count: int
+    dropped_message_count: int
+
+
+def RecoverRecording(
+    in_path: str | Path, out_path: str | Path, *, chunk_size: int = CHUNK_SIZE
+) -> RecoverySummary:
+    """Rewrites a cut MCAP file (a killed writer's) as a complete one, with index and footer.
+
+    Every complete record of the input is read with the streaming reader, as
+    ``read_recording`` does, and written through mcap's ``Writer``: the header's profile and
+    library, the schemas, the channels (with their metadata), every metadata record and
+    attachment, and the messages in file order with their log time, publish time, sequence
+    and bytes unchanged. The output has chunk and message indexes, the summary (schemas,
+    channels, statistics, chunk/metadata/attachment indexes) and the footer, which
+    ``mcap.reader.make_reader`` and Foxglove need to seek. Schema and channel ids may be
+    renumbered (the writer numbers them from 1 in the order first seen). A channel whose
+    schema record was lost is written schemaless. A complete input is rewritten all the
+    same (``truncated`` False).
+
+    The output is written to a temporary file beside ``out_path`` and renamed onto it at the
+    end, so a failure leaves no half-written output.
+
+    Args:
+        in_path: The cut (or complete) MCAP file; it is only read.
+        out_path: The file to write (its folder must exist); an existing file is replaced,
+            unless it is ``in_path``.
+        chunk_size: Bytes of uncompressed messages per chunk of the output.
+
+    Raises:
+        RecordingError: ``out_path`` is ``in_path``; the input is missing, unreadable, empty
+            or not an MCAP file; the output cannot be written.
+    """
+    in_path, out_path = Path(in_path), Path(out_path)
+    if out_path.resolve() == in_path.resolve() or (
+        out_path.exists() and in_path.exists() and os.path.samefile(in_path, out_path)
+    ):
+        raise RecordingError(
+            f"mirage recover writes a new file: the output {out_path} is the input. "
+            "Give another output path (the input is left as it is)."
+        )
+    temporary = out_path.with_name(f".{out_path.name}.{os.getpid()}.partial")
+    with _OpenMcap(in_path) as source:
+        try:
+            with open(temporary, "wb") as file:
+                records = _CompleteRecords(source)
+                counts = _Rewrite(records, Writer(file, chunk_size=chunk_size))
+            os.replace(temporary, out_path)
+        except OSError as e:
+            raise RecordingError(f"Cannot write the recovered file {out_path}: {e}.") from e
+        finally:
+            temporary.unlink(missing_ok=True)
+    return RecoverySummary(
+        input_path=in_path,
+        output_path=out_path,
+        truncated=records.truncated,
+        error=records.error,
+        **counts,
+    )
+
+
+def _Rewrite(records: _CompleteRecords, writer: Writer) -> dict:
+    """Writes ``records`` through ``writer`` and finishes it; returns RecoverySummary's counts."""
+    schema_ids: dict[int, int] = {}  # Input id -> output id.
+    channel_ids: dict[int, int] = {}
+    topics: set[str] = set()
+    messages = metadata = attachments = dropped = 0
+    started = False
+    for record in records:
+        if not started:  # A header is the first record of an MCAP file that has one.
+            header = record if isinstance(record, Header) else Header("", "")
+            writer.start(profile=header.profile, library=header.library)
+            started = True
+            if isinstance(record, Header):
+                continue
+        if isinstance(record, Message):
+            channel_id = channel_ids.get(record.channel_id)
+            if channel_id is None:
+                dropped += 1
+                continue
+            writer.add_message(
+                channel_id,
+                log_time=record.log_time,
+                data=record.data,
+                publish_time=record.publish_time,
+                sequence=record.sequence,
+            )
+            messages += 1
+        elif isinstance(record, Schema):
+            # A schema or channel repeated (in later chunks, in the summary) is written once.
+            if record.id != 0 and record.id not in schema_ids:
+                schema_ids[record.id] = writer.register_schema(
+                    record.name, record.encoding, record.data
+                )
+        elif isinstance(record, Channel):
+            if record.id not in channel_ids:
+                channel_ids[record.id] = writer.register_channel(
+                    record.topic,
+                    record.message_encoding,
+                    schema_ids.get(record.schema_id, 0),
+                    dict(record.metadata),
+                )
+                topics.add(record.topic)
+        elif isinstance(record, Metadata):
+            writer.add_metadata(record.name, dict(record.metadata))
+            metadata += 1
+        elif isinstance(record, Attachment):
+            writer.add_attachment(
+                record.create_time, record.log_time, record.name, record.media_type, record.data
+            )
+            attachments += 1
+        # The rest (indexes, statistics, summary offsets, data end, footer) the writer makes.
+    if not started:  # Cut before the header: an empty, complete file.
+        writer.start(profile="", library=f"mirage_drake {__version__}")
+    writer.finish()
+    return {
+        "message_count": messages,
+        "topics": sorted(topics),
+        "schema_count": len(schema_ids),
+        "metadata_count": metadata,
+        "attachment_count": attachments,
+        "dropped_message_count": dropped,
+    }
