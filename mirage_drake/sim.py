@@ -21,7 +21,8 @@ from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from mirage_drake.metrics import HAND_SAMPLE_PERIOD, ComputeMetrics
+from mirage_drake.errors import RecordingError
+from mirage_drake.metrics import HAND_SAMPLE_PERIOD, ComputeMetrics, HandSamples
 from mirage_drake.models.scene import sample_cube_poses
 from mirage_drake.scenario import Scenario
 from mirage_drake.task import TaskLogic
@@ -34,11 +35,16 @@ PROMPT_GAP = 0.5  # s with no target between attempts (the operator sees the pro
 
 @dataclass
 class TaskRun:
-    """What a run produced: the summary, the events and the 10 Hz hand path."""
+    """What a run produced: the summary, the events and the 10 Hz hand samples."""
 
     summary: dict
     events: list[dict]
-    hand_positions: np.ndarray
+    hand: HandSamples
+
+    @property
+    def hand_positions(self) -> np.ndarray:
+        """(n, 3) m: the controller at 10 Hz through the whole run."""
+        return self.hand.positions
 
 
 class _Plant:
@@ -160,7 +166,9 @@ def RunTask(
     task = TaskLogic(cubes.names, blocks, np.random.default_rng(task_seed))
     placement_rng = np.random.default_rng(placement_seed)
     events: list[dict] = []
+    hand_times: list[float] = []
     hand: list[np.ndarray] = []
+    hand_supervised: list[bool] = []
     wall_start = time.perf_counter()
 
     def log(new_events):
@@ -168,7 +176,8 @@ def RunTask(
             events.append(event)
             if writer is not None:
                 writer.write("/task/events", event["time"], event)
-            say(_Describe(event, blocks))
+            if event["type"] != "attempt_start":  # The trial and attempt lines say enough.
+                say(_Describe(event, blocks))
         if meshcat is not None and task.target is not None:
             _ShowPrompt(meshcat, f"Block {task.block}/{blocks}, trial {task.trial}/"
                         f"{len(task.order)}: grasp the {task.target} cube")
@@ -177,12 +186,18 @@ def RunTask(
         simulator.AdvanceTo(root.get_time() + HAND_SAMPLE_PERIOD)
         message = teleop.GetOutputPort("operator_input").Eval(teleop_context)
         p = np.asarray(message.controller_position, dtype=float).copy()
+        now, mode = root.get_time(), supervised()
+        hand_times.append(now)
         hand.append(p)
+        hand_supervised.append(mode)
         if writer is not None:
-            writer.write("/task/hand_position", root.get_time(), {"position": p.tolist()})
+            # The sample carries its own time (the log time is rounded to nanoseconds), so
+            # `mirage metrics` finds it in the same attempt as the live run did.
+            writer.write("/task/hand_position", now,
+                         {"time": now, "position": p.tolist(), "supervised": mode})
 
     def supervised() -> bool:
-        return teleop.GetOutputPort("supervised").Eval(teleop_context)[0] > 0.5
+        return bool(teleop.GetOutputPort("supervised").Eval(teleop_context)[0] > 0.5)
 
     def tcp() -> np.ndarray:
         return teleop.GetOutputPort("X_RT_measured").Eval(teleop_context).translation().copy()
@@ -194,6 +209,7 @@ def RunTask(
         while task.target is not None and not (stop_when and stop_when()):
             target = cubes.names.index(task.target)
             target_port.FixValue(teleop_context, [float(target)])
+            log(task.StartAttempt(root.get_time()))
             trial_clock = root.get_time()
             while not supervised() and root.get_time() - trial_clock < max_trial_seconds:
                 step()
@@ -217,18 +233,24 @@ def RunTask(
             if not task.done:
                 _Pause(target_port, teleop_context, step)
     sim_time = root.get_time()
-    summary = ComputeMetrics(events, np.array(hand), sim_time, scenario.teleop.condition)
+    samples = HandSamples(np.array(hand_times), np.array(hand).reshape(-1, 3),
+                          np.array(hand_supervised, dtype=bool))
+    summary = ComputeMetrics(events, samples, sim_time, scenario.teleop.condition)
     summary["wall_time_s"] = time.perf_counter() - wall_start
     if writer is not None:
         writer.write("/task/summary", sim_time, summary)
         writer.close()
-    return TaskRun(summary, events, np.array(hand))
+    return TaskRun(summary, events, samples)
 
 
 def MetricsFromRecording(path: str) -> dict:
-    """The run summary recomputed from a recording's task events and 10 Hz hand path.
+    """The run summary recomputed from a recording's task events and 10 Hz hand samples.
 
     A recording cut short (a killed run) gives the summary of what it holds.
+
+    Raises:
+        RecordingError: The recording predates the attempts' prompts in ``/task/events`` and
+            the supervised flag in ``/task/hand_position`` (record it again).
     """
     from mirage_drake.recording import read_recording
 
@@ -238,10 +260,18 @@ def MetricsFromRecording(path: str) -> dict:
         return recording.messages(topic) if topic in recording.topics else []
 
     events = [message for _, message in messages("/task/events")]
-    hand = np.array([m["position"] for _, m in messages("/task/hand_position")])
+    samples = [m for _, m in messages("/task/hand_position")]
+    if (any(e["type"] == "attempt" and "start_time" not in e for e in events)
+            or any("supervised" not in m for m in samples)):
+        raise RecordingError(f"{path} was recorded before the metrics were timed per attempt "
+                             "and the hand path kept to direct shared control: it lacks the "
+                             "attempts' prompts or the supervised flag per hand sample. "
+                             "Record the run again with mirage sim --record.")
+    hand = HandSamples(np.array([m["time"] for m in samples], dtype=float),
+                       np.array([m["position"] for m in samples], dtype=float).reshape(-1, 3),
+                       np.array([m["supervised"] for m in samples], dtype=bool))
     ends = [e["time"] for e in events if e["type"] == "task_end"]
-    times = [t for t, _ in messages("/task/hand_position")]
-    sim_time = ends[-1] if ends else (times[-1] if times else 0.0)
+    sim_time = ends[-1] if ends else (float(hand.times[-1]) if len(hand.times) else 0.0)
     condition = recording.metadata.get("condition", "unknown")
     summary = ComputeMetrics(events, hand, sim_time, condition)
     final = messages("/task/summary")

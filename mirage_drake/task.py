@@ -5,7 +5,9 @@ cube); at most six attempts per block, then the next block. An attempt is one gr
 Its outcome comes from the plant (see ``mirage_drake.sim``): ``success`` (the target cube
 lifted at least 5 cm and held between the fingers for 0.5 s), ``wrong_cube``, ``miss``,
 ``drop`` or ``timeout`` (no decision within the trial time limit). A failed attempt keeps the
-trial's target; a success moves to the next trial.
+trial's target; a success moves to the next trial. An attempt starts at its prompt
+(``StartAttempt``: the target shown, the operator in direct shared control) and ends at its
+grasp decision; its outcome is recorded once the plant has judged the grasp.
 
 ``TaskLogic`` knows nothing of Drake: it turns outcomes into events, so it is tested on
 synthetic streams, and the metrics are computed from the same events.
@@ -28,9 +30,11 @@ class TaskLogic:
 
     Events (all have ``type``, ``time`` (s) and ``block`` (1-based)):
         ``block_start`` (``order``: cube names in grasp order), ``trial_start`` (``trial``,
-        ``target``), ``attempt`` (``trial``, ``target``, ``attempt`` (1-based in the block),
-        ``outcome``, ``grasped`` (the cube lifted, or None), ``decision_time``), ``block_end``
-        (``successes``, ``attempts``, ``perfect``, ``bad``), ``task_end``.
+        ``target``), ``attempt_start`` (the prompt of an attempt: ``trial``, ``target``,
+        ``attempt``), ``attempt`` (its outcome: ``trial``, ``target``, ``attempt`` (1-based in
+        the block), ``outcome``, ``grasped`` (the cube lifted, or None), ``start_time`` (its
+        prompt), ``decision_time`` (its grasp decision; a timeout's: the time limit)),
+        ``block_end`` (``successes``, ``attempts``, ``perfect``, ``bad``), ``task_end``.
     """
 
     cube_names: list[str]
@@ -44,6 +48,7 @@ class TaskLogic:
     successes: int = 0
     order: list[str] = field(default_factory=list)
     done: bool = False
+    attempt_start_time: float | None = None  # s: the running attempt's prompt, or None.
 
     @property
     def target(self) -> str | None:
@@ -67,18 +72,38 @@ class TaskLogic:
         return {"type": "trial_start", "time": time, "block": self.block, "trial": self.trial,
                 "target": self.target}
 
+    def StartAttempt(self, time: float) -> list[dict]:
+        """Starts an attempt at its prompt: the operator sees the target and is in control."""
+        if self.done or self.target is None:
+            raise RuntimeError("StartAttempt called with no trial running.")
+        if self.attempt_start_time is not None:
+            raise RuntimeError("StartAttempt called while an attempt is running.")
+        self.attempt_start_time = time
+        return [{"type": "attempt_start", "time": time, "block": self.block,
+                 "trial": self.trial, "target": self.target, "attempt": self.attempts + 1}]
+
     def RecordAttempt(self, time: float, outcome: str, grasped: str | None = None,
                       decision_time: float | None = None) -> list[dict]:
-        """Records one attempt's outcome and advances the trial or block as the rules say."""
+        """Records the running attempt's outcome; advances the trial or block as the rules say.
+
+        Args:
+            time: When the outcome was judged (s).
+            outcome: One of ``OUTCOMES``.
+            grasped: The cube lifted, if any.
+            decision_time: The grasp decision (s); None (a timeout): ``time``.
+        """
         if self.done or self.target is None:
             raise RuntimeError("RecordAttempt called with no trial running.")
+        if self.attempt_start_time is None:
+            raise RuntimeError("RecordAttempt called before StartAttempt.")
         if outcome not in OUTCOMES:
             raise ValueError(f"Unknown outcome '{outcome}'; expected one of {OUTCOMES}.")
         self.attempts += 1
         events = [{"type": "attempt", "time": time, "block": self.block, "trial": self.trial,
                    "target": self.target, "attempt": self.attempts, "outcome": outcome,
-                   "grasped": grasped,
+                   "grasped": grasped, "start_time": self.attempt_start_time,
                    "decision_time": time if decision_time is None else decision_time}]
+        self.attempt_start_time = None
         if outcome == "success":
             self.successes += 1
             self.trial += 1

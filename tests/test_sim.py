@@ -64,6 +64,26 @@ def test_recording_holds_every_modality(recorded_run):
     assert recording.metadata["condition"] == "baseline"
 
 
+def test_recording_marks_each_attempts_prompt_and_the_mode_of_each_hand_sample(recorded_run):
+    """What the metrics need: an attempt_start before each attempt, the flag on each sample."""
+    path, summary = recorded_run
+    recording = read_recording(path)
+    events = [m for _, m in recording.messages("/task/events")]
+    kinds = [e["type"] for e in events if e["type"] in ("attempt_start", "attempt")]
+    assert kinds == ["attempt_start", "attempt"] * summary["attempts"]
+    attempts = [e for e in events if e["type"] == "attempt"]
+    assert all(e["start_time"] < e["decision_time"] < e["time"] for e in attempts)
+    hand = [m for _, m in recording.messages("/task/hand_position")]
+    flags = [m["supervised"] for m in hand]
+    assert any(flags) and not all(flags)
+    # The sample at a grasp decision is the first supervised one of its attempt.
+    times = np.array([m["time"] for m in hand])
+    for e in attempts:
+        if e["outcome"] != "timeout":
+            at = int(np.argmin(np.abs(times - e["decision_time"])))
+            assert flags[at] and not flags[at - 1]
+
+
 def test_a_killed_run_leaves_a_readable_recording(tmp_path):
     """SIGKILL mid-run: the file reads up to its last moments and still gives metrics."""
     path = tmp_path / "killed.mcap"
