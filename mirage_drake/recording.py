@@ -779,9 +779,7 @@ def _Read(path: Path, records: _CompleteRecords) -> Recording:
                 metadata.update(record.metadata)
     # A message whose channel record was lost cannot be named: drop it.
     messages = {cid: items for cid, items in messages.items() if cid in channels}
-    return Recording(
-        path, metadata, records.truncated, records.error, channels, schemas, messages
-    )
+    return Recording(path, metadata, records.truncated, records.error, channels, schemas, messages)
 
 
 # --- Recovering a cut file ---------------------------------------------------------------
@@ -813,7 +811,7 @@ class RecoverySummary:
     truncated: bool
     error: str | None
     message_count: int
-    topics: list[str]
+    topics: tuple[str, ...]
     schema_count: int
     metadata_count: int
     attachment_count: int
@@ -933,7 +931,7 @@ def _Rewrite(records: _CompleteRecords, writer: Writer) -> dict:
     writer.finish()
     return {
         "message_count": messages,
-        "topics": sorted(topics),
+        "topics": tuple(sorted(topics)),
         "schema_count": len(schema_ids),
         "metadata_count": metadata,
         "attachment_count": attachments,
