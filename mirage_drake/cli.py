@@ -5,6 +5,7 @@
     mirage teleop   drive the robot from the Meshcat page (keyboard or gamepad)
     mirage sim      the tele-grasping task run by a simulated operator, with the metrics
     mirage metrics  the same metrics recomputed from a recording
+    mirage recover  rewrite a cut (killed) recording with the index and footer tools need
     mirage dataset  MMIPN samples from the simulated operator doing the task
     mirage train    train MMIPN on a dataset; mirage ablation, mirage evaluate: its figures
     mirage vr-client  stream a recording to a headset server (the network protocol)
@@ -156,8 +157,11 @@ def _run_in_real_time(simulator, duration) -> None:
         pass
 
 
-def _make_operator_source(args, scenario, meshcat):
-    """The operator source ``--source`` names (teleop and hardware share it)."""
+def _make_operator_source(args, scenario, meshcat, closing: contextlib.ExitStack):
+    """The operator source ``--source`` names (teleop and hardware share it).
+
+    Servers it starts are closed by ``closing``: explicitly, before the interpreter shuts down
+    (a connected headset would otherwise be closed by a finalizer at exit)."""
     from mirage_drake.teleop import HeadsetCalibration
 
     if args.source == "network":
@@ -167,8 +171,11 @@ def _make_operator_source(args, scenario, meshcat):
         if not args.token:
             raise MirageError("--source network needs --token: the shared secret the headset "
                               "app sends in its hello.")
-        source = NetworkOperatorSource(args.host, args.headset_port, token=args.token)
+        source = NetworkOperatorSource(args.host, args.headset_port, token=args.token,
+                                       control_lease_s=args.control_lease)
+        closing.callback(source.Close)
         page = WebXRPageServer(args.host)
+        closing.callback(page.Close)
         print(f"Headset server: {source.url} (protocol: docs/headset_protocol.md)")
         print(f"WebXR page: {page.page_url(source.url, args.token)}")
         return source
@@ -191,6 +198,8 @@ def _make_operator_source(args, scenario, meshcat):
 
 
 def _add_source_arguments(parser: argparse.ArgumentParser) -> None:
+    from mirage_drake.network.server import DEFAULT_CONTROL_LEASE_S
+
     parser.add_argument("--source", choices=("meshcat", "network", "replay"), default="meshcat",
                         help="keyboard/gamepad in the Meshcat page, a headset over the network "
                         "protocol, or a recorded session (--replay)")
@@ -201,6 +210,10 @@ def _add_source_arguments(parser: argparse.ArgumentParser) -> None:
                         help="--source network: interface to listen on (default: this machine)")
     parser.add_argument("--headset-port", type=int, default=0,
                         help="--source network: WebSocket port (default: a free one)")
+    parser.add_argument("--control-lease", type=float, default=DEFAULT_CONTROL_LEASE_S,
+                        metavar="SECONDS",
+                        help="--source network: a headset that sends no valid frame for this "
+                        f"long loses control and is closed (default: {DEFAULT_CONTROL_LEASE_S:g})")
 
 
 def _cmd_teleop(args) -> int:
@@ -211,14 +224,15 @@ def _cmd_teleop(args) -> int:
     scenario = _load_scenario(args)
     scenario.teleop.condition = args.condition
     meshcat = _make_meshcat(args)
-    source = _make_operator_source(args, scenario, meshcat)
-    diagram = MakeTeleopDiagram(scenario, meshcat, source)
-    simulator = Simulator(diagram)
-    simulator.Initialize()
-    print(f"Meshcat: {meshcat.web_url()}  (condition {args.condition}; Ctrl-C to stop)")
-    sys.stdout.flush()
-    with _replay_to_html(meshcat, args.html):
-        _run_in_real_time(simulator, args.duration)
+    with contextlib.ExitStack() as closing:
+        source = _make_operator_source(args, scenario, meshcat, closing)
+        diagram = MakeTeleopDiagram(scenario, meshcat, source)
+        simulator = Simulator(diagram)
+        simulator.Initialize()
+        print(f"Meshcat: {meshcat.web_url()}  (condition {args.condition}; Ctrl-C to stop)")
+        sys.stdout.flush()
+        with _replay_to_html(meshcat, args.html):
+            _run_in_real_time(simulator, args.duration)
     return 0
 
 
@@ -256,9 +270,10 @@ def _cmd_hardware(args) -> int:
     meshcat = _make_meshcat(args)
     print(f"mirage hardware: UR5e at {args.robot_ip}, condition {args.condition}, source "
           f"{args.source}", file=sys.stderr)
-    return RunHardwareSession(scenario, meshcat,
-                              lambda: _make_operator_source(args, scenario, meshcat),
-                              duration=args.duration)
+    with contextlib.ExitStack() as closing:
+        return RunHardwareSession(
+            scenario, meshcat, lambda: _make_operator_source(args, scenario, meshcat, closing),
+            duration=args.duration)
 
 
 SUMMARY_KEYS = ("condition", "blocks", "attempts", "successes", "success_rate", "perfect_blocks",
@@ -300,9 +315,30 @@ def _cmd_sim(args) -> int:
 
 
 def _cmd_metrics(args) -> int:
+    from mirage_drake.recording import read_recording
     from mirage_drake.sim import MetricsFromRecording
 
+    # MetricsFromRecording takes a path and reads the file again: a second read (about 0.5 s
+    # per 45 s block) for a warning that must not be missed.
+    recording = read_recording(args.recording)
+    if recording.truncated:
+        print(f"mirage metrics: warning: {args.recording} was cut ({recording.error}; its "
+              f"writer was killed?): these are the metrics of its first "
+              f"{recording.end_time():.1f} s. Tools that need the footer fail on it; run "
+              f"mirage recover {args.recording} OUT.mcap to write a complete copy.",
+              file=sys.stderr)
     _print_summary(MetricsFromRecording(str(args.recording)), args.json)
+    return 0
+
+
+def _cmd_recover(args) -> int:
+    from mirage_drake.recording import RecoverRecording
+
+    result = RecoverRecording(args.input, args.output)
+    state = f"was cut ({result.error})" if result.truncated else "was complete (not cut)"
+    topics = len(result.topics)
+    print(f"mirage recover: {args.input} {state}: recovered {result.message_count} messages "
+          f"on {topics} topic{'s' if topics != 1 else ''} into {args.output}")
     return 0
 
 
@@ -429,6 +465,14 @@ def build_parser() -> argparse.ArgumentParser:
     metrics.add_argument("recording", type=Path, help="an MCAP file from mirage sim --record")
     metrics.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     metrics.set_defaults(run=_cmd_metrics)
+
+    recover = commands.add_parser(
+        "recover", help="rewrite a cut (killed) recording with its index, summary and footer")
+    recover.add_argument("input", type=Path, metavar="IN.mcap",
+                         help="the cut recording (only read)")
+    recover.add_argument("output", type=Path, metavar="OUT.mcap",
+                         help="the complete copy to write (not IN.mcap)")
+    recover.set_defaults(run=_cmd_recover)
 
     dataset = commands.add_parser("dataset", help="MMIPN samples from the simulated operator")
     dataset.add_argument("--subjects", type=int, default=3, help="operator participants")

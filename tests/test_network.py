@@ -3,16 +3,24 @@
 Everything runs on 127.0.0.1 with ephemeral ports; every wait has a deadline.
 """
 
+import base64
 import math
+import os
+import queue
 import shutil
+import socket
+import subprocess
+import sys
 import threading
 import time
+from urllib.parse import urlparse
 
 import msgpack
 import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from polling import wait_until
 from pydrake.systems.analysis import Simulator
 
 from mirage_drake.errors import NetworkError
@@ -26,15 +34,6 @@ from mirage_drake.teleop import MakeTeleopDiagram
 
 TOKEN = "test-token"
 HAND_START = np.array([0.0, 1.2, 0.3])
-
-
-def wait_until(predicate, timeout_s=3.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.005)
-    return predicate()
 
 
 @pytest.fixture
@@ -176,6 +175,181 @@ def test_second_controlling_client_is_refused_while_the_first_is_connected(sourc
     first.close()
     assert wait_until(lambda: not source.server.IsConnected())
     HeadsetClient(source.url, TOKEN).close()
+
+
+# --- Control lease and keepalive ------------------------------------------------------------
+
+LEASE_S = 1.5  # A short lease keeps the tests quick; the bounds below leave room for load.
+MARGIN_S = 15.0  # A loaded machine may deliver late; waits end on the condition, not on this.
+
+
+def test_silent_controller_loses_control_after_the_lease_and_another_may_connect():
+    """One valid frame, then silence with the socket open: within the lease (+ margin) the
+    client is told why in a revoked message and closed, the grip is released, and a second
+    headset can take control."""
+    dut = NetworkOperatorSource(token=TOKEN, stale_after_s=0.3, control_lease_s=LEASE_S)
+    try:
+        simulator = Simulator(dut)
+        simulator.Initialize()
+        first = HeadsetClient(dut.url, TOKEN)
+        assert first.welcome["control_lease_s"] == LEASE_S
+        first.send(frame(grip=True))
+        assert wait_until(lambda: dut.server.Latest() is not None)
+        arrival_s = dut.server.Latest().arrival_s
+        assert wait_until(lambda: not first.connected, LEASE_S + MARGIN_S)
+        assert time.monotonic() - arrival_s >= LEASE_S  # Not before the lease ran out.
+        assert "control lease expired" in first.revoked_reason
+        assert f"{LEASE_S:g} s" in first.revoked_reason
+        assert dut.server.RevokedCount() == 1 and not dut.server.IsConnected()
+        message, stale, _ = _sample(simulator, dut)
+        assert not message.grip and stale == 1  # Released as for any disconnect.
+        with pytest.raises(NetworkError, match="revoked control: control lease expired"):
+            first.send(frame(grip=True))
+        first.close()
+        with HeadsetClient(dut.url, TOKEN) as second:  # Control is free again.
+            second.send(frame(grip=True))
+            assert wait_until(lambda: dut.server.Latest().connection_id
+                              == dut.server.ControllerId() != 0)
+            assert _sample(simulator, dut)[0].grip
+    finally:
+        dut.Close()
+
+
+def test_only_valid_frames_renew_the_lease():
+    """A client streaming valid frames keeps control past the lease; garbage (malformed,
+    non-finite, repeated seq) does not renew it, so such a client is revoked."""
+    dut = NetworkOperatorSource(token=TOKEN, control_lease_s=LEASE_S)
+    try:
+        with HeadsetClient(dut.url, TOKEN) as client:
+            start = time.monotonic()
+            while time.monotonic() - start < 2 * LEASE_S:  # Valid frames at 50 Hz.
+                client.send(frame())
+                time.sleep(0.02)
+            assert client.connected and dut.server.RevokedCount() == 0
+            nan = dict(protocol.input_message(10**6, frame(), t=0),
+                       controller_position=[math.nan, 0, 0])
+            repeated = protocol.encode_message(protocol.input_message(client.seq, frame(), t=0))
+
+            def revoked():
+                for data in (b"\xc1 garbage", msgpack.packb(nan), repeated):
+                    try:
+                        client.send_raw(data)
+                    except NetworkError:
+                        pass
+                return not client.connected
+
+            assert wait_until(revoked, LEASE_S + MARGIN_S, interval=0.02)
+            assert "control lease expired" in client.revoked_reason
+            assert dut.server.PacketsDropped() > 0
+    finally:
+        dut.Close()
+
+
+def _raw_websocket(url: str) -> socket.socket:
+    """A TCP socket that has done the WebSocket opening handshake, and nothing more: it never
+    reads again, so it never answers a ping (a peer whose side of the link is gone)."""
+    address = urlparse(url)
+    link = socket.create_connection((address.hostname, address.port), timeout=10)
+    key = base64.b64encode(os.urandom(16)).decode()
+    link.sendall((f"GET / HTTP/1.1\r\nHost: {address.netloc}\r\nUpgrade: websocket\r\n"
+                  f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
+                  "Sec-WebSocket-Version: 13\r\n\r\n").encode())
+    response = b""
+    while b"\r\n\r\n" not in response:
+        chunk = link.recv(4096)
+        assert chunk, "the server closed the link during the handshake"
+        response += chunk
+    assert response.startswith(b"HTTP/1.1 101"), response
+    return link
+
+
+def _client_frame(payload: bytes) -> bytes:
+    """One masked binary WebSocket frame (RFC 6455 5.2), as a client must send it."""
+    assert len(payload) < 65536
+    header = bytes([0x82, 0x80 | 126]) + len(payload).to_bytes(2, "big")
+    mask = os.urandom(4)
+    return header + mask + bytes(b ^ mask[i % 4] for i, b in enumerate(payload))
+
+
+def test_keepalive_closes_a_link_that_never_answers_pings():
+    """A raw socket that did the handshake and streams valid frames but never reads (so never
+    answers a ping): the keepalive closes it although its lease stays fresh."""
+    dut = NetworkOperatorSource(token=TOKEN, control_lease_s=600.0, keepalive_interval_s=0.2,
+                                keepalive_timeout_s=1.0)
+    link = _raw_websocket(dut.url)
+    try:
+        link.sendall(_client_frame(protocol.encode_message(
+            protocol.hello_message(TOKEN, "half-open"))))
+        assert wait_until(dut.server.IsConnected, MARGIN_S)
+        seq = 0
+
+        def closed_by_the_server():
+            nonlocal seq
+            seq += 1
+            try:
+                link.sendall(_client_frame(protocol.encode_message(
+                    protocol.input_message(seq, frame(grip=True), t=0))))
+            except OSError:  # The server has closed the socket.
+                pass
+            return not dut.server.IsConnected()
+
+        assert wait_until(closed_by_the_server, 30.0, interval=0.05)
+        assert dut.server.Latest().seq > 1 and dut.server.RevokedCount() == 0  # Not the lease.
+        link.settimeout(MARGIN_S)  # The server's side of the TCP link is closed: EOF.
+        try:
+            while link.recv(65536):
+                pass
+        except ConnectionResetError:
+            pass
+    finally:
+        link.close()
+        dut.Close()
+
+
+def test_teleop_over_the_network_exits_cleanly_with_a_headset_still_connected(tmp_path):
+    """`mirage teleop --source network --duration 3` with a headset streaming to the end:
+    exit 0 and nothing on stderr about a RuntimeError or a traceback (the server is closed
+    before the interpreter shuts down)."""
+    stderr_path = tmp_path / "stderr.txt"
+    with open(stderr_path, "w") as stderr:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "mirage_drake", "teleop", "--source", "network", "--token",
+             TOKEN, "--duration", "3"], stdout=subprocess.PIPE, stderr=stderr, text=True,
+            env=dict(os.environ, PYTHONUNBUFFERED="1"))
+    lines: queue.Queue = queue.Queue()
+    reader = threading.Thread(target=lambda: [lines.put(line) for line in process.stdout],
+                              daemon=True)
+    reader.start()
+    try:
+        deadline = time.monotonic() + 180.0  # Loading Drake on a busy machine is slow.
+        url = None
+        while url is None:
+            line = lines.get(timeout=max(0.1, deadline - time.monotonic()))
+            if line.startswith("Headset server: "):
+                url = line.split()[2]
+        stop, errors = threading.Event(), []
+
+        def stream():
+            try:
+                with HeadsetClient(url, TOKEN) as client:
+                    while not stop.is_set():
+                        client.send(frame())
+                        time.sleep(1 / 30)
+            except NetworkError as e:  # The server closed at the end of --duration.
+                errors.append(str(e))
+
+        thread = threading.Thread(target=stream, daemon=True)
+        thread.start()
+        assert process.wait(timeout=180.0) == 0, stderr_path.read_text()
+        thread.join(timeout=10.0)
+        stop.set()
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    err = stderr_path.read_text()
+    assert "RuntimeError" not in err and "Traceback" not in err, err
+    assert len(errors) == 1 and "closed the connection" in errors[0], errors  # Still in control.
 
 
 def _sample(simulator, dut):

@@ -2,6 +2,8 @@
 
 ``mirage vr-client --replay FILE.mcap --url ws://127.0.0.1:PORT --token T`` plays a session
 log's ``/operator/input`` frames to a running ``NetworkOperatorSource`` at their recorded rate.
+A server that revokes control (its lease expired: no valid frame for ``control_lease_s``) makes
+it stop with one line that gives the server's reason.
 """
 
 from __future__ import annotations
@@ -27,13 +29,18 @@ from mirage_drake.operator_input import OperatorInput
 
 CONNECT_TIMEOUT_S = 5.0
 MAX_SERVER_MESSAGE_BYTES = 64 * 1024
+KEEPALIVE_INTERVAL_S = 2.0  # s between pings to the server (a dead server link is closed).
+KEEPALIVE_TIMEOUT_S = 5.0  # s to wait for the server's pong.
+REASON_WAIT_S = 1.0  # s to wait for a revoked message still in flight when a send fails.
 
 
 class HeadsetClient:
     """A controlling client: connects, says hello, sends frames with increasing seq.
 
     A background thread receives the server's ``state`` messages; ``latest_state`` is the
-    newest one (None before the first).
+    newest one (None before the first). When the server revokes control (``revoked``, e.g. the
+    lease expired), ``revoked_reason`` says why and the next ``send`` raises a NetworkError
+    that gives it.
 
     Raises (from the constructor):
         NetworkError: The server is unreachable, is not a headset server, or refused the hello
@@ -46,7 +53,8 @@ class HeadsetClient:
         try:
             self._connection: ClientConnection = connect(
                 url, open_timeout=timeout_s, close_timeout=1.0, compression=None,
-                max_size=MAX_SERVER_MESSAGE_BYTES, ping_interval=None,
+                max_size=MAX_SERVER_MESSAGE_BYTES, ping_interval=KEEPALIVE_INTERVAL_S,
+                ping_timeout=KEEPALIVE_TIMEOUT_S,
                 legacy=True)  # A plain connection, closed by close() (websockets 17 API).
         except (OSError, TimeoutError, InvalidHandshake, InvalidURI) as e:
             raise NetworkError(f"Cannot connect to the headset server at {url}: "
@@ -75,6 +83,7 @@ class HeadsetClient:
         self._seq = 0
         self._lock = threading.Lock()
         self._latest_state: dict | None = None
+        self._revoked_reason: str | None = None
         self._receiver = threading.Thread(target=self._Receive, daemon=True,
                                           name="HeadsetClient receiver")
         self._receiver.start()
@@ -83,6 +92,17 @@ class HeadsetClient:
     def latest_state(self) -> dict | None:
         with self._lock:
             return self._latest_state
+
+    @property
+    def revoked_reason(self) -> str | None:
+        """The server's reason when it revoked control (None while in control)."""
+        with self._lock:
+            return self._revoked_reason
+
+    @property
+    def connected(self) -> bool:
+        """Whether the connection is still open (False once the server closed it)."""
+        return self._receiver.is_alive()
 
     @property
     def seq(self) -> int:
@@ -104,6 +124,11 @@ class HeadsetClient:
         try:
             self._connection.send(data)
         except ConnectionClosed as e:
+            self._receiver.join(timeout=REASON_WAIT_S)  # A revoked message may be in flight.
+            reason = self.revoked_reason
+            if reason is not None:
+                raise NetworkError(f"The headset server at {self.url} revoked control: "
+                                   f"{reason}; connect again to take control.") from e
             raise NetworkError(f"The headset server at {self.url} closed the connection: "
                                f"{e}.") from e
 
@@ -124,6 +149,9 @@ class HeadsetClient:
                 if error is None and message["type"] == "state":
                     with self._lock:
                         self._latest_state = message
+                elif error is None and message["type"] == "revoked":
+                    with self._lock:
+                        self._revoked_reason = message["reason"]
         except ConnectionClosed:
             pass
 

@@ -2,8 +2,9 @@
 
 Every message is one binary WebSocket frame holding one msgpack map with ``v`` (the protocol
 version, an int, = ``PROTOCOL_VERSION``) and ``type``. Client to server: ``hello``, ``input``.
-Server to client: ``welcome``, ``refused``, ``state``. Units are SI (m, s, rad); poses and gaze
-are in the headset frame {H} as Unity gives it (left-handed, y up), quaternions (w, x, y, z).
+Server to client: ``welcome``, ``refused``, ``state``, ``revoked``. Units are SI (m, s, rad);
+poses and gaze are in the headset frame {H} as Unity gives it (left-handed, y up), quaternions
+(w, x, y, z).
 
 ``decode_message`` checks everything a message may carry (types, sizes, finiteness, ranges) and
 raises ``ProtocolError`` for anything else; ``safe_decode`` never raises. A decoded ``input``
@@ -31,7 +32,7 @@ MAX_UNIT_NORM = 1e3
 MAX_STRING_CHARS = 256  # Token, client name, reason, prompt.
 
 CLIENT_TYPES = ("hello", "input")
-SERVER_TYPES = ("welcome", "refused", "state")
+SERVER_TYPES = ("welcome", "refused", "state", "revoked")
 ROLES = ("control",)
 
 VECTOR_FIELDS = {  # input field -> length; all finite numbers.
@@ -86,6 +87,15 @@ def welcome_message(**limits: Any) -> dict:
 def refused_message(reason: str) -> dict:
     """Server -> client: the hello was refused (the server then closes the connection)."""
     return {"v": PROTOCOL_VERSION, "type": "refused", "reason": str(reason)}
+
+
+def revoked_message(reason: str, control_lease_s: float | None = None) -> dict:
+    """Server -> client: the client lost control (e.g. its lease expired); the server then
+    closes the connection. ``control_lease_s`` is the lease (s) when that was the cause."""
+    message = {"v": PROTOCOL_VERSION, "type": "revoked", "reason": str(reason)}
+    if control_lease_s is not None:
+        message["control_lease_s"] = float(control_lease_s)
+    return message
 
 
 def input_message(seq: int, frame: OperatorInput, t: float | None = None) -> dict:
@@ -179,7 +189,8 @@ def _decode_hello(message: dict) -> dict:
 
 def _decode_welcome(message: dict) -> dict:
     decoded = {"v": PROTOCOL_VERSION, "type": "welcome"}
-    for key in ("max_rate_hz", "max_message_bytes", "stale_after_s", "state_rate_hz"):
+    for key in ("max_rate_hz", "max_message_bytes", "stale_after_s", "state_rate_hz",
+                "control_lease_s", "keepalive_interval_s", "keepalive_timeout_s"):
         if key in message:
             decoded[key] = _finite(message, key)
     return decoded
@@ -188,6 +199,14 @@ def _decode_welcome(message: dict) -> dict:
 def _decode_refused(message: dict) -> dict:
     return {"v": PROTOCOL_VERSION, "type": "refused",
             "reason": _string(message, "reason", default="no reason given")}
+
+
+def _decode_revoked(message: dict) -> dict:
+    decoded = {"v": PROTOCOL_VERSION, "type": "revoked",
+               "reason": _string(message, "reason", default="no reason given")}
+    if "control_lease_s" in message:
+        decoded["control_lease_s"] = _finite(message, "control_lease_s")
+    return decoded
 
 
 def _decode_input(message: dict) -> dict:
@@ -228,7 +247,7 @@ def _decode_state(message: dict) -> dict:
 
 
 _DECODERS = {"hello": _decode_hello, "welcome": _decode_welcome, "refused": _decode_refused,
-             "input": _decode_input, "state": _decode_state}
+             "revoked": _decode_revoked, "input": _decode_input, "state": _decode_state}
 
 
 def _is_int(value: Any) -> bool:

@@ -4,14 +4,25 @@ The server never touches Drake: received frames go into a thread-safe latest-fra
 Drake system samples (``NetworkOperatorSource``), and state messages come from a slot that the
 system fills from a publish event; a sender thread per connection sends the newest one, so a
 slow client never blocks the simulation.
+
+Control is a lease: the controlling client keeps it only while it sends valid ``input``
+frames; after ``control_lease_s`` without one it gets a ``revoked`` message and is closed, and
+another headset may connect. WebSocket keepalive pings (``keepalive_interval_s``,
+``keepalive_timeout_s``) close a TCP link whose peer is gone without a FIN.
 """
 
 from __future__ import annotations
 
+# websockets' Server.shutdown() uses a ThreadPoolExecutor, whose module registers an exit hook
+# when it is first imported; imported during interpreter shutdown (a server closed by a
+# finalizer at exit) that raises "RuntimeError: can't register atexit after shutdown". Importing
+# it here keeps even that late close clean (the CLI closes its server explicitly anyway).
+import concurrent.futures.thread  # noqa: F401
 import hmac
 import http.server
 import importlib.resources
 import logging
+import socket
 import threading
 import time
 from collections import Counter
@@ -27,6 +38,7 @@ from mirage_drake.network.protocol import (
     encode_message,
     input_to_operator_input,
     refused_message,
+    revoked_message,
     safe_decode,
     welcome_message,
 )
@@ -37,6 +49,12 @@ HELLO_TIMEOUT_S = 2.0  # A connection that sends no hello within this is closed.
 LOG_INTERVAL_S = 1.0  # At most one log line per drop reason per interval.
 RATE_BURST_S = 0.1  # The rate cap allows bursts of max_rate_hz * RATE_BURST_S messages.
 FRAME_LIMIT_FACTOR = 4  # WebSocket frames beyond this x max_message_bytes close the connection.
+DEFAULT_CONTROL_LEASE_S = 3.0  # s without a valid input frame after which control is revoked.
+DEFAULT_KEEPALIVE_INTERVAL_S = 2.0  # s between WebSocket keepalive pings.
+DEFAULT_KEEPALIVE_TIMEOUT_S = 5.0  # s to wait for the pong before the link is closed as dead.
+LEASE_STALL_S = 0.25  # s: a lease timer that fires this late means this process stalled (frames
+# may wait unread in the socket), so the server looks again for this long before revoking.
+CLOSE_TIMEOUT_S = 2.0  # s for a peer to answer the closing handshake before the socket drops.
 DROP_KINDS = ("malformed", "oversized", "version", "invalid", "out_of_order", "rate",
               "unexpected")
 
@@ -99,27 +117,46 @@ class HeadsetServer:
         token: The shared secret the client's hello must carry (compared in constant time).
         max_message_bytes: Larger messages are dropped and counted.
         max_rate_hz: Messages beyond this rate (token bucket, bursts of 0.1 s) are dropped.
+        stale_after_s: Sent in the welcome (the source releases the grip after it, s).
+        state_rate_hz: Sent in the welcome (the rate of state messages, Hz).
+        control_lease_s: The controlling client loses control after this many seconds (wall
+            time, > 0) without a valid input frame, counted from its welcome: it is sent a
+            ``revoked`` message and closed, and another client may connect.
+        keepalive_interval_s: Seconds between WebSocket pings to every connection (> 0).
+        keepalive_timeout_s: Seconds to wait for the pong (> 0); without it the connection is
+            closed as a dead link.
 
     Raises:
-        NetworkError: Empty token, or the address cannot be bound.
+        NetworkError: Empty token, a bad limit, or the address cannot be bound.
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0, *, token: str,
                  max_message_bytes: int = 4096, max_rate_hz: float = 200.0,
-                 stale_after_s: float = 0.25, state_rate_hz: float = 30.0):
+                 stale_after_s: float = 0.25, state_rate_hz: float = 30.0,
+                 control_lease_s: float = DEFAULT_CONTROL_LEASE_S,
+                 keepalive_interval_s: float = DEFAULT_KEEPALIVE_INTERVAL_S,
+                 keepalive_timeout_s: float = DEFAULT_KEEPALIVE_TIMEOUT_S):
         if not isinstance(token, str) or not token:
             raise NetworkError("HeadsetServer needs a non-empty shared token (token=...).")
         if max_message_bytes < 256 or max_rate_hz <= 0:
             raise NetworkError(
                 f"max_message_bytes must be >= 256 and max_rate_hz > 0; got "
                 f"{max_message_bytes}, {max_rate_hz}.")
+        if not (control_lease_s > 0 and keepalive_interval_s > 0 and keepalive_timeout_s > 0):
+            raise NetworkError(
+                "control_lease_s, keepalive_interval_s and keepalive_timeout_s must be > 0 s; "
+                f"got {control_lease_s}, {keepalive_interval_s}, {keepalive_timeout_s}.")
         self._token = token.encode()
         self._max_message_bytes = int(max_message_bytes)
         self._max_rate_hz = float(max_rate_hz)
+        self._control_lease_s = float(control_lease_s)
         self._limits = {"max_rate_hz": float(max_rate_hz),
                         "max_message_bytes": int(max_message_bytes),
                         "stale_after_s": float(stale_after_s),
-                        "state_rate_hz": float(state_rate_hz)}
+                        "state_rate_hz": float(state_rate_hz),
+                        "control_lease_s": self._control_lease_s,
+                        "keepalive_interval_s": float(keepalive_interval_s),
+                        "keepalive_timeout_s": float(keepalive_timeout_s)}
         self._lock = threading.Lock()
         self._latest: Received | None = None
         self._dropped: Counter = Counter()
@@ -127,6 +164,7 @@ class HeadsetServer:
         self._controller_id = 0
         self._next_id = 0
         self._refused = 0
+        self._revoked = 0
         self._state_bytes: bytes | None = None
         self._state_serial = 0
         self._state_ready = threading.Condition(self._lock)
@@ -136,7 +174,8 @@ class HeadsetServer:
             self._server: Server = serve(
                 self._Handle, host, port, compression=None,
                 max_size=FRAME_LIMIT_FACTOR * self._max_message_bytes, max_queue=64,
-                open_timeout=HELLO_TIMEOUT_S, ping_interval=None,
+                open_timeout=HELLO_TIMEOUT_S, ping_interval=float(keepalive_interval_s),
+                ping_timeout=float(keepalive_timeout_s), close_timeout=CLOSE_TIMEOUT_S,
                 logger=logging.getLogger(f"{__name__}.websockets"))
         except OSError as e:
             raise NetworkError(f"Cannot serve the headset on {host}:{port}: {e}.") from e
@@ -185,6 +224,11 @@ class HeadsetServer:
         with self._lock:
             return self._refused
 
+    def RevokedCount(self) -> int:
+        """Controllers whose lease expired so far (each was sent ``revoked`` and closed)."""
+        with self._lock:
+            return self._revoked
+
     def PublishState(self, message: dict) -> None:
         """Queues a state message for the controlling client (the newest replaces older)."""
         data = encode_message(message)
@@ -194,7 +238,8 @@ class HeadsetServer:
             self._state_ready.notify_all()
 
     def Close(self) -> None:
-        """Closes every connection and the listening socket; idempotent."""
+        """Closes every connection (close code 1001) and the listening socket, and waits for
+        the connection threads to end; idempotent. Call it before the interpreter exits."""
         with self._state_ready:
             if self._closed:
                 return
@@ -250,19 +295,60 @@ class HeadsetServer:
         try:
             connection.send(encode_message(welcome_message(**self._limits)))
             sender.start()
-            self._Receive(connection, connection_id)
+            if not self._Receive(connection, connection_id):
+                self._Revoke(connection, hello["client"])
         except ConnectionClosed:
             pass
         finally:
-            with self._state_ready:
-                self._controller = None
-                self._state_ready.notify_all()
+            self._Release(connection)
             LOGGER.info("headset %r disconnected", hello["client"])
 
-    def _Receive(self, connection: ServerConnection, connection_id: int) -> None:
+    def _Release(self, connection: ServerConnection) -> None:
+        """Gives up control if ``connection`` holds it (its state sender then stops)."""
+        with self._state_ready:
+            if self._controller is connection:  # A later controller keeps its control.
+                self._controller = None
+            self._state_ready.notify_all()
+
+    def _Revoke(self, connection: ServerConnection, client: str) -> None:
+        """The lease expired: release control first (another client may connect at once),
+        then tell the client why and close."""
+        with self._lock:
+            self._revoked += 1
+        self._Release(connection)
+        reason = (f"control lease expired: no valid input frame for "
+                  f"{self._control_lease_s:g} s (control_lease_s)")
+        LOGGER.warning("headset %r from %s: %s; closing", client, connection.remote_address,
+                       reason)
+        # A peer that stopped reading can leave a send blocked on a full TCP buffer (holding the
+        # connection's lock); past the close timeout the socket is shut down under it.
+        watchdog = threading.Timer(2 * CLOSE_TIMEOUT_S, _Abort, args=(connection,))
+        watchdog.daemon = True
+        watchdog.start()
+        try:
+            connection.send(encode_message(revoked_message(reason, self._control_lease_s)))
+            connection.close(code=1008, reason="control lease expired")
+        except ConnectionClosed:
+            pass
+        finally:
+            watchdog.cancel()
+
+    def _Receive(self, connection: ServerConnection, connection_id: int) -> bool:
+        """Takes frames until the client closes (True) or its lease expires (False)."""
         bucket = _TokenBucket(self._max_rate_hz)
         last_seq = -1
-        for data in connection:
+        lease_end = time.monotonic() + self._control_lease_s
+        while True:
+            try:
+                data = connection.recv(timeout=max(0.0, lease_end - time.monotonic()))
+            except TimeoutError:
+                now = time.monotonic()
+                if now - lease_end > LEASE_STALL_S:  # Woke late: read what arrived meanwhile.
+                    lease_end = now + LEASE_STALL_S
+                    continue
+                return False
+            except ConnectionClosed:
+                return True
             if not bucket.take():
                 self._Drop("rate", f"more than {self._max_rate_hz:g} messages/s")
                 continue
@@ -286,8 +372,10 @@ class HeadsetServer:
                 self._Drop("invalid", "non-finite frame")
                 continue
             last_seq = message["seq"]
+            now = time.monotonic()
+            lease_end = now + self._control_lease_s  # Only a valid frame renews the lease.
             with self._lock:
-                self._latest = Received(frame, last_seq, time.monotonic(), connection_id)
+                self._latest = Received(frame, last_seq, now, connection_id)
 
     def _SendStates(self, connection: ServerConnection) -> None:
         serial = 0  # The newest state so far goes out at once (serials start at 1).
@@ -303,6 +391,14 @@ class HeadsetServer:
                 connection.send(data)
             except ConnectionClosed:
                 return
+
+
+def _Abort(connection: ServerConnection) -> None:
+    """Shuts the connection's socket down, waking any thread blocked on it."""
+    try:
+        connection.socket.shutdown(socket.SHUT_RDWR)
+    except OSError:  # Already closed.
+        pass
 
 
 class WebXRPageServer:

@@ -12,7 +12,12 @@ from pydrake.systems.framework import LeafSystem
 
 from mirage_drake.errors import NetworkError
 from mirage_drake.network.protocol import state_message
-from mirage_drake.network.server import HeadsetServer
+from mirage_drake.network.server import (
+    DEFAULT_CONTROL_LEASE_S,
+    DEFAULT_KEEPALIVE_INTERVAL_S,
+    DEFAULT_KEEPALIVE_TIMEOUT_S,
+    HeadsetServer,
+)
 from mirage_drake.operator_input import OperatorInput
 
 
@@ -30,6 +35,11 @@ class NetworkOperatorSource(LeafSystem):
     disconnected, the source outputs the last frame with ``grip`` and ``button_a`` False, so
     the clutch disengages and the robot holds. Before the first frame it outputs
     ``OperatorInput(tracking_valid=False)``, released.
+
+    Control lease: a controlling client that sends no valid frame for ``control_lease_s`` (wall
+    time) is sent a ``revoked`` message and closed, so a silent or half-open headset cannot
+    keep others out; the grip is released as for any disconnect. WebSocket keepalive pings
+    close a link whose peer is gone.
 
     Dropped, never output: duplicate or out-of-order frames (seq <= the last seq), malformed,
     oversized, wrong-version, non-finite or out-of-range messages, and messages beyond the
@@ -49,13 +59,17 @@ class NetworkOperatorSource(LeafSystem):
         output ``stale`` (1): 1 while the stream is stale (or never started).
         output ``connected`` (1): 1 while a controlling client is connected.
 
-    Call ``Close()`` to stop the server (it is also stopped when the system is collected).
+    Call ``Close()`` to stop the server before the program ends (it is also stopped when the
+    system is collected).
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0, *, token: str,
                  stale_after_s: float = 0.25, max_message_bytes: int = 4096,
                  max_rate_hz: float = 200.0, period: float = 1.0 / 90.0,
-                 state_period: float = 1.0 / 30.0):
+                 state_period: float = 1.0 / 30.0,
+                 control_lease_s: float = DEFAULT_CONTROL_LEASE_S,
+                 keepalive_interval_s: float = DEFAULT_KEEPALIVE_INTERVAL_S,
+                 keepalive_timeout_s: float = DEFAULT_KEEPALIVE_TIMEOUT_S):
         """
         Args:
             host: Interface to bind (127.0.0.1: this machine only).
@@ -66,6 +80,11 @@ class NetworkOperatorSource(LeafSystem):
             max_rate_hz: Messages beyond this rate are dropped and counted.
             period: Sampling period of the latest frame (s, simulation time).
             state_period: Period of the state messages sent back (s, simulation time).
+            control_lease_s: Wall seconds without a valid frame after which the controlling
+                client loses control and is closed (> 0; default 3 s).
+            keepalive_interval_s: Wall seconds between WebSocket keepalive pings (> 0).
+            keepalive_timeout_s: Wall seconds to wait for a pong before the link is closed as
+                dead (> 0).
 
         Raises:
             NetworkError: Bad arguments, or the port cannot be bound.
@@ -79,7 +98,10 @@ class NetworkOperatorSource(LeafSystem):
         self._server = HeadsetServer(host, port, token=token,
                                      max_message_bytes=max_message_bytes,
                                      max_rate_hz=max_rate_hz, stale_after_s=stale_after_s,
-                                     state_rate_hz=1.0 / state_period)
+                                     state_rate_hz=1.0 / state_period,
+                                     control_lease_s=control_lease_s,
+                                     keepalive_interval_s=keepalive_interval_s,
+                                     keepalive_timeout_s=keepalive_timeout_s)
         self._finalizer = weakref.finalize(self, self._server.Close)
         self._frame_state = self.DeclareAbstractState(
             AbstractValue.Make(OperatorInput(tracking_valid=False)))
