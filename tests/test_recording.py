@@ -11,14 +11,19 @@ from dataclasses import fields, replace
 
 import numpy as np
 import pytest
-from mcap.exceptions import McapError
+from mcap.exceptions import McapError, RecordLengthLimitExceeded
 from mcap.reader import make_reader
+from mcap.records import Channel as McapChannel
+from mcap.records import Message as McapMessage
+from mcap.stream_reader import StreamReader
+from mcap.writer import Writer
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
+from mirage_drake.cli import main
 from mirage_drake.errors import RecordingError
 from mirage_drake.operator_input import OperatorInput
 from mirage_drake.recording import (
@@ -27,6 +32,7 @@ from mirage_drake.recording import (
     OPERATOR_INPUT_SCHEMA,
     POSE_SCHEMA,
     RecordingWriter,
+    RecoverRecording,
     decode_compressed_image,
     decode_object_positions,
     decode_operator_input,
@@ -187,7 +193,8 @@ KILLED_WRITER = textwrap.dedent("""
     start, i = time.monotonic(), 0
     while sys.argv[2] == "steady" or i < 10:  # 200 messages per second.
         writer.write("/counter", i * 0.005,
-                     {"i": i, "wall": time.time(), "payload": [i * 0.5] * 8})
+                     {"i": i, "wall": time.time(), "payload": [i * 0.5] * 8},
+                     {"title": "test.Counter", "type": "object"})
         i += 1
         time.sleep(max(0.0, start + i * 0.005 - time.monotonic()))
     print("idle", flush=True)
@@ -251,6 +258,199 @@ def test_killed_idle_writer_has_flushed_everything_it_wrote(tmp_path):
     recording = read_recording(path)
     assert recording.truncated
     assert len(_assert_intact_counter(recording)) == 10
+
+
+def _streamed_messages(path) -> list:
+    """(topic, log time, publish time, sequence, bytes) of every complete message of ``path``
+    in file order, by mcap's streaming reader (stopping at a cut)."""
+    topics, messages = {}, []
+    with open(path, "rb") as f:
+        try:
+            for record in StreamReader(f, validate_crcs=True).records:
+                if isinstance(record, McapChannel):
+                    topics[record.id] = record.topic
+                elif isinstance(record, McapMessage):
+                    messages.append(
+                        (
+                            topics[record.channel_id],
+                            record.log_time,
+                            record.publish_time,
+                            record.sequence,
+                            record.data,
+                        )
+                    )
+        except McapError:  # The cut.
+            pass
+    return messages
+
+
+def _seeking_reader_messages(path) -> list:
+    """What ``_streamed_messages`` gives, by mcap's seeking reader (which needs the footer)."""
+    with open(path, "rb") as f:
+        return [
+            (channel.topic, m.log_time, m.publish_time, m.sequence, m.data)
+            for _, channel, m in make_reader(f, validate_crcs=True).iter_messages()
+        ]
+
+
+def test_recover_gives_a_killed_recording_the_footer_the_seeking_reader_needs(tmp_path, capsys):
+    """``mirage recover`` rewrites a SIGKILLed log; mcap's seeking reader, which fails on the
+    cut file, reads from the copy its summary and the same messages the streaming read gives."""
+    path, _ = _run_and_kill(tmp_path, "steady", 1.0)
+    # The seeking reader reads the footer at a fixed place: the 37 bytes (footer and magic)
+    # before the end. A killed file ends with the message index of its last chunk; there,
+    # the bytes that would be the footer's record length hold the next entry's log time in
+    # their high half, a length far beyond the reader's 4 GiB limit.
+    with open(path, "rb") as f, pytest.raises(RecordLengthLimitExceeded):
+        make_reader(f).get_summary()
+    expected = _streamed_messages(path)
+    assert len(expected) > 50 and {topic for topic, *_ in expected} == {"/counter"}
+
+    out = tmp_path / "recovered.mcap"
+    assert main(["recover", str(path), str(out)]) == 0
+    line = capsys.readouterr().out.strip()
+    assert "\n" not in line and "was cut" in line
+    assert f"recovered {len(expected)} messages on 1 topic into {out}" in line
+
+    assert _seeking_reader_messages(out) == expected  # Topics, order, times, bytes.
+    with open(out, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary.statistics.message_count == len(expected)
+        assert summary.statistics.message_end_time == expected[-1][1]
+        assert len(summary.chunk_indexes) == summary.statistics.chunk_count > 0
+        (schema,) = summary.schemas.values()
+        assert (schema.name, schema.encoding) == ("test.Counter", "jsonschema")
+        (metadata,) = reader.iter_metadata()
+        assert metadata.name == "mirage" and metadata.metadata["role"] == "killed"
+    recovered = read_recording(out)
+    assert not recovered.truncated
+    assert recovered.messages("/counter") == read_recording(path).messages("/counter")
+
+
+def _write_varied_file(path) -> None:
+    """An MCAP file, written by mcap's own writer, with what a recording may hold beyond
+    RecordingWriter's: two schemas, a schemaless channel, channel metadata, metadata records,
+    an attachment, publish times and sequences apart from the log times, and 100 chunks."""
+    with open(path, "wb") as f:
+        writer = Writer(f, chunk_size=512)
+        writer.start(profile="test-profile", library="test-library 1.0")
+        writer.add_metadata("mirage", {"condition": "va"})
+        writer.add_metadata("other", {"note": "kept too"})
+        writer.add_attachment(5, 6, "calibration.yaml", "application/yaml", b"scale: 0.3\n")
+        pose = writer.register_schema("foxglove.Pose", "jsonschema", b'{"type": "object"}')
+        vector = writer.register_schema("mirage.Vector", "jsonschema", b'{"type": "array"}')
+        channels = [
+            writer.register_channel("/pose", "json", pose, {"frame": "robot"}),
+            writer.register_channel("/vector", "json", vector),
+            writer.register_channel("/events", "json", 0),
+        ]
+        for i in range(3000):
+            writer.add_message(
+                channels[i % 3],
+                log_time=1000 * i,
+                data=b'{"i": %d}' % i,
+                publish_time=1000 * i + 7,
+                sequence=3000 - i,
+            )
+        writer.finish()
+
+
+def test_recover_keeps_schemas_channels_metadata_attachments_and_every_message(tmp_path):
+    """A cut file written by mcap's writer comes back with its header, schemas, channels and
+    their metadata, metadata records, attachment and its complete messages unchanged; a
+    complete file is rewritten whole and said not to be cut."""
+    whole = tmp_path / "whole.mcap"
+    _write_varied_file(whole)
+    data = whole.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+
+    for source, expect_cut in ((cut, True), (whole, False)):
+        out = tmp_path / f"recovered_{source.name}"
+        result = RecoverRecording(source, out)
+        expected = _streamed_messages(source)
+        assert result.truncated == expect_cut and (result.error is not None) == expect_cut
+        assert result.message_count == len(expected) > 1000
+        assert result.topics == ("/events", "/pose", "/vector")
+        assert (result.schema_count, result.metadata_count, result.attachment_count) == (2, 2, 1)
+        assert result.dropped_message_count == 0
+        assert _seeking_reader_messages(out) == expected
+        with open(out, "rb") as f:
+            reader = make_reader(f, validate_crcs=True)
+            header = reader.get_header()
+            assert (header.profile, header.library) == ("test-profile", "test-library 1.0")
+            summary = reader.get_summary()
+            channels = {
+                c.topic: (
+                    c.message_encoding,
+                    c.metadata,
+                    summary.schemas[c.schema_id].name if c.schema_id else None,
+                )
+                for c in summary.channels.values()
+            }
+            assert channels == {
+                "/pose": ("json", {"frame": "robot"}, "foxglove.Pose"),
+                "/vector": ("json", {}, "mirage.Vector"),
+                "/events": ("json", {}, None),
+            }
+            assert {s.name: s.data for s in summary.schemas.values()} == {
+                "foxglove.Pose": b'{"type": "object"}',
+                "mirage.Vector": b'{"type": "array"}',
+            }
+            assert [(m.name, m.metadata) for m in reader.iter_metadata()] == [
+                ("mirage", {"condition": "va"}),
+                ("other", {"note": "kept too"}),
+            ]
+            (attachment,) = reader.iter_attachments()
+            assert (attachment.create_time, attachment.log_time, attachment.name) == (
+                5,
+                6,
+                "calibration.yaml",
+            )
+            assert (attachment.media_type, attachment.data) == ("application/yaml", b"scale: 0.3\n")
+    assert _seeking_reader_messages(tmp_path / "recovered_whole.mcap") == (
+        _seeking_reader_messages(whole)
+    )
+
+
+def test_recover_refuses_to_overwrite_its_input_and_files_that_are_not_mcap(tmp_path, capsys):
+    """``mirage recover`` exits 2 with a readable error, writing nothing, when the output is
+    the input (however spelled) or the input is missing or not MCAP."""
+    path = tmp_path / "cut.mcap"
+    _write_varied_file(path)
+    data = path.read_bytes()[:5000]
+    path.write_bytes(data)
+    (tmp_path / "sub").mkdir()
+    for output in (path, tmp_path / "sub" / ".." / "cut.mcap"):
+        assert main(["recover", str(path), str(output)]) == 2
+        assert "is the input" in capsys.readouterr().err
+    assert path.read_bytes() == data
+    garbage = tmp_path / "notes.txt"
+    garbage.write_text("not a recording\n")
+    assert main(["recover", str(garbage), str(tmp_path / "out.mcap")]) == 2
+    assert "not an MCAP recording" in capsys.readouterr().err
+    assert main(["recover", str(tmp_path / "nope.mcap"), str(tmp_path / "out.mcap")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cut.mcap", "notes.txt", "sub"]
+
+
+def test_metrics_warns_on_stderr_when_its_recording_was_cut(tmp_path, capsys):
+    """``mirage metrics`` on a cut file prints its summary and, on stderr, a warning that
+    names ``mirage recover``; on a complete file it prints no warning."""
+    whole = tmp_path / "whole.mcap"
+    with RecordingWriter(whole, chunk_size=1024) as writer:
+        for i in range(400):  # No task topics: the metrics of a run that did nothing.
+            writer.write("/counter", i * 0.01, {"i": i})
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(whole.read_bytes()[: int(whole.stat().st_size * 0.7)])
+    assert main(["metrics", str(whole), "--json"]) == 0
+    assert capsys.readouterr().err == ""
+    assert main(["metrics", str(cut), "--json"]) == 0
+    captured = capsys.readouterr()
+    assert captured.out.startswith("{")  # The summary still comes, on stdout.
+    assert "warning" in captured.err and "was cut" in captured.err
+    assert f"mirage recover {cut}" in captured.err
 
 
 def test_dropped_writer_still_finishes_its_file(tmp_path):
