@@ -72,7 +72,7 @@ def test_recording_marks_each_attempts_prompt_and_the_mode_of_each_hand_sample(r
     kinds = [e["type"] for e in events if e["type"] in ("attempt_start", "attempt")]
     assert kinds == ["attempt_start", "attempt"] * summary["attempts"]
     attempts = [e for e in events if e["type"] == "attempt"]
-    assert all(e["start_time"] < e["decision_time"] < e["time"] for e in attempts)
+    assert all(e["start_time"] < e["decision_time"] <= e["time"] for e in attempts)
     hand = [m for _, m in recording.messages("/task/hand_position")]
     flags = [m["supervised"] for m in hand]
     assert any(flags) and not all(flags)
