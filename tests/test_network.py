@@ -566,7 +566,7 @@ def test_webxr_page_in_a_real_browser_says_hello_and_sends_a_frame(source):
 # --- The vr-client command ------------------------------------------------------------------
 
 
-def _write_recording(path, count=6):
+def _write_recording(path, count=6, times=None):
     from mirage_drake.recording import (
         OPERATOR_INPUT_SCHEMA,
         RecordingWriter,
@@ -574,10 +574,10 @@ def _write_recording(path, count=6):
     )
 
     with RecordingWriter(path) as writer:
-        for i in range(count):
-            hand = OperatorInput(time=i / 90, controller_position=HAND_START + [0, 0, 0.01 * i],
+        for i, t in enumerate(times or [i / 90 for i in range(count)]):
+            hand = OperatorInput(time=t, controller_position=HAND_START + [0, 0, 0.01 * i],
                                  grip=True)
-            writer.write("/operator/input", i / 90, encode_operator_input(hand),
+            writer.write("/operator/input", t, encode_operator_input(hand),
                          OPERATOR_INPUT_SCHEMA)
 
 
@@ -617,3 +617,20 @@ def test_vr_client_errors_are_one_line_network_errors(source, tmp_path):
     with pytest.raises(NetworkError, match="Cannot connect") as error:
         unreachable.run(unreachable)
     assert "\n" not in str(error.value)
+
+
+def test_vr_client_says_in_one_line_why_the_server_revoked_control(tmp_path, capsys):
+    """A recording with a pause longer than the lease: `mirage vr-client` stops with one
+    error line that gives the server's reason (the lease), and exit status 2."""
+    from mirage_drake.cli import main
+
+    _write_recording(tmp_path / "pause.mcap", times=[0.0, 1 / 90, 1 / 90 + 4 * LEASE_S])
+    dut = NetworkOperatorSource(token=TOKEN, control_lease_s=LEASE_S)
+    try:
+        assert main(["vr-client", "--replay", str(tmp_path / "pause.mcap"), "--url", dut.url,
+                     "--token", TOKEN]) == 2
+    finally:
+        dut.Close()
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("mirage: error: "), err
+    assert "revoked control: control lease expired: no valid input frame for 1.5 s" in err
