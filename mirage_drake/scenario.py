@@ -131,7 +131,9 @@ class MappingConfig:
     # (x, y, z) -> (z, -x, y) is [0, 0, 1, -1, 0, 0, 0, 1, 0].
     headset_to_robot: list[float] = field(
         default_factory=lambda: [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0])
-    follow_orientation: bool = True  # The gripper turns with the hand's rotation increments.
+    # false (the paper's three degrees of freedom): the gripper keeps its starting, vertical
+    # orientation and only moves; true: it also turns with the hand's rotation increments.
+    follow_orientation: bool = False
 
 
 @dataclass(kw_only=True)

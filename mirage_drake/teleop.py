@@ -27,6 +27,7 @@ from mirage_drake.systems.position_servo import PositionServo
 from mirage_drake.systems.tcp_pose_from_joints import TcpPoseFromJoints
 from mirage_drake.systems.ur_analytic_ik import UrAnalyticIK
 from mirage_drake.systems.virtual_admittance import VirtualAdmittance
+from mirage_drake.workspace import TcpWorkspace
 
 VA_CONDITIONS = ("va", "mirage")
 MMIPN_CONDITIONS = ("mmipn", "mirage")
@@ -97,10 +98,13 @@ def MakeTeleopDiagram(
     builder.Connect(station.GetOutputPort("ur5e.position_measured"), tcp.get_input_port())
     X_measured = tcp.GetOutputPort("X_RT_measured")
 
+    # One workspace (the guard's box and the arm's reach) for the mapping, which stops at its
+    # edge without winding up, and for the guard, which holds every command inside it.
+    workspace = TcpWorkspace(teleop.guard.workspace)
     mapping = builder.AddNamedSystem("mapping", IncrementalMapping(
         k_m=teleop.mapping.k_m,
         calibration=HeadsetCalibration(scenario),
-        follow_orientation=teleop.mapping.follow_orientation, period=dt))
+        follow_orientation=teleop.mapping.follow_orientation, workspace=workspace, period=dt))
     builder.Connect(operator, mapping.GetInputPort("operator_input"))
     builder.Connect(X_measured, mapping.GetInputPort("X_RT_measured"))
     direct_target = mapping.GetOutputPort("X_RT_desired")
@@ -110,8 +114,9 @@ def MakeTeleopDiagram(
         close_seconds=teleop.grasp.close_seconds, lift_height=teleop.grasp.lift_height,
         history_rate=teleop.headset_rate, period=dt))
     # While a supervised grasp runs, or a real arm stands still (fault, stale operator), the
-    # mapping follows the measured pose and the admittance holds its offset at zero, so control
-    # never resumes toward a target set meanwhile.
+    # mapping follows the mode switcher's target (the grasp's path; the measured pose while
+    # halted) and the admittance holds its offset at zero, so control never resumes toward a
+    # target set meanwhile and the hand-back does not jump.
     assistance_paused = mode.GetOutputPort("supervised")
     if station.HasOutputPort("ur5e.halted"):
         paused = builder.AddNamedSystem("supervised_or_halted", Adder(2, 1))
@@ -129,8 +134,11 @@ def MakeTeleopDiagram(
         builder.Connect(station.GetOutputPort("objects.positions"),
                         admittance.GetInputPort("objects_positions"))
         builder.Connect(assistance_paused, admittance.GetInputPort("suspended"))
+        builder.Connect(mapping.GetOutputPort("clutch_engaged"),
+                        admittance.GetInputPort("clutch_engaged"))
         direct_target = admittance.GetOutputPort("X_RT_commanded")
     builder.Connect(assistance_paused, mapping.GetInputPort("reanchor"))
+    builder.Connect(mode.GetOutputPort("X_RT_desired"), mapping.GetInputPort("X_RT_reanchor"))
     builder.Connect(operator, mode.GetInputPort("operator_input"))
     builder.Connect(direct_target, mode.GetInputPort("X_RT_commanded"))
     builder.Connect(X_measured, mode.GetInputPort("X_RT_measured"))
@@ -145,7 +153,7 @@ def MakeTeleopDiagram(
                             "hardware.camera to an OpenCV capture, or run baseline or va.")
 
     guard = builder.AddNamedSystem("command_guard", CommandGuard(
-        workspace=teleop.guard.workspace, max_speed=teleop.guard.max_tcp_speed,
+        workspace=workspace, max_speed=teleop.guard.max_tcp_speed,
         max_angular_speed=teleop.guard.max_tcp_angular_speed, period=dt))
     builder.Connect(mode.GetOutputPort("X_RT_desired"), guard.GetInputPort("X_RT_desired"))
     builder.Connect(X_measured, guard.GetInputPort("X_RT_measured"))

@@ -19,6 +19,7 @@ from mirage_drake.systems.mode_switcher import ModeSwitcher
 from mirage_drake.systems.position_servo import PositionServo
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 from mirage_drake.systems.ur_analytic_ik import IK_BRANCH_JUMP, IK_OK, IK_UNREACHABLE, UrAnalyticIK
+from mirage_drake.workspace import TcpWorkspace
 from mirage_drake.systems.virtual_admittance import (
     VirtualAdmittance,
     attraction_force,
@@ -46,8 +47,8 @@ def _hand(position, grip=True, yaw=0.0, button_a=False) -> OperatorInput:
 class _MappingRig:
     """An IncrementalMapping with fixed inputs, advanced by a Simulator."""
 
-    def __init__(self):
-        self.dut = IncrementalMapping(k_m=0.3)
+    def __init__(self, **kwargs):
+        self.dut = IncrementalMapping(k_m=0.3, **kwargs)
         self.simulator = Simulator(self.dut)
         self.context = self.simulator.get_mutable_context()
         _fix(self.dut.GetInputPort("X_RT_measured"), self.context, X_START)
@@ -94,8 +95,9 @@ def test_mapping_holds_without_clutch_and_reengages_without_a_jump():
 
 
 def test_mapping_turns_the_gripper_with_the_hand():
-    """A hand yaw increment turns the TCP target by the same angle about robot z."""
-    rig = _MappingRig()
+    """With six degrees of freedom a hand yaw increment turns the TCP target by the same angle
+    about robot z."""
+    rig = _MappingRig(follow_orientation=True)
     rig.hand([0, 1.2, 0.3], grip=True, yaw=0.1)
     rig.step()
     rig.hand([0, 1.2, 0.3], grip=True, yaw=0.3)
@@ -119,6 +121,25 @@ def test_mapping_ignores_non_finite_and_untracked_frames():
     np.testing.assert_allclose(rig.step().translation(), before)
 
 
+def test_mapping_keeps_the_gripper_vertical_by_default():
+    """The paper's three degrees of freedom (the default): hand rotations move nothing, the
+    target keeps its starting orientation, also through a re-anchoring on a tilted pose."""
+    rig = _MappingRig()
+    rig.hand([0, 1.2, 0.3], grip=True, yaw=0.1)
+    rig.step()
+    rig.hand([0, 1.2, 0.35], grip=True, yaw=0.9)
+    X = rig.step()
+    np.testing.assert_allclose(X.rotation().matrix(), DOWN.matrix(), atol=1e-12)
+    np.testing.assert_allclose(X.translation() - X_START.translation(), [0, 0.015, 0],
+                               atol=1e-12)
+    tilted = RigidTransform(DOWN @ RotationMatrix.MakeXRotation(0.05), [0.1, 0.5, 0.12])
+    _fix(rig.dut.GetInputPort("X_RT_measured"), rig.context, tilted)
+    rig.dut.GetInputPort("reanchor").FixValue(rig.context, [1.0])
+    X = rig.step()
+    np.testing.assert_allclose(X.translation(), tilted.translation())
+    np.testing.assert_allclose(X.rotation().matrix(), DOWN.matrix(), atol=1e-12)
+
+
 def test_mapping_reanchors_on_the_measured_tcp():
     """With reanchor = 1 the target follows the measured TCP (the robot ran a grasp)."""
     rig = _MappingRig()
@@ -126,6 +147,39 @@ def test_mapping_reanchors_on_the_measured_tcp():
     _fix(rig.dut.GetInputPort("X_RT_measured"), rig.context, X_moved)
     rig.dut.GetInputPort("reanchor").FixValue(rig.context, [1.0])
     np.testing.assert_allclose(rig.step().translation(), X_moved.translation())
+
+
+def test_mapping_reanchors_on_the_pose_the_robot_is_sent_to():
+    """With X_RT_reanchor connected, reanchor = 1 follows it (the grasp's own target), not
+    the lagging measured TCP, so the hand-back starts exactly where the grasp ended."""
+    rig = _MappingRig()
+    X_sent = RigidTransform(DOWN, [0.1, 0.5, 0.22])
+    _fix(rig.dut.GetInputPort("X_RT_reanchor"), rig.context, X_sent)
+    rig.dut.GetInputPort("reanchor").FixValue(rig.context, [1.0])
+    np.testing.assert_allclose(rig.step().translation(), X_sent.translation())
+    rig.dut.GetInputPort("reanchor").FixValue(rig.context, [0.0])
+    rig.hand([0, 1.2, 0.3], grip=True)
+    np.testing.assert_allclose(rig.step().translation(), X_sent.translation())
+
+
+def test_mapping_stops_at_the_edge_of_reach_without_a_dead_zone():
+    """Pushing the hand 2 m forward and 0.5 m up (60 cm and 15 cm of robot, past the arm's
+    reach): the target stops inside the workspace at the edge of reach, short of the box; the
+    first 2 cm of hand back move it 6 mm back at once."""
+    workspace = TcpWorkspace([-0.55, 0.55, 0.15, 0.85, 0.005, 0.65])
+    rig = _MappingRig(workspace=workspace)
+    rig.hand([0, 1.2, 0.3], grip=True)
+    rig.step()
+    for s in np.linspace(0.0, 1.0, 201):
+        rig.hand([0, 1.2 + 0.5 * s, 0.3 + 2.0 * s], grip=True)
+        X_edge = RigidTransform(rig.step(0.004))
+        assert workspace.Contains(X_edge)
+    assert 0.70 < X_edge.translation()[1] < 0.84  # As far as the arm reaches, short of the box.
+    assert 0.2 < X_edge.translation()[2] < 0.35  # Up along the edge, as far as it reaches.
+    rig.hand([0, 1.7, 2.28], grip=True)
+    X_back = rig.step()
+    np.testing.assert_allclose(X_back.translation() - X_edge.translation(), [0, -0.006, 0],
+                               atol=1e-9)
 
 
 def test_apf_force_attracts_toward_objects_and_is_bounded():
@@ -197,6 +251,31 @@ def test_admittance_ignores_non_finite_object_positions():
     simulator.AdvanceTo(0.5)
     x_r = dut.GetOutputPort("X_RT_commanded").Eval(context).translation()
     assert np.all(np.isfinite(x_r)) and x_r[2] < x_d[2]
+
+
+def test_admittance_acts_only_while_the_operator_drives():
+    """Clutch released: the commanded pose stands still however the cubes pull (also when
+    they are re-placed); engaged: the pull continues from where it held, without a jump."""
+    cube = np.array([0.0, 0.45, 0.025])
+    x_d = cube + [0.08, 0.0, 0.10]
+    dut, simulator, context = _admittance_rig(x_d, [cube])
+    dut.GetInputPort("clutch_engaged").FixValue(context, [0.0])
+    simulator.AdvanceTo(1.0)
+    x_r = dut.GetOutputPort("X_RT_commanded").Eval(context).translation()
+    np.testing.assert_allclose(x_r, x_d, atol=0)  # No pull at rest.
+    dut.GetInputPort("clutch_engaged").FixValue(context, [1.0])
+    simulator.AdvanceTo(1.3)
+    pulled = dut.GetOutputPort("X_RT_commanded").Eval(context).translation().copy()
+    assert np.linalg.norm(pulled - x_d) > 1e-3
+    dut.GetInputPort("clutch_engaged").FixValue(context, [0.0])
+    _fix(dut.GetInputPort("objects_positions"), context, np.array([[0.3, 0.6, 0.025]]))
+    simulator.AdvanceTo(2.0)  # Released, the cubes re-placed: nothing moves.
+    np.testing.assert_allclose(dut.GetOutputPort("X_RT_commanded").Eval(context).translation(),
+                               pulled, atol=0)
+    dut.GetInputPort("clutch_engaged").FixValue(context, [1.0])
+    simulator.AdvanceTo(2.002)  # Engaged again: the first tick moves a little, no jump.
+    step = dut.GetOutputPort("X_RT_commanded").Eval(context).translation() - pulled
+    assert np.linalg.norm(step) < 1e-4
 
 
 def _guard_rig(X_in):
@@ -310,6 +389,28 @@ def test_position_servo_starts_at_the_measured_position():
     np.testing.assert_allclose(dut.GetOutputPort("state_desired").Eval(context)[:2], [0.3, -0.2])
 
 
+def test_guard_keeps_the_target_within_the_arm_s_reach():
+    """A target in the box but out of reach (far front, high up): the guarded target stops at
+    the edge of reach, where the IK still solves, and comes back with the first step back."""
+    workspace = [-0.55, 0.55, 0.15, 0.85, 0.005, 0.65]
+    dut = CommandGuard(workspace=workspace, max_speed=0.5, max_angular_speed=1.5)
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    start = RigidTransform(DOWN, [0.0, 0.6, 0.33])
+    _fix(dut.GetInputPort("X_RT_measured"), context, start)
+    _fix(dut.GetInputPort("X_RT_desired"), context, RigidTransform(DOWN, [0.0, 0.85, 0.33]))
+    simulator.AdvanceTo(1.0)
+    X_edge = RigidTransform(dut.GetOutputPort("X_RT_guarded").Eval(context))
+    assert 0.75 < X_edge.translation()[1] < 0.85
+    ik = UrAnalyticIK()
+    q, status = ik.Solve(X_edge, UR5E_HOME_POSITIONS)
+    assert status in (IK_OK, IK_BRANCH_JUMP)  # Solvable (a jump from home is expected).
+    _fix(dut.GetInputPort("X_RT_desired"), context, RigidTransform(DOWN, [0.0, 0.70, 0.33]))
+    simulator.AdvanceTo(1.002)
+    back = dut.GetOutputPort("X_RT_guarded").Eval(context).translation()
+    assert back[1] == pytest.approx(X_edge.translation()[1] - 0.001, abs=1e-9)
+
+
 class _CountingPlanner(GraspPlanner):
     def __init__(self, target, wants_image=False):
         self.target, self.wants_image, self.requests, self.images = target, wants_image, [], []
@@ -363,6 +464,25 @@ def test_grasp_button_runs_the_supervised_grasp_and_hands_back_holding():
     simulator.AdvanceTo(context.get_time() + 0.02)
     assert dut.GetOutputPort("gripper_command").Eval(context)[0] == pytest.approx(0.085)
     assert len(planner.requests) == 1
+
+
+def test_grasp_starts_from_the_direct_target_and_ends_where_control_resumes():
+    """The supervised path starts at the direct-control target (not the lagging measured
+    TCP), in its orientation; while aborted the target is the measured TCP."""
+    planner = _CountingPlanner([0.0, 0.45, 0.013])
+    dut, simulator, context = _mode_rig(planner)
+    X_commanded = RigidTransform(DOWN, [0.01, 0.46, 0.2])
+    _fix(dut.GetInputPort("X_RT_commanded"), context, X_commanded)
+    _fix(dut.GetInputPort("operator_input"), context, _hand([0, 1, 0], button_a=True))
+    simulator.AdvanceTo(0.004)
+    assert dut.GetOutputPort("supervised").Eval(context)[0] == 1
+    X = dut.GetOutputPort("X_RT_desired").Eval(context)
+    np.testing.assert_allclose(X.GetAsMatrix4(), X_commanded.GetAsMatrix4(), atol=1e-12)
+    dut.GetInputPort("abort").FixValue(context, [1.0])
+    simulator.AdvanceTo(0.006)
+    X = dut.GetOutputPort("X_RT_desired").Eval(context)
+    np.testing.assert_allclose(X.GetAsMatrix4(), X_START.GetAsMatrix4(), atol=1e-12)
+    assert dut.GetOutputPort("supervised").Eval(context)[0] == 0
 
 
 def test_request_carries_histories_and_renders_the_image_only_on_demand():

@@ -11,6 +11,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from mirage_drake.immutable import Immutable
+from mirage_drake.workspace import TcpWorkspace
 
 
 @dataclass(frozen=True)
@@ -29,13 +30,17 @@ def _is_valid_pose(X: RigidTransform) -> bool:
 
 
 class CommandGuard(LeafSystem):
-    """The last line in TCP space before the IK: finite, in the box, speed-limited.
+    """The last line in TCP space before the IK: finite, in the workspace, speed-limited.
 
     Each period the incoming target is checked: a non-finite or non-rigid pose is ignored (the
     last guarded target holds); the position is clipped to the workspace box; the step from
     the last guarded target is limited to ``max_speed * period`` in translation and
-    ``max_angular_speed * period`` in rotation. The guard starts at the measured TCP, so the
-    first command equals where the robot is.
+    ``max_angular_speed * period`` in rotation; a step that would leave the arm's reach stops
+    at its edge (``TcpWorkspace.Clamp``), so the IK can always follow. The guard starts at the
+    measured TCP, so the first command equals where the robot is.
+
+    ``workspace`` is a ``TcpWorkspace``, or a box [x_min, x_max, y_min, y_max, z_min, z_max]
+    (m) with the UR5e's reach and the 2F-85's TCP.
 
     Ports:
         input ``X_RT_desired`` (RigidTransform), ``X_RT_measured`` (RigidTransform, read at
@@ -43,15 +48,18 @@ class CommandGuard(LeafSystem):
         output ``X_RT_guarded`` (RigidTransform, state), ``rejected`` (1), ``limited`` (1).
     """
 
-    def __init__(self, *, workspace: np.ndarray, max_speed: float = 0.5,
+    def __init__(self, *, workspace: np.ndarray | TcpWorkspace, max_speed: float = 0.5,
                  max_angular_speed: float = 1.5, period: float = 0.002):
         super().__init__()
-        box = np.asarray(workspace, dtype=float).reshape(3, 2)
-        self._lower, self._upper = box[:, 0], box[:, 1]
+        self._workspace = (workspace if isinstance(workspace, TcpWorkspace)
+                           else TcpWorkspace(workspace))
+        self._lower, self._upper = self._workspace.box
         self._max_step = max_speed * period
         self._max_turn = max_angular_speed * period
-        self.DeclareAbstractInputPort("X_RT_desired", AbstractValue.Make(RigidTransform()))
-        self.DeclareAbstractInputPort("X_RT_measured", AbstractValue.Make(RigidTransform()))
+        self._desired_port = self.DeclareAbstractInputPort(
+            "X_RT_desired", AbstractValue.Make(RigidTransform()))
+        self._measured_port = self.DeclareAbstractInputPort(
+            "X_RT_measured", AbstractValue.Make(RigidTransform()))
         self._state = self.DeclareAbstractState(AbstractValue.Make(_GuardState(RigidTransform())))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._Initialize)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
@@ -71,12 +79,12 @@ class CommandGuard(LeafSystem):
 
     def _Initialize(self, context, state) -> None:
         # A copy: Eval returns the cached value, which Drake overwrites in place later.
-        X = RigidTransform(self.GetInputPort("X_RT_measured").Eval(context))
+        X = RigidTransform(self._measured_port.Eval(context))
         state.get_mutable_abstract_state(int(self._state)).set_value(_GuardState(X))
 
     def _Update(self, context, state) -> None:
         current = self._get(context)
-        X_in = self.GetInputPort("X_RT_desired").Eval(context)
+        X_in = self._desired_port.Eval(context)
         if not _is_valid_pose(X_in):
             new = replace(current, rejected=current.rejected + 1)
         else:
@@ -101,4 +109,6 @@ class CommandGuard(LeafSystem):
             turn = AngleAxis(self._max_turn, turn.axis())
             limited = True
         R = R_last @ RotationMatrix(turn.rotation())
-        return RigidTransform(R, X_last.translation() + step), limited
+        X_out, clamped = self._workspace.Clamp(X_last,
+                                               RigidTransform(R, X_last.translation() + step))
+        return X_out, limited or clamped

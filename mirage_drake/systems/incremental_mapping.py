@@ -13,6 +13,7 @@ from pydrake.systems.framework import LeafSystem
 from mirage_drake.frames import HeadsetToRobot
 from mirage_drake.immutable import Immutable
 from mirage_drake.operator_input import OperatorInput
+from mirage_drake.workspace import TcpWorkspace
 
 
 @dataclass(frozen=True)
@@ -29,31 +30,46 @@ class IncrementalMapping(LeafSystem):
     """x_r(t) = x_r(t0) + clutch * k_m * A (p_hand(t) - p_hand(t0)), sampled every ``period``.
 
     While the clutch (grip) is held, hand displacements since the clutch engaged, mirrored into
-    the robot frame and scaled by k_m, move the TCP target from where it was at engagement;
-    hand rotations turn it (if ``follow_orientation``). Releasing the clutch freezes the target
-    so the operator can re-centre the hand; engaging again continues from the frozen target,
-    so neither edge makes a jump. Integrating positions rather than velocities means no drift.
+    the robot frame and scaled by k_m, move the TCP target from where it was at engagement.
+    With ``follow_orientation`` hand rotations turn it (six degrees of freedom); without it
+    (the paper's three, the default scenario) the target keeps the orientation it started with
+    (the gripper vertical from the home pose) and only moves. Releasing the clutch freezes the
+    target so the operator can re-centre the hand; engaging again continues from the frozen
+    target, so neither edge makes a jump. Integrating positions rather than velocities means
+    no drift.
 
-    The target is anchored on the measured TCP at start and whenever ``reanchor`` is 1 (while
-    the robot runs a supervised grasp), so control returns to the operator without a jump.
-    Frames that are non-finite or flagged untracked are ignored (the target holds).
+    With a ``workspace`` the target never leaves it (the box and the arm's reach): where the
+    hand pushes past it, the target stops at the edge (sliding along it) and the mapping
+    re-anchors there, so moving the hand back moves the robot at once (no dead zone).
+
+    The target is anchored on the measured TCP at start. While ``reanchor`` is 1 (a supervised
+    grasp runs, or a real arm is halted) it follows ``X_RT_reanchor`` (the pose the robot is
+    sent to meanwhile; the measured TCP when that port is not connected), so control returns
+    to the operator exactly where the robot was sent, without a jump. Frames that are
+    non-finite or flagged untracked are ignored (the target holds).
 
     Ports:
         input ``operator_input`` (OperatorInput), ``X_RT_measured`` (RigidTransform),
-            ``reanchor`` (1).
+            ``reanchor`` (1), ``X_RT_reanchor`` (RigidTransform; optional).
         output ``X_RT_desired`` (RigidTransform, state: no feedthrough), ``clutch_engaged``
             (1), ``ignored_frames`` (1).
     """
 
     def __init__(self, *, k_m: float = 0.3, calibration: HeadsetToRobot | None = None,
-                 follow_orientation: bool = True, period: float = 0.002):
+                 follow_orientation: bool = False, workspace: TcpWorkspace | None = None,
+                 period: float = 0.002):
         super().__init__()
         self._k_m = k_m
         self._calibration = calibration or HeadsetToRobot()
         self._follow_orientation = follow_orientation
-        self.DeclareAbstractInputPort("operator_input", AbstractValue.Make(OperatorInput()))
-        self.DeclareAbstractInputPort("X_RT_measured", AbstractValue.Make(RigidTransform()))
-        self.DeclareVectorInputPort("reanchor", 1)
+        self._workspace = workspace
+        self._operator_port = self.DeclareAbstractInputPort(
+            "operator_input", AbstractValue.Make(OperatorInput()))
+        self._measured_port = self.DeclareAbstractInputPort(
+            "X_RT_measured", AbstractValue.Make(RigidTransform()))
+        self._reanchor_port = self.DeclareVectorInputPort("reanchor", 1)
+        self._reanchor_pose_port = self.DeclareAbstractInputPort(
+            "X_RT_reanchor", AbstractValue.Make(RigidTransform()))
         self._state = self.DeclareAbstractState(
             AbstractValue.Make(_MappingState(RigidTransform())))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._Anchor)
@@ -77,16 +93,25 @@ class IncrementalMapping(LeafSystem):
 
     def _Anchor(self, context, state) -> None:
         # A copy: Eval returns the cached value, which Drake overwrites in place later.
-        X = RigidTransform(self.GetInputPort("X_RT_measured").Eval(context))
+        X = RigidTransform(self._measured_port.Eval(context))
         self._set(state, _MappingState(X_RT_desired=X,
                                        ignored_frames=self._get(context).ignored_frames))
 
+    def _Reanchor(self, context, state) -> None:
+        current = self._get(context)
+        port = self._reanchor_pose_port
+        X = port.Eval(context) if port.HasValue(context) else self._measured_port.Eval(context)
+        # Without orientation following the target keeps its orientation through re-anchoring.
+        R = X.rotation() if self._follow_orientation else current.X_RT_desired.rotation()
+        self._set(state, _MappingState(X_RT_desired=RigidTransform(R, X.translation().copy()),
+                                       ignored_frames=current.ignored_frames))
+
     def _Update(self, context, state) -> None:
         current = self._get(context)
-        if self.GetInputPort("reanchor").Eval(context)[0] > 0.5:
-            self._Anchor(context, state)
+        if self._reanchor_port.Eval(context)[0] > 0.5:
+            self._Reanchor(context, state)
             return
-        message: OperatorInput = self.GetInputPort("operator_input").Eval(context)
+        message: OperatorInput = self._operator_port.Eval(context)
         if not (message.tracking_valid and message.is_finite()):
             # Hold; engaging again afterwards starts from the held target.
             self._set(state, replace(current, clutched=False,
@@ -111,4 +136,13 @@ class IncrementalMapping(LeafSystem):
             # The hand's rotation since engagement, in the robot frame, applied to the anchor.
             R = R_hand @ current.R_hand_anchor.inverse() @ R
             R = RotationMatrix(Quaternion(R.ToQuaternion().wxyz()))  # Keep it orthonormal.
-        self._set(state, replace(current, X_RT_desired=RigidTransform(R, p)))
+        X = RigidTransform(R, p)
+        if self._workspace is not None:
+            X, clamped = self._workspace.Clamp(current.X_RT_desired, X)
+            if clamped:  # Re-anchor at the edge: the hand's way back moves the robot at once.
+                self._set(state, replace(
+                    current, X_RT_desired=X, X_RT_anchor=X,
+                    p_hand_anchor=np.asarray(message.controller_position, dtype=float).copy(),
+                    R_hand_anchor=R_hand))
+                return
+        self._set(state, replace(current, X_RT_desired=X))

@@ -63,19 +63,22 @@ class ModeSwitcher(LeafSystem):
 
     Direct: the TCP target is the admittance output x_r; the gripper stays as it was. A press
     of the grasp button (rising edge of A) while the gripper is open asks the planner for a
-    grasp position (in the event, never in an output) and starts the supervised grasp: open,
-    move above the target (if the planner chose one off to the side), descend to it, close,
-    lift, then hand control back holding the object. A press while holding opens the gripper.
-    ``supervised`` is 1 during the grasp: the mapping re-anchors on the measured TCP and the
-    admittance rests, so control returns without a jump.
+    grasp position (in the event, never in an output) and starts the supervised grasp from the
+    direct-control target (so the target does not jump at the switch), with its orientation:
+    open, move above the target (if the planner chose one off to the side), descend to it,
+    close, lift, then hand control back holding the object. A press while holding opens the
+    gripper. ``supervised`` is 1 during the grasp: the mapping follows this system's target
+    and the admittance rests, so control returns exactly where the grasp ended, without a
+    jump.
 
     Ports:
         input ``operator_input`` (OperatorInput), ``X_RT_commanded`` (RigidTransform, the
             direct-control target), ``X_RT_measured`` (RigidTransform), ``objects_positions``
             ((n, 3)), ``camera_image`` (ImageRgb8U; optional, evaluated only at a grasp
             request when the planner asks for it), ``abort`` (1; optional): while 1 (a real
-            arm halted by a fault or a stale operator) no grasp starts and a running one ends
-            where it is, the gripper as it was, so it never resumes along a stale trajectory.
+            arm halted by a fault or a stale operator) no grasp starts, a running one ends
+            where it is, the gripper as it was, so it never resumes along a stale trajectory,
+            and the target is the measured TCP (where the halted arm stands).
         output ``X_RT_desired`` (RigidTransform), ``gripper_command`` (1, m), ``supervised``
             (1), ``grasp_target`` (3, m; NaN before the first grasp).
     """
@@ -88,16 +91,23 @@ class ModeSwitcher(LeafSystem):
         self._speed, self._open_seconds = speed, open_seconds
         self._close_seconds, self._lift_height = close_seconds, lift_height
         self._history_period = 1.0 / history_rate
-        self.DeclareAbstractInputPort("operator_input", AbstractValue.Make(OperatorInput()))
-        self.DeclareAbstractInputPort("X_RT_commanded", AbstractValue.Make(RigidTransform()))
-        self.DeclareAbstractInputPort("X_RT_measured", AbstractValue.Make(RigidTransform()))
-        self.DeclareAbstractInputPort("objects_positions", AbstractValue.Make(np.zeros((0, 3))))
-        self.DeclareAbstractInputPort("camera_image", AbstractValue.Make(ImageRgb8U()))
-        self.DeclareVectorInputPort("abort", 1)
+        self._operator_port = self.DeclareAbstractInputPort(
+            "operator_input", AbstractValue.Make(OperatorInput()))
+        self._commanded_port = self.DeclareAbstractInputPort(
+            "X_RT_commanded", AbstractValue.Make(RigidTransform()))
+        self._measured_port = self.DeclareAbstractInputPort(
+            "X_RT_measured", AbstractValue.Make(RigidTransform()))
+        self._objects_port = self.DeclareAbstractInputPort(
+            "objects_positions", AbstractValue.Make(np.zeros((0, 3))))
+        self._image_port = self.DeclareAbstractInputPort(
+            "camera_image", AbstractValue.Make(ImageRgb8U()))
+        self._abort_port = self.DeclareVectorInputPort("abort", 1)
         self._state = self.DeclareAbstractState(AbstractValue.Make(_ModeState()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
         ticket = {self.abstract_state_ticket(self._state), self.time_ticket(),
-                  self.input_port_ticket(self.GetInputPort("X_RT_commanded").get_index())}
+                  self.input_port_ticket(self._commanded_port.get_index()),
+                  self.input_port_ticket(self._measured_port.get_index()),
+                  self.input_port_ticket(self._abort_port.get_index())}
         self.DeclareAbstractOutputPort(
             "X_RT_desired", lambda: AbstractValue.Make(RigidTransform()), self._CalcTarget,
             prerequisites_of_calc=ticket)
@@ -125,9 +135,9 @@ class ModeSwitcher(LeafSystem):
 
     def _Update(self, context, state_out) -> None:
         state = self._get(context)
-        message: OperatorInput = self.GetInputPort("operator_input").Eval(context)
+        message: OperatorInput = self._operator_port.Eval(context)
         # Copies: Eval returns cached values, which Drake overwrites in place later.
-        X_measured = RigidTransform(self.GetInputPort("X_RT_measured").Eval(context))
+        X_measured = RigidTransform(self._measured_port.Eval(context))
         now = context.get_time()
         if now - state.last_history_time >= self._history_period - 1e-9:
             gaze = message.gaze_vector() if message.is_finite() else None
@@ -140,9 +150,7 @@ class ModeSwitcher(LeafSystem):
         pressed = bool(message.button_a) and message.is_finite()
         rising = pressed and not state.button_a_was_down
         state = replace(state, button_a_was_down=pressed)
-        abort_port = self.GetInputPort("abort")
-        aborted = abort_port.HasValue(context) and abort_port.Eval(context)[0] > 0.5
-        if aborted:
+        if self._Aborted(context):
             if state.mode == SUPERVISED:
                 active = self._active_segment(context)
                 gripper = (active[0] if active is not None else state.segments[-1]).gripper
@@ -158,29 +166,34 @@ class ModeSwitcher(LeafSystem):
                 state = self._StartGrasp(context, state, X_measured)
         state_out.get_mutable_abstract_state(int(self._state)).set_value(state)
 
+    def _Aborted(self, context) -> bool:
+        return self._abort_port.HasValue(context) and self._abort_port.Eval(context)[0] > 0.5
+
     def _StartGrasp(self, context, state: _ModeState, X_now: RigidTransform) -> _ModeState:
-        image_port = self.GetInputPort("camera_image")
+        image_port = self._image_port
 
         def camera_image():
             return np.array(image_port.Eval(context).data[:, :, :3])
 
         request = GraspRequest(
             time=context.get_time(), X_RT=X_now,
-            objects_positions=np.array(self.GetInputPort("objects_positions").Eval(context)),
+            objects_positions=np.array(self._objects_port.Eval(context)),
             robot_positions=np.array(state.robot_history).reshape(-1, 3),
             gaze=np.array([g for g in state.gaze_history if g is not None]).reshape(-1, 12),
             camera_image=camera_image if image_port.HasValue(context) else None)
         target = np.asarray(self._planner.Plan(request), dtype=float)
         if target.shape != (3,) or not np.all(np.isfinite(target)):
             return state  # A planner that cannot answer leaves the operator in control.
-        R = X_now.rotation()
-        X_above = RigidTransform(R, [target[0], target[1], X_now.translation()[2]])
+        # The motion starts where direct control last sent the robot, in its orientation.
+        X_start = RigidTransform(self._commanded_port.Eval(context))
+        R = X_start.rotation()
+        X_above = RigidTransform(R, [target[0], target[1], X_start.translation()[2]])
         X_grasp = RigidTransform(R, target)
         X_lifted = RigidTransform(R, target + [0, 0, self._lift_height])
         open_, closed = GRIPPER_MAX_OPENING, 0.0
         segments = (
-            Segment("open", self._open_seconds, X_now, X_now, open_),
-            Segment("align", self._travel_time(X_now, X_above), X_now, X_above, open_),
+            Segment("open", self._open_seconds, X_start, X_start, open_),
+            Segment("align", self._travel_time(X_start, X_above), X_start, X_above, open_),
             Segment("descend", self._travel_time(X_above, X_grasp), X_above, X_grasp, open_),
             Segment("close", self._close_seconds, X_grasp, X_grasp, closed),
             Segment("lift", self._travel_time(X_grasp, X_lifted), X_grasp, X_lifted, closed),
@@ -194,13 +207,16 @@ class ModeSwitcher(LeafSystem):
         return max(1.875 * distance / self._speed, 0.05)
 
     def _CalcTarget(self, context, output) -> None:
+        if self._Aborted(context):
+            output.set_value(self._measured_port.Eval(context))
+            return
         active = self._active_segment(context) if self._get(context).mode == SUPERVISED else None
         if active is None:
             state = self._get(context)
             if state.mode == SUPERVISED:  # Finished, not yet switched back: hold the end.
                 output.set_value(state.segments[-1].X_end)
             else:
-                output.set_value(self.GetInputPort("X_RT_commanded").Eval(context))
+                output.set_value(self._commanded_port.Eval(context))
             return
         segment, s = active
         output.set_value(interpolate(segment.X_start, segment.X_end, min_jerk(s)))

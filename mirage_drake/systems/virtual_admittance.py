@@ -46,14 +46,19 @@ class VirtualAdmittance(LeafSystem):
     """M e'' + C e' + K e = F_APF, with e = x_r - x_d, on the TCP position (per axis).
 
     Each period the pull e is advanced by backward Euler under the attraction of every object
-    at the current commanded position x_r = x_d + e; |e| is capped at ``max_offset``. While
-    ``suspended`` is 1 (a supervised grasp runs) e is held at zero, so x_r = x_d and control
-    returns without a jump. With VA off the diagram leaves this system out: x_r = x_d. The
-    orientation passes through.
+    at the current commanded position x_r = x_d + e; |e| is capped at ``max_offset``. The
+    paper activates the admittance "when the operator manipulates": it acts only while
+    ``clutch_engaged`` is 1 (the operator drives). Released, e holds still and its rate is
+    zeroed, so the commanded pose stands still (no pull at rest, no drift when the cubes are
+    re-placed) and engaging again continues from it without a jump. While ``suspended`` is 1
+    (a supervised grasp runs) e is held at zero, so x_r = x_d and control returns without a
+    jump. With VA off the diagram leaves this system out: x_r = x_d. The orientation passes
+    through.
 
     Ports:
         input ``X_RT_desired`` (RigidTransform, x_d), ``objects_positions`` ((n, 3) array, m),
-            ``suspended`` (1).
+            ``suspended`` (1), ``clutch_engaged`` (1; optional: unconnected, the operator
+            counts as driving).
         output ``X_RT_commanded`` (RigidTransform, x_r; direct feedthrough of x_d plus the
             state e), ``force`` (3, N: the APF force at x_r), ``offset`` (3, m: e).
     """
@@ -64,9 +69,12 @@ class VirtualAdmittance(LeafSystem):
         super().__init__()
         self._gain, self._min_distance, self._max_offset = attraction_gain, min_distance, max_offset
         self._Phi, self._Gamma = backward_euler_matrices(mass, damping, stiffness, period)
-        self.DeclareAbstractInputPort("X_RT_desired", AbstractValue.Make(RigidTransform()))
-        self.DeclareAbstractInputPort("objects_positions", AbstractValue.Make(np.zeros((0, 3))))
-        self.DeclareVectorInputPort("suspended", 1)
+        self._desired_port = self.DeclareAbstractInputPort(
+            "X_RT_desired", AbstractValue.Make(RigidTransform()))
+        self._objects_port = self.DeclareAbstractInputPort(
+            "objects_positions", AbstractValue.Make(np.zeros((0, 3))))
+        self._suspended_port = self.DeclareVectorInputPort("suspended", 1)
+        self._clutch_port = self.DeclareVectorInputPort("clutch_engaged", 1)
         self._state = self.DeclareDiscreteState(6)  # [e (3), e' (3)]
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
         self.DeclareAbstractOutputPort(
@@ -78,20 +86,26 @@ class VirtualAdmittance(LeafSystem):
             prerequisites_of_calc={self.xd_ticket()})
 
     def _objects(self, context) -> np.ndarray:
-        return np.asarray(self.GetInputPort("objects_positions").Eval(context), dtype=float)
+        return np.asarray(self._objects_port.Eval(context), dtype=float)
 
     def _force(self, context, e: np.ndarray) -> np.ndarray:
-        p_d = self.GetInputPort("X_RT_desired").Eval(context).translation()
+        p_d = self._desired_port.Eval(context).translation()
         objects = self._objects(context)
         objects = objects[np.all(np.isfinite(objects.reshape(-1, 3)), axis=1)]
         return attraction_force(p_d + e, objects, self._gain, self._min_distance)
 
     def _Update(self, context, discrete_state) -> None:
         x = context.get_discrete_state(self._state).get_value()
-        if self.GetInputPort("suspended").Eval(context)[0] > 0.5:
+        if self._suspended_port.Eval(context)[0] > 0.5:
             discrete_state.get_mutable_vector(self._state).SetZero()
             return
         e, e_dot = x[:3], x[3:]
+        clutch = self._clutch_port
+        if clutch.HasValue(context) and clutch.Eval(context)[0] < 0.5:
+            # The operator is not driving: the pull holds still where it is.
+            discrete_state.get_mutable_vector(self._state).SetFromVector(
+                np.concatenate([e, np.zeros(3)]))
+            return
         F = self._force(context, e)
         if not np.all(np.isfinite(F)):
             F = np.zeros(3)
@@ -106,7 +120,7 @@ class VirtualAdmittance(LeafSystem):
             np.concatenate([e_next, e_dot_next]))
 
     def _CalcCommanded(self, context, output) -> None:
-        X_d = self.GetInputPort("X_RT_desired").Eval(context)
+        X_d = self._desired_port.Eval(context)
         e = context.get_discrete_state(self._state).get_value()[:3]
         output.set_value(RigidTransform(X_d.rotation(), X_d.translation() + e))
 
