@@ -57,8 +57,9 @@ def test_every_message_type_round_trips():
                            head_position=np.array([0.0, 1.7, 0.0]), tracking_valid=False)
     messages = [
         protocol.hello_message(TOKEN, "quest"),
-        protocol.welcome_message(max_rate_hz=200.0, stale_after_s=0.25),
+        protocol.welcome_message(max_rate_hz=200.0, stale_after_s=0.25, control_lease_s=3.0),
         protocol.refused_message("wrong token"),
+        protocol.revoked_message("control lease expired", control_lease_s=3.0),
         protocol.input_message(7, sample, t=12.25),
         protocol.state_message(3.0, [0.1, -1.2, 1.0, 0.0, 1.5, 0.0], 0.085, 1.0, "grasping"),
     ]
@@ -66,7 +67,7 @@ def test_every_message_type_round_trips():
         decoded = protocol.decode_message(protocol.encode_message(message))
         for key, value in message.items():
             assert decoded[key] == pytest.approx(value), key
-    decoded = protocol.decode_message(protocol.encode_message(messages[3]))
+    decoded = protocol.decode_message(protocol.encode_message(messages[4]))
     back = protocol.input_to_operator_input(decoded)
     assert back.time == 12.25 and back.grip and not back.tracking_valid
     np.testing.assert_array_equal(back.controller_orientation, sample.controller_orientation)
@@ -306,15 +307,39 @@ def test_keepalive_closes_a_link_that_never_answers_pings():
         dut.Close()
 
 
+def test_a_peer_that_stopped_reading_is_still_closed():
+    """A peer that sent a frame and then never reads again, while states fill the TCP buffers
+    (a send blocks, holding the connection): the lease still revokes it, the socket is shut
+    down under the blocked send, and Close() returns."""
+    dut = NetworkOperatorSource(token=TOKEN, control_lease_s=LEASE_S)
+    link = _raw_websocket(dut.url)
+    try:
+        link.sendall(_client_frame(protocol.encode_message(protocol.hello_message(TOKEN))))
+        link.sendall(_client_frame(protocol.encode_message(
+            protocol.input_message(1, frame(), t=0))))
+        assert wait_until(lambda: dut.server.Latest() is not None, MARGIN_S)
+        big_state = {"type": "state", "t": 0.0, "prompt": "x" * 60000}
+        for _ in range(400):  # About 24 MB: more than loopback's socket buffers hold.
+            dut.server.PublishState(big_state)
+            time.sleep(0.002)
+        assert wait_until(lambda: dut.server.RevokedCount() == 1, LEASE_S + MARGIN_S)
+        closed = threading.Event()
+        threading.Thread(target=lambda: (dut.Close(), closed.set()), daemon=True).start()
+        assert closed.wait(30.0), "Close() hung on a send blocked by a peer that never reads"
+    finally:
+        link.close()
+        dut.Close()
+
+
 def test_teleop_over_the_network_exits_cleanly_with_a_headset_still_connected(tmp_path):
-    """`mirage teleop --source network --duration 3` with a headset streaming to the end:
+    """`mirage teleop --source network --duration 4` with a headset streaming to the end:
     exit 0 and nothing on stderr about a RuntimeError or a traceback (the server is closed
     before the interpreter shuts down)."""
     stderr_path = tmp_path / "stderr.txt"
     with open(stderr_path, "w") as stderr:
         process = subprocess.Popen(
             [sys.executable, "-m", "mirage_drake", "teleop", "--source", "network", "--token",
-             TOKEN, "--duration", "3"], stdout=subprocess.PIPE, stderr=stderr, text=True,
+             TOKEN, "--duration", "4"], stdout=subprocess.PIPE, stderr=stderr, text=True,
             env=dict(os.environ, PYTHONUNBUFFERED="1"))
     lines: queue.Queue = queue.Queue()
     reader = threading.Thread(target=lambda: [lines.put(line) for line in process.stdout],
@@ -323,10 +348,12 @@ def test_teleop_over_the_network_exits_cleanly_with_a_headset_still_connected(tm
     try:
         deadline = time.monotonic() + 180.0  # Loading Drake on a busy machine is slow.
         url = None
-        while url is None:
+        while True:  # Connect once the diagram runs ("Meshcat: ..." follows Initialize).
             line = lines.get(timeout=max(0.1, deadline - time.monotonic()))
             if line.startswith("Headset server: "):
                 url = line.split()[2]
+            if line.startswith("Meshcat: "):
+                break
         stop, errors = threading.Event(), []
 
         def stream():

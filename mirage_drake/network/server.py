@@ -239,7 +239,9 @@ class HeadsetServer:
 
     def Close(self) -> None:
         """Closes every connection (close code 1001) and the listening socket, and waits for
-        the connection threads to end; idempotent. Call it before the interpreter exits."""
+        the connection threads to end (a peer that stopped reading holds them until its lease
+        runs out and its socket is shut down); idempotent. Call it before the interpreter
+        exits."""
         with self._state_ready:
             if self._closed:
                 return
