@@ -130,8 +130,8 @@ def test_the_admittance_does_not_move_the_robot_while_the_clutch_is_released():
 @pytest.mark.parametrize("condition", ["baseline", "va", "mmipn", "mirage"])
 def test_the_hand_back_after_a_supervised_grasp_does_not_jump(condition):
     """A grasp above a cube, the hand still: at the switch to the supervised grasp and at the
-    hand-back, the target the guard receives moves by no more than the guard's per-tick step,
-    and the joint commands never jump."""
+    hand-back, the target the guard receives moves by no more than the guard's per-tick step
+    (at the hand-back by under 10 um), and the joint commands never jump."""
     scenario = LoadScenario(data=f"teleop: {{condition: {condition}}}")
     probe = Run(lambda t: OperatorInput(controller_position=HAND_START))
     plant, context = probe.plant, probe.plant_context
@@ -160,4 +160,9 @@ def test_the_hand_back_after_a_supervised_grasp_does_not_jump(condition):
         window = targets[max(k - 5, 0):k + 50]
         steps = np.linalg.norm(np.diff(window, axis=0), axis=1)
         assert steps.max() <= max_step + 1e-9, (condition, k, steps.max())
+    # Control resumes exactly where the grasp ended (re-anchored on the grasp's own target,
+    # not on the measured TCP, which lagged it by 80 um): only the admittance's first pull.
+    hand_back = switches[1]
+    steps = np.linalg.norm(np.diff(targets[hand_back - 2:hand_back + 4], axis=0), axis=1)
+    assert steps.max() < 1e-5, (condition, steps)
     run.assert_commands_never_jump()
