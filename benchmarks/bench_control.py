@@ -2,7 +2,9 @@
 
 Prints p50 and p99 (microseconds), all in one process on the same poses:
   - one control tick of the MIRAGE chain: IncrementalMapping + VirtualAdmittance +
-    CommandGuard + UrAnalyticIK, advanced by Drake's Simulator (the real per-tick cost);
+    ModeSwitcher + CommandGuard + UrAnalyticIK + the joint limiter (PositionServo), each its
+    own System, advanced by Drake's Simulator (the real per-tick cost), the hand circling with
+    the clutch held and the admittance pulling toward four cubes;
   - our closed-form IK alone (`closest_ik_solution`), against `ur-analytic-ik` (C++, the
     independent implementation) and Drake's numerical `InverseKinematics` (SNOPT/IPOPT, warm
     started) on the same poses;
@@ -28,9 +30,13 @@ from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 from mirage_drake.kinematics import closest_ik_solution, ur5e_forward_kinematics
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS, AddUr5e
+from mirage_drake.grasp_planning import VerticalGraspPlanner
+from mirage_drake.models.ur5e import UR5E_POSITION_LOWER, UR5E_POSITION_UPPER
 from mirage_drake.operator_input import OperatorInput
 from mirage_drake.systems.command_guard import CommandGuard
 from mirage_drake.systems.incremental_mapping import IncrementalMapping
+from mirage_drake.systems.mode_switcher import ModeSwitcher
+from mirage_drake.systems.position_servo import PositionServo
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 from mirage_drake.systems.ur_analytic_ik import UrAnalyticIK
 from mirage_drake.systems.virtual_admittance import VirtualAdmittance
@@ -61,8 +67,12 @@ def control_chain_ticks() -> list[float]:
         [[0.1, 0.45, 0.025], [-0.2, 0.5, 0.025], [0.0, 0.6, 0.025], [0.25, 0.4, 0.025]]))))
     mapping = builder.AddSystem(IncrementalMapping())
     admittance = builder.AddSystem(VirtualAdmittance())
+    mode = builder.AddSystem(ModeSwitcher(VerticalGraspPlanner(0.013)))
     guard = builder.AddSystem(CommandGuard(workspace=[-0.55, 0.55, 0.15, 0.85, 0.005, 0.65]))
     ik = builder.AddSystem(UrAnalyticIK())
+    limiter = builder.AddSystem(PositionServo(
+        initial_position=None, lower=UR5E_POSITION_LOWER, upper=UR5E_POSITION_UPPER,
+        max_speed=np.full(6, 1.5), period=DT))
     builder.Connect(source.get_output_port(), mapping.GetInputPort("operator_input"))
     builder.Connect(measured.get_output_port(), mapping.GetInputPort("X_RT_measured"))
     builder.Connect(zero.get_output_port(), mapping.GetInputPort("reanchor"))
@@ -70,10 +80,17 @@ def control_chain_ticks() -> list[float]:
     builder.Connect(objects.get_output_port(), admittance.GetInputPort("objects_positions"))
     builder.Connect(zero.get_output_port(), admittance.GetInputPort("suspended"))
     builder.Connect(admittance.GetOutputPort("X_RT_commanded"),
-                    guard.GetInputPort("X_RT_desired"))
+                    mode.GetInputPort("X_RT_commanded"))
+    builder.Connect(source.get_output_port(), mode.GetInputPort("operator_input"))
+    builder.Connect(measured.get_output_port(), mode.GetInputPort("X_RT_measured"))
+    builder.Connect(objects.get_output_port(), mode.GetInputPort("objects_positions"))
+    builder.Connect(mode.GetOutputPort("X_RT_desired"), guard.GetInputPort("X_RT_desired"))
     builder.Connect(measured.get_output_port(), guard.GetInputPort("X_RT_measured"))
     builder.Connect(guard.GetOutputPort("X_RT_guarded"), ik.GetInputPort("X_RT_desired"))
     builder.Connect(joints.get_output_port(), ik.GetInputPort("position_measured"))
+    builder.Connect(ik.GetOutputPort("position_commanded"),
+                    limiter.GetInputPort("position_commanded"))
+    builder.Connect(joints.get_output_port(), limiter.GetInputPort("position_measured"))
     simulator = Simulator(builder.Build())
     simulator.Initialize()
     context = simulator.get_context()
@@ -144,7 +161,7 @@ def main() -> None:
     print(f"control tick benchmark ({TICKS} ticks at 500 Hz; IK on {len(pairs)} poses)")
     print(f"{'':58s} {'p50 us':>9s} {'p99 us':>9s}")
     rows = [
-        ("one control tick: mapping + admittance + guard + IK", chain),
+        ("one control tick: mapping, VA, modes, guard, IK, limiter", chain),
         ("IK alone: mirage_drake closest_ik_solution (Python)", ours),
         ("compared: ur-analytic-ik inverse_kinematics_closest (C++)", theirs),
         ("compared: Drake InverseKinematics, numerical, warm start", numerical),

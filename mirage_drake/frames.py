@@ -39,6 +39,8 @@ class HeadsetToRobot:
                 "The headset-to-robot matrix must be a mirror (det = -1): Unity is left-handed "
                 f"and the robot frame right-handed; got det = {np.linalg.det(A):.0f}.")
         self.A = A
+        self._A_T = A.T.copy()
+        self._det = float(np.linalg.det(A))  # -1 for a mirror; kept for the quaternion map.
         self.offset = np.zeros(3) if offset is None else np.asarray(offset, dtype=float)
 
     def position(self, p_H: np.ndarray) -> np.ndarray:
@@ -51,7 +53,7 @@ class HeadsetToRobot:
 
     def rotation(self, R_H: np.ndarray) -> np.ndarray:
         """A rotation matrix in {H} to the robot base frame: A R A^T (proper again)."""
-        return self.A @ np.asarray(R_H, dtype=float) @ self.A.T
+        return self.A @ np.asarray(R_H, dtype=float) @ self._A_T
 
     def quaternion(self, q_H: np.ndarray) -> np.ndarray:
         """A unit quaternion (w, x, y, z) in {H} to the robot base frame.
@@ -60,7 +62,7 @@ class HeadsetToRobot:
         angle is kept; hence q_R = (w, det(A) A (x, y, z)) = (w, -A (x, y, z)).
         """
         q_H = np.asarray(q_H, dtype=float)
-        return np.concatenate([[q_H[0]], np.linalg.det(self.A) * (self.A @ q_H[1:])])
+        return np.concatenate([q_H[:1], self._det * (self.A @ q_H[1:])])
 
     def rotation_matrix(self, q_H: np.ndarray) -> RotationMatrix:
         """The robot-frame orientation of a headset quaternion, as a Drake RotationMatrix."""

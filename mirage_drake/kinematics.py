@@ -34,6 +34,7 @@ __all__ = [
     "UR5E_DH",
     "UR5eDHParameters",
     "closest_ik_solution",
+    "is_rigid_pose",
     "solve_ur5e_ik",
     "ur5e_forward_kinematics",
 ]
@@ -251,6 +252,15 @@ def _pose_entries(X_BE: np.ndarray | RigidTransform) -> tuple[list[list[float]],
         U, _, Vt = np.linalg.svd(np.array(R))
         R = (U @ Vt).tolist()
     return R, [px, py, pz]
+
+
+def is_rigid_pose(X: np.ndarray | RigidTransform) -> bool:
+    """Whether ``X`` is a finite rigid transform (what the solver accepts), without raising."""
+    try:
+        _pose_entries(X)
+    except ValueError:
+        return False
+    return True
 
 
 def _equals_earlier(candidate: list[float], earlier: list[list[float]]) -> bool:

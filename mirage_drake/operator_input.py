@@ -60,17 +60,29 @@ class OperatorInput(Immutable):
     tracking_valid: bool = True
 
     def is_finite(self) -> bool:
-        """True when every number in the message is finite (a NaN frame must be ignored)."""
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, bool):
-                continue
-            if not np.all(np.isfinite(np.asarray(value, dtype=float))):
-                return False
-        return True
+        """True when every number in the message is finite (a NaN frame must be ignored).
+
+        Several systems ask every control tick while a frame lives for several ticks, so the
+        answer is computed once per message and kept (the message is frozen).
+        """
+        finite = self.__dict__.get("_is_finite")
+        if finite is None:
+            try:
+                values = np.concatenate([np.asarray(getattr(self, name), dtype=float).ravel()
+                                         for name in _NUMERIC_FIELDS])
+                finite = bool(np.isfinite(values).all())
+            except (TypeError, ValueError):  # Not numbers at all.
+                finite = False
+            object.__setattr__(self, "_is_finite", finite)
+        return finite
 
     def gaze_vector(self) -> np.ndarray:
         """The 12 gaze values MMIPN takes: left origin, left direction, right origin, right
         direction (headset frame)."""
         return np.concatenate([self.gaze_left_origin, self.gaze_left_direction,
                                self.gaze_right_origin, self.gaze_right_direction])
+
+
+# Every field that holds numbers (all but the buttons and the tracking flag).
+_NUMERIC_FIELDS = tuple(f.name for f in fields(OperatorInput)
+                        if f.name not in ("grip", "button_a", "tracking_valid"))

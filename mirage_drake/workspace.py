@@ -50,6 +50,9 @@ class TcpWorkspace:
         box = np.asarray(box, dtype=float).reshape(3, 2)
         self._lower, self._upper = box[:, 0].copy(), box[:, 1].copy()
         self._X_TF = X_FT.inverse()
+        # The wrist centre (d6 behind the flange along its z) in the TCP frame: p5 = p + R c.
+        X_TF = self._X_TF
+        self._wrist_in_tcp = X_TF.translation() - UR5E_DH.d6 * X_TF.rotation().matrix()[:, 2]
         self._elbow_margin = elbow_margin
         self._min_wrist_radius = UR5E_DH.d4 + shoulder_margin
         self._max_planar = _planar_reach(elbow_margin)
@@ -66,12 +69,9 @@ class TcpWorkspace:
 
     def IsReachable(self, X_RT: RigidTransform) -> bool:
         """Whether the arm reaches the TCP pose X_RT with the margins (the box is not checked)."""
-        X_RF = X_RT @ self._X_TF
-        M = X_RF.GetAsMatrix4()
         dh = UR5E_DH
-        # The wrist centre, d6 behind the flange along its z axis.
-        p5x, p5y, p5z = (M[0, 3] - dh.d6 * M[0, 2], M[1, 3] - dh.d6 * M[1, 2],
-                         M[2, 3] - dh.d6 * M[2, 2])
+        p5x, p5y, p5z = (X_RT.translation()
+                         + X_RT.rotation().matrix() @ self._wrist_in_tcp).tolist()
         if not math.hypot(p5x, p5y) >= self._min_wrist_radius:  # NaN fails too.
             return False
         # Sufficient and cheap: frame 4 lies within d5 of the wrist centre and d4 off the
@@ -81,7 +81,7 @@ class TcpWorkspace:
         if length + dh.d5 <= self._max_planar and inner >= self._min_planar ** 2:
             return True
         # Near the edge: does some IK solution keep the elbow inside its margins?
-        q3 = np.abs(solve_ur5e_ik(M)[:, 2])
+        q3 = np.abs(solve_ur5e_ik(X_RT @ self._X_TF)[:, 2])
         return bool(np.any((q3 >= self._elbow_margin) & (q3 <= math.pi - self._elbow_margin)))
 
     def Contains(self, X_RT: RigidTransform) -> bool:
@@ -98,8 +98,9 @@ class TcpWorkspace:
         it at once. From a pose that is itself out of reach (an arm started stretched), any
         move the IK can solve is allowed, so the arm can come back into the workspace.
         """
-        p_to = np.clip(X_to.translation(), self._lower, self._upper)
-        clipped = not np.array_equal(p_to, X_to.translation())
+        p_in = X_to.translation()
+        p_to = np.minimum(np.maximum(p_in, self._lower), self._upper)
+        clipped = not np.array_equal(p_to, p_in)
         X_goal = RigidTransform(X_to.rotation(), p_to) if clipped else X_to
         if self.IsReachable(X_goal):
             return X_goal, clipped

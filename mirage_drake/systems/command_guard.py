@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+import math
+
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.common.value import AbstractValue
@@ -11,6 +13,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
 
 from mirage_drake.immutable import Immutable
+from mirage_drake.kinematics import is_rigid_pose
 from mirage_drake.workspace import TcpWorkspace
 
 
@@ -19,14 +22,6 @@ class _GuardState(Immutable):
     X_RT: RigidTransform  # The last guarded target (the output).
     rejected: int = 0  # Non-finite or malformed targets ignored.
     limited: int = 0  # Ticks where the box or a speed limit changed the target.
-
-
-def _is_valid_pose(X: RigidTransform) -> bool:
-    M = X.GetAsMatrix4()
-    if not np.all(np.isfinite(M)):
-        return False
-    R = M[:3, :3]
-    return bool(np.allclose(R @ R.T, np.eye(3), atol=1e-6) and np.linalg.det(R) > 0)
 
 
 class CommandGuard(LeafSystem):
@@ -85,7 +80,7 @@ class CommandGuard(LeafSystem):
     def _Update(self, context, state) -> None:
         current = self._get(context)
         X_in = self._desired_port.Eval(context)
-        if not _is_valid_pose(X_in):
+        if not is_rigid_pose(X_in):
             new = replace(current, rejected=current.rejected + 1)
         else:
             X_out, limited = self.Limit(current.X_RT, X_in)
@@ -95,20 +90,23 @@ class CommandGuard(LeafSystem):
     def Limit(self, X_last: RigidTransform, X_in: RigidTransform) -> tuple[RigidTransform, bool]:
         """The guarded target one tick after ``X_last`` toward ``X_in``, and whether a limit
         changed it."""
-        p_goal = np.clip(X_in.translation(), self._lower, self._upper)
-        step = p_goal - X_last.translation()
-        norm = np.linalg.norm(step)
-        limited = not np.allclose(p_goal, X_in.translation())
+        p_in = X_in.translation()
+        p_goal = np.minimum(np.maximum(p_in, self._lower), self._upper)
+        limited = not np.array_equal(p_goal, p_in)
+        p_last = X_last.translation()
+        step = p_goal - p_last
+        norm = math.sqrt(float(step @ step))
         if norm > self._max_step:
             step *= self._max_step / norm
             limited = True
-        R_last = X_last.rotation()
-        turn = AngleAxis((R_last.inverse() @ X_in.rotation()).ToQuaternion())
-        angle = turn.angle()
-        if angle > self._max_turn:
-            turn = AngleAxis(self._max_turn, turn.axis())
-            limited = True
-        R = R_last @ RotationMatrix(turn.rotation())
-        X_out, clamped = self._workspace.Clamp(X_last,
-                                               RigidTransform(R, X_last.translation() + step))
+        R_last, R_in = X_last.rotation(), X_in.rotation()
+        if np.array_equal(R_last.matrix(), R_in.matrix()):
+            R = R_last  # No turn (always so with three degrees of freedom).
+        else:
+            turn = AngleAxis((R_last.inverse() @ R_in).ToQuaternion())
+            if turn.angle() > self._max_turn:
+                turn = AngleAxis(self._max_turn, turn.axis())
+                limited = True
+            R = R_last @ RotationMatrix(turn.rotation())
+        X_out, clamped = self._workspace.Clamp(X_last, RigidTransform(R, p_last + step))
         return X_out, limited or clamped

@@ -24,6 +24,9 @@ class _MappingState(Immutable):
     p_hand_anchor: np.ndarray = field(default_factory=lambda: np.zeros(3))  # H frame.
     R_hand_anchor: RotationMatrix = RotationMatrix()  # Hand orientation then (robot frame).
     ignored_frames: int = 0  # Non-finite or untracked frames ignored.
+    # The last frame handled: the headset samples at 72-90 Hz, this system at 500 Hz, so most
+    # ticks see the same (frozen) frame again and have nothing to do.
+    last_input: OperatorInput | None = None
 
 
 class IncrementalMapping(LeafSystem):
@@ -112,16 +115,20 @@ class IncrementalMapping(LeafSystem):
             self._Reanchor(context, state)
             return
         message: OperatorInput = self._operator_port.Eval(context)
+        if message is current.last_input:
+            return  # The state stays as it is.
+        current = replace(current, last_input=message)
         if not (message.tracking_valid and message.is_finite()):
             # Hold; engaging again afterwards starts from the held target.
             self._set(state, replace(current, clutched=False,
                                      ignored_frames=current.ignored_frames + 1))
             return
         if not message.grip:
-            if current.clutched:
-                self._set(state, replace(current, clutched=False))
+            self._set(state, replace(current, clutched=False))
             return
-        R_hand = self._calibration.rotation_matrix(message.controller_orientation)
+        # The hand's orientation matters only when the gripper follows it.
+        R_hand = (self._calibration.rotation_matrix(message.controller_orientation)
+                  if self._follow_orientation else current.R_hand_anchor)
         if not current.clutched:
             self._set(state, replace(
                 current, clutched=True, X_RT_anchor=current.X_RT_desired,

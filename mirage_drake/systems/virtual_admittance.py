@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
@@ -68,7 +70,10 @@ class VirtualAdmittance(LeafSystem):
                  max_offset: float = 0.05, period: float = 0.002):
         super().__init__()
         self._gain, self._min_distance, self._max_offset = attraction_gain, min_distance, max_offset
-        self._Phi, self._Gamma = backward_euler_matrices(mass, damping, stiffness, period)
+        Phi, Gamma = backward_euler_matrices(mass, damping, stiffness, period)
+        # The same per-axis update on the stacked state [e (3), e' (3)]: one product per tick.
+        self._A = np.kron(Phi, np.eye(3))
+        self._B = np.kron(Gamma.reshape(2, 1), np.eye(3))
         self._desired_port = self.DeclareAbstractInputPort(
             "X_RT_desired", AbstractValue.Make(RigidTransform()))
         self._objects_port = self.DeclareAbstractInputPort(
@@ -90,8 +95,10 @@ class VirtualAdmittance(LeafSystem):
 
     def _force(self, context, e: np.ndarray) -> np.ndarray:
         p_d = self._desired_port.Eval(context).translation()
-        objects = self._objects(context)
-        objects = objects[np.all(np.isfinite(objects.reshape(-1, 3)), axis=1)]
+        objects = self._objects(context).reshape(-1, 3)
+        finite = np.isfinite(objects).all(axis=1)
+        if not finite.all():
+            objects = objects[finite]
         return attraction_force(p_d + e, objects, self._gain, self._min_distance)
 
     def _Update(self, context, discrete_state) -> None:
@@ -107,17 +114,16 @@ class VirtualAdmittance(LeafSystem):
                 np.concatenate([e, np.zeros(3)]))
             return
         F = self._force(context, e)
-        if not np.all(np.isfinite(F)):
+        if not np.isfinite(F).all():
             F = np.zeros(3)
-        e_next = self._Phi[0, 0] * e + self._Phi[0, 1] * e_dot + self._Gamma[0] * F
-        e_dot_next = self._Phi[1, 0] * e + self._Phi[1, 1] * e_dot + self._Gamma[1] * F
-        norm = np.linalg.norm(e_next)
+        x_next = self._A @ x + self._B @ F
+        e_next, e_dot_next = x_next[:3], x_next[3:]
+        norm = math.sqrt(float(e_next @ e_next))
         if norm > self._max_offset:  # Cap the pull; stop moving outward at the cap.
             e_next *= self._max_offset / norm
             u = e_next / self._max_offset
             e_dot_next -= max(0.0, float(e_dot_next @ u)) * u
-        discrete_state.get_mutable_vector(self._state).SetFromVector(
-            np.concatenate([e_next, e_dot_next]))
+        discrete_state.get_mutable_vector(self._state).SetFromVector(x_next)
 
     def _CalcCommanded(self, context, output) -> None:
         X_d = self._desired_port.Eval(context)
