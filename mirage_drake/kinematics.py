@@ -33,6 +33,7 @@ from pydrake.math import RigidTransform
 __all__ = [
     "UR5E_DH",
     "UR5eDHParameters",
+    "ClosestIkSolver",
     "closest_ik_solution",
     "is_rigid_pose",
     "solve_ur5e_ik",
@@ -116,6 +117,10 @@ class UR5eDHParameters:
 UR5E_DH = UR5eDHParameters()
 """The standard UR5e DH parameters (``UR5eDHParameters`` defaults)."""
 
+# (cos alpha_i, sin alpha_i) of each joint, exact for the UR's 0 and +-pi/2 twists.
+_DH_TWISTS = tuple((round(math.cos(alpha), 15), round(math.sin(alpha), 15))
+                   for alpha in UR5E_DH.alpha)
+
 
 def _wrap(angle: float) -> float:
     """Wraps an angle (rad) to the interval (-pi, pi].
@@ -171,13 +176,66 @@ def ur5e_forward_kinematics(q: ArrayLike) -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.ndim not in (1, 2) or q.shape[-1] != 6:
         raise ValueError(f"q must have shape (6,) or (n, 6), got {q.shape}")
+    if q.ndim == 1:
+        return _forward_kinematics_one(q.tolist())
     X = _dh_transforms(q[..., 0], 0)
     for joint in range(1, 6):
         X = X @ _dh_transforms(q[..., joint], joint)
     return X
 
 
+def _forward_kinematics_one(q: list[float]) -> np.ndarray:
+    """``ur5e_forward_kinematics`` of one configuration, in scalar math (the 500 Hz path).
+
+    Each joint right-multiplies the pose (R, p) by Rz(q) Tz(d) Tx(a) Rx(alpha):
+    p += R (a cos q, a sin q, d), then R = R Rz(q) Rx(alpha).
+    """
+    dh = UR5E_DH
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = 1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0
+    px = py = pz = 0.0
+    for angle, d, a, (ca, sa) in zip(q, dh.d, dh.a, _DH_TWISTS, strict=True):
+        ct, st = math.cos(angle), math.sin(angle)
+        ax, ay = a * ct, a * st
+        px += r00 * ax + r01 * ay + r02 * d
+        py += r10 * ax + r11 * ay + r12 * d
+        pz += r20 * ax + r21 * ay + r22 * d
+        # R Rz(q): columns (c x + s y, -s x + c y, z); then Rx(alpha) on the last two.
+        x0, x1, x2 = r00 * ct + r01 * st, r10 * ct + r11 * st, r20 * ct + r21 * st
+        y0, y1, y2 = r01 * ct - r00 * st, r11 * ct - r10 * st, r21 * ct - r20 * st
+        r00, r10, r20 = x0, x1, x2
+        r01, r11, r21 = y0 * ca + r02 * sa, y1 * ca + r12 * sa, y2 * ca + r22 * sa
+        r02, r12, r22 = r02 * ca - y0 * sa, r12 * ca - y1 * sa, r22 * ca - y2 * sa
+    return np.array([[r00, r01, r02, px], [r10, r11, r12, py], [r20, r21, r22, pz],
+                     [0.0, 0.0, 0.0, 1.0]])
+
+
 def _pose_entries(X_BE: np.ndarray | RigidTransform) -> tuple[list[list[float]], list[float]]:
+    """``_checked_pose_entries``, with a fast path for what the 500 Hz loop sends.
+
+    A float64 4x4 pose (or a RigidTransform) whose bottom row is exactly [0, 0, 0, 1], whose
+    translation is finite and whose rotation is orthonormal to ``_SNAP_TOL`` with det > 0 is
+    used as it is (every comparison fails on NaN, so nothing non-finite passes); anything else
+    goes through the full checks, which say what is wrong.
+    """
+    T = X_BE.GetAsMatrix4() if isinstance(X_BE, RigidTransform) else X_BE
+    if isinstance(T, np.ndarray) and T.dtype == np.float64 and T.shape == (4, 4):
+        (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz), bottom = T.tolist()
+        if (bottom == [0.0, 0.0, 0.0, 1.0] and math.isfinite(px) and math.isfinite(py)
+                and math.isfinite(pz)):
+            tol = _SNAP_TOL
+            if (abs(r00 * r00 + r10 * r10 + r20 * r20 - 1.0) <= tol
+                    and abs(r01 * r01 + r11 * r11 + r21 * r21 - 1.0) <= tol
+                    and abs(r02 * r02 + r12 * r12 + r22 * r22 - 1.0) <= tol
+                    and abs(r00 * r01 + r10 * r11 + r20 * r21) <= tol
+                    and abs(r00 * r02 + r10 * r12 + r20 * r22) <= tol
+                    and abs(r01 * r02 + r11 * r12 + r21 * r22) <= tol
+                    and r00 * (r11 * r22 - r12 * r21) - r01 * (r10 * r22 - r12 * r20)
+                    + r02 * (r10 * r21 - r11 * r20) > 0.0):
+                return [[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]], [px, py, pz]
+    return _checked_pose_entries(X_BE)
+
+
+def _checked_pose_entries(X_BE: np.ndarray | RigidTransform) -> tuple[list[list[float]], list[float]]:
     """Validates a pose and returns its rotation and translation as floats.
 
     The solver works on Python floats: for one pose, scalar ``math`` calls are
@@ -337,6 +395,97 @@ def _singular_wrist_q6(R: list[list[float]], p5x: float, p5y: float, p5z: float,
     return min(candidates, key=lambda q6: abs(q6 - q6_reference))
 
 
+def _shoulder_candidates(R: list[list[float]], p: list[float]):
+    """Joint 1 of the IK: the wrist centre and the (up to 2) shoulder angles.
+
+    The wrist centre (origin of DH frame 5, d6 behind the flange) lies exactly d4 along the
+    joint 2 axis z1 = (sin q1, -cos q1, 0), i.e. r sin(q1 - phi) = d4 in polar coordinates
+    (r, phi) of the wrist centre.
+
+    Returns:
+        ``(p5, q1s)``: the wrist centre (3 floats) and the shoulder angles (rad, unwrapped);
+        no angles if the pose is out of reach.
+    """
+    px, py, pz = p
+    d6 = UR5E_DH.d6
+    p5 = (px - d6 * R[0][2], py - d6 * R[1][2], pz - d6 * R[2][2])
+    r = math.hypot(p5[0], p5[1])
+    if r * (1.0 + _CLIP_TOL) < UR5E_DH.d4:
+        return p5, ()
+    shoulder_angle = math.acos(min(UR5E_DH.d4 / r, 1.0))
+    phi = math.atan2(p5[1], p5[0]) + math.pi / 2
+    return p5, (phi + shoulder_angle, phi - shoulder_angle)
+
+
+def _wrist_candidates(R: list[list[float]], p5, q1: float, q6_reference: float):
+    """Joints 5 and 6 for one shoulder angle: ``[(q5, q6), ...]`` for the two wrist signs.
+
+    z1 expressed in the flange frame is (sin q5 cos q6, -sin q5 sin q6, cos q5); the wrist
+    sign picks the sign of sin(q5). At the wrist singularity q6 comes from the reference (see
+    ``_singular_wrist_q6``); a non-finite reference then drops the branch like an unreachable
+    one.
+    """
+    (r00, r01, r02), (r10, r11, r12), _ = R
+    s1, c1 = math.sin(q1), math.cos(q1)
+    x_z1 = r00 * s1 - r10 * c1
+    y_z1 = r01 * s1 - r11 * c1
+    z_z1 = r02 * s1 - r12 * c1
+    # hypot (instead of sin(acos(cos q5))) keeps q5 and q6 consistent with each other and
+    # needs no clipping.
+    sin_q5_abs = math.hypot(x_z1, y_z1)
+    if sin_q5_abs < _WRIST_SINGULAR_TOL:
+        if not math.isfinite(q6_reference):
+            return []
+        q6 = _singular_wrist_q6(R, p5[0], p5[1], p5[2], s1, c1, q6_reference)
+        if q6 is None:
+            return []
+        return [(math.atan2(0.0, z_z1), q6)]  # Both wrist signs give this one solution.
+    return [(math.atan2(sign * sin_q5_abs, z_z1), math.atan2(-sign * y_z1, sign * x_z1))
+            for sign in (1.0, -1.0)]
+
+
+def _elbow_candidates(R: list[list[float]], p5, q1: float, q5: float, q6: float):
+    """Joints 2-4 for known joints 1, 5, 6: ``[(q2, q3, q4), ...]`` for the two elbows.
+
+    With joints 1, 5, 6 known, T14 = T01^-1 X_BE T46^-1 is a planar chain Rz(q2) Tx(a2)
+    Rz(q3) Tx(a3) Rz(q4) (+ constant offsets). Written out with x6, y6, z6 the columns of R:
+    frame 4's origin is p5 + d5 (s6 x6 + c6 y6) and its x axis is c5 (c6 x6 - s6 y6) - s5 z6;
+    T01^-1 then takes the components along x1 = (c1, s1, 0) and y1 = (0, 0, 1), minus d1
+    along y1.
+    """
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
+    dh = UR5E_DH
+    a2, a3, d5 = dh.a2, dh.a3, dh.d5
+    s1, c1 = math.sin(q1), math.cos(q1)
+    s5, c5 = math.sin(q5), math.cos(q5)
+    s6, c6 = math.sin(q6), math.cos(q6)
+    p4x = p5[0] + d5 * (s6 * r00 + c6 * r01)
+    p4y = p5[1] + d5 * (s6 * r10 + c6 * r11)
+    p4z = p5[2] + d5 * (s6 * r20 + c6 * r21)
+    x4x = c5 * (c6 * r00 - s6 * r01) - s5 * r02
+    x4y = c5 * (c6 * r10 - s6 * r11) - s5 * r12
+    x4z = c5 * (c6 * r20 - s6 * r21) - s5 * r22
+    planar_x = c1 * p4x + s1 * p4y
+    planar_y = p4z - dh.d1
+    q234 = math.atan2(x4z, c1 * x4x + s1 * x4y)
+    # Products, not ``**``: float ``**`` raises OverflowError on huge (unreachable) poses,
+    # whereas * gives inf and the check rejects it.
+    cos_q3 = (planar_x * planar_x + planar_y * planar_y - (a2 * a2 + a3 * a3)) / (2.0 * a2 * a3)
+    # Written so that NaN is rejected too.
+    if not abs(cos_q3) <= 1.0 + _CLIP_TOL:
+        return []
+    elbow_angle = math.acos(max(-1.0, min(cos_q3, 1.0)))
+    # sin is odd and cos even, so the elbow-down branch reuses these.
+    a3_s3 = a3 * math.sin(elbow_angle)
+    a2_a3_c3 = a2 + a3 * math.cos(elbow_angle)
+    planar_angle = math.atan2(planar_y, planar_x)
+    elbows = []
+    for q3, a3_sin_q3 in ((elbow_angle, a3_s3), (-elbow_angle, -a3_s3)):
+        q2 = planar_angle - math.atan2(a3_sin_q3, a2_a3_c3)
+        elbows.append((q2, q3, q234 - q2 - q3))
+    return elbows
+
+
 def _solve(R: list[list[float]], p: list[float], q6_reference: float) -> list[list[float]]:
     """Closed-form IK on float inputs; see ``solve_ur5e_ik``.
 
@@ -349,89 +498,15 @@ def _solve(R: list[list[float]], p: list[float], q6_reference: float) -> list[li
         Up to 8 deduplicated solutions, each a list of 6 joint angles wrapped
         to (-pi, pi] (rad), in ``solve_ur5e_ik``'s order.
     """
-    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
-    px, py, pz = p
-    dh = UR5E_DH
-    d1, a2, a3, d4, d5, d6 = dh.d1, dh.a2, dh.a3, dh.d4, dh.d5, dh.d6
-    a2_a3_squares = a2 * a2 + a3 * a3
-    two_a2_a3 = 2.0 * a2 * a3
-
-    # Joint 1: the wrist centre (origin of DH frame 5, d6 behind the flange)
-    # lies exactly d4 along the joint 2 axis z1 = (sin q1, -cos q1, 0), i.e.
-    # r sin(q1 - phi) = d4 in polar coordinates (r, phi) of the wrist centre.
-    p5x = px - d6 * r02
-    p5y = py - d6 * r12
-    p5z = pz - d6 * r22
-    r = math.hypot(p5x, p5y)
-    if r * (1.0 + _CLIP_TOL) < d4:
-        return []
-    shoulder_angle = math.acos(min(d4 / r, 1.0))
-    phi = math.atan2(p5y, p5x) + math.pi / 2
-
+    p5, shoulders = _shoulder_candidates(R, p)
     candidates = []  # every reachable candidate, for deduplication
     solutions = []  # the candidates kept
-    for q1 in (phi + shoulder_angle, phi - shoulder_angle):
-        # Joints 5 and 6: z1 expressed in the flange frame is
-        # (sin q5 cos q6, -sin q5 sin q6, cos q5).
-        s1, c1 = math.sin(q1), math.cos(q1)
-        x_z1 = r00 * s1 - r10 * c1
-        y_z1 = r01 * s1 - r11 * c1
-        z_z1 = r02 * s1 - r12 * c1
-        # hypot (instead of sin(acos(cos q5))) keeps q5 and q6 consistent with
-        # each other and needs no clipping.
-        sin_q5_abs = math.hypot(x_z1, y_z1)
-        wrist_singular = sin_q5_abs < _WRIST_SINGULAR_TOL
-        # The wrist sign picks the sign of sin(q5).
-        for wrist_sign in (1.0, -1.0):
-            if wrist_singular:
-                # A non-finite reference gives no usable q6; the branch is
-                # dropped like an unreachable one.
-                if not math.isfinite(q6_reference):
-                    continue
-                q5 = math.atan2(0.0, z_z1)
-                q6 = _singular_wrist_q6(R, p5x, p5y, p5z, s1, c1, q6_reference)
-                if q6 is None:
-                    continue
-            else:
-                q5 = math.atan2(wrist_sign * sin_q5_abs, z_z1)
-                q6 = math.atan2(-wrist_sign * y_z1, wrist_sign * x_z1)
-            s5, c5 = math.sin(q5), math.cos(q5)
-            s6, c6 = math.sin(q6), math.cos(q6)
-
-            # Joints 2-4: with joints 1, 5, 6 known, T14 = T01^-1 X_BE T46^-1
-            # is a planar chain Rz(q2) Tx(a2) Rz(q3) Tx(a3) Rz(q4) (+ constant
-            # offsets). Written out with x6, y6, z6 the columns of R: frame 4's
-            # origin is p5 + d5 (s6 x6 + c6 y6) and its x axis is
-            # c5 (c6 x6 - s6 y6) - s5 z6; T01^-1 then takes the components
-            # along x1 = (c1, s1, 0) and y1 = (0, 0, 1), minus d1 along y1.
-            p4x = p5x + d5 * (s6 * r00 + c6 * r01)
-            p4y = p5y + d5 * (s6 * r10 + c6 * r11)
-            p4z = p5z + d5 * (s6 * r20 + c6 * r21)
-            x4x = c5 * (c6 * r00 - s6 * r01) - s5 * r02
-            x4y = c5 * (c6 * r10 - s6 * r11) - s5 * r12
-            x4z = c5 * (c6 * r20 - s6 * r21) - s5 * r22
-            planar_x = c1 * p4x + s1 * p4y
-            planar_y = p4z - d1
-            q234 = math.atan2(x4z, c1 * x4x + s1 * x4y)
-
-            # Products, not ``**``: float ``**`` raises OverflowError on huge
-            # (unreachable) poses, whereas * gives inf and the check rejects it.
-            cos_q3 = (planar_x * planar_x + planar_y * planar_y - a2_a3_squares) / two_a2_a3
-            # Written so that NaN is rejected too.
-            if not abs(cos_q3) <= 1.0 + _CLIP_TOL:
-                continue
-            elbow_angle = math.acos(max(-1.0, min(cos_q3, 1.0)))
-            # sin is odd and cos even, so the elbow-down branch reuses these.
-            a3_s3 = a3 * math.sin(elbow_angle)
-            a2_a3_c3 = a2 + a3 * math.cos(elbow_angle)
-            planar_angle = math.atan2(planar_y, planar_x)
-            for q3, a3_sin_q3 in ((elbow_angle, a3_s3), (-elbow_angle, -a3_s3)):
-                q2 = planar_angle - math.atan2(a3_sin_q3, a2_a3_c3)
-                q4 = q234 - q2 - q3
+    for q1 in shoulders:
+        for q5, q6 in _wrist_candidates(R, p5, q1, q6_reference):
+            for q2, q3, q4 in _elbow_candidates(R, p5, q1, q5, q6):
                 candidate = [_wrap(q1), _wrap(q2), _wrap(q3), _wrap(q4), _wrap(q5), _wrap(q6)]
-                # Keep a candidate unless it equals an earlier one (e.g. both
-                # elbow branches of a fully stretched arm); dropped candidates
-                # still count as earlier ones.
+                # Keep a candidate unless it equals an earlier one (e.g. both elbow branches
+                # of a fully stretched arm); dropped candidates still count as earlier ones.
                 if not _equals_earlier(candidate, candidates):
                     solutions.append(candidate)
                 candidates.append(candidate)
@@ -478,7 +553,8 @@ def _as_joint_list(value: ArrayLike, name: str) -> list[float]:
     if array.shape != (6,):
         raise ValueError(f"{name} must have shape (6,), got {array.shape}")
     values = array.tolist()
-    if any(math.isnan(v) for v in values):
+    v0, v1, v2, v3, v4, v5 = values
+    if v0 != v0 or v1 != v1 or v2 != v2 or v3 != v3 or v4 != v4 or v5 != v5:  # NaN only.
         raise ValueError(f"{name} must not contain NaN, got {array}")
     return values
 
@@ -523,40 +599,91 @@ def closest_ik_solution(
             reference or limits are not 6-vectors, or a lower limit exceeds
             the upper one.
     """
-    q_ref = _as_joint_list(q_reference, "q_reference")
-    if not all(map(math.isfinite, q_ref)):
-        raise ValueError(f"q_reference must be finite, got {np.array(q_ref)}")
-    lower = [-math.inf] * 6 if joint_lower is None else _as_joint_list(joint_lower, "joint_lower")
-    upper = [math.inf] * 6 if joint_upper is None else _as_joint_list(joint_upper, "joint_upper")
-    if any(lo > hi for lo, hi in zip(lower, upper, strict=True)):
-        raise ValueError(
-            f"joint_lower must not exceed joint_upper, got {np.array(lower)} > {np.array(upper)}"
-        )
+    return ClosestIkSolver(joint_lower, joint_upper).Solve(X_BE, q_reference)
 
-    R, p = _pose_entries(X_BE)
-    best, best_distance, best_squared = None, math.inf, math.inf
-    for solution in _solve(R, p, q_ref[5]):
-        shifted = []
-        squared_distance = 0.0
-        for q, q_r, lo, hi in zip(solution, q_ref, lower, upper, strict=True):
-            # Nearest 2*pi copy of the joint to the reference.
-            s = q_r + _wrap(q - q_r)
-            # If that copy violates a limit, the first copy inside the violated
-            # bound is the nearest admissible one (later copies are further).
+
+class ClosestIkSolver:
+    """``closest_ik_solution`` with its joint limits checked once (the 500 Hz path).
+
+    Args:
+        joint_lower, joint_upper: Optional joint limits (rad), shape ``(6,)``.
+
+    Raises:
+        ValueError: If the limits are not 6-vectors or a lower limit exceeds the upper one.
+    """
+
+    __slots__ = ("_lower", "_upper")
+
+    def __init__(self, joint_lower: ArrayLike | None = None,
+                 joint_upper: ArrayLike | None = None):
+        lower = ([-math.inf] * 6 if joint_lower is None
+                 else _as_joint_list(joint_lower, "joint_lower"))
+        upper = ([math.inf] * 6 if joint_upper is None
+                 else _as_joint_list(joint_upper, "joint_upper"))
+        if any(lo > hi for lo, hi in zip(lower, upper, strict=True)):
+            raise ValueError(f"joint_lower must not exceed joint_upper, got {np.array(lower)} "
+                             f"> {np.array(upper)}")
+        self._lower, self._upper = lower, upper
+
+    def Solve(self, X_BE: np.ndarray | RigidTransform,
+              q_reference: ArrayLike) -> np.ndarray | None:
+        """The solution nearest ``q_reference`` (see ``closest_ik_solution``), or None."""
+        q_ref = _as_joint_list(q_reference, "q_reference")
+        if not math.isfinite(sum(q_ref)):  # No NaN here, so only an infinite joint does this.
+            raise ValueError(f"q_reference must be finite, got {np.array(q_ref)}")
+        R, p = _pose_entries(X_BE)
+        lower, upper = self._lower, self._upper
+        pi, two_pi = math.pi, _TWO_PI
+
+        def shifted(q, i):
+            """The copy of joint i's angle q nearest the reference within the limits, and the
+            squared distance to it (None if no copy fits)."""
+            q_r = q_ref[i]
+            # Nearest 2*pi copy of the joint to the reference (``_wrap`` inlined).
+            s = q_r + (pi - (pi - (q - q_r)) % two_pi)
+            # If that copy violates a limit, the first copy inside the violated bound is the
+            # nearest admissible one (later copies are further).
+            lo, hi = lower[i], upper[i]
             if s < lo:
-                s += _TWO_PI * _ceil((lo - s) / _TWO_PI)
+                s += two_pi * _ceil((lo - s) / two_pi)
+                if s > hi:
+                    return None  # No copy of this joint fits its limits.
             elif s > hi:
-                s -= _TWO_PI * _ceil((s - hi) / _TWO_PI)
-            if not lo <= s <= hi:
-                break  # no copy of this joint fits its limits
-            squared_distance += (s - q_r) * (s - q_r)
-            # Partial sums only grow, so a worse solution can stop early.
-            if squared_distance > best_squared:
+                s -= two_pi * _ceil((s - hi) / two_pi)
+                if s < lo:
+                    return None
+            return s, (s - q_r) * (s - q_r)
+
+        # Branch and bound over the solution tree (shoulder, then wrist, then elbow): the
+        # squared distance of the joints fixed so far bounds every solution below them, so a
+        # branch that already costs more than the best whole solution is never solved. The
+        # reference's own branch usually comes first and the others (a half turn away) are
+        # cut: about a quarter of the tree is solved, and the result is the argmin of all.
+        best, best_squared = None, math.inf
+        p5, shoulders = _shoulder_candidates(R, p)
+        ordered = []
+        for q1 in shoulders:
+            j1 = shifted(q1, 0)
+            if j1 is not None:
+                ordered.append((j1[1], q1, j1[0]))
+        ordered.sort()
+        for cost1, q1, s1 in ordered:
+            if cost1 >= best_squared:
                 break
-            shifted.append(s)
-        else:
-            distance = math.sqrt(squared_distance)
-            # Strict: ties keep the earlier solution, as argmin does.
-            if distance < best_distance:
-                best, best_distance, best_squared = shifted, distance, squared_distance
-    return None if best is None else np.array(best)
+            wrists = []
+            for q5, q6 in _wrist_candidates(R, p5, q1, q_ref[5]):
+                j5, j6 = shifted(q5, 4), shifted(q6, 5)
+                if j5 is not None and j6 is not None:
+                    wrists.append((cost1 + j5[1] + j6[1], q5, q6, j5[0], j6[0]))
+            wrists.sort()
+            for cost156, q5, q6, s5, s6 in wrists:
+                if cost156 >= best_squared:
+                    break
+                for q2, q3, q4 in _elbow_candidates(R, p5, q1, q5, q6):
+                    j2, j3, j4 = shifted(q2, 1), shifted(q3, 2), shifted(q4, 3)
+                    if j2 is None or j3 is None or j4 is None:
+                        continue
+                    cost = cost156 + j2[1] + j3[1] + j4[1]
+                    if cost < best_squared:
+                        best, best_squared = [s1, j2[0], j3[0], j4[0], s5, s6], cost
+        return None if best is None else np.array(best)

@@ -136,35 +136,38 @@ class ModeSwitcher(LeafSystem):
     def _Update(self, context, state_out) -> None:
         state = self._get(context)
         message: OperatorInput = self._operator_port.Eval(context)
-        # Copies: Eval returns cached values, which Drake overwrites in place later.
-        X_measured = RigidTransform(self._measured_port.Eval(context))
         now = context.get_time()
+        new = state  # Written back only when something changed (most ticks nothing does).
         if now - state.last_history_time >= self._history_period - 1e-9:
             gaze = message.gaze_vector() if message.is_finite() else None
-            state = replace(
-                state, last_history_time=now,
-                robot_history=(state.robot_history + (X_measured.translation(),))[
-                    -HISTORY_LENGTH:],
+            p_measured = self._measured_port.Eval(context).translation()
+            new = replace(
+                new, last_history_time=now,
+                robot_history=(state.robot_history + (p_measured,))[-HISTORY_LENGTH:],
                 gaze_history=(state.gaze_history + ((gaze,) if gaze is not None else
                                                     state.gaze_history[-1:]))[-HISTORY_LENGTH:])
         pressed = bool(message.button_a) and message.is_finite()
         rising = pressed and not state.button_a_was_down
-        state = replace(state, button_a_was_down=pressed)
+        if pressed != state.button_a_was_down:
+            new = replace(new, button_a_was_down=pressed)
         if self._Aborted(context):
             if state.mode == SUPERVISED:
                 active = self._active_segment(context)
                 gripper = (active[0] if active is not None else state.segments[-1]).gripper
-                state = replace(state, mode=DIRECT, segments=(), gripper=gripper)
+                new = replace(new, mode=DIRECT, segments=(), gripper=gripper)
         elif state.mode == SUPERVISED:
             if self._active_segment(context) is None:
                 last = state.segments[-1]
-                state = replace(state, mode=DIRECT, segments=(), gripper=last.gripper)
+                new = replace(new, mode=DIRECT, segments=(), gripper=last.gripper)
         elif rising:
             if state.gripper < GRIPPER_MAX_OPENING - 1e-6:
-                state = replace(state, gripper=GRIPPER_MAX_OPENING)  # Release what it holds.
+                new = replace(new, gripper=GRIPPER_MAX_OPENING)  # Release what it holds.
             else:
-                state = self._StartGrasp(context, state, X_measured)
-        state_out.get_mutable_abstract_state(int(self._state)).set_value(state)
+                # A copy: Eval returns the cached value, which Drake overwrites in place later.
+                X_measured = RigidTransform(self._measured_port.Eval(context))
+                new = self._StartGrasp(context, new, X_measured)
+        if new is not state:
+            state_out.get_mutable_abstract_state(int(self._state)).set_value(new)
 
     def _Aborted(self, context) -> bool:
         return self._abort_port.HasValue(context) and self._abort_port.Eval(context)[0] > 0.5

@@ -19,7 +19,7 @@ def LimitStep(current: np.ndarray, goal: np.ndarray, max_step: np.ndarray) -> np
     direction and the TCP stays on its path.
     """
     step = goal - current
-    ratio = np.max(np.abs(step) / max_step)
+    ratio = float((np.abs(step) / max_step).max())
     return current + (step / ratio if ratio > 1.0 else step)
 
 
@@ -60,10 +60,10 @@ class PositionServo(LeafSystem):
         self._period = period
         n = self._lower.size
         self._n = n
-        self.DeclareVectorInputPort("position_commanded", n)
+        self._command_port = self.DeclareVectorInputPort("position_commanded", n)
         if initial_position is None:
             initial_position = (self._lower + self._upper) / 2  # Replaced at initialization.
-            self.DeclareVectorInputPort("position_measured", n)
+            self._measured_port = self.DeclareVectorInputPort("position_measured", n)
             self.DeclareInitializationDiscreteUpdateEvent(self._Initialize)
         initial = np.clip(np.asarray(initial_position, dtype=float), self._lower, self._upper)
         # State: [servo target (n), previous servo target (n), rejected count (1)].
@@ -83,26 +83,30 @@ class PositionServo(LeafSystem):
         state.set_value(values)
 
     def _Initialize(self, context, discrete_state) -> None:
-        q = self.GetInputPort("position_measured").Eval(context)
+        q = self._measured_port.Eval(context)
         discrete_state.get_mutable_vector(self._state).SetFromVector(
             np.concatenate([q, q, [0.0]]))
 
     def _Update(self, context, discrete_state) -> None:
         x = context.get_discrete_state(self._state).get_value()
-        target, rejected = x[: self._n], x[2 * self._n]
-        command = self.GetInputPort("position_commanded").Eval(context)
-        if np.all(np.isfinite(command)):
-            new_target = LimitStep(target, np.clip(command, self._lower, self._upper),
-                                   self._max_step)
+        n = self._n
+        target = x[:n]
+        command = self._command_port.Eval(context)
+        new = x.copy()  # [new target, this target (the previous one next tick), rejected]
+        if np.isfinite(command).all():
+            goal = np.minimum(np.maximum(command, self._lower), self._upper)
+            new[:n] = LimitStep(target, goal, self._max_step)
         else:
-            new_target, rejected = target, rejected + 1
-        discrete_state.get_mutable_vector(self._state).set_value(
-            np.concatenate([new_target, target, [rejected]]))
+            new[2 * n] += 1  # Ignored and counted; the target holds.
+        new[n:2 * n] = target
+        discrete_state.get_mutable_vector(self._state).set_value(new)
 
     def _CalcStateDesired(self, context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()
-        target, previous = x[: self._n], x[self._n : 2 * self._n]
-        output.SetFromVector(np.concatenate([target, (target - previous) / self._period]))
+        n = self._n
+        value = x[:2 * n].copy()
+        value[n:] = (value[:n] - value[n:]) / self._period
+        output.SetFromVector(value)
 
     def _CalcRejected(self, context, output: BasicVector) -> None:
         output.SetAtIndex(0, context.get_discrete_state(self._state).get_value()[2 * self._n])

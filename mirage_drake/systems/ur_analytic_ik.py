@@ -7,7 +7,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from mirage_drake.kinematics import closest_ik_solution
+from mirage_drake.kinematics import ClosestIkSolver
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.models.ur5e import UR5E_POSITION_LOWER, UR5E_POSITION_UPPER
 
@@ -36,9 +36,10 @@ class UrAnalyticIK(LeafSystem):
         super().__init__()
         self._X_TF = X_FT.inverse()
         self._max_joint_step = max_joint_step
-        self._lower, self._upper = np.asarray(lower), np.asarray(upper)
-        self.DeclareAbstractInputPort("X_RT_desired", AbstractValue.Make(RigidTransform()))
-        self.DeclareVectorInputPort("position_measured", 6)
+        self._solver = ClosestIkSolver(lower, upper)
+        self._desired_port = self.DeclareAbstractInputPort(
+            "X_RT_desired", AbstractValue.Make(RigidTransform()))
+        self._measured_port = self.DeclareVectorInputPort("position_measured", 6)
         self._state = self.DeclareDiscreteState(8)  # [q (6), status, failures]
         self.DeclareInitializationDiscreteUpdateEvent(self._Initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
@@ -54,14 +55,14 @@ class UrAnalyticIK(LeafSystem):
             prerequisites_of_calc={self.xd_ticket()})
 
     def _Initialize(self, context, discrete_state) -> None:
-        q = self.GetInputPort("position_measured").Eval(context)
+        q = self._measured_port.Eval(context)
         discrete_state.get_mutable_vector(self._state).SetFromVector(
             np.concatenate([q, [IK_OK, 0.0]]))
 
     def _Update(self, context, discrete_state) -> None:
         x = context.get_discrete_state(self._state).get_value()
         q_last, failures = x[:6], x[7]
-        X_RT = self.GetInputPort("X_RT_desired").Eval(context)
+        X_RT = self._desired_port.Eval(context)
         q, status = self.Solve(X_RT, q_last)
         if status != IK_OK:
             q, failures = q_last, failures + 1
@@ -70,12 +71,9 @@ class UrAnalyticIK(LeafSystem):
 
     def Solve(self, X_RT: RigidTransform, q_reference: np.ndarray) -> tuple[np.ndarray, int]:
         """The closest solution for a TCP pose and its status (q_reference if it failed)."""
-        M = (X_RT @ self._X_TF).GetAsMatrix4()
-        if not np.all(np.isfinite(M)):
-            return q_reference, IK_UNREACHABLE
         try:
-            q = closest_ik_solution(M, q_reference, self._lower, self._upper)
-        except ValueError:  # A malformed pose: treat as unreachable, hold.
+            q = self._solver.Solve(X_RT @ self._X_TF, q_reference)
+        except ValueError:  # A malformed (e.g. non-finite) pose: treat as unreachable, hold.
             return q_reference, IK_UNREACHABLE
         if q is None:
             return q_reference, IK_UNREACHABLE
