@@ -54,7 +54,10 @@ def min_jerk(s: float) -> float:
 def interpolate(X_a: RigidTransform, X_b: RigidTransform, s: float) -> RigidTransform:
     """Straight line in position and slerp in orientation, at fraction ``s``."""
     p = (1 - s) * X_a.translation() + s * X_b.translation()
-    q = X_a.rotation().ToQuaternion().slerp(s, X_b.rotation().ToQuaternion())
+    R_a, R_b = X_a.rotation(), X_b.rotation()
+    if np.array_equal(R_a.matrix(), R_b.matrix()):
+        return RigidTransform(R_a, p)  # Exactly the segment's orientation (no turn to limit).
+    q = R_a.ToQuaternion().slerp(s, R_b.ToQuaternion())
     return RigidTransform(RotationMatrix(q), p)
 
 
