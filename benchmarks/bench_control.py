@@ -27,11 +27,15 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
+from mirage_drake.grasp_planning import VerticalGraspPlanner
 from mirage_drake.kinematics import closest_ik_solution, ur5e_forward_kinematics
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
-from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS, AddUr5e
-from mirage_drake.grasp_planning import VerticalGraspPlanner
-from mirage_drake.models.ur5e import UR5E_POSITION_LOWER, UR5E_POSITION_UPPER
+from mirage_drake.models.ur5e import (
+    UR5E_HOME_POSITIONS,
+    UR5E_POSITION_LOWER,
+    UR5E_POSITION_UPPER,
+    AddUr5e,
+)
 from mirage_drake.operator_input import OperatorInput
 from mirage_drake.systems.command_guard import CommandGuard
 from mirage_drake.systems.incremental_mapping import IncrementalMapping

@@ -235,7 +235,9 @@ def _pose_entries(X_BE: np.ndarray | RigidTransform) -> tuple[list[list[float]],
     return _checked_pose_entries(X_BE)
 
 
-def _checked_pose_entries(X_BE: np.ndarray | RigidTransform) -> tuple[list[list[float]], list[float]]:
+def _checked_pose_entries(
+    X_BE: np.ndarray | RigidTransform,
+) -> tuple[list[list[float]], list[float]]:
     """Validates a pose and returns its rotation and translation as floats.
 
     The solver works on Python floats: for one pose, scalar ``math`` calls are

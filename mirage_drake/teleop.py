@@ -138,7 +138,7 @@ def MakeTeleopDiagram(
                         admittance.GetInputPort("clutch_engaged"))
         direct_target = admittance.GetOutputPort("X_RT_commanded")
     builder.Connect(assistance_paused, mapping.GetInputPort("reanchor"))
-    builder.Connect(mode.GetOutputPort("X_RT_desired"), mapping.GetInputPort("X_RT_reanchor"))
+    builder.Connect(mode.GetOutputPort("X_RT_reanchor"), mapping.GetInputPort("X_RT_reanchor"))
     builder.Connect(operator, mode.GetInputPort("operator_input"))
     builder.Connect(direct_target, mode.GetInputPort("X_RT_commanded"))
     builder.Connect(X_measured, mode.GetInputPort("X_RT_measured"))

@@ -19,12 +19,12 @@ from mirage_drake.systems.mode_switcher import ModeSwitcher
 from mirage_drake.systems.position_servo import PositionServo
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 from mirage_drake.systems.ur_analytic_ik import IK_BRANCH_JUMP, IK_OK, IK_UNREACHABLE, UrAnalyticIK
-from mirage_drake.workspace import TcpWorkspace
 from mirage_drake.systems.virtual_admittance import (
     VirtualAdmittance,
     attraction_force,
     backward_euler_matrices,
 )
+from mirage_drake.workspace import TcpWorkspace
 
 DOWN = RotationMatrix.MakeXRotation(np.pi)  # TCP z pointing at the table.
 X_START = RigidTransform(DOWN, [0.0, 0.45, 0.20])
@@ -290,12 +290,14 @@ def _guard_rig(X_in):
 
 
 def test_guard_starts_at_the_measured_pose_and_limits_the_step():
-    """A 30 cm jump is followed at 0.5 m/s: 1 mm per 2 ms tick, never more."""
+    """A 30 cm jump is followed at 0.5 m/s: 1 mm per 2 ms tick, never more, starting from the
+    measured pose (the output is already the first tick's step from there)."""
     X_far = RigidTransform(DOWN, X_START.translation() + [0.3, 0, 0])
     dut, simulator, context = _guard_rig(X_far)
     port = dut.GetOutputPort("X_RT_guarded")
-    np.testing.assert_allclose(port.Eval(context).translation(), X_START.translation())
-    previous = X_START.translation()
+    np.testing.assert_allclose(port.Eval(context).translation(),
+                               X_START.translation() + [0.001, 0, 0], atol=1e-12)
+    previous = port.Eval(context).translation()
     for _ in range(20):
         simulator.AdvanceTo(context.get_time() + 0.002)
         p = port.Eval(context).translation()
@@ -408,7 +410,8 @@ def test_guard_keeps_the_target_within_the_arm_s_reach():
     _fix(dut.GetInputPort("X_RT_desired"), context, RigidTransform(DOWN, [0.0, 0.70, 0.33]))
     simulator.AdvanceTo(1.002)
     back = dut.GetOutputPort("X_RT_guarded").Eval(context).translation()
-    assert back[1] == pytest.approx(X_edge.translation()[1] - 0.001, abs=1e-9)
+    # One tick stored, the next one shown (the output feeds through): 2 mm back at once.
+    assert back[1] == pytest.approx(X_edge.translation()[1] - 0.002, abs=1e-9)
 
 
 class _CountingPlanner(GraspPlanner):

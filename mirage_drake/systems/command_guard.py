@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-
 import math
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from mirage_drake.immutable import Immutable
 from mirage_drake.kinematics import is_rigid_pose
@@ -37,10 +36,14 @@ class CommandGuard(LeafSystem):
     ``workspace`` is a ``TcpWorkspace``, or a box [x_min, x_max, y_min, y_max, z_min, z_max]
     (m) with the UR5e's reach and the 2F-85's TCP.
 
+    The outputs are what this tick's update will store, from the last guarded target and the
+    input now (direct feedthrough of ``X_RT_desired``, computed once per tick), so the guard
+    adds no tick of delay.
+
     Ports:
         input ``X_RT_desired`` (RigidTransform), ``X_RT_measured`` (RigidTransform, read at
             initialization).
-        output ``X_RT_guarded`` (RigidTransform, state), ``rejected`` (1), ``limited`` (1).
+        output ``X_RT_guarded`` (RigidTransform), ``rejected`` (1), ``limited`` (1).
     """
 
     def __init__(self, *, workspace: np.ndarray | TcpWorkspace, max_speed: float = 0.5,
@@ -58,15 +61,22 @@ class CommandGuard(LeafSystem):
         self._state = self.DeclareAbstractState(AbstractValue.Make(_GuardState(RigidTransform())))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._Initialize)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
-        deps = {self.abstract_state_ticket(self._state)}
+        # The state after this tick, computed once per tick for the outputs and the update.
+        self._next = self.DeclareCacheEntry(
+            "the guard state after this tick", ValueProducer(
+                allocate=lambda: AbstractValue.Make(_GuardState(RigidTransform())),
+                calc=lambda c, value: value.set_value(self._Next(c))),
+            {self.input_port_ticket(self._desired_port.get_index()),
+             self.abstract_state_ticket(self._state)})
+        deps = {self._next.ticket()}
         self.DeclareAbstractOutputPort(
             "X_RT_guarded", lambda: AbstractValue.Make(RigidTransform()),
-            lambda c, o: o.set_value(self._get(c).X_RT), prerequisites_of_calc=deps)
+            lambda c, o: o.set_value(self._next.Eval(c).X_RT), prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("rejected", 1,
-                                     lambda c, o: o.SetAtIndex(0, self._get(c).rejected),
+                                     lambda c, o: o.SetAtIndex(0, self._next.Eval(c).rejected),
                                      prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("limited", 1,
-                                     lambda c, o: o.SetAtIndex(0, self._get(c).limited),
+                                     lambda c, o: o.SetAtIndex(0, self._next.Eval(c).limited),
                                      prerequisites_of_calc=deps)
 
     def _get(self, context) -> _GuardState:
@@ -78,14 +88,16 @@ class CommandGuard(LeafSystem):
         state.get_mutable_abstract_state(int(self._state)).set_value(_GuardState(X))
 
     def _Update(self, context, state) -> None:
+        state.get_mutable_abstract_state(int(self._state)).set_value(self._next.Eval(context))
+
+    def _Next(self, context) -> _GuardState:
+        """The state after this tick (a pure function of the state and the input)."""
         current = self._get(context)
         X_in = self._desired_port.Eval(context)
         if not is_rigid_pose(X_in):
-            new = replace(current, rejected=current.rejected + 1)
-        else:
-            X_out, limited = self.Limit(current.X_RT, X_in)
-            new = replace(current, X_RT=X_out, limited=current.limited + int(limited))
-        state.get_mutable_abstract_state(int(self._state)).set_value(new)
+            return replace(current, rejected=current.rejected + 1)
+        X_out, limited = self.Limit(current.X_RT, X_in)
+        return replace(current, X_RT=X_out, limited=current.limited + int(limited))
 
     def Limit(self, X_last: RigidTransform, X_in: RigidTransform) -> tuple[RigidTransform, bool]:
         """The guarded target one tick after ``X_last`` toward ``X_in``, and whether a limit

@@ -8,7 +8,7 @@ import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from mirage_drake.frames import HeadsetToRobot
 from mirage_drake.immutable import Immutable
@@ -51,11 +51,16 @@ class IncrementalMapping(LeafSystem):
     to the operator exactly where the robot was sent, without a jump. Frames that are
     non-finite or flagged untracked are ignored (the target holds).
 
+    The outputs are the state this tick's update will store, computed from the state and the
+    inputs now (direct feedthrough, computed once per tick in a cache entry): a new headset
+    frame reaches the IK in the same tick instead of one tick per stage.
+
     Ports:
         input ``operator_input`` (OperatorInput), ``X_RT_measured`` (RigidTransform),
             ``reanchor`` (1), ``X_RT_reanchor`` (RigidTransform; optional).
-        output ``X_RT_desired`` (RigidTransform, state: no feedthrough), ``clutch_engaged``
-            (1), ``ignored_frames`` (1).
+        output ``X_RT_desired`` (RigidTransform), ``clutch_engaged`` (1), ``ignored_frames``
+            (1); all direct feedthrough of the inputs (``X_RT_measured`` only when no
+            ``X_RT_reanchor`` is connected).
     """
 
     def __init__(self, *, k_m: float = 0.3, calibration: HeadsetToRobot | None = None,
@@ -77,16 +82,24 @@ class IncrementalMapping(LeafSystem):
             AbstractValue.Make(_MappingState(RigidTransform())))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._Anchor)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
+        # The state after this tick, computed once per tick for the outputs and the update.
+        self._next = self.DeclareCacheEntry(
+            "the mapping state after this tick", ValueProducer(
+                allocate=lambda: AbstractValue.Make(_MappingState(RigidTransform())),
+                calc=lambda c, value: value.set_value(self._Next(c))),
+            {self.all_input_ports_ticket(), self.abstract_state_ticket(self._state)})
+        next_ticket = {self._next.ticket()}
         self.DeclareAbstractOutputPort(
             "X_RT_desired", lambda: AbstractValue.Make(RigidTransform()),
-            lambda c, o: o.set_value(self._get(c).X_RT_desired),
-            prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+            lambda c, o: o.set_value(self._next.Eval(c).X_RT_desired),
+            prerequisites_of_calc=next_ticket)
         self.DeclareVectorOutputPort(
-            "clutch_engaged", 1, lambda c, o: o.SetAtIndex(0, float(self._get(c).clutched)),
-            prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+            "clutch_engaged", 1, lambda c, o: o.SetAtIndex(0, float(self._next.Eval(c).clutched)),
+            prerequisites_of_calc=next_ticket)
         self.DeclareVectorOutputPort(
-            "ignored_frames", 1, lambda c, o: o.SetAtIndex(0, self._get(c).ignored_frames),
-            prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+            "ignored_frames", 1,
+            lambda c, o: o.SetAtIndex(0, self._next.Eval(c).ignored_frames),
+            prerequisites_of_calc=next_ticket)
 
     def _get(self, context) -> _MappingState:
         return context.get_abstract_state(int(self._state)).get_value()
@@ -100,41 +113,41 @@ class IncrementalMapping(LeafSystem):
         self._set(state, _MappingState(X_RT_desired=X,
                                        ignored_frames=self._get(context).ignored_frames))
 
-    def _Reanchor(self, context, state) -> None:
-        current = self._get(context)
+    def _Reanchored(self, context, current: _MappingState) -> _MappingState:
         port = self._reanchor_pose_port
         X = port.Eval(context) if port.HasValue(context) else self._measured_port.Eval(context)
         # Without orientation following the target keeps its orientation through re-anchoring.
         R = X.rotation() if self._follow_orientation else current.X_RT_desired.rotation()
-        self._set(state, _MappingState(X_RT_desired=RigidTransform(R, X.translation().copy()),
-                                       ignored_frames=current.ignored_frames))
+        return _MappingState(X_RT_desired=RigidTransform(R, X.translation().copy()),
+                             ignored_frames=current.ignored_frames)
 
     def _Update(self, context, state) -> None:
+        next_state = self._next.Eval(context)
+        if next_state is not self._get(context):
+            self._set(state, next_state)
+
+    def _Next(self, context) -> _MappingState:
+        """The state after this tick (a pure function of the state and the inputs)."""
         current = self._get(context)
         if self._reanchor_port.Eval(context)[0] > 0.5:
-            self._Reanchor(context, state)
-            return
+            return self._Reanchored(context, current)
         message: OperatorInput = self._operator_port.Eval(context)
         if message is current.last_input:
-            return  # The state stays as it is.
+            return current  # Nothing new: the state stays as it is.
         current = replace(current, last_input=message)
         if not (message.tracking_valid and message.is_finite()):
             # Hold; engaging again afterwards starts from the held target.
-            self._set(state, replace(current, clutched=False,
-                                     ignored_frames=current.ignored_frames + 1))
-            return
+            return replace(current, clutched=False, ignored_frames=current.ignored_frames + 1)
         if not message.grip:
-            self._set(state, replace(current, clutched=False))
-            return
+            return replace(current, clutched=False)
         # The hand's orientation matters only when the gripper follows it.
         R_hand = (self._calibration.rotation_matrix(message.controller_orientation)
                   if self._follow_orientation else current.R_hand_anchor)
         if not current.clutched:
-            self._set(state, replace(
+            return replace(
                 current, clutched=True, X_RT_anchor=current.X_RT_desired,
                 p_hand_anchor=np.asarray(message.controller_position, dtype=float).copy(),
-                R_hand_anchor=R_hand))
-            return
+                R_hand_anchor=R_hand)
         displacement = self._calibration.vector(
             np.asarray(message.controller_position) - current.p_hand_anchor)
         p = current.X_RT_anchor.translation() + self._k_m * displacement
@@ -147,9 +160,8 @@ class IncrementalMapping(LeafSystem):
         if self._workspace is not None:
             X, clamped = self._workspace.Clamp(current.X_RT_desired, X)
             if clamped:  # Re-anchor at the edge: the hand's way back moves the robot at once.
-                self._set(state, replace(
+                return replace(
                     current, X_RT_desired=X, X_RT_anchor=X,
                     p_hand_anchor=np.asarray(message.controller_position, dtype=float).copy(),
-                    R_hand_anchor=R_hand))
-                return
-        self._set(state, replace(current, X_RT_desired=X))
+                    R_hand_anchor=R_hand)
+        return replace(current, X_RT_desired=X)

@@ -83,7 +83,11 @@ class ModeSwitcher(LeafSystem):
             where it is, the gripper as it was, so it never resumes along a stale trajectory,
             and the target is the measured TCP (where the halted arm stands).
         output ``X_RT_desired`` (RigidTransform), ``gripper_command`` (1, m), ``supervised``
-            (1), ``grasp_target`` (3, m; NaN before the first grasp).
+            (1), ``grasp_target`` (3, m; NaN before the first grasp), ``X_RT_reanchor``
+            (RigidTransform: while the operator is not in control, the target the robot is
+            sent to, the supervised path or a halted arm's measured TCP; for the mapping to
+            re-anchor on. It does not depend on ``X_RT_commanded``, so the mapping may feed
+            through without an algebraic loop).
     """
 
     def __init__(self, planner: GraspPlanner, *, speed: float = 0.12, open_seconds: float = 0.4,
@@ -116,6 +120,11 @@ class ModeSwitcher(LeafSystem):
             prerequisites_of_calc=ticket)
         self.DeclareVectorOutputPort("gripper_command", 1, self._CalcGripper,
                                      prerequisites_of_calc=ticket)
+        self.DeclareAbstractOutputPort(
+            "X_RT_reanchor", lambda: AbstractValue.Make(RigidTransform()),
+            lambda c, o: o.set_value(self._OverrideTarget(c)),
+            prerequisites_of_calc=ticket - {
+                self.input_port_ticket(self._commanded_port.get_index())})
         self.DeclareVectorOutputPort(
             "supervised", 1, lambda c, o: o.SetAtIndex(0, float(self._get(c).mode == SUPERVISED)),
             prerequisites_of_calc={self.abstract_state_ticket(self._state)})
@@ -213,19 +222,22 @@ class ModeSwitcher(LeafSystem):
         return max(1.875 * distance / self._speed, 0.05)
 
     def _CalcTarget(self, context, output) -> None:
-        if self._Aborted(context):
-            output.set_value(self._measured_port.Eval(context))
-            return
-        active = self._active_segment(context) if self._get(context).mode == SUPERVISED else None
-        if active is None:
-            state = self._get(context)
-            if state.mode == SUPERVISED:  # Finished, not yet switched back: hold the end.
-                output.set_value(state.segments[-1].X_end)
-            else:
-                output.set_value(self._commanded_port.Eval(context))
-            return
+        if self._get(context).mode == SUPERVISED or self._Aborted(context):
+            output.set_value(self._OverrideTarget(context))
+        else:
+            output.set_value(self._commanded_port.Eval(context))
+
+    def _OverrideTarget(self, context) -> RigidTransform:
+        """The target while the operator is not in control: a halted arm's measured TCP, the
+        supervised path, or (in direct control, unused) the measured TCP."""
+        state = self._get(context)
+        if self._Aborted(context) or state.mode != SUPERVISED:
+            return self._measured_port.Eval(context)
+        active = self._active_segment(context)
+        if active is None:  # Finished, not yet switched back: hold the end.
+            return state.segments[-1].X_end
         segment, s = active
-        output.set_value(interpolate(segment.X_start, segment.X_end, min_jerk(s)))
+        return interpolate(segment.X_start, segment.X_end, min_jerk(s))
 
     def _CalcGripper(self, context, output) -> None:
         state = self._get(context)

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import time
 import weakref
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from mirage_drake.errors import NetworkError
+from mirage_drake.immutable import Immutable
 from mirage_drake.network.protocol import state_message
 from mirage_drake.network.server import (
     DEFAULT_CONTROL_LEASE_S,
@@ -21,14 +22,24 @@ from mirage_drake.network.server import (
 from mirage_drake.operator_input import OperatorInput
 
 
+@dataclass(frozen=True)
+class _Sampled(Immutable):
+    """What the last sample found in the server's slot (kept by identity, never copied)."""
+
+    received: object = None
+    stale: bool = True
+
+
 class NetworkOperatorSource(LeafSystem):
     """Serves the headset protocol (docs/headset_protocol.md) and samples the latest frame.
 
     A background thread runs a ``HeadsetServer``; every valid frame it receives replaces the
-    latest one in a thread-safe slot. A periodic unrestricted update (every ``period``, and one
-    at initialization) copies that slot into the Context, so every output is a pure function of
-    state and a simulation sees the stream like a headset's: one frame per period, stamped with
-    the simulation time.
+    latest one in a thread-safe slot. A periodic unrestricted update (every ``period``, by
+    default the 2 ms control period, and one at initialization) copies a new frame from that
+    slot into the Context, stamped with the simulation time, so every output is a pure
+    function of state and the newest frame reaches the control chain at the next control tick
+    (the headset's own 72-90 Hz sets how often there is a new one). A tick without a new frame
+    keeps the same frame object, which tells the mapping there is nothing new.
 
     Stale stream: when no valid frame arrived for ``stale_after_s`` of *wall* time (the server
     is live, so a network stall is measured on the clock the network runs on), or the client
@@ -65,7 +76,7 @@ class NetworkOperatorSource(LeafSystem):
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0, *, token: str,
                  stale_after_s: float = 0.25, max_message_bytes: int = 4096,
-                 max_rate_hz: float = 200.0, period: float = 1.0 / 90.0,
+                 max_rate_hz: float = 200.0, period: float = 0.002,
                  state_period: float = 1.0 / 30.0,
                  control_lease_s: float = DEFAULT_CONTROL_LEASE_S,
                  keepalive_interval_s: float = DEFAULT_KEEPALIVE_INTERVAL_S,
@@ -78,7 +89,8 @@ class NetworkOperatorSource(LeafSystem):
             stale_after_s: Wall seconds without a valid frame after which the grip is released.
             max_message_bytes: Larger messages are dropped and counted.
             max_rate_hz: Messages beyond this rate are dropped and counted.
-            period: Sampling period of the latest frame (s, simulation time).
+            period: Sampling period of the latest frame (s, simulation time; the control
+                period, so a frame waits at most one tick).
             state_period: Period of the state messages sent back (s, simulation time).
             control_lease_s: Wall seconds without a valid frame after which the controlling
                 client loses control and is closed (> 0; default 3 s).
@@ -103,6 +115,9 @@ class NetworkOperatorSource(LeafSystem):
                                      keepalive_interval_s=keepalive_interval_s,
                                      keepalive_timeout_s=keepalive_timeout_s)
         self._finalizer = weakref.finalize(self, self._server.Close)
+        # The last slot content sampled and whether it was stale: a tick that finds the same
+        # one keeps the same frame object.
+        self._received_state = self.DeclareAbstractState(AbstractValue.Make(_Sampled()))
         self._frame_state = self.DeclareAbstractState(
             AbstractValue.Make(OperatorInput(tracking_valid=False)))
         self._dropped_state = self.DeclareDiscreteState(1)
@@ -167,6 +182,11 @@ class NetworkOperatorSource(LeafSystem):
             frame = replace(received.frame, time=t)
             if stale:
                 frame = replace(frame, grip=False, button_a=False)
+        last = context.get_abstract_state(int(self._received_state)).get_value()
+        if received is not None and received is last.received and stale == last.stale:
+            frame = context.get_abstract_state(int(self._frame_state)).get_value()  # Same frame.
+        state.get_mutable_abstract_state(int(self._received_state)).set_value(
+            _Sampled(received, stale))
         state.get_mutable_abstract_state(int(self._frame_state)).set_value(frame)
         state.get_mutable_discrete_state(int(self._dropped_state)).SetAtIndex(
             0, float(self._server.PacketsDropped()))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from mirage_drake.kinematics import ClosestIkSolver
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
@@ -23,11 +23,15 @@ class UrAnalyticIK(LeafSystem):
     still more than ``max_joint_step`` away (a branch change would swing the arm), the last
     valid command holds and ``status`` says why. The output is never NaN.
 
+    The outputs are what this tick's update will store, solved from the last command and the
+    target now (direct feedthrough of ``X_RT_desired``, solved once per tick), so the IK adds
+    no tick of delay.
+
     Ports:
         input ``X_RT_desired`` (RigidTransform, TCP), ``position_measured`` (6, rad; the
             command starts there).
-        output ``position_commanded`` (6, rad, state), ``status`` (1: 0 ok, 1 unreachable,
-            2 branch jump refused), ``failures`` (1: ticks that held).
+        output ``position_commanded`` (6, rad), ``status`` (1: 0 ok, 1 unreachable, 2 branch
+            jump refused), ``failures`` (1: ticks that held).
     """
 
     def __init__(self, *, X_FT: RigidTransform = X_FLANGE_TCP, max_joint_step: float = 0.2,
@@ -43,16 +47,22 @@ class UrAnalyticIK(LeafSystem):
         self._state = self.DeclareDiscreteState(8)  # [q (6), status, failures]
         self.DeclareInitializationDiscreteUpdateEvent(self._Initialize)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
+        # [q, status, failures] after this tick, solved once per tick for outputs and update.
+        self._next = self.DeclareCacheEntry(
+            "the IK state after this tick", ValueProducer(
+                allocate=lambda: AbstractValue.Make(np.zeros(8)),
+                calc=lambda c, value: value.set_value(self._Next(c))),
+            {self.input_port_ticket(self._desired_port.get_index()), self.xd_ticket()})
+        deps = {self._next.ticket()}
         self.DeclareVectorOutputPort(
-            "position_commanded", 6,
-            lambda c, o: o.SetFromVector(c.get_discrete_state(self._state).get_value()[:6]),
-            prerequisites_of_calc={self.xd_ticket()})
+            "position_commanded", 6, lambda c, o: o.SetFromVector(self._next.Eval(c)[:6]),
+            prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort(
-            "status", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._state)[6]),
-            prerequisites_of_calc={self.xd_ticket()})
+            "status", 1, lambda c, o: o.SetAtIndex(0, self._next.Eval(c)[6]),
+            prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort(
-            "failures", 1, lambda c, o: o.SetAtIndex(0, c.get_discrete_state(self._state)[7]),
-            prerequisites_of_calc={self.xd_ticket()})
+            "failures", 1, lambda c, o: o.SetAtIndex(0, self._next.Eval(c)[7]),
+            prerequisites_of_calc=deps)
 
     def _Initialize(self, context, discrete_state) -> None:
         q = self._measured_port.Eval(context)
@@ -60,14 +70,16 @@ class UrAnalyticIK(LeafSystem):
             np.concatenate([q, [IK_OK, 0.0]]))
 
     def _Update(self, context, discrete_state) -> None:
+        discrete_state.get_mutable_vector(self._state).SetFromVector(self._next.Eval(context))
+
+    def _Next(self, context) -> np.ndarray:
+        """[q, status, failures] after this tick (a pure function of the state and input)."""
         x = context.get_discrete_state(self._state).get_value()
         q_last, failures = x[:6], x[7]
-        X_RT = self._desired_port.Eval(context)
-        q, status = self.Solve(X_RT, q_last)
+        q, status = self.Solve(self._desired_port.Eval(context), q_last)
         if status != IK_OK:
             q, failures = q_last, failures + 1
-        discrete_state.get_mutable_vector(self._state).SetFromVector(
-            np.concatenate([q, [status, failures]]))
+        return np.concatenate([q, [status, failures]])
 
     def Solve(self, X_RT: RigidTransform, q_reference: np.ndarray) -> tuple[np.ndarray, int]:
         """The closest solution for a TCP pose and its status (q_reference if it failed)."""

@@ -106,7 +106,7 @@ class VirtualAdmittance(LeafSystem):
         if self._suspended_port.Eval(context)[0] > 0.5:
             discrete_state.get_mutable_vector(self._state).SetZero()
             return
-        e, e_dot = x[:3], x[3:]
+        e = x[:3]
         clutch = self._clutch_port
         if clutch.HasValue(context) and clutch.Eval(context)[0] < 0.5:
             # The operator is not driving: the pull holds still where it is.
