@@ -7,8 +7,10 @@ The simulation notes the monotonic time of the first simulator step at which
 ``ur5e.position_commanded`` (what the station receives, after the IK and the joint limiter)
 moves after having been still. Both clocks are CLOCK_MONOTONIC on the same machine.
 
-The figure includes the wait for the source's next 90 Hz sample (mean ~5.6 ms), the pipeline's
-discrete updates at the scenario's time step, and the step quantization of the detection.
+The figure includes the wait for the source's next sample (at the 2 ms control period: mean
+~1 ms; before, at 90 Hz: ~5.6 ms), one control tick for the joint limiter to take the new
+target (the mapping, guard and IK feed through), and the step quantization of the detection.
+A simulation that falls behind real time (a loaded machine) adds its lag to the tail.
 
 Run: python benchmarks/bench_network.py [--steps 40]
 """
@@ -104,7 +106,7 @@ def main() -> None:
         if after and after[0] - t_send < STEP_PERIOD_S:
             latencies.append(after[0] - t_send)
     ms = 1e3 * np.array(latencies)
-    print(f"time step {scenario.time_step * 1e3:g} ms, source period {1e3 / 90:.1f} ms, "
+    print(f"time step {scenario.time_step * 1e3:g} ms, source period {1e3 * source.period:.1f} ms, "
           f"realtime rate {simulator.get_actual_realtime_rate():.2f}")
     print(f"steps sent {len(sent_at)}, matched {len(ms)}")
     if len(ms):

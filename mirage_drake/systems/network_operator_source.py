@@ -115,6 +115,7 @@ class NetworkOperatorSource(LeafSystem):
                                      keepalive_interval_s=keepalive_interval_s,
                                      keepalive_timeout_s=keepalive_timeout_s)
         self._finalizer = weakref.finalize(self, self._server.Close)
+        self.period = period  # s, how often the latest frame is sampled.
         # The last slot content sampled and whether it was stale: a tick that finds the same
         # one keeps the same frame object.
         self._received_state = self.DeclareAbstractState(AbstractValue.Make(_Sampled()))
