@@ -186,10 +186,18 @@ class UrRtdeDriver(LeafSystem):
         except Exception as e:  # noqa: BLE001 - ur-rtde raises RuntimeError and more.
             raise HardwareError(f"Could not re-arm the UR5e: {e}. Check that it is powered, "
                                 "in remote control and reachable, then re-arm.") from e
-        context.get_mutable_abstract_state(self._status).set_value(UrDriverStatus(
+        rearmed = UrDriverStatus(
             faults=status.faults, commands_sent=status.commands_sent,
             commands_rejected=status.commands_rejected,
-            message="re-armed: waiting for the measured state"))
+            message="re-armed: waiting for the first periodic tick")
+        # A fresh measurement now, as at construction: the diagram re-anchors on
+        # position_measured before this system's next tick, so it must never be unset (NaN).
+        try:
+            rearmed = replace(rearmed, **self._Read(rearmed))
+        except _Fault as fault:
+            raise HardwareError(f"Could not read the UR5e's state after re-arming: {fault}. "
+                                "Check the pendant, then re-arm.") from fault
+        context.get_mutable_abstract_state(self._status).set_value(rearmed)
 
     def Stop(self) -> None:
         """Stops the arm and the control program and closes the links (end of a session).
