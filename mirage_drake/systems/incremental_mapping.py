@@ -12,6 +12,7 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from mirage_drake.frames import HeadsetToRobot
 from mirage_drake.immutable import Immutable
+from mirage_drake.kinematics import is_rigid_pose
 from mirage_drake.operator_input import OperatorInput
 from mirage_drake.workspace import TcpWorkspace
 
@@ -116,6 +117,8 @@ class IncrementalMapping(LeafSystem):
     def _Reanchored(self, context, current: _MappingState) -> _MappingState:
         port = self._reanchor_pose_port
         X = port.Eval(context) if port.HasValue(context) else self._measured_port.Eval(context)
+        if not is_rigid_pose(X):  # A robot not yet (or no longer) measured: hold the target.
+            return current
         # Without orientation following the target keeps its orientation through re-anchoring.
         R = X.rotation() if self._follow_orientation else current.X_RT_desired.rotation()
         return _MappingState(X_RT_desired=RigidTransform(R, X.translation().copy()),
