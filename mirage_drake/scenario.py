@@ -220,6 +220,11 @@ class UrRtdeConfig:
     watchdog_min_frequency: float = 10.0
     # s of wall time the robot's clock may stand still before the stream counts as lost.
     max_state_age: float = 0.25  # (ur-rtde itself gives up only after 2.5 s.)
+    # s (0.1-60): how long each connection step may wait for the controller (the RTDE
+    # handshake, the dashboard's greeting, the script port, ur-rtde's sessions) before
+    # `mirage hardware` gives up, naming the step. ur-rtde's own 5 s wait for the uploaded
+    # control program to start comes on top.
+    connect_timeout: float = 3.0
 
 
 @dataclass(kw_only=True)
@@ -240,6 +245,9 @@ class RobotiqConfig:
     baudrate: int = 115200  # Serial only (on the tool connector, set it in PolyScope's Tool I/O).
     speed: int = 255  # 0-255 (20-150 mm/s).
     force: int = 100  # 0-255 (20-235 N).
+    # s (0.05-30): connecting, and every reply of the gripper (URCap socket or Modbus); a
+    # gripper silent for longer fails the link, naming it.
+    reply_timeout: float = 1.0
 
 
 @dataclass(kw_only=True)
@@ -391,6 +399,10 @@ def ValidateScenario(scenario: Scenario) -> None:
           "must be > 0 Hz", hw.ur5e.watchdog_min_frequency)
     check(hw.ur5e.max_state_age >= 0.01, "hardware.ur5e.max_state_age", "must be >= 0.01 s",
           hw.ur5e.max_state_age)
+    check(0.1 <= hw.ur5e.connect_timeout <= 60, "hardware.ur5e.connect_timeout",
+          "must be in [0.1, 60] s", hw.ur5e.connect_timeout)
+    check(0.05 <= hw.gripper.reply_timeout <= 30, "hardware.gripper.reply_timeout",
+          "must be in [0.05, 30] s", hw.gripper.reply_timeout)
     check(hw.gripper.interface in GRIPPER_INTERFACES, "hardware.gripper.interface",
           f"must be one of {GRIPPER_INTERFACES}", hw.gripper.interface)
     check(1 <= hw.gripper.slave_id <= 247, "hardware.gripper.slave_id",

@@ -1,5 +1,6 @@
 """Shared fixtures: a default scenario and a station built once per test module, and an
-emulated UR controller on ephemeral ports (its gripper on the URCap socket and Modbus RTU)."""
+emulated UR controller on ephemeral ports (its gripper on the URCap socket and Modbus RTU), and
+listeners that accept and never answer."""
 
 import pytest
 
@@ -27,3 +28,42 @@ def emulator():
              "rs485_port": 0}
     with UrEmulator(**ports, gripper_activation_time=0.2) as emulator:
         yield emulator
+
+
+@pytest.fixture
+def silent_listener():
+    """``silent_listener(*ports, host=None)`` listens on ``ports`` (0: an ephemeral one) and
+    never answers: the kernel completes each connection, nothing is read or sent (a controller
+    that accepts and stays silent). Without ``host`` it takes a loopback address of its own
+    (127.x.y.z), where the robot's fixed ports are free whatever else runs on 127.0.0.1.
+    Returns ``(host, bound ports)``; everything closes after the test."""
+    import random
+    import socket
+
+    sockets = []
+    rng = random.Random()
+
+    def listen(*ports, host=None):
+        for _ in range(20):
+            address = host or ".".join(
+                ["127", *(str(rng.randint(1, 254)) for _ in range(3))])
+            bound = []
+            try:
+                for port in ports:
+                    s = socket.socket()
+                    bound.append(s)
+                    s.bind((address, port))
+                    s.listen(16)
+            except OSError:
+                for s in bound:
+                    s.close()
+                if host is not None:
+                    raise
+                continue
+            sockets.extend(bound)
+            return address, [s.getsockname()[1] for s in bound]
+        raise RuntimeError("no free loopback address for a silent listener")
+
+    yield listen
+    for s in sockets:
+        s.close()

@@ -285,8 +285,166 @@ def test_mirage_hardware_with_an_unreachable_robot_says_what_to_do():
         [sys.executable, "-m", "mirage_drake.cli", "hardware", "--robot-ip", "127.0.0.2",
          "--no-gripper", "--duration", "1"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
-    assert "Cannot reach" in done.stderr and "mirage emulate-ur" in done.stderr
-    assert "Traceback" not in done.stderr
+    error = _one_error_line(done.stderr)
+    assert "UR5e RTDE handshake at 127.0.0.2:30004: cannot connect" in error
+    assert "ping it" in error and "mirage emulate-ur" in error
+
+
+# ------------------------------------------------------------------------------------------------
+# Connection steps against a controller that accepts and then says nothing: each step ends
+# within its timeout with one line naming it. The silent listeners and the emulators here take a
+# loopback address of their own (127.x.y.z), so the robot's fixed ports never collide with the
+# ``robot`` fixture's on 127.0.0.1 or with another run.
+
+def _one_error_line(stderr: str) -> str:
+    """The single ``mirage: error:`` line; no traceback."""
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    errors = [line for line in stderr.splitlines() if line.startswith("mirage: error:")]
+    assert len(errors) == 1, stderr
+    return errors[0]
+
+
+def _mirage_hardware(*argv, tmp_path, scenario="", interrupt_after=None, timeout=90.0):
+    """Runs ``mirage hardware``; returns (exit code, stderr, seconds from its banner to its
+    exit). ``interrupt_after``: SIGINT (Ctrl-C) that many seconds after the banner."""
+    import signal
+
+    settings = tmp_path / "scenario.yaml"
+    settings.write_text(scenario or "{}\n")
+    process = subprocess.Popen(
+        [sys.executable, "-m", "mirage_drake.cli", "hardware", *argv, "--duration", "1",
+         "--scenario", str(settings)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE, text=True)
+    lines, banner_at = [], None
+    try:
+        deadline = time.monotonic() + timeout
+        while banner_at is None and time.monotonic() < deadline:
+            line = process.stderr.readline()
+            if not line:
+                break
+            lines.append(line)
+            if line.startswith("mirage hardware:"):
+                banner_at = time.monotonic()
+        assert banner_at is not None, "".join(lines)
+        if interrupt_after is not None:
+            time.sleep(interrupt_after)
+            process.send_signal(signal.SIGINT)
+        _, rest = process.communicate(timeout=max(1.0, deadline - time.monotonic()))
+    except subprocess.TimeoutExpired:
+        process.kill()
+        _, rest = process.communicate()
+        pytest.fail(f"mirage hardware {' '.join(argv)} still ran after {timeout} s:\n"
+                    f"{''.join(lines)}{rest}")
+    return process.returncode, "".join(lines) + rest, time.monotonic() - banner_at
+
+
+def test_mirage_hardware_against_a_silent_rtde_port_ends_naming_the_handshake(
+        silent_listener, tmp_path):
+    """A listener on 30004 that accepts and never answers: one error line, in seconds."""
+    host, _ = silent_listener(30004)
+    code, stderr, seconds = _mirage_hardware("--robot-ip", host, "--no-gripper",
+                                             tmp_path=tmp_path)
+    assert code == 2
+    error = _one_error_line(stderr)
+    assert f"UR5e RTDE handshake at {host}:30004: no reply to the protocol-version request " \
+           "within 3 s" in error  # hardware.ur5e.connect_timeout's default.
+    assert "Check that this is the UR controller's address" in error
+    assert seconds < 15.0  # 3 s, then the exit; a loaded machine is slow to exit.
+
+
+def test_ctrl_c_while_connecting_exits_at_once_without_a_traceback(silent_listener, tmp_path):
+    host, _ = silent_listener(30004)
+    code, stderr, seconds = _mirage_hardware(
+        "--robot-ip", host, "--no-gripper", tmp_path=tmp_path, interrupt_after=1.0,
+        scenario="hardware: {ur5e: {connect_timeout: 60}}")
+    assert code == 130, stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    assert f"stopped (Ctrl-C) while connecting to the UR5e at {host}" in stderr
+    assert seconds < 10.0  # Ctrl-C at 1 s, not the 60 s timeout.
+
+
+@pytest.fixture
+def hang_guard():
+    """ur-rtde in this process blocks without a timeout: a hang must fail the run, loudly."""
+    faulthandler.dump_traceback_later(120, exit=True)
+    yield
+    faulthandler.cancel_dump_traceback_later()
+
+
+def _private_emulator(host, **kwargs):
+    """The emulated controller on the standard ports of a loopback address of its own."""
+    return UrEmulatorProcess(host=host, initial_q=Q0, gripper_activation_time=0.05, **kwargs)
+
+
+def test_a_silent_dashboard_is_named(silent_listener, hang_guard):
+    """RTDE answers, the dashboard (29999) accepts and never greets: its step is named."""
+    from mirage_drake.hardware.station import ConnectUr5e
+    from mirage_drake.hardware.ur_connection import ConnectionStepError
+
+    host, _ = silent_listener(29999)
+    with _private_emulator(host, dashboard_port=0, gripper_port=0):
+        scenario = LoadScenario(data=f"hardware: {{ur5e: {{robot_ip: '{host}', "
+                                "connect_timeout: 1.0}}")
+        start = time.monotonic()
+        with pytest.raises(ConnectionStepError) as error:
+            ConnectUr5e(scenario)
+        assert time.monotonic() - start < 5.0
+    assert (error.value.step, error.value.address) == ("UR5e dashboard server", f"{host}:29999")
+    assert "no greeting within 1 s" in str(error.value) and "remote control" in str(error.value)
+
+
+def test_a_script_port_that_never_runs_the_program_is_named(silent_listener, hang_guard):
+    """Everything answers but the uploaded program never starts (a silent 30003): ur-rtde's
+    5 s wait ends in the script-upload step."""
+    from mirage_drake.hardware.station import ConnectUr5e
+    from mirage_drake.hardware.ur_connection import ConnectionStepError
+
+    host, _ = silent_listener(30003)
+    with _private_emulator(host, script_ports=(30001, 30002, 0), gripper_port=0) as emulator:
+        scenario = LoadScenario(data=f"hardware: {{ur5e: {{robot_ip: '{host}'}}}}")
+        start = time.monotonic()
+        with pytest.raises(ConnectionStepError) as error:
+            ConnectUr5e(scenario)
+        assert time.monotonic() - start < 20.0
+        assert error.value.step == "UR5e script upload", error.value
+        assert error.value.address == f"{host}:30003"
+        assert "did not start within 5 s" in str(error.value)
+        assert "brakes released" in str(error.value)
+        assert not emulator.get("program_running")
+
+
+def test_interrupt_after_ends_a_ur_rtde_call_blocked_on_a_silent_peer(silent_listener,
+                                                                       hang_guard):
+    """The backstop behind the checks: ur-rtde's handshake, blocked for good (holding the GIL),
+    is interrupted once the time is up."""
+    import rtde_receive
+
+    from mirage_drake.hardware.ur_connection import InterruptAfter
+
+    host, _ = silent_listener(30004)
+    start = time.monotonic()
+    with InterruptAfter(0.5) as fired, pytest.raises(RuntimeError):
+        rtde_receive.RTDEReceiveInterface(host)
+    assert fired() and 0.4 < time.monotonic() - start < 5.0
+
+
+def test_mirage_hardware_with_a_silent_gripper_socket_names_it_and_stops_the_arm(
+        silent_listener, tmp_path):
+    """The arm connects (its program uploaded), the gripper's port accepts and never answers:
+    one error line naming the gripper step, and the arm's program is stopped again."""
+    host, (port,) = silent_listener(0)
+    with _private_emulator(host, gripper_port=None) as emulator:
+        code, stderr, seconds = _mirage_hardware(
+            "--robot-ip", host, "--gripper-port", str(port), tmp_path=tmp_path,
+            scenario="hardware: {gripper: {reply_timeout: 0.5}}")
+        assert code == 2
+        error = _one_error_line(stderr)
+        assert f"Robotiq gripper connection (URCap socket) at {host}:{port}:" in error
+        assert "no complete reply to 'GET OBJ' within 0.5 s" in error
+        assert "Robotiq URCap" in error and f"port {port}" in error
+        assert seconds < 20.0
+        assert "program rtde_control started" in emulator.events
+        assert wait_until(lambda: emulator.get("program_running") is False), emulator.events
 
 
 def test_a_replayed_session_drives_the_emulated_robot_from_the_cli(robot, tmp_path):

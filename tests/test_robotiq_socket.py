@@ -180,3 +180,26 @@ def test_lost_connection_is_reported(emulator):
     # The listener stays up: a new client connects.
     with RobotiqSocketGripper("127.0.0.1", emulator.gripper_port) as gripper:
         assert gripper.position() == 0
+
+
+@pytest.mark.parametrize("interface", ["socket", "modbus"])
+def test_connect_gripper_names_a_silent_gripper_within_its_reply_timeout(silent_listener,
+                                                                         interface):
+    """A port that accepts and never answers: ConnectGripper fails within
+    hardware.gripper.reply_timeout, naming the step and the address."""
+    from mirage_drake.hardware.station import ConnectGripper
+    from mirage_drake.hardware.ur_connection import ConnectionStepError
+    from mirage_drake.scenario import LoadScenario
+
+    host, (port,) = silent_listener(0)
+    scenario = LoadScenario(data=f"hardware: {{gripper: {{interface: {interface}, host: '{host}',"
+                            f" port: {port}, rs485_port: {port}, reply_timeout: 0.3}}}}")
+    start = time.monotonic()
+    with pytest.raises(ConnectionStepError) as error:
+        ConnectGripper(scenario)
+    assert time.monotonic() - start < 3.0
+    name = {"socket": "URCap socket", "modbus": "Modbus RTU"}[interface]
+    assert error.value.step == f"Robotiq gripper connection ({name})"
+    assert error.value.address == f"{host}:{port}"
+    assert "within 0.3 s" in str(error.value) and "check" in str(error.value)
+    assert "\n" not in str(error.value)

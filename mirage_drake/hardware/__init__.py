@@ -3,6 +3,8 @@
 - ``station``: ``MakeHardwareStation`` (``MakeStation(..., hardware=True)``), the UR5e over RTDE
   (ur-rtde) and the Robotiq 2F-85 over its URCap socket, with the simulated station's ports.
 - ``session``: ``mirage hardware``, the teleoperation diagram on it in real time.
+- ``ur_connection``: connecting to the controller in steps that each end within a timeout
+  (RTDE handshake, dashboard, script port, ur-rtde's sessions), with one clear error.
 - ``robotiq_socket``, ``robotiq_modbus``: non-blocking clients of the Robotiq 2F-85, through the
   URCap socket (port 63352) or over Modbus RTU (a serial device, or the tool's RS-485 over TCP);
   ``robotiq_link`` holds what they share (the worker thread, the state).

@@ -106,8 +106,8 @@ class RobotiqSocketGripper(RobotiqGripperBase):
             raise HardwareError(f"cannot send {line!r} to the Robotiq gripper socket "
                                 f"{self.host}:{self.port}: {exc}") from exc
 
-    def _read_until(self, done, quiet_complete=None) -> str:
-        """Reads until done(buffer) gives the length of one reply; returns that reply.
+    def _read_until(self, request: str, done, quiet_complete=None) -> str:
+        """Reads until done(buffer) gives the length of one reply to ``request``; returns it.
 
         A buffer that satisfies quiet_complete is taken whole once the line goes quiet (a
         URCap that ends a reply without a newline).
@@ -131,7 +131,10 @@ class RobotiqSocketGripper(RobotiqGripperBase):
             if left <= 0 or len(self._buffer) > 4096:
                 raise HardwareError(
                     f"the Robotiq gripper socket {self.host}:{self.port} sent no complete reply "
-                    f"within {self.timeout:g} s (got {self._buffer[:80]!r}): is it the URCap?")
+                    f"to {request!r} within {self.timeout:g} s (got {self._buffer[:80]!r}): "
+                    f"check that the Robotiq URCap runs on the controller with the gripper "
+                    f"enabled (PolyScope: Installation > URCaps) and that port {self.port} is "
+                    f"its socket (63352 by default)")
             try:
                 self._sock.settimeout(left)
                 data = self._sock.recv(4096)
@@ -147,7 +150,7 @@ class RobotiqSocketGripper(RobotiqGripperBase):
 
     def _set(self, line: str) -> None:
         self._request(line)
-        reply = self._read_until(lambda b: 3 if b.startswith(b"ack") else (
+        reply = self._read_until(line, lambda b: 3 if b.startswith(b"ack") else (
             b.index(b"\n") + 1 if b"\n" in b else 0))
         if reply != "ack":
             raise HardwareError(f"the Robotiq gripper refused {line!r}: it answered {reply!r}")
@@ -155,7 +158,7 @@ class RobotiqSocketGripper(RobotiqGripperBase):
     def _get(self, name: str) -> int:
         self._request(f"GET {name}")
         reply = self._read_until(
-            lambda b: b.index(b"\n") + 1 if b"\n" in b else 0,
+            f"GET {name}", lambda b: b.index(b"\n") + 1 if b"\n" in b else 0,
             lambda b: _REPLY.fullmatch(b.decode("ascii", "replace")) is not None)
         match = _REPLY.fullmatch(reply)
         if match is None or match.group(1) != name:

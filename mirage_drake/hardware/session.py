@@ -1,9 +1,10 @@
 """``mirage hardware``: the teleoperation diagram on the real station, in real time.
 
-The session prints every change of the arm's status; after a fault (protective or emergency
-stop, a lost link, a stopped program) the arm stays stopped until the operator clears the
-cause and types ``r`` + Enter to re-arm. Ctrl-C (or ``--duration``) stops the arm and the
-control program before exiting.
+Each connection step ends within ``hardware.ur5e.connect_timeout`` (``ur_connection``);
+Ctrl-C while connecting exits at once. The session prints every change of the arm's status;
+after a fault (protective or emergency stop, a lost link, a stopped program) the arm stays
+stopped until the operator clears the cause and types ``r`` + Enter to re-arm. Ctrl-C (or
+``--duration``) stops the arm and the control program before exiting.
 """
 
 from __future__ import annotations
@@ -39,10 +40,19 @@ def _RearmRequested() -> bool:
 def RunHardwareSession(scenario: Scenario, meshcat: Meshcat | None,
                        make_source: Callable[[], object], *, duration: float | None = None,
                        say: Callable[[str], None] | None = None) -> int:
-    """Connects, runs until ``duration`` seconds or Ctrl-C, stops the arm; returns 0, or 1
-    when the session ended in a fault."""
+    """Connects, runs until ``duration`` seconds or Ctrl-C, stops the arm; returns 0, 1 when
+    the session ended in a fault, 130 when Ctrl-C came while connecting.
+
+    Raises:
+        HardwareError: a connection step failed (its message names the step and what to check).
+    """
     say = say or (lambda line: print(line, file=sys.stderr, flush=True))
-    station = MakeHardwareStation(scenario, meshcat)
+    try:
+        station = MakeHardwareStation(scenario, meshcat)
+    except KeyboardInterrupt:  # Whatever was connected has been closed.
+        say(f"stopped (Ctrl-C) while connecting to the UR5e at {scenario.hardware.ur5e.robot_ip}:"
+            " nothing was commanded")
+        return 130
     driver = station.GetSubsystemByName("ur5e_driver")
     driver_context = None
     try:

@@ -17,8 +17,6 @@ Meshcat, when given, shows the measured robot (a MultibodyPlant used for its geo
 
 from __future__ import annotations
 
-import socket
-
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.geometry import Box, Meshcat, Rgba, SceneGraph
@@ -35,6 +33,11 @@ from pydrake.systems.primitives import (
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
 from mirage_drake.errors import HardwareError
+from mirage_drake.hardware.ur_connection import (
+    ConnectionStepError,
+    ConnectUrRtde,
+    DisconnectUrRtde,
+)
 from mirage_drake.models.robotiq_2f85 import AddRobotiq2F85
 from mirage_drake.models.scene import AddTable, sample_cube_poses
 from mirage_drake.models.ur5e import (
@@ -52,49 +55,29 @@ __all__ = ["ConnectUr5e", "ConnectGripper", "MakeHardwareStation", "KnownObjectP
            "RTDE_FREQUENCY"]
 
 RTDE_FREQUENCY = 500.0  # Hz, the e-Series rate: one servoJ target per 2 ms.
-RTDE_PORT = 30004
-
-
-def _CheckReachable(host: str, port: int, what: str, timeout: float = 2.0) -> None:
-    """A plain TCP connect first: ur-rtde would wait long, or throw a bare RuntimeError."""
-    try:
-        with socket.create_connection((host, port), timeout=timeout):
-            pass
-    except OSError as e:
-        raise HardwareError(
-            f"Cannot reach the {what} at {host}:{port} ({e}). Check that the robot is on, on "
-            "this network (ping it) and in remote control; for a dry run, start `mirage "
-            "emulate-ur` and use --robot-ip 127.0.0.1.") from e
 
 
 def ConnectUr5e(scenario: Scenario):
-    """Connects ur-rtde's receive and control interfaces (uploads the control program).
-    Returns ``(control, receive)``; the driver turns the watchdog on when it starts streaming.
+    """Connects ur-rtde's receive and control interfaces (uploads the control program), each
+    step within ``hardware.ur5e.connect_timeout`` (``ur_connection``). Returns ``(control,
+    receive)``; the driver turns the watchdog on when it starts streaming.
 
     Raises:
-        HardwareError: ur-rtde is missing, the robot is unreachable or refuses.
+        HardwareError: ur-rtde is missing, the robot is unreachable, silent or refuses (a
+            ``ConnectionStepError`` names the step).
     """
     config = scenario.hardware.ur5e
-    try:
-        import rtde_control
-        import rtde_receive
-    except ImportError as e:
-        raise HardwareError("The hardware station needs ur-rtde: pip install "
-                            "'mirage-drake[hardware]' (ur-rtde 1.6.5).") from e
-    _CheckReachable(config.robot_ip, RTDE_PORT, "UR controller's RTDE interface")
-    try:
-        receive = rtde_receive.RTDEReceiveInterface(config.robot_ip, RTDE_FREQUENCY)
-        control = rtde_control.RTDEControlInterface(config.robot_ip, RTDE_FREQUENCY)
-    except RuntimeError as e:
-        raise HardwareError(f"The UR controller at {config.robot_ip} refused the RTDE session "
-                            f"({e}). Put it in remote control, release the brakes, and check "
-                            "that no other program holds RTDE.") from e
-    return control, receive
+    return ConnectUrRtde(config.robot_ip, RTDE_FREQUENCY, config.connect_timeout)
 
 
 def ConnectGripper(scenario: Scenario, *, activate_timeout: float = 10.0):
     """The activated Robotiq link (URCap socket or Modbus RTU), or None for
-    ``hardware.gripper.interface: none``."""
+    ``hardware.gripper.interface: none``. Connecting and every reply wait at most
+    ``hardware.gripper.reply_timeout``.
+
+    Raises:
+        ConnectionStepError: the gripper is unreachable, silent, garbled or did not activate.
+    """
     config = scenario.hardware.gripper
     if config.interface == "none":
         return None
@@ -104,19 +87,22 @@ def ConnectGripper(scenario: Scenario, *, activate_timeout: float = 10.0):
 
         where = ({"device": config.modbus_device} if config.modbus_device
                  else {"host": host, "port": config.rs485_port})
+        address = config.modbus_device or f"{host}:{config.rs485_port}"
+        step = "Robotiq gripper connection (Modbus RTU)"
         gripper = RobotiqModbusGripper(**where, slave_id=config.slave_id,
-                                       baudrate=config.baudrate)
+                                       baudrate=config.baudrate, timeout=config.reply_timeout)
     else:
         from mirage_drake.hardware.robotiq_socket import RobotiqSocketGripper
 
-        _CheckReachable(host, config.port, "Robotiq URCap socket")
-        gripper = RobotiqSocketGripper(host, config.port)
-    gripper.connect()
+        address, step = f"{host}:{config.port}", "Robotiq gripper connection (URCap socket)"
+        gripper = RobotiqSocketGripper(host, config.port, timeout=config.reply_timeout)
     try:
+        gripper.connect()
         gripper.activate(timeout=activate_timeout)
-    except HardwareError:
+    except HardwareError as e:
         gripper.close()
-        raise
+        # The link's message already says what to check.
+        raise ConnectionStepError(step, address, str(e)) from e
     return gripper
 
 
@@ -141,7 +127,12 @@ def MakeHardwareStation(scenario: Scenario, meshcat: Meshcat | None = None, *, c
     ValidateScenario(scenario)
     if control is None or receive is None:
         control, receive = ConnectUr5e(scenario)
-        gripper = ConnectGripper(scenario) if gripper is None else gripper
+        if gripper is None:
+            try:
+                gripper = ConnectGripper(scenario)
+            except BaseException:  # Ctrl-C too: the uploaded program must not stay running.
+                DisconnectUrRtde(control, receive, scenario.hardware.ur5e.connect_timeout)
+                raise
     hw = scenario.hardware
     period = 1.0 / RTDE_FREQUENCY
     builder = DiagramBuilder()
