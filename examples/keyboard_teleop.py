@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -49,13 +48,12 @@ def ParseArguments() -> argparse.Namespace:
                         help="CI: run 2 s of simulated time with no key pressed, then exit")
     parser.add_argument("--duration", type=float, help="simulated seconds (default: Ctrl-C)")
     parser.add_argument("--condition", choices=CONDITIONS, default="baseline")
-    parser.add_argument("--out", type=Path, help="output folder (unused: nothing is written)")
+    parser.add_argument("--out", type=Path, help="output folder (accepted; nothing is written)")
     return parser.parse_args()
 
 
 def main() -> int:
     args = ParseArguments()
-    out = args.out or Path(tempfile.mkdtemp(prefix="mirage_keyboard_teleop_"))
     scenario = LoadScenario()
     scenario.teleop.condition = args.condition
     meshcat = Meshcat()
@@ -65,7 +63,7 @@ def main() -> int:
     context = simulator.get_mutable_context()
     simulator.Initialize()
 
-    print(f"Meshcat: {meshcat.web_url()}  (condition {args.condition}; output folder {out})")
+    print(f"Meshcat: {meshcat.web_url()}  (condition {args.condition})")
     print("click into the page, then press (also buttons in its control panel):")
     for name in source.button_names:  # Each label names its key and the robot's direction.
         print(f"  {name}")
