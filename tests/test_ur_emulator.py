@@ -227,14 +227,14 @@ def test_emulate_cli_runs_and_reports_a_busy_port(capsys):
 # ------------------------------------------------------------------------------------------------
 # The real RTDEControlInterface. ur-rtde fixes the RTDE (30004), dashboard (29999) and script
 # (30003) ports, and its constructor can block without a timeout, so each scenario runs in a
-# subprocess (``python tests/test_ur_emulator.py NAME``) that hosts the emulator in a child of
-# its own and prints its findings as JSON; pytest kills it if it hangs.
+# subprocess (``python tests/test_ur_emulator.py NAME [ARG]``) that hosts the emulator in a
+# child of its own and prints its findings as JSON; pytest kills it if it hangs.
 
 RTDE_CLIENT_PORTS = STANDARD_PORTS[:5]  # The control scenarios run without the gripper.
 TARGET_OFFSET = np.array([0.5, -0.3, 0.4, 0.6, -0.5, 1.0])
 
 
-def _run_scenario(name, timeout=30.0):
+def _run_scenario(name, *args, timeout=30.0):
     pytest.importorskip("rtde_control", reason="needs ur-rtde (pip install ur-rtde==1.6.5)")
     busy = BusyPorts(RTDE_CLIENT_PORTS)
     if busy:
@@ -243,8 +243,8 @@ def _run_scenario(name, timeout=30.0):
     env = {**os.environ,
            "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
     try:
-        done = subprocess.run([sys.executable, __file__, name], capture_output=True, text=True,
-                              timeout=timeout, cwd=root, env=env)
+        done = subprocess.run([sys.executable, __file__, name, *args], capture_output=True,
+                              text=True, timeout=timeout, cwd=root, env=env)
     except subprocess.TimeoutExpired as exc:
         pytest.fail(f"scenario {name} hung for {timeout} s; output:\n{exc.stdout}\n{exc.stderr}")
     lines = [line for line in done.stdout.splitlines() if line.startswith("RESULT ")]
@@ -324,52 +324,59 @@ def _scenario_watchdog(emulator, rtde_control, rtde_receive):
     return out
 
 
-def _scenario_protective(emulator, rtde_control, rtde_receive):
+def _scenario_protective(emulator, rtde_control, rtde_receive, lag="0"):
+    # Every wait is on its condition, with wait_until's generous default: on a loaded machine
+    # the receiver, the control link (its own RTDE session) and the emulator (another process)
+    # each lag by their own amount; ``lag`` (s) delays the emulator's data packages from each
+    # stop on, to make that lag certain. The one clock this scenario depends on is the
+    # emulator's unlock delay (1 s): the early unlock goes out right after the stop.
     control = rtde_control.RTDEControlInterface("127.0.0.1")
     receiver = rtde_receive.RTDEReceiveInterface("127.0.0.1")
+    dashboard = dashboard_client.DashboardClient("127.0.0.1")
+    dashboard.connect()
     target = np.array(Q) + TARGET_OFFSET
     _stream_servo(control, receiver, target, 0.2)
     out = {"moving": max(abs(v) for v in receiver.getActualQd())}
+    emulator.call("set_packet_delay", float(lag))
     emulator.call("trigger_protective_stop")
-    out["halted"] = wait_until(lambda: not any(receiver.getActualQd()), 0.1)
-    out["protective"] = receiver.isProtectiveStopped()
-    out["bits"] = receiver.getSafetyStatusBits()
-    out["safety_mode"] = receiver.getSafetyMode()
-    q_stopped = receiver.getActualQ()
-    # The control interface reads the program state over its own RTDE link, which may lag the
-    # receiver's on a loaded machine: until it sees the stop, ur-rtde still reports success.
-    wait_until(lambda: not control.isProgramRunning(), 1.0)
-    samples, results = _stream_servo(control, receiver, target, 0.2)
-    out["servo_results"] = results
-    out["q_drift"] = float(np.max(np.abs(np.array(receiver.getActualQ()) - q_stopped)))
-    out["running_stopped"] = control.isProgramRunning()
-    dashboard = dashboard_client.DashboardClient("127.0.0.1")
-    dashboard.connect()
     try:
         dashboard.unlockProtectiveStop()
         out["early_unlock"] = "accepted"
     except RuntimeError as exc:
         out["early_unlock"] = str(exc)
-    time.sleep(1.0)
+    out["halted"] = wait_until(lambda: not any(receiver.getActualQd()))
+    out["protective"] = receiver.isProtectiveStopped()
+    out["bits"] = receiver.getSafetyStatusBits()
+    out["safety_mode"] = receiver.getSafetyMode()
+    q_stopped = receiver.getActualQ()
+    # Until the control link sees the stop, ur-rtde still reports success.
+    out["control_saw_stop"] = wait_until(lambda: not control.isProgramRunning())
+    samples, results = _stream_servo(control, receiver, target, 0.2)
+    out["servo_results"] = results
+    out["q_drift"] = float(np.max(np.abs(np.array(receiver.getActualQ()) - q_stopped)))
+    out["running_stopped"] = control.isProgramRunning()
+    out["unlockable"] = wait_until(lambda: emulator.get("protective_stop_unlockable"))
     dashboard.unlockProtectiveStop()
-    wait_until(lambda: not receiver.isProtectiveStopped(), 0.2)
+    wait_until(lambda: not receiver.isProtectiveStopped())
     out["protective_after_unlock"] = receiver.isProtectiveStopped()
     out["bits_after_unlock"] = receiver.getSafetyStatusBits()
     out["running_after_unlock"] = control.isProgramRunning()
     out["servo_after_unlock"] = control.servoJ(list(target), 0.5, 0.5, 0.002, 0.1, 300)
+    emulator.call("set_packet_delay", 0.0)  # The motion below is judged on fresh data.
     out["reupload"] = control.reuploadScript()
-    out["running_after_reupload"] = wait_until(control.isProgramRunning, 5.0)
+    out["running_after_reupload"] = wait_until(control.isProgramRunning)
     q_before = np.array(receiver.getActualQ())
     _, results = _stream_servo(control, receiver, target, 0.3)
     out["servo_after_reupload"] = all(results)
     out["moved_after_reupload"] = float(np.max(np.abs(np.array(receiver.getActualQ()) - q_before)))
     # Emergency stop: robot powered off, bit 7; released and powered back on.
+    emulator.call("set_packet_delay", float(lag))
     emulator.call("trigger_emergency_stop", True)
-    wait_until(lambda: receiver.isEmergencyStopped() and not control.isProgramRunning(), 0.2)
+    wait_until(lambda: receiver.isEmergencyStopped() and not control.isProgramRunning())
     out["estop"] = [receiver.isEmergencyStopped(), receiver.getRobotMode(),
                     receiver.getSafetyStatusBits(), control.isProgramRunning()]
     emulator.call("release_emergency_stop")
-    wait_until(lambda: receiver.getRobotMode() == 7, 0.2)
+    wait_until(lambda: receiver.getRobotMode() == 7)
     out["released"] = [receiver.isEmergencyStopped(), receiver.getRobotMode(),
                        receiver.getSafetyStatusBits()]
     out["events"] = emulator.events
@@ -439,7 +446,7 @@ SCENARIOS = {f.__name__[len("_scenario_"):]: f for f in
              (_scenario_servo, _scenario_watchdog, _scenario_protective, _scenario_reconnect)}
 
 
-def _scenario_main(name):
+def _scenario_main(name, *args):
     global dashboard_client
     import dashboard_client
     import rtde_control
@@ -447,7 +454,7 @@ def _scenario_main(name):
 
     with UrEmulatorProcess(initial_q=Q, gripper_port=0,
                            protective_stop_unlock_delay=1.0) as emulator:
-        result = SCENARIOS[name](emulator, rtde_control, rtde_receive)
+        result = SCENARIOS[name](emulator, rtde_control, rtde_receive, *args)
     print("RESULT " + json.dumps(result), flush=True)
     os._exit(0)  # Skip ur-rtde's destructors: they may wait on the vanished emulator.
 
@@ -492,14 +499,16 @@ def test_control_watchdog_stops_the_program():
     assert "watchdog expired" in r["events"]
 
 
-def test_control_protective_stop_unlock_and_reupload():
+@pytest.mark.parametrize("lag", ["0", "0.3"])  # 0.3: the receive side lags from each stop on.
+def test_control_protective_stop_unlock_and_reupload(lag):
     """Protective stop halts the arm and refuses commands; unlock, re-upload, move again."""
-    r = _run_scenario("protective")
+    r = _run_scenario("protective", lag)
     assert r["moving"] > 0.5 and r["halted"]
     assert r["protective"] and r["bits"] & 0b100 and r["safety_mode"] == 3
+    assert r["control_saw_stop"]
     assert not any(r["servo_results"]) and r["q_drift"] == 0.0
     assert not r["running_stopped"]
-    assert "Cannot unlock" in r["early_unlock"]
+    assert "Cannot unlock" in r["early_unlock"] and r["unlockable"]
     assert not r["protective_after_unlock"] and r["bits_after_unlock"] == 1
     assert not r["running_after_unlock"] and r["servo_after_unlock"] is False
     assert r["reupload"] and r["running_after_reupload"]
@@ -530,7 +539,7 @@ def test_control_drop_connections_reconnect_and_packet_delay():
 
 
 if __name__ == "__main__":
-    _scenario_main(sys.argv[1])
+    _scenario_main(*sys.argv[1:])
 
 
 def test_emergency_stop_release_through_the_dashboard():

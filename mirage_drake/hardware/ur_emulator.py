@@ -604,6 +604,14 @@ class UrEmulator:
         self._stop_program_locked(None)
         self._event("protective stop")
 
+    @property
+    def protective_stop_unlockable(self) -> bool:
+        """Whether an unlock would be accepted now: no protective stop, or one older than
+        ``protective_stop_unlock_delay`` (tests wait on this, not on the clock)."""
+        with self._lock:
+            return (self._safety_mode != SAFETY_MODE_PROTECTIVE_STOP or time.monotonic()
+                    - self._protective_stop_time >= self.protective_stop_unlock_delay)
+
     def unlock_protective_stop(self) -> bool:
         """Clears a protective stop; False while it is too recent (see the constructor)."""
         with self._lock:
