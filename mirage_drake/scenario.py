@@ -42,6 +42,9 @@ class GripperConfig:
     pad_friction: float = 1.0  # Coulomb coefficient of the finger pads, > 0.
     kp: float = 2000.0  # N/m, each finger's PD position gain.
     kd: float = 50.0  # N s/m, each finger's PD damping.
+    # s, how often the simulated gripper samples gripper.command, >= time_step: the hardware
+    # station's driver polls the real gripper every 10 ms (the arm's servo runs every step).
+    command_period: float = 0.01
 
 
 @dataclass(kw_only=True)
@@ -95,6 +98,63 @@ class CubesConfig:
     placement: PlacementConfig = field(default_factory=PlacementConfig)
 
 
+CONTACT_MODELS = ("point", "hydroelastic_with_fallback")
+DISCRETE_CONTACT_APPROXIMATIONS = ("sap", "similar", "lagged", "tamsi")
+COLLISION_FILTERS = ("none", "arm_self", "task")
+PAD_GEOMETRIES = ("box", "spheres")
+CUBE_GEOMETRIES = ("box", "corners")
+HYDROELASTIC_PARTS = ("pads", "housing", "table", "floor", "cubes")
+
+
+@dataclass(kw_only=True)
+class PhysicsConfig:
+    """The plant's contact physics: which geometries can touch and how contact is computed.
+
+    The default is the fast configuration; the one before issue 12 is
+    ``{contact_model: hydroelastic_with_fallback, collision_filter: none, pad_geometry: box,
+    cube_geometry: box}`` with every part hydroelastic (``OLD_PHYSICS`` in
+    ``benchmarks/bench_station.py``).
+    """
+
+    # Drake's contact model: point (one contact point per touching pair) or
+    # hydroelastic_with_fallback (a pressure patch where both geometries are in `hydroelastic`
+    # below, one point elsewhere). Drake's pure "hydroelastic" is not offered: the arm's
+    # capsules have no hydroelastic representation.
+    contact_model: str = "point"
+    # Drake's discrete solver: sap, similar, lagged or tamsi. The plant's PD actuators (arm
+    # servo, fingers) need sap, similar or lagged; TAMSI ignores their gains.
+    discrete_contact_approximation: str = "sap"
+    # SAP's near-rigid threshold (Drake's sap_near_rigid_threshold), >= 0: above it SAP softens
+    # stiff contact so that it stays well conditioned; 1.0 (Drake's default) lets a 0.1 kg cube
+    # sink 3 mm into the table under point contact at a 2 ms step, lower values are stiffer.
+    sap_near_rigid_threshold: float = 1.0
+    # Drake's use_sampled_output_ports: true stores the plant's outputs (contact results,
+    # poses) after every step, false computes them from the state when asked (about 10%
+    # faster here: nothing in the station reads contact results but Meshcat's contact arrows,
+    # which then recompute them at their own 32 Hz).
+    sampled_output_ports: bool = False
+    # Which geometry pairs are checked for contact, beyond the pairs Drake filters itself
+    # (bodies joined by a joint, the finger pads against each other):
+    #   none: every other pair (the arm's links against each other and everything);
+    #   arm_self: not the arm's links against each other or the gripper;
+    #   task: also not the links that never reach the table or the cubes (shoulder, upper arm)
+    #     against anything; the forearm and wrists still meet the table, floor and cubes.
+    collision_filter: str = "task"
+    # The finger pads' collision shape: box (one 22 x 8 x 37.5 mm box per pad: one contact
+    # point under point contact, so nothing resists the cube turning about the grip axis) or
+    # spheres (a 2 x 3 grid of 4 mm spheres on each pad face: up to six points per pad).
+    pad_geometry: str = "spheres"
+    # The cubes' collision shape: box (one box against everything) or corners (the box for the
+    # gripper and the other cubes; against the table and the floor, a 1 mm sphere in each
+    # corner instead). Drake's point contact between boxes is one point at a corner of the
+    # touching face that jumps from step to step: a cube resting on it rocks and turns.
+    cube_geometry: str = "corners"
+    # The parts with hydroelastic properties (cubes compliant, the rest rigid), among pads,
+    # housing, table, floor, cubes; used only by hydroelastic_with_fallback.
+    hydroelastic: list[str] = field(
+        default_factory=lambda: ["pads", "housing", "table", "floor", "cubes"])
+
+
 @dataclass(kw_only=True)
 class CameraConfig:
     """The operator's view: a perspective camera where a standing operator's eyes are."""
@@ -109,6 +169,10 @@ class CameraConfig:
     target_position: list[float] = field(default_factory=lambda: [0.0, 0.45, 0.0])
     near: float = 0.05  # m, clipping.
     far: float = 5.0  # m, clipping.
+    # true: the camera renders from a SceneGraph of its own, posed from the plant only when an
+    # image is asked for; false: the plant's SceneGraph holds the renderer, which it then
+    # re-poses at every plant step (the configuration before issue 12, about 30% slower).
+    own_scene_graph: bool = True
 
 
 @dataclass(kw_only=True)
@@ -270,6 +334,7 @@ class Scenario:
 
     seed: int = 0  # One seed for all randomness (cube placement).
     time_step: float = 0.002  # s, the plant step: the UR e-Series 500 Hz control period.
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     arm: ArmConfig = field(default_factory=ArmConfig)
     gripper: GripperConfig = field(default_factory=GripperConfig)
     table: TableConfig = field(default_factory=TableConfig)
@@ -326,6 +391,23 @@ def ValidateScenario(scenario: Scenario) -> None:
             raise ScenarioError(f"Invalid scenario: {field_path} = {value!r}: {requirement}.")
 
     check(0 < scenario.time_step <= 0.01, "time_step", "must be in (0, 0.01] s", scenario.time_step)
+    phys = scenario.physics
+    check(phys.contact_model in CONTACT_MODELS, "physics.contact_model",
+          f"must be one of {CONTACT_MODELS}", phys.contact_model)
+    check(phys.discrete_contact_approximation in DISCRETE_CONTACT_APPROXIMATIONS,
+          "physics.discrete_contact_approximation",
+          f"must be one of {DISCRETE_CONTACT_APPROXIMATIONS}", phys.discrete_contact_approximation)
+    check(phys.collision_filter in COLLISION_FILTERS, "physics.collision_filter",
+          f"must be one of {COLLISION_FILTERS}", phys.collision_filter)
+    check(phys.pad_geometry in PAD_GEOMETRIES, "physics.pad_geometry",
+          f"must be one of {PAD_GEOMETRIES}", phys.pad_geometry)
+    check(phys.cube_geometry in CUBE_GEOMETRIES, "physics.cube_geometry",
+          f"must be one of {CUBE_GEOMETRIES}", phys.cube_geometry)
+    check(phys.sap_near_rigid_threshold >= 0, "physics.sap_near_rigid_threshold", "must be >= 0",
+          phys.sap_near_rigid_threshold)
+    check(set(phys.hydroelastic) <= set(HYDROELASTIC_PARTS)
+          and len(set(phys.hydroelastic)) == len(phys.hydroelastic), "physics.hydroelastic",
+          f"must list distinct parts among {HYDROELASTIC_PARTS}", phys.hydroelastic)
     check(len(scenario.arm.initial_positions) == 6, "arm.initial_positions", "needs 6 values",
           scenario.arm.initial_positions)
     for name in ("kp", "kd"):
@@ -336,6 +418,8 @@ def ValidateScenario(scenario: Scenario) -> None:
     check(0 <= g.initial_opening <= 0.085, "gripper.initial_opening", "must be in [0, 0.085] m",
           g.initial_opening)
     check(g.pad_friction > 0, "gripper.pad_friction", "must be > 0", g.pad_friction)
+    check(scenario.time_step <= g.command_period <= 0.1, "gripper.command_period",
+          f"must be in [time_step = {scenario.time_step}, 0.1] s", g.command_period)
     t = scenario.table
     check(len(t.extent) == 4 and t.extent[0] < t.extent[1] and t.extent[2] < t.extent[3],
           "table.extent", "needs [x_min, x_max, y_min, y_max] with min < max", t.extent)

@@ -27,9 +27,11 @@ from __future__ import annotations
 import numpy as np
 from pydrake.geometry import (
     ClippingRange,
+    CollisionFilterDeclaration,
     ColorRenderCamera,
     DepthRange,
     DepthRenderCamera,
+    GeometrySet,
     MakeRenderEngineVtk,
     Meshcat,
     MeshcatVisualizer,
@@ -37,15 +39,19 @@ from pydrake.geometry import (
     RenderCameraCore,
     RenderEngineVtkParams,
     Role,
+    SceneGraph,
 )
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
 from pydrake.systems.primitives import Demultiplexer, MatrixGain
+from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
+from mirage_drake.errors import ModelError
 from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING, AddRobotiq2F85
 from mirage_drake.models.scene import AddCubes, AddTable, sample_cube_poses
 from mirage_drake.models.ur5e import (
@@ -83,24 +89,20 @@ def MakeStation(scenario: Scenario, meshcat: Meshcat | None = None, *,
 
         return MakeHardwareStation(scenario, meshcat)
     builder = DiagramBuilder()
+    physics = scenario.physics
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(
             time_step=scenario.time_step,
-            discrete_contact_approximation="sap",
-            contact_model="hydroelastic_with_fallback",
+            discrete_contact_approximation=physics.discrete_contact_approximation,
+            contact_model=physics.contact_model,
+            sap_near_rigid_threshold=physics.sap_near_rigid_threshold,
+            use_sampled_output_ports=physics.sampled_output_ports,
         ),
         builder,
     )
-    ur5e = AddUr5e(plant, (scenario.arm.kp, scenario.arm.kd))
-    gripper = AddRobotiq2F85(
-        plant,
-        ur5e.flange_frame,
-        pad_friction=scenario.gripper.pad_friction,
-        finger_pd_gains=(scenario.gripper.kp, scenario.gripper.kd),
-    )
-    AddTable(plant, scenario.table)
-    cubes = AddCubes(plant, scenario.cubes)
-    plant.Finalize()
+
+    ur5e, gripper, cubes = _AddModels(plant, scenario, hydroelastic=[
+        part for part in physics.hydroelastic if physics.contact_model != "point"])
 
     q0 = np.asarray(scenario.arm.initial_positions, dtype=float)
     plant.SetDefaultPositions(ur5e.model_instance, q0)
@@ -110,7 +112,10 @@ def MakeStation(scenario: Scenario, meshcat: Meshcat | None = None, *,
     for cube, X_WC in zip(cubes, sample_cube_poses(scenario.cubes, rng), strict=True):
         plant.SetDefaultFloatingBaseBodyPose(cube.body, X_WC)
     # The fingers' pads touch when fully closed; they are not meant to collide.
-    _ExcludeCollisionsBetween(plant, scene_graph, gripper.finger_bodies)
+    _ExcludeCollisionsWithin(plant, scene_graph, gripper.finger_bodies)
+    _ApplyCubeCornerFilter(plant, scene_graph, cubes)
+    ApplyCollisionFilter(plant, scene_graph, physics.collision_filter, ur5e.model_instance,
+                         gripper.model_instance)
 
     # Arm: servo loop -> PD actuators, plus gravity feedforward as the UR controller applies.
     arm_servo = builder.AddNamedSystem("ur5e_servo", PositionServo(
@@ -132,7 +137,7 @@ def MakeStation(scenario: Scenario, meshcat: Meshcat | None = None, *,
     # Gripper: one opening -> two fingers, each at half the opening.
     gripper_servo = builder.AddNamedSystem("gripper_servo", PositionServo(
         initial_position=[opening0], lower=[0.0], upper=[GRIPPER_MAX_OPENING],
-        max_speed=[GRIPPER_MAX_SPEED], period=scenario.time_step))
+        max_speed=[GRIPPER_MAX_SPEED], period=scenario.gripper.command_period))
     to_fingers = builder.AddNamedSystem("gripper_opening_to_fingers", MatrixGain(
         np.array([[0.5, 0], [0.5, 0], [0, 0.5], [0, 0.5]])))
     builder.Connect(gripper_servo.GetOutputPort("state_desired"), to_fingers.get_input_port())
@@ -143,9 +148,14 @@ def MakeStation(scenario: Scenario, meshcat: Meshcat | None = None, *,
     builder.Connect(plant.get_state_output_port(gripper.model_instance), opening.get_input_port())
 
     # Operator camera.
-    scene_graph.AddRenderer(RENDERER_NAME, MakeRenderEngineVtk(RenderEngineVtkParams()))
-    camera = builder.AddNamedSystem("camera", _MakeCamera(scenario.camera, scene_graph))
-    builder.Connect(scene_graph.get_query_output_port(), camera.query_object_input_port())
+    if scenario.camera.own_scene_graph:
+        camera_scene_graph = _AddCameraSceneGraph(builder, plant, scenario)
+    else:
+        camera_scene_graph = scene_graph
+    camera_scene_graph.AddRenderer(RENDERER_NAME, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    camera = builder.AddNamedSystem("camera", _MakeCamera(scenario.camera, camera_scene_graph))
+    builder.Connect(camera_scene_graph.get_query_output_port(),
+                    camera.query_object_input_port())
     to_rgb = builder.AddNamedSystem("camera_rgb", RgbaToRgb(scenario.camera.width,
                                                             scenario.camera.height))
     builder.Connect(camera.color_image_output_port(), to_rgb.get_input_port())
@@ -171,6 +181,55 @@ def MakeStation(scenario: Scenario, meshcat: Meshcat | None = None, *,
     return station
 
 
+def _AddModels(plant: MultibodyPlant, scenario: Scenario, hydroelastic: list[str]):
+    """Adds the arm, the gripper, the table and the cubes; returns (ur5e, gripper, cubes).
+
+    ``hydroelastic`` names the parts given hydroelastic properties (see PhysicsConfig).
+    """
+    ur5e = AddUr5e(plant, (scenario.arm.kp, scenario.arm.kd))
+    gripper = AddRobotiq2F85(
+        plant,
+        ur5e.flange_frame,
+        pad_friction=scenario.gripper.pad_friction,
+        finger_pd_gains=(scenario.gripper.kp, scenario.gripper.kd),
+        pad_geometry=scenario.physics.pad_geometry,
+        hydroelastic_pads="pads" in hydroelastic,
+        hydroelastic_housing="housing" in hydroelastic,
+    )
+    AddTable(plant, scenario.table, hydroelastic_table="table" in hydroelastic,
+             hydroelastic_floor="floor" in hydroelastic)
+    cubes = AddCubes(plant, scenario.cubes, hydroelastic="cubes" in hydroelastic,
+                     geometry=scenario.physics.cube_geometry)
+    plant.Finalize()
+    return ur5e, gripper, cubes
+
+
+def _AddCameraSceneGraph(builder: DiagramBuilder, plant: MultibodyPlant,
+                         scenario: Scenario) -> SceneGraph:
+    """A SceneGraph of the camera's own, posed from ``plant``'s state only when it renders.
+
+    A renderer in the plant's SceneGraph is re-posed at every plant step (SceneGraph updates
+    every render engine with the proximity poses), which cost about 30% of the station's
+    time though the camera renders only at grasp decisions. Here a copy of the models in a
+    plant without dynamics (never simulated: it only maps positions to geometry poses) feeds
+    a second SceneGraph, which the camera alone pulls from.
+    """
+    scene_graph = builder.AddNamedSystem("camera_scene_graph", SceneGraph())
+    camera_plant = MultibodyPlant(0.0)
+    camera_plant.set_name("camera_plant")
+    camera_plant.RegisterAsSourceForSceneGraph(scene_graph)
+    _AddModels(camera_plant, scenario, hydroelastic=[])
+    if camera_plant.num_positions() != plant.num_positions():
+        raise ModelError("The camera's copy of the plant does not match the plant.")
+    # The system keeps a reference to camera_plant, which pydrake keeps alive with it.
+    to_poses = builder.AddNamedSystem("camera_geometry_poses", MultibodyPositionToGeometryPose(
+        camera_plant, input_multibody_state=True))
+    builder.Connect(plant.get_state_output_port(), to_poses.get_input_port())
+    builder.Connect(to_poses.get_output_port(),
+                    scene_graph.get_source_pose_port(camera_plant.get_source_id()))
+    return scene_graph
+
+
 def SetArmPositions(station: Diagram, station_context: Context, q: np.ndarray) -> None:
     """Puts the arm at ``q`` (rad) and makes the servo hold it there (no jump on start)."""
     plant = station.GetSubsystemByName("plant")
@@ -189,12 +248,59 @@ def _VelocitySelector(plant: MultibodyPlant, model_instance) -> np.ndarray:
     return selector
 
 
-def _ExcludeCollisionsBetween(plant, scene_graph, bodies) -> None:
-    from pydrake.geometry import CollisionFilterDeclaration, GeometrySet
+def _CollisionGeometries(plant: MultibodyPlant, bodies) -> GeometrySet:
+    return GeometrySet([g for b in bodies for g in plant.GetCollisionGeometriesForBody(b)])
 
-    geometries = GeometrySet([g for b in bodies for g in plant.GetCollisionGeometriesForBody(b)])
+
+def _ExcludeCollisionsWithin(plant, scene_graph, bodies) -> None:
     scene_graph.collision_filter_manager().Apply(
-        CollisionFilterDeclaration().ExcludeWithin(geometries))
+        CollisionFilterDeclaration().ExcludeWithin(_CollisionGeometries(plant, bodies)))
+
+
+def _ApplyCubeCornerFilter(plant: MultibodyPlant, scene_graph, cubes) -> None:
+    """With corner spheres, the table and the floor meet a cube's corners, not its box."""
+    corners = GeometrySet([g for cube in cubes for g in cube.corners])
+    if not cubes or not cubes[0].corners:
+        return
+    supports = GeometrySet(
+        plant.GetCollisionGeometriesForBody(plant.GetBodyByName("table_top"))
+        + plant.GetCollisionGeometriesForBody(plant.world_body()))
+    everything = _CollisionGeometries(
+        plant, [plant.get_body(BodyIndex(i)) for i in range(plant.num_bodies())])
+    scene_graph.collision_filter_manager().Apply(
+        CollisionFilterDeclaration()
+        .ExcludeBetween(GeometrySet([cube.box for cube in cubes]), supports)
+        .ExcludeBetween(corners, everything)
+        .AllowBetween(corners, supports))
+
+
+# The arm links that never reach the table or the cubes: the shoulder only turns about the base
+# axis (its capsule stays 3 mm above the table top, within 6 cm of the axis, where no cube is
+# placed: cubes.placement.min_radius is 0.30 m); the upper arm points up from the shoulder in
+# the elbow-up solutions the IK keeps (it would reach the table 14 degrees below horizontal).
+UR5E_LINKS_CLEAR_OF_THE_TABLE = ("shoulder_link", "upper_arm_link")
+
+
+def ApplyCollisionFilter(plant: MultibodyPlant, scene_graph, collision_filter: str,
+                         arm: ModelInstanceIndex, gripper: ModelInstanceIndex) -> None:
+    """Removes the geometry pairs ``collision_filter`` names from contact (see PhysicsConfig).
+
+    none: nothing more than Drake's own filters; arm_self: the arm's links against each other
+    and the gripper; task: also the links of ``UR5E_LINKS_CLEAR_OF_THE_TABLE`` against
+    everything.
+    """
+    if collision_filter == "none":
+        return
+    arm_bodies = [plant.get_body(i) for i in plant.GetBodyIndices(arm)]
+    gripper_bodies = [plant.get_body(i) for i in plant.GetBodyIndices(gripper)]
+    declaration = CollisionFilterDeclaration().ExcludeWithin(
+        _CollisionGeometries(plant, arm_bodies + gripper_bodies))
+    if collision_filter == "task":
+        clear = [b for b in arm_bodies if b.name() in UR5E_LINKS_CLEAR_OF_THE_TABLE]
+        everything = [plant.get_body(BodyIndex(i)) for i in range(plant.num_bodies())]
+        declaration.ExcludeBetween(_CollisionGeometries(plant, clear),
+                                   _CollisionGeometries(plant, everything))
+    scene_graph.collision_filter_manager().Apply(declaration)
 
 
 def CameraPoseFromLookAt(eye: np.ndarray, target: np.ndarray) -> RigidTransform:

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from pydrake.geometry import Box
+from pydrake.geometry import Box, GeometryId, Sphere
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Body, ModelInstanceIndex, SpatialInertia
@@ -13,11 +13,16 @@ from pydrake.multibody.tree import Body, ModelInstanceIndex, SpatialInertia
 from mirage_drake.errors import PlacementError
 from mirage_drake.models.contact import (
     compliant_hydroelastic_properties,
-    rigid_hydroelastic_properties,
+    contact_properties,
+    point_contact_properties,
 )
 from mirage_drake.scenario import CubesConfig, PlacementConfig, TableConfig
 
 _TABLE_GREY = [0.55, 0.55, 0.57, 1.0]
+# m, radius of the spheres in a cube's corners ("corners" cube geometry): small, so the cube's
+# support on a plane is its box's (each sphere is tangent to the three faces at its corner).
+CUBE_CORNER_SPHERE_RADIUS = 0.001
+CUBE_GEOMETRIES = ("box", "corners")
 _TABLE_TOP_THICKNESS = 0.04  # m
 _LEG_SIZE = 0.05  # m
 
@@ -28,10 +33,17 @@ class CubeModel:
 
     name: str
     body: Body
+    box: GeometryId  # The collision box.
+    corners: tuple[GeometryId, ...] = ()  # Corner spheres ("corners" geometry), else none.
 
 
-def AddTable(plant: MultibodyPlant, config: TableConfig) -> ModelInstanceIndex:
-    """Adds the table welded to the world, its top surface at z = 0, and the floor below."""
+def AddTable(plant: MultibodyPlant, config: TableConfig, *, hydroelastic_table: bool = True,
+             hydroelastic_floor: bool = True) -> ModelInstanceIndex:
+    """Adds the table welded to the world, its top surface at z = 0, and the floor below.
+
+    ``hydroelastic_table``/``hydroelastic_floor`` give them rigid hydroelastic properties;
+    otherwise they touch through point contact.
+    """
     instance = plant.AddModelInstance("table")
     x0, x1, y0, y1 = config.extent
     size = np.array([x1 - x0, y1 - y0])
@@ -43,12 +55,13 @@ def AddTable(plant: MultibodyPlant, config: TableConfig) -> ModelInstanceIndex:
     box = Box(size[0], size[1], _TABLE_TOP_THICKNESS)
     plant.RegisterVisualGeometry(top, RigidTransform(), box, "table_top", _TABLE_GREY)
     plant.RegisterCollisionGeometry(top, RigidTransform(), box, "table_top",
-                                    rigid_hydroelastic_properties(config.friction))
+                                    contact_properties(config.friction, hydroelastic_table))
     # The floor, so that whatever falls off the table (or is put aside by the task) rests.
     # A thick box rather than a HalfSpace, which Drake warns about for deformable contact.
     plant.RegisterCollisionGeometry(plant.world_body(),
                                     RigidTransform([0, 0, -config.height - 0.05]),
-                                    Box(6.0, 6.0, 0.1), "floor", rigid_hydroelastic_properties(0.8))
+                                    Box(6.0, 6.0, 0.1), "floor",
+                                    contact_properties(0.8, hydroelastic_floor))
     leg_length = config.height - _TABLE_TOP_THICKNESS
     for i, (sx, sy) in enumerate(((1, 1), (1, -1), (-1, 1), (-1, -1))):
         p = [sx * (size[0] / 2 - _LEG_SIZE), sy * (size[1] / 2 - _LEG_SIZE),
@@ -58,8 +71,25 @@ def AddTable(plant: MultibodyPlant, config: TableConfig) -> ModelInstanceIndex:
     return instance
 
 
-def AddCubes(plant: MultibodyPlant, config: CubesConfig) -> list[CubeModel]:
-    """Adds one free cube per configured colour, each in its own model instance."""
+def AddCubes(plant: MultibodyPlant, config: CubesConfig, *, hydroelastic: bool = True,
+             geometry: str = "box") -> list[CubeModel]:
+    """Adds one free cube per configured colour, each in its own model instance.
+
+    Args:
+        plant: An unfinalized plant.
+        config: Size, mass, friction, colours.
+        hydroelastic: Makes the collision boxes compliant hydroelastic
+            (``config.hydroelastic_modulus``); otherwise they touch through point contact.
+        geometry: "box" (the collision box alone) or "corners": also a small sphere in each
+            of the 8 corners, for the station to let the table and the floor meet instead of
+            the box. Drake's point contact between two boxes is one point at a corner of the
+            touching face, which jumps between steps: a cube resting on it rocks and turns
+            (seen: 30 degrees of yaw in 3 s). Four corner spheres on a face give four points.
+    """
+    if geometry not in CUBE_GEOMETRIES:
+        raise ValueError(f"geometry must be one of {CUBE_GEOMETRIES}, not {geometry!r}.")
+    r = CUBE_CORNER_SPHERE_RADIUS
+    corner = config.size / 2 - r
     cubes = []
     box = Box(config.size, config.size, config.size)
     for cube in config.cubes:
@@ -67,10 +97,19 @@ def AddCubes(plant: MultibodyPlant, config: CubesConfig) -> list[CubeModel]:
         body = plant.AddRigidBody(f"cube_{cube.name}", instance, SpatialInertia.SolidBoxWithMass(
             config.mass, config.size, config.size, config.size))
         plant.RegisterVisualGeometry(body, RigidTransform(), box, f"cube_{cube.name}", cube.rgba)
-        plant.RegisterCollisionGeometry(
-            body, RigidTransform(), box, f"cube_{cube.name}",
-            compliant_hydroelastic_properties(config.friction, config.hydroelastic_modulus))
-        cubes.append(CubeModel(cube.name, body))
+        props = (compliant_hydroelastic_properties(config.friction, config.hydroelastic_modulus)
+                 if hydroelastic else point_contact_properties(config.friction))
+        box_id = plant.RegisterCollisionGeometry(body, RigidTransform(), box,
+                                                 f"cube_{cube.name}", props)
+        corners = ()
+        if geometry == "corners":
+            corners = tuple(
+                plant.RegisterCollisionGeometry(
+                    body, RigidTransform([sx * corner, sy * corner, sz * corner]), Sphere(r),
+                    f"cube_{cube.name}_corner_{i}", point_contact_properties(config.friction))
+                for i, (sx, sy, sz) in enumerate(
+                    (sx, sy, sz) for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)))
+        cubes.append(CubeModel(cube.name, body, box_id, corners))
     return cubes
 
 

@@ -3,10 +3,17 @@
 # Every field is optional; see mirage_drake/scenario.py for units and ranges.
 seed: 0
 time_step: 0.002            # s (UR e-Series control period, 500 Hz)
+physics:                    # the fast configuration (issue 12); see PhysicsConfig
+  contact_model: point
+  discrete_contact_approximation: sap
+  collision_filter: task    # no arm self-collision; shoulder and upper arm touch nothing
+  pad_geometry: spheres     # 6 spheres per pad face
+  cube_geometry: corners    # a 1 mm sphere in each corner meets the table and the floor
 arm:
   initial_positions: [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]   # rad
 gripper:
   initial_opening: 0.085    # m
+  command_period: 0.01      # s (the hardware driver's poll)
 table:
   extent: [-0.55, 0.55, -0.25, 0.95]   # m, [x_min, x_max, y_min, y_max] in the base frame
   height: 0.75              # m
