@@ -311,10 +311,19 @@ def _mirage_hardware(*argv, tmp_path, scenario="", interrupt_after=None, timeout
 
     settings = tmp_path / "scenario.yaml"
     settings.write_text(scenario or "{}\n")
-    process = subprocess.Popen(
-        [sys.executable, "-m", "mirage_drake.cli", "hardware", *argv, "--duration", "1",
-         "--scenario", str(settings)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE, text=True)
+    # A shell's background job ignores SIGINT, and a child inherits that (Python then installs
+    # no KeyboardInterrupt): the child gets the default whatever runs these tests.
+    ignored = signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+    if ignored:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "mirage_drake.cli", "hardware", *argv, "--duration", "1",
+             "--scenario", str(settings)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE, text=True)
+    finally:
+        if ignored:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
     lines, banner_at = [], None
     try:
         deadline = time.monotonic() + timeout

@@ -253,11 +253,12 @@ def _run_scenario(name, *args, timeout=30.0):
     return json.loads(lines[-1][len("RESULT "):])
 
 
-def _stream_servo(control, receiver, target, seconds):
-    """servoJ at 500 Hz; returns the receive side's samples (timestamp, q, qd) and the results."""
+def _stream_servo(control, receiver, target, seconds, cycles=0):
+    """servoJ at 500 Hz for ``seconds`` and at least ``cycles`` commands (a loaded machine
+    misses periods); returns the receive side's samples (timestamp, q, qd) and the results."""
     samples, results = [], []
     end = time.monotonic() + seconds
-    while time.monotonic() < end:
+    while time.monotonic() < end or len(results) < cycles:
         t_start = control.initPeriod()
         results.append(control.servoJ(list(target), 0.5, 0.5, 0.002, 0.1, 300))
         samples.append((receiver.getTimestamp(), receiver.getActualQ(), receiver.getActualQd()))
@@ -271,7 +272,7 @@ def _scenario_servo(emulator, rtde_control, rtde_receive):
     out = {"construct_s": time.monotonic() - start, "running": control.isProgramRunning()}
     receiver = rtde_receive.RTDEReceiveInterface("127.0.0.1")
     target = np.array(Q) + TARGET_OFFSET
-    samples, results = _stream_servo(control, receiver, target, 1.0)
+    samples, results = _stream_servo(control, receiver, target, 1.0, cycles=500)
     out["results"] = [all(results), len(results)]
     out["samples"] = [[t, list(q), list(qd)] for t, q, qd in samples]
     out["final_q"] = receiver.getActualQ()
@@ -463,7 +464,7 @@ def test_control_construct_servo_and_stop():
     """servoJ at 500 Hz tracks the target within the UR5e's limits; servoStop and stopScript."""
     r = _run_scenario("servo")
     assert r["construct_s"] < 5.0 and r["running"]
-    assert r["results"][0] and r["results"][1] >= 300
+    assert r["results"][0] and r["results"][1] >= 500
     assert r["commands_received"] >= r["results"][1]
     target = np.array(Q) + TARGET_OFFSET
     np.testing.assert_allclose(r["emulator_target_q"], target)
