@@ -175,6 +175,27 @@ def test_unknown_output_is_not_found():
         assert _recv_packet(s) == (Command.CONTROL_PACKAGE_SETUP_OUTPUTS, b"\x00VECTOR6D,NOT_FOUND")
 
 
+def test_connection_checks_pass_against_the_emulator_and_name_a_wrong_server(emulator):
+    """The protocol-level checks that run before ur-rtde: the emulator passes them (the RTDE
+    handshake returns its controller version); an RTDE port that greets like the dashboard,
+    and a dashboard port that waits to be spoken to, are named."""
+    from mirage_drake.hardware.ur_connection import (
+        CheckDashboard,
+        CheckRtdeHandshake,
+        CheckScriptPort,
+        ConnectionStepError,
+    )
+
+    host = emulator.host
+    assert CheckRtdeHandshake(host, emulator.rtde_port, 1.0) == emulator.controller_version
+    assert CheckDashboard(host, emulator.dashboard_port, 1.0).startswith("Connected: Universal")
+    CheckScriptPort(host, emulator.script_ports[2], 1.0)
+    with pytest.raises(ConnectionStepError, match="UR5e RTDE handshake at .*: a broken reply"):
+        CheckRtdeHandshake(host, emulator.dashboard_port, 1.0)  # Its greeting is no packet.
+    with pytest.raises(ConnectionStepError, match="dashboard server at .*: no greeting within"):
+        CheckDashboard(host, emulator.gripper_port, 0.3)  # The gripper socket speaks second.
+
+
 def test_stop_closes_ports():
     """After stop() every port refuses connections and can be bound again."""
     emulator = UrEmulator(**EPHEMERAL).start()

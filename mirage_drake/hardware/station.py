@@ -103,6 +103,9 @@ def ConnectGripper(scenario: Scenario, *, activate_timeout: float = 10.0):
         gripper.close()
         # The link's message already says what to check.
         raise ConnectionStepError(step, address, str(e)) from e
+    except BaseException:  # Ctrl-C: the link's worker and socket go too.
+        gripper.close()
+        raise
     return gripper
 
 

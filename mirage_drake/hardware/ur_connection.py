@@ -53,6 +53,7 @@ SCRIPT_PORT = 30003  # ur-rtde's ScriptClient: the real-time port.
 UR_RTDE_SCRIPT_START_WAIT = 5.0  # s: ur-rtde's own wait for its uploaded program to run.
 _DASHBOARD_GREETING = "Connected: Universal Robots Dashboard Server"
 _RTDE_PROTOCOL_VERSION = 2  # What ur-rtde 1.6.5 asks for.
+_MAX_HANDSHAKE_PACKET = 4096  # bytes; the replies checked here are a few bytes long.
 _REPEAT_ALARM_S = 0.2  # After the deadline, SIGALRM again this often until the call returns.
 
 UNREACHABLE_HINT = ("Check that the robot is on, on this network (ping it) and in remote "
@@ -76,7 +77,7 @@ class ConnectionStepError(HardwareError):
 
     def __init__(self, step: str, address: str, what: str, hint: str = ""):
         self.step, self.address = step, address
-        what = " ".join(str(what).split()).rstrip(".")  # One line, whatever ur-rtde's says.
+        what = " ".join(str(what).split()).rstrip(".")  # One line, whatever ur-rtde says.
         super().__init__(f"{step} at {address}: {what}." + (f" {hint}." if hint else ""))
 
 
@@ -95,25 +96,24 @@ def _Open(step: str, host: str, port: int, timeout: float) -> socket.socket:
 
 def _ReadPacket(sock: socket.socket, deadline: float) -> tuple[int, bytes]:
     """One RTDE packet; TimeoutError past ``deadline`` (monotonic s), EOFError on a close."""
-    data = b""
 
     def read(n: int) -> bytes:
-        nonlocal data
+        data = b""
         while len(data) < n:
             left = deadline - time.monotonic()
             if left <= 0:
                 raise TimeoutError
             sock.settimeout(left)
-            chunk = sock.recv(4096)
+            chunk = sock.recv(n - len(data))  # No further: the next packet stays queued.
             if not chunk:
                 raise EOFError
             data += chunk
-        out, data = data[:n], data[n:]
-        return out
+        return data
 
-    size, command = HEADER.unpack(read(HEADER.size))
-    if size < HEADER.size:
-        raise ValueError(f"a packet of size {size}")
+    header = read(HEADER.size)
+    size, command = HEADER.unpack(header)
+    if not HEADER.size <= size <= _MAX_HANDSHAKE_PACKET:  # Not RTDE (a text greeting?).
+        raise ValueError(f"{header!r} is no RTDE packet header")
     return command, read(size - HEADER.size)
 
 
