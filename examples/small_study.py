@@ -10,9 +10,10 @@ tests), and ``write_report`` writes ``report.md``, ``statistics.csv`` and ``boxp
 
 To stay short the task here has one cube (a block is then one trial, up to six attempts), the
 expert operator, and MMIPN's estimate snapped to the cube (``teleop.mmipn.snap_radius``); the
-paper's study is 16 participants x 10 blocks of four cubes (``mirage study``, hours). Two participants are too few for the ANOVA (the analysis needs three): the
-script says so and prints what it can, the per-condition means and each participant's
-differences. ``--participants 3`` gives the full analysis.
+paper's study is 16 participants x 10 blocks of four cubes (``mirage study``, hours). Two
+participants are too few for the ANOVA (the analysis needs three): the script says so and
+prints what it can, the per-condition means and each participant's differences.
+``--participants 3`` gives the full analysis.
 
     .venv/bin/python examples/small_study.py                   # 2 participants, about 1-2 min
     .venv/bin/python examples/small_study.py --participants 3  # and the ANOVA, with a report
@@ -65,7 +66,8 @@ def main() -> int:
         print("--meshcat: nothing to draw, a study runs headless in worker processes")
     scenario = LoadScenario(data=SCENARIO)
     print(f"study: {args.participants} participants x {len(CONDITIONS)} conditions x 1 block "
-          f"(one cube, MMIPN snapped within 8 cm), operator {args.operator}, {args.workers} worker(s) -> {out}")
+          f"(one cube, MMIPN snapped within 8 cm), operator {args.operator}, "
+          f"{args.workers} worker(s) -> {out}")
     table = RunStudy(scenario, out, participants=args.participants, blocks=1, seed=0,
                      operator=args.operator, workers=args.workers, show_progress=False)
     print(f"{STUDY_TABLE} ({len(table)} rows, one per participant x condition):")
