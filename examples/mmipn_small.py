@@ -14,7 +14,7 @@ A handful of samples teaches the network little (the paper used 3 x 125): this s
 pipeline, not MMIPN's accuracy. Each sample costs a grasp decision of simulated task (about
 10 s of simulation), so the dataset dominates the run time.
 
-    .venv/bin/python examples/mmipn_small.py               # 4 samples, 20 epochs, about 1 min
+    .venv/bin/python examples/mmipn_small.py               # 4 samples, 20 epochs, 40 s-1 min
     .venv/bin/python examples/mmipn_small.py --samples 8   # more data
     .venv/bin/python examples/mmipn_small.py --short       # 2 samples, 3 epochs (the test)
 """
@@ -119,6 +119,9 @@ def main() -> int:
           f"from it (nearest cube: {names[nearest]}); the grasp goes to "
           f"({grasp[0]:+.3f}, {grasp[1]:+.3f}) m"
           + (" (fallback: straight below the gripper)" if planner.fallbacks else ""))
+    if nearest != target:
+        print(f"  (a network trained on {len(history['train_indices'])} sample(s) has learnt "
+              "little: the packaged checkpoint came from 60, the paper's from 375)")
     if not args.short:
         while Supervised() and context.get_time() < 40.0:
             simulator.AdvanceTo(context.get_time() + 0.1)
