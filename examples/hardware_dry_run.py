@@ -5,13 +5,14 @@ RTDEControlInterface and RTDEReceiveInterface for the UR5e (servoJ at 500 Hz), t
 URCap socket for the gripper, and the same ports as the simulated station, so
 ``MakeTeleopDiagram(..., station=station)`` drives it unchanged. Instead of a robot, this script
 starts the UR controller emulator (``UrEmulatorProcess``: the emulator in a child process,
-since ur-rtde holds the GIL while it blocks) on 127.0.0.1, drives the arm for a couple of
-seconds from a scripted hand, in real time, and stops everything cleanly.
+since ur-rtde holds the GIL while it blocks), drives the arm for a couple of seconds from a
+scripted hand, in real time, and stops everything cleanly.
 
 ur-rtde connects to the controller's standard ports (30004, 29999, 30001-30003, and 63352 for
-the gripper), so nothing else may hold them: not ``mirage emulate-ur``, not another test. The
-script waits up to 30 s for them, then exits with status 3 and names the ports. Needs ur-rtde
-(``pip install 'mirage-drake[hardware]'``).
+the gripper) and cannot be told others, so the emulator listens on a loopback address of its
+own (127.x.y.z, on Linux; ``--host 127.0.0.1`` is what ``mirage emulate-ur`` uses), where those
+ports are free whatever else runs on 127.0.0.1. If they are taken there after all, the script
+exits with status 3 and names them. Needs ur-rtde (``pip install 'mirage-drake[hardware]'``).
 
     .venv/bin/python examples/hardware_dry_run.py             # 3 s of driving
     .venv/bin/python examples/hardware_dry_run.py --meshcat   # the measured robot in Meshcat
@@ -23,8 +24,8 @@ For a real UR5e: ``mirage hardware --robot-ip IP`` (see the README, "Hardware").
 from __future__ import annotations
 
 import argparse
+import random
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -40,14 +41,21 @@ from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 from mirage_drake.teleop import MakeTeleopDiagram
 
 PORTS_BUSY = 3  # Exit status when the standard UR ports are taken.
-PORTS_WAIT = 30.0  # s to wait for them to come free.
-# The emulated robot on this machine. The watchdog is lowered from its default 10 Hz: on a
-# loaded 2-core machine the loop can stall for over 100 ms, which would stop the program.
+# The emulated robot at the address it listens on. The watchdog is lowered from its default
+# 10 Hz: on a loaded 2-core machine the loop can stall for over 100 ms, which would stop the
+# program. The gripper is reached at the robot's address (the URCap runs on the controller).
 SCENARIO = """
 hardware:
-  ur5e: {robot_ip: 127.0.0.1, watchdog_min_frequency: 2.0}
-  gripper: {interface: socket}
+  ur5e: {{robot_ip: {host}, watchdog_min_frequency: 2.0}}
+  gripper: {{interface: socket}}
 """
+
+
+def LoopbackAddressOfItsOwn() -> str:
+    """127.x.y.z (Linux routes all of 127/8 to the loopback); 127.0.0.1 elsewhere."""
+    if not sys.platform.startswith("linux"):
+        return "127.0.0.1"
+    return ".".join(["127", *(str(random.randint(1, 254)) for _ in range(3))])
 
 
 def ParseArguments() -> argparse.Namespace:
@@ -55,6 +63,7 @@ def ParseArguments() -> argparse.Namespace:
     parser.add_argument("--meshcat", action="store_true", help="draw in Meshcat (prints its URL)")
     parser.add_argument("--short", action="store_true", help="a shorter run (CI)")
     parser.add_argument("--out", type=Path, help="output folder (accepted; nothing is written)")
+    parser.add_argument("--host", help="the emulator's address (default: 127.x.y.z at random)")
     return parser.parse_args()
 
 
@@ -73,14 +82,13 @@ def main() -> int:
     except ImportError as e:
         print(f"needs ur-rtde: pip install 'mirage-drake[hardware]' ({e})")
         return 1
-    deadline = time.monotonic() + PORTS_WAIT
-    while (busy := BusyPorts()) and time.monotonic() < deadline:
-        time.sleep(0.5)  # Another emulator (a test?) may be about to let them go.
+    host = args.host or LoopbackAddressOfItsOwn()
+    busy = BusyPorts(host=host)
     if busy:
-        print(f"the standard UR ports {busy} are taken on 127.0.0.1 (another emulator or "
+        print(f"the standard UR ports {busy} are taken on {host} (another emulator or "
               "test?); ur-rtde cannot use others. Nothing was run.")
         return PORTS_BUSY
-    scenario = LoadScenario(data=SCENARIO)
+    scenario = LoadScenario(data=SCENARIO.format(host=host))
     q0 = np.asarray(scenario.arm.initial_positions)
     meshcat = Meshcat() if args.meshcat else None
     if meshcat is not None:
@@ -88,7 +96,7 @@ def main() -> int:
     seconds = 1.5 if args.short else 3.0
 
     try:
-        emulator = UrEmulatorProcess(initial_q=q0, gripper_activation_time=0.2).start()
+        emulator = UrEmulatorProcess(host=host, initial_q=q0, gripper_activation_time=0.2).start()
     except OSError as e:  # Taken since the check.
         print(f"the UR emulator could not bind the standard ports: {e}. Nothing was run.")
         return PORTS_BUSY
