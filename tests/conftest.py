@@ -30,6 +30,19 @@ def emulator():
         yield emulator
 
 
+def _random_loopback_host() -> str:
+    import random
+
+    return ".".join(["127", *(str(random.randint(1, 254)) for _ in range(3))])
+
+
+@pytest.fixture
+def loopback_host() -> str:
+    """A loopback address of this test's own (127.x.y.z, never 127.0.0.1): ur-rtde fixes the
+    robot's ports but not its address, so an emulator there never meets another run's."""
+    return _random_loopback_host()
+
+
 @pytest.fixture
 def silent_listener():
     """``silent_listener(*ports, host=None)`` listens on ``ports`` (0: an ephemeral one) and
@@ -37,16 +50,13 @@ def silent_listener():
     that accepts and stays silent). Without ``host`` it takes a loopback address of its own
     (127.x.y.z), where the robot's fixed ports are free whatever else runs on 127.0.0.1.
     Returns ``(host, bound ports)``; everything closes after the test."""
-    import random
     import socket
 
     sockets = []
-    rng = random.Random()
 
     def listen(*ports, host=None):
         for _ in range(20):
-            address = host or ".".join(
-                ["127", *(str(rng.randint(1, 254)) for _ in range(3))])
+            address = host or _random_loopback_host()
             bound = []
             try:
                 for port in ports:

@@ -4,7 +4,9 @@ Everything between the diagram and the wire is real: the station's systems, ur-r
 ``RTDEControlInterface`` and ``RTDEReceiveInterface`` (RTDE, dashboard, script upload, the
 control script's register protocol, the watchdog) and the Robotiq URCap socket. The emulator
 (``mirage emulate-ur``, in a child process: ur-rtde's bindings hold the GIL while they block)
-stands in for the controller; what it leaves untested is listed in the README (Hardware).
+stands in for the controller; what it leaves untested is listed in the README (Hardware). Each
+emulator listens on a loopback address of its own (127.x.y.z): ur-rtde fixes the robot's ports,
+not its address, so nothing else on 127.0.0.1 can take them from a test.
 """
 
 from __future__ import annotations
@@ -29,29 +31,31 @@ from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 from mirage_drake.teleop import MakeTeleopDiagram
 
 pytest.importorskip("rtde_control", reason="needs ur-rtde (pip install ur-rtde==1.6.5)")
-from mirage_drake.hardware.ur_emulator import BusyPorts, UrEmulatorProcess  # noqa: E402
+from mirage_drake.hardware.ur_emulator import UrEmulatorProcess  # noqa: E402
 
 HAND_START = np.array([0.0, 1.2, 0.3])
 # The watchdog's period is tested in test_ur_emulator; here a 2-core machine under load can stall
 # a process for over 100 ms, which must not end a test about something else.
-def _scenario(gripper: bool | str = True, condition: str = "baseline", rs485_port: int = 0):
-    """``gripper``: True (the URCap socket), False (none) or an interface name."""
+def _scenario(host: str, gripper: bool | str = True, condition: str = "baseline",
+              rs485_port: int = 0):
+    """The robot at ``host``; ``gripper``: True (the URCap socket), False (none) or an
+    interface name."""
     interface = {True: "socket", False: "none"}.get(gripper, gripper)
-    return LoadScenario(data="hardware: {ur5e: {watchdog_min_frequency: 2.0}, "
+    return LoadScenario(data=f"hardware: {{ur5e: {{robot_ip: '{host}', "
+                        "watchdog_min_frequency: 2.0}, "
                         f"gripper: {{interface: {interface}, rs485_port: {rs485_port}}}}}\n"
                         f"teleop: {{condition: {condition}}}")
 Q0 = [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]  # The scenario's start pose.
 
 
 @pytest.fixture
-def robot():
-    """An emulated UR5e + 2F-85 on the standard ports of 127.0.0.1 (ur-rtde cannot use others)."""
-    busy = BusyPorts()
-    if busy:
-        pytest.skip(f"ur-rtde needs the standard UR ports; busy on 127.0.0.1: {busy}")
+def robot(loopback_host):
+    """An emulated UR5e + 2F-85 on the standard ports of a loopback address of its own
+    (``robot.host``)."""
     # ur-rtde's control constructor waits without a timeout: a hang must fail the run, loudly.
     faulthandler.dump_traceback_later(240, exit=True)
-    emulator = UrEmulatorProcess(initial_q=Q0, protective_stop_unlock_delay=0.0,
+    emulator = UrEmulatorProcess(host=loopback_host, initial_q=Q0,
+                                 protective_stop_unlock_delay=0.0,
                                  gripper_activation_time=0.05, rs485_port=0).start()
     try:
         yield emulator
@@ -63,8 +67,8 @@ def robot():
 class HardwareRig:
     """The teleop diagram on the hardware station, run in real time (the emulator is live)."""
 
-    def __init__(self, script, gripper=False, condition="baseline", rs485_port=0):
-        self.scenario = _scenario(gripper, condition, rs485_port)
+    def __init__(self, robot, script, gripper=False, condition="baseline", rs485_port=0):
+        self.scenario = _scenario(robot.host, gripper, condition, rs485_port)
         self.station = MakeHardwareStation(self.scenario)
         self.diagram = MakeTeleopDiagram(self.scenario, source=ScriptedOperatorSource(script),
                                          station=self.station)
@@ -103,7 +107,7 @@ def _flange(q):
 
 def test_hardware_station_exports_the_simulated_ports_and_streams_from_the_measured_pose(
         robot, station):
-    rig = HardwareRig(_forward((0.3, 1.3)), gripper=True)
+    rig = HardwareRig(robot, _forward((0.3, 1.3)), gripper=True)
     try:
         names = {"inputs": set(), "outputs": set()}
         for system, key in ((rig.station, "hw"), (station, "sim")):
@@ -147,7 +151,7 @@ def test_hardware_station_exports_the_simulated_ports_and_streams_from_the_measu
 
 
 def test_a_dropped_connection_stops_the_station_and_says_so(robot):
-    rig = HardwareRig(_forward((0.3, 3.0)))
+    rig = HardwareRig(robot, _forward((0.3, 3.0)))
     try:
         rig.advance_by(0.8)
         assert rig.status().mode == "streaming"
@@ -170,7 +174,7 @@ def test_a_dropped_connection_stops_the_station_and_says_so(robot):
 
 @pytest.mark.parametrize("condition", ["baseline", "va"])  # va: the admittance pauses too.
 def test_after_an_emergency_stop_nothing_moves_until_rearmed_and_then_no_jump(robot, condition):
-    rig = HardwareRig(_forward((0.3, 2.5)), condition=condition)
+    rig = HardwareRig(robot, _forward((0.3, 2.5)), condition=condition)
     try:
         rig.advance_by(1.0)
         robot.call("trigger_emergency_stop", True)
@@ -209,7 +213,8 @@ def test_after_an_emergency_stop_nothing_moves_until_rearmed_and_then_no_jump(ro
 
 def test_the_gripper_over_modbus_rtu_drives_the_same_port(robot):
     """interface: modbus (the tool's RS-485 over TCP, as the RS485 URCap forwards it)."""
-    rig = HardwareRig(_forward((0.3, 1.0)), gripper="modbus", rs485_port=robot.rs485_port)
+    rig = HardwareRig(robot, _forward((0.3, 1.0)), gripper="modbus",
+                      rs485_port=robot.rs485_port)
     try:
         assert rig.station.HasSubsystemNamed("gripper_driver")
         rig.advance_by(0.5)
@@ -228,7 +233,7 @@ def test_the_gripper_over_modbus_rtu_drives_the_same_port(robot):
 
 
 def test_a_protective_stop_is_reported_and_needs_a_rearm(robot):
-    rig = HardwareRig(_forward((0.3, 1.0)))
+    rig = HardwareRig(robot, _forward((0.3, 1.0)))
     try:
         rig.advance_by(0.5)
         robot.call("trigger_protective_stop")
@@ -248,7 +253,7 @@ def test_a_protective_stop_is_reported_and_needs_a_rearm(robot):
 
 
 def test_a_stale_operator_stream_stops_the_arm_and_holds_it(robot):
-    scenario = _scenario(gripper=False)
+    scenario = _scenario(robot.host, gripper=False)
     station = MakeHardwareStation(scenario)
     diagram = MakeTeleopDiagram(scenario, source=ScriptedOperatorSource(_forward((0.3, 3.0))),
                                 station=station)
@@ -293,8 +298,7 @@ def test_mirage_hardware_with_an_unreachable_robot_says_what_to_do():
 # ------------------------------------------------------------------------------------------------
 # Connection steps against a controller that accepts and then says nothing: each step ends
 # within its timeout with one line naming it. The silent listeners and the emulators here take a
-# loopback address of their own (127.x.y.z), so the robot's fixed ports never collide with the
-# ``robot`` fixture's on 127.0.0.1 or with another run.
+# loopback address of their own, as the ``robot`` fixture does.
 
 def _one_error_line(stderr: str) -> str:
     """The single ``mirage: error:`` line; no traceback."""
@@ -478,7 +482,7 @@ def test_a_replayed_session_drives_the_emulated_robot_from_the_cli(robot, tmp_pa
     relaxed.write_text("hardware: {ur5e: {watchdog_min_frequency: 2.0}}\n")
     start = time.monotonic()
     done = subprocess.run(
-        [sys.executable, "-m", "mirage_drake.cli", "hardware", "--robot-ip", "127.0.0.1",
+        [sys.executable, "-m", "mirage_drake.cli", "hardware", "--robot-ip", robot.host,
          "--no-gripper", "--source", "replay", "--replay", str(log), "--duration", "3",
          "--scenario", str(relaxed)],
         capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
@@ -502,7 +506,8 @@ def test_a_configured_camera_feeds_camera_rgb_image_and_mmipn_needs_one(robot, t
         frame[100:140, 10 * k % 280:10 * k % 280 + 40] = 255
         writer.write(frame)
     writer.release()
-    scenario = LoadScenario(data=f"hardware: {{camera: '{video}', gripper: {{interface: none}}}}")
+    scenario = LoadScenario(data=f"hardware: {{camera: '{video}', gripper: {{interface: none}}, "
+                            f"ur5e: {{robot_ip: '{robot.host}'}}}}")
     station = MakeHardwareStation(scenario)
     try:
         simulator = Simulator(station)
@@ -522,7 +527,7 @@ def test_a_configured_camera_feeds_camera_rgb_image_and_mmipn_needs_one(robot, t
         station.GetSubsystemByName("ur5e_driver").Stop()
         station.GetSubsystemByName("camera").Close()
 
-    no_camera = _scenario(gripper=False)
+    no_camera = _scenario(robot.host, gripper=False)
     no_camera.teleop.condition = "mmipn"
     station = MakeHardwareStation(no_camera)
     try:
@@ -537,7 +542,7 @@ def test_a_fault_during_a_supervised_grasp_ends_it_and_rearming_does_not_resume_
     def script(t):  # Hand still, clutch off; the grasp button at 0.5 s: a vertical descent.
         return OperatorInput(controller_position=HAND_START, button_a=0.5 < t < 0.7)
 
-    rig = HardwareRig(script)
+    rig = HardwareRig(robot, script)
     try:
         rig.advance_by(1.5)
         supervised = rig.diagram.GetOutputPort("supervised")

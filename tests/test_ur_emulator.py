@@ -16,7 +16,6 @@ from polling import wait_until
 from mirage_drake.hardware.rtde_protocol import Command, pack_packet
 from mirage_drake.hardware.ur_emulator import (
     JOINT_ACCELERATION_LIMIT,
-    STANDARD_PORTS,
     BusyPorts,
     UrEmulator,
     UrEmulatorProcess,
@@ -67,16 +66,15 @@ def rtde_receive():
     return pytest.importorskip("rtde_receive", reason="needs ur-rtde (pip install ur-rtde==1.6.5)")
 
 
-def test_real_rtde_receive_reads_emulated_state(rtde_receive):
+def test_real_rtde_receive_reads_emulated_state(rtde_receive, loopback_host):
     """The real RTDEReceiveInterface connects and reads the emulated joints and modes exactly."""
-    # ur-rtde hard-codes RTDE port 30004; the dashboard and script ports are not used by it.
-    if BusyPorts([30004]):
-        pytest.skip("port 30004 on 127.0.0.1 is busy")
-    # The binding holds the GIL while it blocks, so the emulator runs in a child process.
-    with UrEmulatorProcess(initial_q=Q, dashboard_port=0, script_ports=(0, 0, 0),
-                           gripper_port=0) as emulator:
+    # ur-rtde hard-codes RTDE port 30004 (on an address of this test's own); the dashboard and
+    # script ports are not used by it. The binding holds the GIL while it blocks, so the
+    # emulator runs in a child process.
+    with UrEmulatorProcess(host=loopback_host, initial_q=Q, dashboard_port=0,
+                           script_ports=(0, 0, 0), gripper_port=0) as emulator:
         start = time.monotonic()
-        receiver = rtde_receive.RTDEReceiveInterface("127.0.0.1")
+        receiver = rtde_receive.RTDEReceiveInterface(loopback_host)
         try:
             assert time.monotonic() - start < 3.0
             assert receiver.isConnected()
@@ -248,24 +246,21 @@ def test_emulate_cli_runs_and_reports_a_busy_port(capsys):
 # ------------------------------------------------------------------------------------------------
 # The real RTDEControlInterface. ur-rtde fixes the RTDE (30004), dashboard (29999) and script
 # (30003) ports, and its constructor can block without a timeout, so each scenario runs in a
-# subprocess (``python tests/test_ur_emulator.py NAME [ARG]``) that hosts the emulator in a
-# child of its own and prints its findings as JSON; pytest kills it if it hangs.
+# subprocess (``python tests/test_ur_emulator.py NAME HOST [ARG]``) that hosts the emulator in
+# a child of its own and prints its findings as JSON; pytest kills it if it hangs. HOST is a
+# loopback address of the test's own, so the fixed ports are never another run's.
 
-RTDE_CLIENT_PORTS = STANDARD_PORTS[:5]  # The control scenarios run without the gripper.
 TARGET_OFFSET = np.array([0.5, -0.3, 0.4, 0.6, -0.5, 1.0])
 
 
-def _run_scenario(name, *args, timeout=30.0):
+def _run_scenario(name, host, *args, timeout=30.0):
     pytest.importorskip("rtde_control", reason="needs ur-rtde (pip install ur-rtde==1.6.5)")
-    busy = BusyPorts(RTDE_CLIENT_PORTS)
-    if busy:
-        pytest.skip(f"ur-rtde needs the standard UR ports; busy on 127.0.0.1: {busy}")
     root = Path(__file__).resolve().parent.parent
     env = {**os.environ,
            "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
     try:
-        done = subprocess.run([sys.executable, __file__, name, *args], capture_output=True,
-                              text=True, timeout=timeout, cwd=root, env=env)
+        done = subprocess.run([sys.executable, __file__, name, host, *args],
+                              capture_output=True, text=True, timeout=timeout, cwd=root, env=env)
     except subprocess.TimeoutExpired as exc:
         pytest.fail(f"scenario {name} hung for {timeout} s; output:\n{exc.stdout}\n{exc.stderr}")
     lines = [line for line in done.stdout.splitlines() if line.startswith("RESULT ")]
@@ -289,9 +284,9 @@ def _stream_servo(control, receiver, target, seconds, cycles=0):
 
 def _scenario_servo(emulator, rtde_control, rtde_receive):
     start = time.monotonic()
-    control = rtde_control.RTDEControlInterface("127.0.0.1")
+    control = rtde_control.RTDEControlInterface(HOST)
     out = {"construct_s": time.monotonic() - start, "running": control.isProgramRunning()}
-    receiver = rtde_receive.RTDEReceiveInterface("127.0.0.1")
+    receiver = rtde_receive.RTDEReceiveInterface(HOST)
     target = np.array(Q) + TARGET_OFFSET
     samples, results = _stream_servo(control, receiver, target, 1.0, cycles=500)
     out["results"] = [all(results), len(results)]
@@ -323,8 +318,8 @@ def _scenario_servo(emulator, rtde_control, rtde_receive):
 
 
 def _scenario_watchdog(emulator, rtde_control, rtde_receive):
-    control = rtde_control.RTDEControlInterface("127.0.0.1")
-    receiver = rtde_receive.RTDEReceiveInterface("127.0.0.1")
+    control = rtde_control.RTDEControlInterface(HOST)
+    receiver = rtde_receive.RTDEReceiveInterface(HOST)
     # 4 Hz leaves room for the stalls of a loaded machine (seen: 180 ms on 2 shared cores).
     out = {"set": control.setWatchdog(4.0)}
     for _ in range(60):  # Kicked at 100 Hz for 0.6 s: nothing happens.
@@ -352,9 +347,9 @@ def _scenario_protective(emulator, rtde_control, rtde_receive, lag="0"):
     # each lag by their own amount; ``lag`` (s) delays the emulator's data packages from each
     # stop on, to make that lag certain. The one clock this scenario depends on is the
     # emulator's unlock delay (1 s): the early unlock goes out right after the stop.
-    control = rtde_control.RTDEControlInterface("127.0.0.1")
-    receiver = rtde_receive.RTDEReceiveInterface("127.0.0.1")
-    dashboard = dashboard_client.DashboardClient("127.0.0.1")
+    control = rtde_control.RTDEControlInterface(HOST)
+    receiver = rtde_receive.RTDEReceiveInterface(HOST)
+    dashboard = dashboard_client.DashboardClient(HOST)
     dashboard.connect()
     target = np.array(Q) + TARGET_OFFSET
     _stream_servo(control, receiver, target, 0.2)
@@ -413,10 +408,10 @@ def _scenario_reconnect(emulator, rtde_control, rtde_receive):
     # against this emulator that loops and then segfaults the process within a second (even
     # when only the RTDE socket drops), so the control client here disconnects before the drop
     # and leaves its script running: the new client must stop it, as after a crash.
-    control = rtde_control.RTDEControlInterface("127.0.0.1")
+    control = rtde_control.RTDEControlInterface(HOST)
     control.disconnect()
-    receiver = rtde_receive.RTDEReceiveInterface("127.0.0.1")
-    dashboard = dashboard_client.DashboardClient("127.0.0.1")
+    receiver = rtde_receive.RTDEReceiveInterface(HOST)
+    dashboard = dashboard_client.DashboardClient(HOST)
     dashboard.connect()
     out = {"dropped": emulator.call("drop_connections")}
     out["receiver_noticed"] = wait_until(lambda: not receiver.isConnected(), 3.0)
@@ -429,7 +424,7 @@ def _scenario_reconnect(emulator, rtde_control, rtde_receive):
     out["script_running"] = emulator.get("program_running")
     # A new control interface finds the old script still running: stop, dashboard stop, upload.
     start = time.monotonic()
-    control2 = rtde_control.RTDEControlInterface("127.0.0.1")
+    control2 = rtde_control.RTDEControlInterface(HOST)
     out["reconstruct_s"] = time.monotonic() - start
     out["running"] = control2.isProgramRunning()
     out["receiver_reconnect"] = receiver.reconnect()
@@ -468,22 +463,23 @@ SCENARIOS = {f.__name__[len("_scenario_"):]: f for f in
              (_scenario_servo, _scenario_watchdog, _scenario_protective, _scenario_reconnect)}
 
 
-def _scenario_main(name, *args):
-    global dashboard_client
+def _scenario_main(name, host, *args):
+    global HOST, dashboard_client
+    HOST = host
     import dashboard_client
     import rtde_control
     import rtde_receive
 
-    with UrEmulatorProcess(initial_q=Q, gripper_port=0,
+    with UrEmulatorProcess(host=host, initial_q=Q, gripper_port=0,
                            protective_stop_unlock_delay=1.0) as emulator:
         result = SCENARIOS[name](emulator, rtde_control, rtde_receive, *args)
     print("RESULT " + json.dumps(result), flush=True)
     os._exit(0)  # Skip ur-rtde's destructors: they may wait on the vanished emulator.
 
 
-def test_control_construct_servo_and_stop():
+def test_control_construct_servo_and_stop(loopback_host):
     """servoJ at 500 Hz tracks the target within the UR5e's limits; servoStop and stopScript."""
-    r = _run_scenario("servo")
+    r = _run_scenario("servo", loopback_host)
     assert r["construct_s"] < 5.0 and r["running"]
     assert r["results"][0] and r["results"][1] >= 500
     assert r["commands_received"] >= r["results"][1]
@@ -510,9 +506,9 @@ def test_control_construct_servo_and_stop():
     assert "program stopped by stopScript" in r["events"]
 
 
-def test_control_watchdog_stops_the_program():
+def test_control_watchdog_stops_the_program(loopback_host):
     """setWatchdog(4 Hz), kicked, then not: the program stops after ~250 ms, servoJ fails."""
-    r = _run_scenario("watchdog")
+    r = _run_scenario("watchdog", loopback_host)
     assert r["set"], r
     assert r["running_while_kicked"] and r["expired_while_kicked"] == 0, r
     assert r["stopped"] and 0.2 < r["stop_after_s"] < 0.8
@@ -522,9 +518,9 @@ def test_control_watchdog_stops_the_program():
 
 
 @pytest.mark.parametrize("lag", ["0", "0.3"])  # 0.3: the receive side lags from each stop on.
-def test_control_protective_stop_unlock_and_reupload(lag):
+def test_control_protective_stop_unlock_and_reupload(lag, loopback_host):
     """Protective stop halts the arm and refuses commands; unlock, re-upload, move again."""
-    r = _run_scenario("protective", lag)
+    r = _run_scenario("protective", loopback_host, lag)
     assert r["moving"] > 0.5 and r["halted"]
     assert r["protective"] and r["bits"] & 0b100 and r["safety_mode"] == 3
     assert r["control_saw_stop"]
@@ -542,9 +538,9 @@ def test_control_protective_stop_unlock_and_reupload(lag):
     assert "protective stop" in r["events"] and "emergency stop" in r["events"]
 
 
-def test_control_drop_connections_reconnect_and_packet_delay():
+def test_control_drop_connections_reconnect_and_packet_delay(loopback_host):
     """drop_connections: clients notice, a new client takes over; the delay shows in latency."""
-    r = _run_scenario("reconnect")
+    r = _run_scenario("reconnect", loopback_host)
     assert r["dropped"] == 2  # The receiver's RTDE and the dashboard.
     assert r["receiver_noticed"] and r["dashboard_noticed"] and r["emulator_running"]
     assert r["script_running"]
