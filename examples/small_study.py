@@ -96,6 +96,8 @@ def main() -> int:
     for row in significant.to_dict("records"):
         print(f"  {row['metric']:<24} {row['effect']:<9} {format_effect(row)} {stars(row['p'])}"
               f"  [{row['test']}]")
+    if significant.empty:
+        print("  none: a few simulated participants seldom give one (see report.md per test)")
     print(f"report: {report}")
     return 0
 

@@ -89,6 +89,16 @@ def main() -> int:
     def Supervised() -> bool:
         return diagram.GetOutputPort("supervised").Eval(context)[0] > 0.5
 
+    # The 10 Hz hand samples the paper's hand-path metrics use.
+    times, hand, supervised_flags = [], [], []
+
+    def Step() -> None:
+        simulator.AdvanceTo(Now() + HAND_SAMPLE_PERIOD)
+        frame = diagram.GetOutputPort("operator_input").Eval(context)
+        times.append(Now())
+        hand.append(np.array(frame.controller_position, dtype=float))
+        supervised_flags.append(Supervised())
+
     def HeldCube() -> int | None:
         """The cube lifted 5 cm and between the fingers, if any."""
         tcp = diagram.GetOutputPort("X_RT_measured").Eval(context).translation()
@@ -112,15 +122,7 @@ def main() -> int:
                 return "drop", target
         return "success", target
 
-    # The 10 Hz hand samples the paper's hand-path metrics use.
-    times, hand, supervised_flags = [], [], []
-
-    def Step() -> None:
-        simulator.AdvanceTo(Now() + HAND_SAMPLE_PERIOD)
-        frame = diagram.GetOutputPort("operator_input").Eval(context)
-        times.append(Now())
-        hand.append(np.array(frame.controller_position, dtype=float))
-        supervised_flags.append(Supervised())
+    events: list[dict] = []  # The task's events, for the metrics.
 
     def Log(new_events: list[dict]) -> None:
         for event in new_events:
@@ -131,7 +133,6 @@ def main() -> int:
                 print(f"[{event['time']:6.1f} s]   attempt {event['attempt']}: "
                       f"{event['outcome']}")
 
-    events: list[dict] = []
     task = TaskLogic(names, blocks=1, rng=np.random.default_rng(args.seed),
                      trials_per_block=trials)
     simulator.Initialize()
