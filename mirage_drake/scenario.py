@@ -181,7 +181,9 @@ class VisualizationConfig:
 
     publish_period: float = 1.0 / 32  # s, between Meshcat updates.
     show_collision_geometry: bool = False  # Adds the proximity layer (hidden by default).
-    show_contact_forces: bool = True  # Arrows for contact forces.
+    # Arrows for contact forces: off by default, they cost about 12% of the station's speed
+    # with Meshcat (the contact results are computed again for them at each publish).
+    show_contact_forces: bool = False
 
 
 @dataclass(kw_only=True)
