@@ -259,9 +259,9 @@ def _ExcludeCollisionsWithin(plant, scene_graph, bodies) -> None:
 
 def _ApplyCubeCornerFilter(plant: MultibodyPlant, scene_graph, cubes) -> None:
     """With corner spheres, the table and the floor meet a cube's corners, not its box."""
-    corners = GeometrySet([g for cube in cubes for g in cube.corners])
-    if not cubes or not cubes[0].corners:
+    if not any(cube.corners for cube in cubes):
         return
+    corners = GeometrySet([g for cube in cubes for g in cube.corners])
     supports = GeometrySet(
         plant.GetCollisionGeometriesForBody(plant.GetBodyByName("table_top"))
         + plant.GetCollisionGeometriesForBody(plant.world_body()))
