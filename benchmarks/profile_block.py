@@ -119,7 +119,8 @@ def MeasureDrakeParts(simulator, samples) -> tuple[float, float]:
     station = teleop.GetSubsystemByName("station")
     plant = station.GetSubsystemByName("plant")
     step_times, query_times = [], []
-    scratch = plant.CreateDefaultContext().get_mutable_state()  # Receives the next state.
+    scratch = plant.CreateDefaultContext()  # Receives the next state.
+    discrete = scratch.get_mutable_discrete_state()
     for context in samples:
         plant_context = plant.GetMyContextFromRoot(context)
         x = plant.GetPositionsAndVelocities(plant_context)
@@ -129,8 +130,10 @@ def MeasureDrakeParts(simulator, samples) -> tuple[float, float]:
             x[0] = float(np.nextafter(x[0], np.inf))
             plant.SetPositionsAndVelocities(plant_context, x)
             start = time.perf_counter()
-            # The discrete plant steps in an unrestricted update (its contact query inside).
-            plant.CalcForcedUnrestrictedUpdate(plant_context, scratch)
+            # The plant steps in a discrete update (outputs not sampled) or an unrestricted
+            # one (sampled); the other call finds no event and returns at once.
+            plant.CalcForcedDiscreteVariableUpdate(plant_context, discrete)
+            plant.CalcForcedUnrestrictedUpdate(plant_context, scratch.get_mutable_state())
             step_times.append(time.perf_counter() - start)
             query = plant.get_geometry_query_input_port().Eval(plant_context)
             start = time.perf_counter()
