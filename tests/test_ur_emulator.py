@@ -253,7 +253,7 @@ def test_emulate_cli_runs_and_reports_a_busy_port(capsys):
 TARGET_OFFSET = np.array([0.5, -0.3, 0.4, 0.6, -0.5, 1.0])
 
 
-def _run_scenario(name, host, *args, timeout=30.0):
+def _run_scenario(name, host, *args, timeout=120.0):
     pytest.importorskip("rtde_control", reason="needs ur-rtde (pip install ur-rtde==1.6.5)")
     root = Path(__file__).resolve().parent.parent
     env = {**os.environ,
@@ -292,6 +292,8 @@ def _scenario_servo(emulator, rtde_control, rtde_receive):
     out["results"] = [all(results), len(results)]
     out["samples"] = [[t, list(q), list(qd)] for t, q, qd in samples]
     out["final_q"] = receiver.getActualQ()
+    # The emulator is another process: it may not have read the last commands off the socket.
+    wait_until(lambda: emulator.get("commands_received") >= len(results))
     out["emulator_target_q"] = list(emulator.get("target_q"))
     out["commands_received"] = emulator.get("commands_received")
     # servoStop while moving fast toward a far target: the arm decelerates to rest short of it.

@@ -1434,10 +1434,11 @@ class UrEmulatorProcess:
     """A UrEmulator in a child process, for ur-rtde clients in this process (see the docstring).
 
     Takes UrEmulator's arguments. ``call(name, *args)`` and ``get(name)`` reach the emulator's
-    methods and properties; the common ones have wrappers.
+    methods and properties; the common ones have wrappers. ``start_timeout`` (s) only guards
+    against a child that never comes up (a loaded machine takes seconds to import it).
     """
 
-    def __init__(self, start_timeout: float = 30.0, **kwargs):
+    def __init__(self, start_timeout: float = 120.0, **kwargs):
         self._kwargs = kwargs
         self._start_timeout = start_timeout
         self._process = None
