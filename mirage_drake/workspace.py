@@ -17,7 +17,13 @@ import math
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
 
-from mirage_drake.kinematics import UR5E_DH, solve_ur5e_ik
+from mirage_drake.kinematics import (
+    UR5E_DH,
+    _elbow_candidates,
+    _shoulder_candidates,
+    _wrist_candidates,
+    solve_ur5e_ik,
+)
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 
 # Bisection steps when a move leaves the reach: the edge is found to 1/64 of the move (a
@@ -53,6 +59,7 @@ class TcpWorkspace:
         # The wrist centre (d6 behind the flange along its z) in the TCP frame: p5 = p + R c.
         X_TF = self._X_TF
         self._wrist_in_tcp = X_TF.translation() - UR5E_DH.d6 * X_TF.rotation().matrix()[:, 2]
+        self._R_TF = X_TF.rotation().matrix()  # The flange's orientation in the TCP frame.
         self._elbow_margin = elbow_margin
         self._min_wrist_radius = UR5E_DH.d4 + shoulder_margin
         self._max_planar = _planar_reach(elbow_margin)
@@ -80,9 +87,17 @@ class TcpWorkspace:
         inner = (length - dh.d5) ** 2 - dh.d4 * dh.d4
         if length + dh.d5 <= self._max_planar and inner >= self._min_planar ** 2:
             return True
-        # Near the edge: does some IK solution keep the elbow inside its margins?
-        q3 = np.abs(solve_ur5e_ik(X_RT @ self._X_TF)[:, 2])
-        return bool(np.any((q3 >= self._elbow_margin) & (q3 <= math.pi - self._elbow_margin)))
+        # Near the edge: does some IK solution keep the elbow inside its margins? The solver's
+        # own stages, without building the solution set.
+        R = (X_RT.rotation().matrix() @ self._R_TF).tolist()
+        p = [p5x + dh.d6 * R[0][2], p5y + dh.d6 * R[1][2], p5z + dh.d6 * R[2][2]]  # Flange.
+        p5, shoulders = _shoulder_candidates(R, p)
+        for q1 in shoulders:
+            for q5, q6 in _wrist_candidates(R, p5, q1, 0.0):
+                for _, q3, _ in _elbow_candidates(R, p5, q1, q5, q6):
+                    if self._elbow_margin <= abs(q3) <= math.pi - self._elbow_margin:
+                        return True
+        return False
 
     def Contains(self, X_RT: RigidTransform) -> bool:
         """Whether X_RT is a pose the teleoperation may command: in the box and reachable."""
