@@ -35,14 +35,15 @@ from mirage_drake.hardware.ur_emulator import UrEmulatorProcess  # noqa: E402
 
 HAND_START = np.array([0.0, 1.2, 0.3])
 # The watchdog's period is tested in test_ur_emulator; here a 2-core machine under load can stall
-# a process for over 100 ms, which must not end a test about something else.
+# a process for several 100 ms, which must not end a test about something else: the watchdog
+# and the stale-state limit allow 0.5 s.
 def _scenario(host: str, gripper: bool | str = True, condition: str = "baseline",
               rs485_port: int = 0):
     """The robot at ``host``; ``gripper``: True (the URCap socket), False (none) or an
     interface name."""
     interface = {True: "socket", False: "none"}.get(gripper, gripper)
     return LoadScenario(data=f"hardware: {{ur5e: {{robot_ip: '{host}', "
-                        "watchdog_min_frequency: 2.0}, "
+                        "watchdog_min_frequency: 2.0, max_state_age: 0.5}, "
                         f"gripper: {{interface: {interface}, rs485_port: {rs485_port}}}}}\n"
                         f"teleop: {{condition: {condition}}}")
 Q0 = [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]  # The scenario's start pose.
@@ -479,7 +480,7 @@ def test_a_replayed_session_drives_the_emulated_robot_from_the_cli(robot, tmp_pa
             writer.write("/operator/input", t, encode_operator_input(replace(script(t), time=t)),
                          schema=OPERATOR_INPUT_SCHEMA)
     relaxed = tmp_path / "relaxed_watchdog.yaml"
-    relaxed.write_text("hardware: {ur5e: {watchdog_min_frequency: 2.0}}\n")
+    relaxed.write_text("hardware: {ur5e: {watchdog_min_frequency: 2.0, max_state_age: 0.5}}\n")
     start = time.monotonic()
     done = subprocess.run(
         [sys.executable, "-m", "mirage_drake.cli", "hardware", "--robot-ip", robot.host,

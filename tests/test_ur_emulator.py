@@ -322,9 +322,9 @@ def _scenario_servo(emulator, rtde_control, rtde_receive):
 def _scenario_watchdog(emulator, rtde_control, rtde_receive):
     control = rtde_control.RTDEControlInterface(HOST)
     receiver = rtde_receive.RTDEReceiveInterface(HOST)
-    # 4 Hz leaves room for the stalls of a loaded machine (seen: 180 ms on 2 shared cores).
-    out = {"set": control.setWatchdog(4.0)}
-    for _ in range(60):  # Kicked at 100 Hz for 0.6 s: nothing happens.
+    # 2 Hz leaves room for the stalls of a loaded machine (seen: over 250 ms on 2 shared cores).
+    out = {"set": control.setWatchdog(2.0)}
+    for _ in range(100):  # Kicked at 100 Hz for 1 s: nothing happens.
         control.kickWatchdog()
         time.sleep(0.01)
     out["running_while_kicked"] = control.isProgramRunning()
@@ -332,8 +332,8 @@ def _scenario_watchdog(emulator, rtde_control, rtde_receive):
     out["events_while_kicked"] = emulator.events
     t_last = time.monotonic()
     out["stopped"] = wait_until(
-        lambda: receiver.getRuntimeState() == 1 and not control.isProgramRunning(), 2.0)
-    out["stop_after_s"] = time.monotonic() - t_last
+        lambda: receiver.getRuntimeState() == 1 and not control.isProgramRunning())
+    out["stop_after_s"] = time.monotonic() - t_last  # When this client saw it: no earlier.
     out["running"] = control.isProgramRunning()
     out["expired"] = emulator.get("watchdog_expired")
     out["servo"] = control.servoJ(Q, 0.5, 0.5, 0.002, 0.1, 300)
@@ -509,11 +509,15 @@ def test_control_construct_servo_and_stop(loopback_host):
 
 
 def test_control_watchdog_stops_the_program(loopback_host):
-    """setWatchdog(4 Hz), kicked, then not: the program stops after ~250 ms, servoJ fails."""
+    """setWatchdog(2 Hz), kicked, then not: the program stops 500 ms after the last kick
+    arrived (the emulator's own measure), servoJ fails."""
     r = _run_scenario("watchdog", loopback_host)
     assert r["set"], r
     assert r["running_while_kicked"] and r["expired_while_kicked"] == 0, r
-    assert r["stopped"] and 0.2 < r["stop_after_s"] < 0.8
+    assert r["stopped"] and r["stop_after_s"] > 0.45
+    gaps = [int(e.split()[3]) for e in r["events"] if e.startswith("input_int_register_0 unwr")]
+    # 500 ms plus the emulator's 2 ms cycle, and what a loaded machine adds to its loop.
+    assert len(gaps) == 1 and 500 <= gaps[0] < 800, r["events"]
     assert not r["running"] and r["expired"] == 1, r
     assert r["servo"] is False
     assert "watchdog expired" in r["events"]
