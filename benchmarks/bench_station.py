@@ -98,7 +98,7 @@ SWEEP = [
     ("  new, arm self-collision filter only", new_with(physics={"collision_filter": "arm_self"})),
     ("  new, camera in the plant's scene graph", new_with(camera={"own_scene_graph": False})),
     ("  new, outputs sampled", new_with(physics={"sampled_output_ports": True})),
-    ("  new, gripper command every 2 ms", new_with(gripper={"command_period": 0.002})),
+    ("  new, gripper command every 10 ms", new_with(gripper={"command_period": 0.01})),
     ("  new, similar", new_with(physics={"discrete_contact_approximation": "similar"})),
     ("  new, lagged", new_with(physics={"discrete_contact_approximation": "lagged"})),
     ("  new, tamsi (ignores the PD gains)", new_with(

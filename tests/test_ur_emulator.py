@@ -310,7 +310,9 @@ def _scenario_servo(emulator, rtde_control, rtde_receive):
     out["stop_script"] = control.stopScript()
     out["running_after_stop"] = control.isProgramRunning()
     # Read before the next servoJ: a command on a stopped program may make ur-rtde upload its
-    # script again, and the state would then race with that upload.
+    # script again, and the state would then race with that upload. The receiver sees the stop
+    # in the next data package the emulator sends (late on a loaded machine): wait for it.
+    wait_until(lambda: receiver.getRuntimeState() == 1)
     out["runtime_state"] = receiver.getRuntimeState()
     out["servo_after_stop"] = control.servoJ(list(target), 0.5, 0.5, 0.002, 0.1, 300)
     out["events"] = emulator.events

@@ -13,7 +13,7 @@ arm:
   initial_positions: [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]   # rad
 gripper:
   initial_opening: 0.085    # m
-  command_period: 0.01      # s (the hardware driver's poll)
+  command_period: 0.002     # s (the control step; see scenario.py)
 table:
   extent: [-0.55, 0.55, -0.25, 0.95]   # m, [x_min, x_max, y_min, y_max] in the base frame
   height: 0.75              # m
