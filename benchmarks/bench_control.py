@@ -27,7 +27,6 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
-from mirage_drake.grasp_planning import VerticalGraspPlanner
 from mirage_drake.kinematics import closest_ik_solution, ur5e_forward_kinematics
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.models.ur5e import (
@@ -43,6 +42,7 @@ from mirage_drake.systems.mode_switcher import ModeSwitcher
 from mirage_drake.systems.position_servo import PositionServo
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 from mirage_drake.systems.ur_analytic_ik import UrAnalyticIK
+from mirage_drake.systems.vertical_grasp_planner import VerticalGraspPlanner
 from mirage_drake.systems.virtual_admittance import VirtualAdmittance
 
 DT = 0.002
@@ -71,7 +71,8 @@ def control_chain_ticks() -> list[float]:
         [[0.1, 0.45, 0.025], [-0.2, 0.5, 0.025], [0.0, 0.6, 0.025], [0.25, 0.4, 0.025]]))))
     mapping = builder.AddSystem(IncrementalMapping())
     admittance = builder.AddSystem(VirtualAdmittance())
-    mode = builder.AddSystem(ModeSwitcher(VerticalGraspPlanner(0.013)))
+    planner = builder.AddSystem(VerticalGraspPlanner(0.013))
+    mode = builder.AddSystem(ModeSwitcher())
     guard = builder.AddSystem(CommandGuard(workspace=[-0.55, 0.55, 0.15, 0.85, 0.005, 0.65]))
     ik = builder.AddSystem(UrAnalyticIK())
     limiter = builder.AddSystem(PositionServo(
@@ -87,7 +88,8 @@ def control_chain_ticks() -> list[float]:
                     mode.GetInputPort("X_RT_commanded"))
     builder.Connect(source.get_output_port(), mode.GetInputPort("operator_input"))
     builder.Connect(measured.get_output_port(), mode.GetInputPort("X_RT_measured"))
-    builder.Connect(objects.get_output_port(), mode.GetInputPort("objects_positions"))
+    builder.Connect(measured.get_output_port(), planner.GetInputPort("X_RT_measured"))
+    builder.Connect(planner.GetOutputPort("grasp_target"), mode.GetInputPort("grasp_target"))
     builder.Connect(mode.GetOutputPort("X_RT_desired"), guard.GetInputPort("X_RT_desired"))
     builder.Connect(measured.get_output_port(), guard.GetInputPort("X_RT_measured"))
     builder.Connect(guard.GetOutputPort("X_RT_guarded"), ik.GetInputPort("X_RT_desired"))

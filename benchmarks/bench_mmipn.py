@@ -20,7 +20,7 @@ import numpy as np
 from mirage_drake.mmipn.dataset import MakeSyntheticDataset
 from mirage_drake.mmipn.estimator import MmipnEstimator
 from mirage_drake.mmipn.train import train
-from mirage_drake.mmipn_grasp_planner import DefaultCheckpoint
+from mirage_drake.systems.mmipn_grasp_planner import DefaultCheckpoint
 
 
 def main() -> None:

@@ -1,15 +1,13 @@
 """Your own grasp planner in the mode switcher: grasp the cube the operator looks at.
 
-When the operator presses A, the ModeSwitcher gathers a ``GraspRequest`` (the TCP pose, the
-object positions, the last few TCP positions and gaze frames, and the operator's view on
-demand) and asks its planner where to grasp; the supervised grasp then goes there. The paper's
-planners are vertical descent (below the gripper) and MMIPN; here a planner of a dozen lines
-picks the cube nearest to the operator's two gaze rays. A scripted operator keeps the hand
-still, looks at a cube that is not below the gripper and presses A; the grasp goes to that cube
-and lifts it.
-
-Today's planner interface is ``mirage_drake.grasp_planning.GraspPlanner`` (a Python object with
-``Plan(request) -> xyz``, passed as ``MakeTeleopDiagram(grasp_planner=...)``).
+A grasp planner is a Drake System with a ``grasp_target`` output (3, m). When the operator
+presses A, the ModeSwitcher evaluates that output, once; the supervised grasp then goes there.
+The paper's planners are ``VerticalGraspPlanner`` (below the gripper) and
+``MmipnGraspPlanner``. The short way to write one: subclass ``GraspPlannerSystem``, name the
+inputs it uses (here the object positions and the gaze history; ``MakeTeleopDiagram`` connects
+them by name) and write ``Plan(request) -> xyz``. This one picks the cube nearest to the
+operator's two gaze rays. A scripted operator keeps the hand still, looks at a cube that is not
+below the gripper and presses A; the grasp goes to that cube and lifts it.
 
     .venv/bin/python examples/custom_grasp_planner.py             # headless, about 15 s
     .venv/bin/python examples/custom_grasp_planner.py --cube red  # look at the red cube
@@ -28,9 +26,10 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
 from mirage_drake.frames import HeadsetToRobot
-from mirage_drake.grasp_planning import GraspPlanner, GraspRequest
+from mirage_drake.grasp_planning import GraspRequest
 from mirage_drake.operator_input import OperatorInput
 from mirage_drake.scenario import LoadScenario
+from mirage_drake.systems.grasp_planner_system import GraspPlannerSystem
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 from mirage_drake.teleop import HeadsetCalibration, MakeTeleopDiagram
 
@@ -38,7 +37,7 @@ PRESS_AT = 0.5  # s: the operator presses A.
 IPD = 0.063  # m between the eyes.
 
 
-class NearestGazeGraspPlanner(GraspPlanner):
+class NearestGazeGraspPlanner(GraspPlannerSystem):
     """Grasps the object nearest to the operator's gaze rays, at ``grasp_height``.
 
     The gaze arrives in the headset frame {H}; ``calibration`` (the mapping's) turns it into
@@ -47,6 +46,7 @@ class NearestGazeGraspPlanner(GraspPlanner):
     """
 
     def __init__(self, calibration: HeadsetToRobot, grasp_height: float):
+        super().__init__(inputs=("objects_positions", "gaze_history"))
         self._calibration = calibration
         self._grasp_height = grasp_height
         self.choices: list[int] = []  # The object chosen at each request, for the printout.

@@ -15,15 +15,21 @@ from pathlib import Path
 
 import numpy as np
 
-from mirage_drake.grasp_planning import TIME_WINDOW, GraspPlanner, GraspRequest, last_frames
+from mirage_drake.grasp_planning import TIME_WINDOW, GraspRequest, last_frames
 from mirage_drake.scenario import Scenario
+from mirage_drake.systems.grasp_planner_system import PLANNER_INPUTS
+from mirage_drake.systems.vertical_grasp_planner import VerticalGraspPlanner
 
 
-class CapturingGraspPlanner(GraspPlanner):
-    """Stores an MMIPN sample at each grasp request, then plans with ``inner``."""
+class CapturingGraspPlanner(VerticalGraspPlanner):
+    """Stores an MMIPN sample at each grasp request, then grasps straight below the gripper.
 
-    def __init__(self, inner: GraspPlanner, subject: int):
-        self._inner, self._subject = inner, subject
+    It takes every planner input (``PLANNER_INPUTS``), the operator's view included.
+    """
+
+    def __init__(self, grasp_height: float, subject: int):
+        super().__init__(grasp_height, inputs=tuple(PLANNER_INPUTS))
+        self._subject = subject
         self._target = -1
         self.samples: list[dict] = []
 
@@ -43,19 +49,17 @@ class CapturingGraspPlanner(GraspPlanner):
                 "target_index": self._target,
                 "subject": self._subject,
             })
-        return self._inner.Plan(request)
+        return super().Plan(request)
 
 
 def _CollectSubject(job: tuple[int, int, str, int, str]) -> list[dict]:
     """One subject's samples (a worker's job): runs the task until it has enough decisions."""
-    from mirage_drake.grasp_planning import VerticalGraspPlanner
     from mirage_drake.scenario import LoadScenario
     from mirage_drake.sim import RunTask
 
     subject, subject_seed, scenario_text, samples_per_subject, operator = job
     scenario = LoadScenario(data=scenario_text)
-    planner = CapturingGraspPlanner(
-        VerticalGraspPlanner(scenario.teleop.grasp.grasp_height), subject)
+    planner = CapturingGraspPlanner(scenario.teleop.grasp.grasp_height, subject)
     blocks = math.ceil(samples_per_subject / len(scenario.cubes.cubes)) + 1
     RunTask(scenario, blocks=blocks, operator=operator, seed=subject_seed,
             grasp_planner=planner, on_target=planner.SetTarget,

@@ -1,13 +1,12 @@
-"""The grasp-planner interface of the supervised mode, and the vertical planner.
+"""What a grasp planner is given: ``GraspRequest``, and the history window it covers.
 
-At a grasp request the ModeSwitcher gathers a ``GraspRequest`` and asks its planner for the
-grasp position. The vertical planner grasps straight below the gripper: the paper's condition
-without MMIPN. The MMIPN planner implements the same interface.
+The planners are Systems (``mirage_drake.systems.grasp_planner_system``): at a grasp request
+the ModeSwitcher evaluates the planner's ``grasp_target`` output, which gathers a
+``GraspRequest`` from the planner's input ports.
 """
 
 from __future__ import annotations
 
-import abc
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -48,22 +47,3 @@ def last_frames(history: np.ndarray, width: int, count: int = TIME_WINDOW) -> np
         return np.full((count, width), np.nan)
     pad = np.repeat(history[:1], max(0, count - len(history)), axis=0)
     return np.concatenate([pad, history])[-count:]
-
-
-class GraspPlanner(abc.ABC):
-    """Turns a grasp request into the TCP position to grasp at (m, base frame)."""
-
-    @abc.abstractmethod
-    def Plan(self, request: GraspRequest) -> np.ndarray:
-        """Returns the grasp position (3,)."""
-
-
-class VerticalGraspPlanner(GraspPlanner):
-    """Straight below the gripper, at ``grasp_height`` (m) above the table."""
-
-    def __init__(self, grasp_height: float):
-        self._grasp_height = grasp_height
-
-    def Plan(self, request: GraspRequest) -> np.ndarray:
-        p = request.X_RT.translation()
-        return np.array([p[0], p[1], self._grasp_height])

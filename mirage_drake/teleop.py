@@ -2,6 +2,7 @@
 
     source -> IncrementalMapping -> VirtualAdmittance (va, mirage) -> ModeSwitcher
            -> CommandGuard -> UrAnalyticIK -> joint limiter -> station
+    grasp planner (vertical or MMIPN) -> ModeSwitcher (read at a grasp request)
 
 The scenario's ``teleop.condition`` picks one of the paper's four conditions: ``baseline`` (no
 assistance), ``va`` (virtual admittance), ``mmipn`` (MMIPN grasp planner), ``mirage`` (both).
@@ -16,16 +17,17 @@ from pydrake.systems.primitives import Adder, Demultiplexer
 
 from mirage_drake.errors import MirageError, ScenarioError
 from mirage_drake.frames import HeadsetToRobot
-from mirage_drake.grasp_planning import GraspPlanner, VerticalGraspPlanner
 from mirage_drake.models.ur5e import UR5E_POSITION_LOWER, UR5E_POSITION_UPPER
 from mirage_drake.scenario import Scenario
 from mirage_drake.station import MakeStation
 from mirage_drake.systems.command_guard import CommandGuard
+from mirage_drake.systems.grasp_planner_system import PLANNER_INPUTS
 from mirage_drake.systems.incremental_mapping import IncrementalMapping
 from mirage_drake.systems.mode_switcher import ModeSwitcher
 from mirage_drake.systems.position_servo import PositionServo
 from mirage_drake.systems.tcp_pose_from_joints import TcpPoseFromJoints
 from mirage_drake.systems.ur_analytic_ik import UrAnalyticIK
+from mirage_drake.systems.vertical_grasp_planner import VerticalGraspPlanner
 from mirage_drake.systems.virtual_admittance import VirtualAdmittance
 from mirage_drake.workspace import TcpWorkspace
 
@@ -43,7 +45,7 @@ def MakeTeleopDiagram(
     meshcat: Meshcat | None = None,
     source: LeafSystem | Diagram | None = None,
     *,
-    grasp_planner: GraspPlanner | None = None,
+    grasp_planner: LeafSystem | Diagram | None = None,
     station: Diagram | None = None,
 ) -> Diagram:
     """Builds the teleoperation diagram for ``scenario.teleop.condition``.
@@ -53,12 +55,17 @@ def MakeTeleopDiagram(
         meshcat: Drawn into by the station; also the default source's page.
         source: A system with an ``operator_input`` output (OperatorInput). Default: the
             Meshcat keyboard/gamepad source when ``meshcat`` is given.
-        grasp_planner: Overrides the condition's planner (vertical for baseline and va).
+        grasp_planner: Overrides the condition's planner (``VerticalGraspPlanner`` for
+            baseline and va, ``MmipnGraspPlanner`` for mmipn and mirage): any System with a
+            ``grasp_target`` output (3, m). Its inputs named in ``PLANNER_INPUTS``
+            (``X_RT_measured``, ``objects_positions``, ``tcp_history``, ``gaze_history``,
+            ``camera_image``) are connected; any other becomes an input of the diagram.
         station: Overrides the simulated station (e.g. a hardware one with the same ports).
 
     Returns:
         A Diagram with the subsystems named "station", "operator_source", "mapping",
-        "admittance" (va, mirage), "mode_switcher", "command_guard", "ik", "joint_limiter".
+        "admittance" (va, mirage), "grasp_planner", "mode_switcher", "command_guard", "ik",
+        "joint_limiter".
         Exported outputs: ``operator_input``, the station's ``ur5e.position_measured``,
         ``ur5e.velocity_estimated``, ``gripper.position_measured``, ``objects.positions``;
         ``X_RT_measured`` (TCP), ``ur5e.position_commanded`` (what the station receives),
@@ -70,10 +77,9 @@ def MakeTeleopDiagram(
     """
     teleop = scenario.teleop
     dt = scenario.time_step
-    planner_needs_image = grasp_planner is None and teleop.condition in MMIPN_CONDITIONS
     if grasp_planner is None:
         if teleop.condition in MMIPN_CONDITIONS:
-            from mirage_drake.mmipn_grasp_planner import MmipnGraspPlanner
+            from mirage_drake.systems.mmipn_grasp_planner import MmipnGraspPlanner
 
             box = teleop.guard.workspace
             grasp_planner = MmipnGraspPlanner(teleop.mmipn.checkpoint or None,
@@ -82,6 +88,10 @@ def MakeTeleopDiagram(
                                               workspace=(box[0], box[1], box[2], box[3]))
         else:
             grasp_planner = VerticalGraspPlanner(teleop.grasp.grasp_height)
+    if not grasp_planner.HasOutputPort("grasp_target"):
+        raise MirageError(f"The grasp planner {grasp_planner.get_name()!r} has no "
+                          "grasp_target output: a planner is a System whose grasp_target "
+                          "output (3, m) gives the grasp position (see GraspPlannerSystem).")
     if source is None:
         if meshcat is None:
             raise MirageError("MakeTeleopDiagram needs an operator source: pass source=... "
@@ -110,7 +120,7 @@ def MakeTeleopDiagram(
     direct_target = mapping.GetOutputPort("X_RT_desired")
 
     mode = builder.AddNamedSystem("mode_switcher", ModeSwitcher(
-        grasp_planner, speed=teleop.grasp.speed, open_seconds=teleop.grasp.open_seconds,
+        speed=teleop.grasp.speed, open_seconds=teleop.grasp.open_seconds,
         close_seconds=teleop.grasp.close_seconds, lift_height=teleop.grasp.lift_height,
         history_rate=teleop.headset_rate, period=dt))
     # While a supervised grasp runs, or a real arm stands still (fault, stale operator), the
@@ -142,15 +152,24 @@ def MakeTeleopDiagram(
     builder.Connect(operator, mode.GetInputPort("operator_input"))
     builder.Connect(direct_target, mode.GetInputPort("X_RT_commanded"))
     builder.Connect(X_measured, mode.GetInputPort("X_RT_measured"))
-    builder.Connect(station.GetOutputPort("objects.positions"),
-                    mode.GetInputPort("objects_positions"))
+    # The planner: evaluated by the mode switcher alone, at a grasp request.
+    planner = builder.AddNamedSystem("grasp_planner", grasp_planner)
+    builder.Connect(planner.GetOutputPort("grasp_target"), mode.GetInputPort("grasp_target"))
+    if planner.HasInputPort("camera_image") and not station.HasOutputPort("camera.rgb_image"):
+        raise ScenarioError(f"The grasp planner ({type(grasp_planner).__name__}, condition "
+                            f"{teleop.condition}) needs the operator's view, but the station "
+                            "has no camera.rgb_image: set hardware.camera to an OpenCV "
+                            "capture, or run baseline or va.")
+    planner_sources = {
+        "X_RT_measured": X_measured,
+        "objects_positions": station.GetOutputPort("objects.positions"),
+        "tcp_history": mode.GetOutputPort("tcp_history"),
+        "gaze_history": mode.GetOutputPort("gaze_history"),
+    }
     if station.HasOutputPort("camera.rgb_image"):
-        builder.Connect(station.GetOutputPort("camera.rgb_image"),
-                        mode.GetInputPort("camera_image"))
-    elif planner_needs_image:
-        raise ScenarioError(f"Condition {teleop.condition} uses MMIPN, which needs the "
-                            "operator's view, but the station has no camera.rgb_image: set "
-                            "hardware.camera to an OpenCV capture, or run baseline or va.")
+        planner_sources["camera_image"] = station.GetOutputPort("camera.rgb_image")
+    assert set(planner_sources) <= set(PLANNER_INPUTS)
+    _ConnectInputsByName(builder, planner, planner_sources)
 
     guard = builder.AddNamedSystem("command_guard", CommandGuard(
         workspace=workspace, max_speed=teleop.guard.max_tcp_speed,
@@ -175,7 +194,8 @@ def MakeTeleopDiagram(
     builder.Connect(split.get_output_port(0), station.GetInputPort("ur5e.position"))
     builder.Connect(mode.GetOutputPort("gripper_command"), station.GetInputPort("gripper.command"))
 
-    _ConnectSourceInputs(builder, source, {
+    # A source that watches the scene (the simulated operator) sees what a person sees.
+    _ConnectInputsByName(builder, source, {
         "objects_positions": station.GetOutputPort("objects.positions"),
         "X_RT_measured": X_measured,
         "supervised": mode.GetOutputPort("supervised"),
@@ -204,14 +224,12 @@ def MakeTeleopDiagram(
     return diagram
 
 
-def _ConnectSourceInputs(builder: DiagramBuilder, source, available: dict) -> None:
-    """Feeds a source that watches the scene (the simulated operator) what a person sees.
-
-    A source input whose name is in ``available`` is connected to it; any other input (e.g. the
-    task's ``target_index``) is exported from the diagram under its own name.
-    """
-    for i in range(source.num_input_ports()):
-        port = source.get_input_port(i)
+def _ConnectInputsByName(builder: DiagramBuilder, system, available: dict) -> None:
+    """Connects each input of ``system`` whose name is in ``available`` to that output; any
+    other input (e.g. the task's ``target_index``) is exported from the diagram under its own
+    name."""
+    for i in range(system.num_input_ports()):
+        port = system.get_input_port(i)
         if port.get_name() in available:
             builder.Connect(available[port.get_name()], port)
         else:

@@ -286,7 +286,7 @@ def test_grasp_planner_uses_the_estimate(tiny, tmp_path):
     from pydrake.math import RigidTransform
 
     from mirage_drake.grasp_planning import GraspRequest
-    from mirage_drake.mmipn_grasp_planner import MmipnGraspPlanner
+    from mirage_drake.systems.mmipn_grasp_planner import MmipnGraspPlanner
 
     model, history = train(tiny, epochs=1, seed=0, progress=False)
     path = save_checkpoint(tmp_path / "m.pt", model, model.config, history["normalisation"])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from test_teleop_diagram import HAND_START, Rig, _reach_toward
 
-from mirage_drake.mmipn_grasp_planner import DefaultCheckpoint, MmipnGraspPlanner
 from mirage_drake.operator_input import OperatorInput
+from mirage_drake.systems.mmipn_grasp_planner import DefaultCheckpoint, MmipnGraspPlanner
 from mirage_drake.teleop import HeadsetCalibration
 
 

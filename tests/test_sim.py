@@ -114,12 +114,11 @@ def test_mmipn_samples_rebuilt_from_a_recording_match_the_live_capture(tmp_path)
         CapturingGraspPlanner,
         ExtractSamplesFromRecording,
     )
-    from mirage_drake.grasp_planning import VerticalGraspPlanner
     from mirage_drake.scenario import LoadScenario
     from mirage_drake.sim import RunTask
 
     scenario = LoadScenario()
-    planner = CapturingGraspPlanner(VerticalGraspPlanner(0.013), subject=0)
+    planner = CapturingGraspPlanner(0.013, subject=0)
     path = tmp_path / "two.mcap"
     RunTask(scenario, blocks=1, seed=3, record=str(path), grasp_planner=planner,
             on_target=planner.SetTarget, stop_when=lambda: len(planner.samples) >= 2)

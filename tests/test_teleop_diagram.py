@@ -201,7 +201,7 @@ def test_adversarial_operator_input_never_gives_a_bad_command(condition):
 
 def test_a_missing_mmipn_checkpoint_says_what_to_do(tmp_path):
     """An MMIPN planner without its checkpoint fails with the commands that make one."""
-    from mirage_drake.mmipn_grasp_planner import MmipnGraspPlanner
+    from mirage_drake.systems.mmipn_grasp_planner import MmipnGraspPlanner
 
     with pytest.raises(MirageError, match="mirage train"):
         MmipnGraspPlanner(tmp_path / "missing.pt")

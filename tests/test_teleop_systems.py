@@ -8,17 +8,18 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 
-from mirage_drake.grasp_planning import GraspPlanner, VerticalGraspPlanner
 from mirage_drake.kinematics import ur5e_forward_kinematics
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS
 from mirage_drake.operator_input import OperatorInput
 from mirage_drake.systems.command_guard import CommandGuard
+from mirage_drake.systems.grasp_planner_system import PLANNER_INPUTS, GraspPlannerSystem
 from mirage_drake.systems.incremental_mapping import IncrementalMapping
 from mirage_drake.systems.mode_switcher import ModeSwitcher
 from mirage_drake.systems.position_servo import PositionServo
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 from mirage_drake.systems.ur_analytic_ik import IK_BRANCH_JUMP, IK_OK, IK_UNREACHABLE, UrAnalyticIK
+from mirage_drake.systems.vertical_grasp_planner import VerticalGraspPlanner
 from mirage_drake.systems.virtual_admittance import (
     VirtualAdmittance,
     attraction_force,
@@ -414,8 +415,11 @@ def test_guard_keeps_the_target_within_the_arm_s_reach():
     assert back[1] == pytest.approx(X_edge.translation()[1] - 0.002, abs=1e-9)
 
 
-class _CountingPlanner(GraspPlanner):
+class _CountingPlanner(GraspPlannerSystem):
+    """Answers ``target``, keeping every request (and the image, if it wants it)."""
+
     def __init__(self, target, wants_image=False):
+        super().__init__(inputs=tuple(PLANNER_INPUTS))
         self.target, self.wants_image, self.requests, self.images = target, wants_image, [], []
 
     def Plan(self, request):
@@ -426,9 +430,26 @@ class _CountingPlanner(GraspPlanner):
 
 
 def _mode_rig(planner, gripper_opening=None):
+    """The mode switcher and ``planner`` in a diagram with the mode switcher's ports (and the
+    planner's scene inputs) exported under their names."""
+    from pydrake.systems.framework import DiagramBuilder
     from pydrake.systems.sensors import ImageRgb8U
 
-    dut = ModeSwitcher(planner, speed=0.2, open_seconds=0.2, close_seconds=0.3, lift_height=0.1)
+    builder = DiagramBuilder()
+    mode = builder.AddSystem(ModeSwitcher(speed=0.2, open_seconds=0.2, close_seconds=0.3,
+                                          lift_height=0.1))
+    builder.AddSystem(planner)
+    builder.Connect(planner.GetOutputPort("grasp_target"), mode.GetInputPort("grasp_target"))
+    for name in ("tcp_history", "gaze_history"):
+        builder.Connect(mode.GetOutputPort(name), planner.GetInputPort(name))
+    for name in ("operator_input", "X_RT_commanded", "X_RT_measured", "abort"):
+        builder.ExportInput(mode.GetInputPort(name), name)
+    builder.ConnectInput("X_RT_measured", planner.GetInputPort("X_RT_measured"))
+    for name in ("objects_positions", "camera_image"):
+        builder.ExportInput(planner.GetInputPort(name), name)
+    for i in range(mode.num_output_ports()):
+        builder.ExportOutput(mode.get_output_port(i), mode.get_output_port(i).get_name())
+    dut = builder.Build()
     simulator = Simulator(dut)
     context = simulator.get_mutable_context()
     _fix(dut.GetInputPort("X_RT_commanded"), context, X_START)
@@ -509,11 +530,36 @@ def test_a_planner_without_an_answer_leaves_the_operator_in_control():
 
 
 def test_vertical_planner_grasps_straight_below_the_gripper():
-    """The baseline planner keeps x, y of the TCP and goes to the grasp height."""
-    from mirage_drake.grasp_planning import GraspRequest
+    """The baseline planner System keeps x, y of the measured TCP and goes to the grasp
+    height; it has the one input it uses."""
+    planner = VerticalGraspPlanner(0.013)
+    assert [planner.get_input_port(i).get_name() for i in range(planner.num_input_ports())] \
+        == ["X_RT_measured"]
+    context = planner.CreateDefaultContext()
+    _fix(planner.GetInputPort("X_RT_measured"), context, X_START)
+    np.testing.assert_allclose(planner.GetOutputPort("grasp_target").Eval(context),
+                               [0.0, 0.45, 0.013])
 
-    request = GraspRequest(0.0, X_START, np.zeros((4, 3)), np.zeros((3, 3)), np.zeros((3, 12)))
-    np.testing.assert_allclose(VerticalGraspPlanner(0.013).Plan(request), [0.0, 0.45, 0.013])
+
+def test_an_unconnected_planner_input_is_a_clear_error_at_the_grasp_request():
+    """A mode switcher whose grasp_target is not connected says so when A is pressed."""
+    from mirage_drake.errors import MirageError
+
+    dut = ModeSwitcher()
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    _fix(dut.GetInputPort("X_RT_commanded"), context, X_START)
+    _fix(dut.GetInputPort("X_RT_measured"), context, X_START)
+    _fix(dut.GetInputPort("operator_input"), context, _hand([0, 1, 0], button_a=True))
+    with pytest.raises(MirageError, match="grasp_target input is not connected"):
+        simulator.AdvanceTo(0.01)
+
+
+def test_planner_inputs_must_be_ones_the_diagram_provides():
+    from mirage_drake.errors import MirageError
+
+    with pytest.raises(MirageError, match="choose from"):
+        GraspPlannerSystem(inputs=("depth_image",))
 
 
 def test_scripted_source_samples_at_the_headset_rate():

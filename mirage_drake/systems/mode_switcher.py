@@ -8,9 +8,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem
-from pydrake.systems.sensors import ImageRgb8U
 
-from mirage_drake.grasp_planning import TIME_WINDOW, GraspPlanner, GraspRequest
+from mirage_drake.errors import MirageError
+from mirage_drake.grasp_planning import TIME_WINDOW
 from mirage_drake.immutable import Immutable
 from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING
 from mirage_drake.operator_input import OperatorInput
@@ -65,8 +65,9 @@ class ModeSwitcher(LeafSystem):
     """Switches between direct shared control and the supervised grasp.
 
     Direct: the TCP target is the admittance output x_r; the gripper stays as it was. A press
-    of the grasp button (rising edge of A) while the gripper is open asks the planner for a
-    grasp position (in the event, never in an output) and starts the supervised grasp from the
+    of the grasp button (rising edge of A) while the gripper is open evaluates the planner's
+    ``grasp_target`` (in the event, never in an output, so the planner's inputs, such as the
+    rendered view, are computed only then) and starts the supervised grasp from the
     direct-control target (so the target does not jump at the switch), with its orientation:
     open, move above the target (if the planner chose one off to the side), descend to it,
     close, lift, then hand control back holding the object. A press while holding opens the
@@ -76,9 +77,9 @@ class ModeSwitcher(LeafSystem):
 
     Ports:
         input ``operator_input`` (OperatorInput), ``X_RT_commanded`` (RigidTransform, the
-            direct-control target), ``X_RT_measured`` (RigidTransform), ``objects_positions``
-            ((n, 3)), ``camera_image`` (ImageRgb8U; optional, evaluated only at a grasp
-            request when the planner asks for it), ``abort`` (1; optional): while 1 (a real
+            direct-control target), ``X_RT_measured`` (RigidTransform), ``grasp_target`` (3,
+            m: a planner's output; evaluated only at a grasp request; NaN: no grasp, the
+            operator keeps control), ``abort`` (1; optional): while 1 (a real
             arm halted by a fault or a stale operator) no grasp starts, a running one ends
             where it is, the gripper as it was, so it never resumes along a stale trajectory,
             and the target is the measured TCP (where the halted arm stands).
@@ -87,14 +88,15 @@ class ModeSwitcher(LeafSystem):
             (RigidTransform: while the operator is not in control, the target the robot is
             sent to, the supervised path or a halted arm's measured TCP; for the mapping to
             re-anchor on. It does not depend on ``X_RT_commanded``, so the mapping may feed
-            through without an algebraic loop).
+            through without an algebraic loop), ``tcp_history`` ((T, 3), m) and
+            ``gaze_history`` ((T, 12)): the last T = 3 measured TCP positions and gaze frames
+            sampled at ``history_rate``, oldest first, up to now, for the planner.
     """
 
-    def __init__(self, planner: GraspPlanner, *, speed: float = 0.12, open_seconds: float = 0.4,
+    def __init__(self, *, speed: float = 0.12, open_seconds: float = 0.4,
                  close_seconds: float = 1.0, lift_height: float = 0.10,
                  history_rate: float = 90.0, period: float = 0.002):
         super().__init__()
-        self._planner = planner
         self._speed, self._open_seconds = speed, open_seconds
         self._close_seconds, self._lift_height = close_seconds, lift_height
         self._history_period = 1.0 / history_rate
@@ -104,10 +106,7 @@ class ModeSwitcher(LeafSystem):
             "X_RT_commanded", AbstractValue.Make(RigidTransform()))
         self._measured_port = self.DeclareAbstractInputPort(
             "X_RT_measured", AbstractValue.Make(RigidTransform()))
-        self._objects_port = self.DeclareAbstractInputPort(
-            "objects_positions", AbstractValue.Make(np.zeros((0, 3))))
-        self._image_port = self.DeclareAbstractInputPort(
-            "camera_image", AbstractValue.Make(ImageRgb8U()))
+        self._planner_port = self.DeclareVectorInputPort("grasp_target", 3)
         self._abort_port = self.DeclareVectorInputPort("abort", 1)
         self._state = self.DeclareAbstractState(AbstractValue.Make(_ModeState()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
@@ -131,6 +130,17 @@ class ModeSwitcher(LeafSystem):
         self.DeclareVectorOutputPort(
             "grasp_target", 3, lambda c, o: o.SetFromVector(self._get(c).grasp_target),
             prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+        history_ticket = {self.abstract_state_ticket(self._state), self.time_ticket(),
+                          self.input_port_ticket(self._operator_port.get_index()),
+                          self.input_port_ticket(self._measured_port.get_index())}
+        self.DeclareAbstractOutputPort(
+            "tcp_history", lambda: AbstractValue.Make(np.zeros((0, 3))),
+            lambda c, o: o.set_value(np.array(self._History(c)[0]).reshape(-1, 3)),
+            prerequisites_of_calc=history_ticket)
+        self.DeclareAbstractOutputPort(
+            "gaze_history", lambda: AbstractValue.Make(np.zeros((0, 12))),
+            lambda c, o: o.set_value(np.array(self._History(c)[1]).reshape(-1, 12)),
+            prerequisites_of_calc=history_ticket)
 
     def _get(self, context) -> _ModeState:
         return context.get_abstract_state(int(self._state)).get_value()
@@ -145,19 +155,32 @@ class ModeSwitcher(LeafSystem):
             t -= segment.duration
         return None
 
+    def _HistoryDue(self, context) -> bool:
+        return context.get_time() - self._get(context).last_history_time >= (
+            self._history_period - 1e-9)
+
+    def _History(self, context) -> tuple[tuple, tuple]:
+        """The TCP and gaze histories up to now: the stored ones, with this tick's sample when
+        one is due (the update stores the same)."""
+        state = self._get(context)
+        if not self._HistoryDue(context):
+            return state.robot_history, state.gaze_history
+        message: OperatorInput = self._operator_port.Eval(context)
+        gaze = message.gaze_vector() if message.is_finite() else None
+        p_measured = self._measured_port.Eval(context).translation()
+        return ((state.robot_history + (p_measured,))[-HISTORY_LENGTH:],
+                (state.gaze_history + ((gaze,) if gaze is not None else
+                                       state.gaze_history[-1:]))[-HISTORY_LENGTH:])
+
     def _Update(self, context, state_out) -> None:
         state = self._get(context)
         message: OperatorInput = self._operator_port.Eval(context)
         now = context.get_time()
         new = state  # Written back only when something changed (most ticks nothing does).
-        if now - state.last_history_time >= self._history_period - 1e-9:
-            gaze = message.gaze_vector() if message.is_finite() else None
-            p_measured = self._measured_port.Eval(context).translation()
-            new = replace(
-                new, last_history_time=now,
-                robot_history=(state.robot_history + (p_measured,))[-HISTORY_LENGTH:],
-                gaze_history=(state.gaze_history + ((gaze,) if gaze is not None else
-                                                    state.gaze_history[-1:]))[-HISTORY_LENGTH:])
+        if self._HistoryDue(context):
+            robot_history, gaze_history = self._History(context)
+            new = replace(new, last_history_time=now, robot_history=robot_history,
+                          gaze_history=gaze_history)
         pressed = bool(message.button_a) and message.is_finite()
         rising = pressed and not state.button_a_was_down
         if pressed != state.button_a_was_down:
@@ -175,29 +198,20 @@ class ModeSwitcher(LeafSystem):
             if state.gripper < GRIPPER_MAX_OPENING - 1e-6:
                 new = replace(new, gripper=GRIPPER_MAX_OPENING)  # Release what it holds.
             else:
-                # A copy: Eval returns the cached value, which Drake overwrites in place later.
-                X_measured = RigidTransform(self._measured_port.Eval(context))
-                new = self._StartGrasp(context, new, X_measured)
+                new = self._StartGrasp(context, new)
         if new is not state:
             state_out.get_mutable_abstract_state(int(self._state)).set_value(new)
 
     def _Aborted(self, context) -> bool:
         return self._abort_port.HasValue(context) and self._abort_port.Eval(context)[0] > 0.5
 
-    def _StartGrasp(self, context, state: _ModeState, X_now: RigidTransform) -> _ModeState:
-        image_port = self._image_port
-
-        def camera_image():
-            return np.array(image_port.Eval(context).data[:, :, :3])
-
-        request = GraspRequest(
-            time=context.get_time(), X_RT=X_now,
-            objects_positions=np.array(self._objects_port.Eval(context)),
-            robot_positions=np.array(state.robot_history).reshape(-1, 3),
-            gaze=np.array([g for g in state.gaze_history if g is not None]).reshape(-1, 12),
-            camera_image=camera_image if image_port.HasValue(context) else None)
-        target = np.asarray(self._planner.Plan(request), dtype=float)
-        if target.shape != (3,) or not np.all(np.isfinite(target)):
+    def _StartGrasp(self, context, state: _ModeState) -> _ModeState:
+        if not self._planner_port.HasValue(context):
+            raise MirageError("The ModeSwitcher's grasp_target input is not connected: "
+                              "connect a grasp planner's grasp_target output to it (e.g. "
+                              "VerticalGraspPlanner's, as MakeTeleopDiagram does).")
+        target = np.array(self._planner_port.Eval(context), dtype=float)
+        if not np.all(np.isfinite(target)):
             return state  # A planner that cannot answer leaves the operator in control.
         # The motion starts where direct control last sent the robot, in its orientation.
         X_start = RigidTransform(self._commanded_port.Eval(context))

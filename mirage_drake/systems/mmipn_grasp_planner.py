@@ -1,8 +1,8 @@
 """MmipnGraspPlanner: the grasp target from MMIPN's estimate of the operator's intention.
 
-The ModeSwitcher calls ``Plan`` inside its update event at the grasp request (never in an
-output calculation): the operator's view is rendered then, and one inference runs. The
-supervised executor then moves above the estimate and descends to it.
+The ModeSwitcher evaluates the ``grasp_target`` output once, in its update event at the grasp
+request: the operator's view is rendered then, and one inference runs. The supervised executor
+then moves above the estimate and descends to it.
 """
 
 from __future__ import annotations
@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from mirage_drake.errors import MirageError
-from mirage_drake.grasp_planning import GraspPlanner, GraspRequest, last_frames
+from mirage_drake.grasp_planning import GraspRequest, last_frames
+from mirage_drake.systems.grasp_planner_system import GraspPlannerSystem
 
 
 def DefaultCheckpoint() -> Path:
@@ -22,7 +23,7 @@ def DefaultCheckpoint() -> Path:
     return Path(DEFAULT_CHECKPOINT)
 
 
-class MmipnGraspPlanner(GraspPlanner):
+class MmipnGraspPlanner(GraspPlannerSystem):
     """Grasps at MMIPN's estimate: (x, y) from the network, z at the grasp height.
 
     The network estimates the intended cube's centre; the TCP grasps at ``grasp_height`` above
@@ -36,6 +37,15 @@ class MmipnGraspPlanner(GraspPlanner):
     centre grasps that centre, counted in ``snapped``. The network then only has to pick the
     object; where it is comes from ``objects.positions``, which the planner is given anyway.
     0 keeps the paper's behaviour: the grasp goes to the estimate.
+
+    ``estimates``, ``fallbacks`` and ``snapped`` count each computation of ``grasp_target``
+    (in the teleop diagram: each grasp request).
+
+    Ports:
+        input ``X_RT_measured`` (RigidTransform), ``objects_positions`` ((n, 3)),
+            ``tcp_history`` ((T, 3)), ``gaze_history`` ((T, 12)), and ``camera_image``
+            (ImageRgb8U) for a checkpoint that uses the image modality.
+        output ``grasp_target`` (3, m).
     """
 
     def __init__(self, checkpoint: str | Path | None = None, *, grasp_height: float = 0.013,
@@ -48,7 +58,11 @@ class MmipnGraspPlanner(GraspPlanner):
             raise MirageError(
                 f"No MMIPN checkpoint at {path}. Make one with `mirage dataset` and "
                 "`mirage train` (see the README), or pass the path of yours.")
-        self._estimator = MmipnEstimator(path)
+        estimator = MmipnEstimator(path)
+        inputs = ("X_RT_measured", "objects_positions", "tcp_history", "gaze_history")
+        super().__init__(inputs=inputs + (("camera_image",) if "image" in
+                                          estimator.config.modalities else ()))
+        self._estimator = estimator
         self._estimator.warmup()
         self._grasp_height = grasp_height
         self._workspace = np.asarray(workspace, dtype=float)
