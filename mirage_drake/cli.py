@@ -9,6 +9,7 @@
     mirage dataset  MMIPN samples from the simulated operator doing the task
     mirage train    train MMIPN on a dataset; mirage ablation, mirage evaluate: its figures
     mirage vr-client  stream a recording to a headset server (the network protocol)
+    mirage diagram  draw the teleop diagram (Graphviz)
 """
 
 from __future__ import annotations
@@ -386,6 +387,19 @@ def _cmd_study(args) -> int:
     return 0
 
 
+def _cmd_diagram(args) -> int:
+    from mirage_drake.diagram_picture import MakeDiagramForPicture, WriteDiagramPicture
+
+    scenario = _load_scenario(args)
+    scenario.teleop.condition = args.condition
+    with contextlib.ExitStack() as closing:
+        diagram = MakeDiagramForPicture(scenario, args.source, closing, replay=args.replay)
+        path = WriteDiagramPicture(diagram, args.out, max_depth=args.depth or None)
+    print(f"{path}: the {args.condition} teleop diagram with the {args.source} source "
+          f"({len(diagram.GetSystems())} systems at the top level)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mirage", description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -440,6 +454,26 @@ def build_parser() -> argparse.ArgumentParser:
     hardware.add_argument("--duration", type=float,
                           help="seconds to run (default: until Ctrl-C)")
     hardware.set_defaults(run=_cmd_hardware)
+
+    from mirage_drake.diagram_picture import SOURCES
+
+    diagram = commands.add_parser(
+        "diagram", help="draw the teleop diagram (Graphviz .dot, or .svg/.png/.pdf with dot)")
+    _add_scenario_arguments(diagram)
+    diagram.add_argument("--condition", choices=CONDITIONS, default="baseline",
+                         help="the paper's condition (default: baseline)")
+    diagram.add_argument("--source", choices=SOURCES, default="simulated",
+                         help="the operator source: the task's simulated operator, the Meshcat "
+                         "keyboard, a headset over the network, or a recording (--replay) "
+                         "(default: simulated)")
+    diagram.add_argument("--replay", type=Path, metavar="FILE.mcap",
+                         help="--source replay: the recording")
+    diagram.add_argument("--depth", type=int, default=1,
+                         help="levels of subsystems to open; 2 also opens the station, 0 all "
+                         "(default: 1)")
+    diagram.add_argument("--out", type=Path, required=True, metavar="FILE.svg|.dot",
+                         help="where to write the picture; the suffix picks the format")
+    diagram.set_defaults(run=_cmd_diagram)
 
     from mirage_drake.hardware import emulate_cli
 

@@ -85,6 +85,27 @@ class _Plant:
         return int(candidates[0]) if candidates.size else None
 
 
+def MakeSimulatedOperator(scenario: Scenario, operator: str = "expert",
+                          operator_seed: np.random.SeedSequence | None = None,
+                          participant_seed: int | None = None):
+    """The task's SimulatedOperator: a participant drawn from the ``operator`` profile (a name
+    or a YAML file), seeded by ``operator_seed`` (default: from ``scenario.seed``, as RunTask
+    seeds it); ``participant_seed`` draws the participant (default: from ``operator_seed``)."""
+    from mirage_drake.operator_model.profile import LoadOperatorProfile, ParticipantProfile
+    from mirage_drake.systems.simulated_operator import SimulatedOperator
+
+    if operator_seed is None:
+        operator_seed = np.random.SeedSequence(scenario.seed).spawn(3)[1]
+    if participant_seed is None:
+        participant_seed = int(operator_seed.generate_state(1)[0])
+    profile = ParticipantProfile(LoadOperatorProfile(operator), int(participant_seed))
+    return SimulatedOperator(
+        profile, calibration=HeadsetCalibration(scenario), k_m=scenario.teleop.mapping.k_m,
+        eye_position_R=np.asarray(scenario.camera.eye_position),
+        seed=int(operator_seed.generate_state(1)[0]),
+        grasp_height=scenario.teleop.grasp.grasp_height)
+
+
 def RunTask(
     scenario: Scenario,
     *,
@@ -118,20 +139,10 @@ def RunTask(
         participant_seed: Draws the participant from the operator population (default: from
             ``seed``). A study gives one participant the same value in every condition.
     """
-    from mirage_drake.operator_model.profile import LoadOperatorProfile, ParticipantProfile
-    from mirage_drake.systems.simulated_operator import SimulatedOperator
-
     seed = scenario.seed if seed is None else seed
     scenario.seed = seed
     task_seed, operator_seed, placement_seed = np.random.SeedSequence(seed).spawn(3)
-    if participant_seed is None:
-        participant_seed = int(operator_seed.generate_state(1)[0])
-    profile = ParticipantProfile(LoadOperatorProfile(operator), int(participant_seed))
-    source = SimulatedOperator(
-        profile, calibration=HeadsetCalibration(scenario), k_m=scenario.teleop.mapping.k_m,
-        eye_position_R=np.asarray(scenario.camera.eye_position),
-        seed=int(operator_seed.generate_state(1)[0]),
-        grasp_height=scenario.teleop.grasp.grasp_height)
+    source = MakeSimulatedOperator(scenario, operator, operator_seed, participant_seed)
     teleop = MakeTeleopDiagram(scenario, meshcat, source, grasp_planner=grasp_planner)
     builder = DiagramBuilder()
     builder.AddNamedSystem("teleop", teleop)

@@ -77,3 +77,56 @@ def test_hardware_gripper_flags_set_the_scenario(capsys):
     assert main(["hardware", "--robot-ip", "10.0.0.2", "--no-gripper", "--gripper-device",
                  "/dev/ttyUSB0"]) == 2
     assert "leave out --gripper-device" in capsys.readouterr().err
+
+
+def _subsystem_names(diagram, depth):
+    """The names of the subsystems ``depth`` levels down (1: the diagram's own)."""
+    names = []
+    for system in diagram.GetSystems():
+        names.append(system.get_name())
+        if depth > 1 and hasattr(system, "GetSystems"):
+            names += _subsystem_names(system, depth - 1)
+    return names
+
+
+def test_diagram_command_writes_a_graph_naming_every_system(tmp_path, capsys):
+    """`mirage diagram` writes Graphviz text (.dot) and an SVG drawn by dot; both name every
+    System of the condition's diagram (the grasp planner included), and --depth 2 opens the
+    station."""
+    import contextlib
+    import shutil
+
+    from mirage_drake.diagram_picture import MakeDiagramForPicture
+    from mirage_drake.scenario import LoadScenario
+
+    scenario = LoadScenario()
+    scenario.teleop.condition = "mirage"
+    with contextlib.ExitStack() as closing:
+        diagram = MakeDiagramForPicture(scenario, "simulated", closing)
+    top, deep = _subsystem_names(diagram, 1), _subsystem_names(diagram, 2)
+    assert {"grasp_planner", "admittance", "mode_switcher", "station"} <= set(top)
+    assert len(deep) > len(top) + 5  # The station's plant, scene graph, camera, servos...
+
+    assert main(["diagram", "--condition", "mirage", "--out", str(tmp_path / "d.dot")]) == 0
+    text = (tmp_path / "d.dot").read_text()
+    assert text.startswith("digraph")
+    assert all(f"name={name}" in text for name in top), text
+    assert "MmipnGraspPlanner" in text and "VirtualAdmittance" in text
+    assert main(["diagram", "--condition", "mirage", "--depth", "2",
+                 "--out", str(tmp_path / "deep.dot")]) == 0
+    text = (tmp_path / "deep.dot").read_text()
+    assert all(f"name={name}" in text for name in deep)
+
+    if shutil.which("dot") is None:  # scripts/setup installs Graphviz; say it, do not skip.
+        assert main(["diagram", "--out", str(tmp_path / "d.svg")]) == 2
+        assert "apt-get install graphviz" in capsys.readouterr().err
+        return
+    assert main(["diagram", "--condition", "mirage", "--out", str(tmp_path / "d.svg")]) == 0
+    svg = (tmp_path / "d.svg").read_text()
+    assert svg.lstrip().startswith("<?xml") and "<svg" in svg
+    assert all(f"name={name}" in svg for name in top)
+
+
+def test_diagram_command_refuses_an_unknown_format(tmp_path, capsys):
+    assert main(["diagram", "--out", str(tmp_path / "d.jpg")]) == 2
+    assert "use one of .dot" in capsys.readouterr().err
