@@ -2,8 +2,10 @@
 
 ``MakeStation(scenario)`` builds the simulated station: a MultibodyPlant with the UR5e, the
 Robotiq 2F-85, the table and the cubes, a SceneGraph with a VTK renderer for the operator's
-camera, and the servo loops a real controller would run. The hardware station (RTDE) will
-export the same ports, so nothing upstream knows which one it drives.
+camera, and the servo loops a real controller would run. The hardware station (RTDE,
+``MakeStation(scenario, hardware=True)``) exports the same ports (less the camera unless
+``hardware.camera`` is set; plus ``ur5e.hold``, ``ur5e.status``, ``ur5e.halted``), so nothing
+upstream knows which one it drives. The README's port table lists them all.
 
 Exported ports:
     inputs:

@@ -16,6 +16,8 @@ import subprocess
 import sys
 import time
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from polling import wait_until
@@ -106,6 +108,37 @@ def _flange(q):
     return ur5e_forward_kinematics(np.asarray(q))[:3, 3]
 
 
+def _readme_ports() -> dict[str, dict[str, str]]:
+    """The README's port table: {port: {column: cell}} for the three diagrams' columns."""
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    section = readme[readme.index("### Ports: the two stations and the teleop diagram"):]
+    rows = [line for line in section.splitlines() if line.startswith("| `")]
+    table = {}
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        port = cells[0].strip("`")
+        assert port not in table, f"{port} is listed twice in the README"
+        table[port] = {"direction": cells[1], "simulated station": cells[2],
+                       "hardware station": cells[3], "teleop diagram": cells[4]}
+    return table
+
+
+def _assert_ports_as_the_readme_lists(system, column: str, on_hardware=False) -> None:
+    """Each port of ``system`` is in the README's table with ✓ (or a condition) in ``column``,
+    the direction right; each ✓ in that column is a port of ``system``."""
+    table = _readme_ports()
+    ports = {system.get_input_port(i).get_name(): "in" for i in range(system.num_input_ports())}
+    ports |= {system.get_output_port(i).get_name(): "out"
+              for i in range(system.num_output_ports())}
+    for port, direction in ports.items():
+        assert port in table, f"{column} port {port} is missing from the README's port table"
+        assert table[port]["direction"] == direction, port
+        assert table[port][column] != "—", f"the README says the {column} has no {port}"
+    for port, cells in table.items():
+        if cells[column] == "✓" or (on_hardware and cells[column] == "on the hardware station"):
+            assert port in ports, f"the README lists {port} for the {column}; it has none"
+
+
 def test_hardware_station_exports_the_simulated_ports_and_streams_from_the_measured_pose(
         robot, station):
     rig = HardwareRig(robot, _forward((0.3, 1.3)), gripper=True)
@@ -123,6 +156,9 @@ def test_hardware_station_exports_the_simulated_ports_and_streams_from_the_measu
         # No camera configured: no camera.rgb_image; the driver adds its status.
         assert sim_out - hw_out == {"camera.rgb_image"}
         assert hw_out - sim_out == {"ur5e.status", "ur5e.halted"}
+        _assert_ports_as_the_readme_lists(rig.station, "hardware station")
+        _assert_ports_as_the_readme_lists(rig.diagram, "teleop diagram", on_hardware=True)
+        _assert_ports_as_the_readme_lists(station, "simulated station")
 
         # Initialized, nothing sent yet; the first target is the measured pose.
         assert rig.status().mode == "waiting" and rig.status().commands_sent == 0

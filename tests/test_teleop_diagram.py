@@ -222,3 +222,15 @@ def test_a_hand_step_moves_the_tcp_once_and_it_stays():
     np.testing.assert_allclose(rig.tcp() - p0, [0, 0.03, 0], atol=1e-3)
     rig.advance(3.0)
     np.testing.assert_allclose(rig.tcp() - p0, [0, 0.03, 0], atol=1e-3)
+
+
+def test_the_task_diagram_has_the_ports_the_readme_lists():
+    """The teleop diagram with the task's simulated operator (its target_index exported)."""
+    from test_hardware_station import _assert_ports_as_the_readme_lists
+
+    from mirage_drake.sim import MakeSimulatedOperator
+
+    scenario = LoadScenario()
+    diagram = MakeTeleopDiagram(scenario, source=MakeSimulatedOperator(scenario))
+    assert diagram.HasInputPort("target_index")
+    _assert_ports_as_the_readme_lists(diagram, "teleop diagram")
