@@ -1,11 +1,12 @@
 """A real browser opens the station's self-contained Meshcat HTML and shows the scene.
 
+Each waits on what it checks (the scene drawn, the clicks received), not on a delay.
+
 Needs Debian's chromium (``.ci/run`` installs it); skipped with a reason when it is missing.
 """
 
 import os
 import shutil
-import subprocess
 
 import cv2
 import numpy as np
@@ -25,19 +26,37 @@ pytestmark = [
 ]
 
 
-def screenshot(html_path, png_path, width=800, height=600, wait_ms=15000):
-    """Headless Chromium with software WebGL; the virtual time budget lets the meshes load."""
-    subprocess.run(
-        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-         "--use-angle=swiftshader", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         f"--user-data-dir={png_path.parent / 'chromium-profile'}",
-         f"--window-size={width},{height}", f"--virtual-time-budget={wait_ms}",
-         f"--screenshot={png_path}", html_path.as_uri()],
-        check=True, timeout=180, capture_output=True)
-    image = cv2.imread(str(png_path))
-    assert image is not None, f"Chromium wrote no screenshot to {png_path}"
-    return cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+def _scene_is_drawn(rgb, scenario) -> bool:
+    """The robot and all four cubes are on the screen."""
+    return (all(count_pixels_of_color(rgb, cube.rgba) >= 20 for cube in scenario.cubes.cubes)
+            and count_robot_blue_pixels(rgb) >= 200)
+
+
+def screenshot_when(html_path, png_path, drawn, width=800, height=600, timeout_s=240):
+    """Opens the page in headless Chromium (Playwright, software WebGL) and takes screenshots
+    until ``drawn(rgb)`` holds (the embedded meshes decode at the machine's pace: on a loaded
+    one that takes long) or ``timeout_s`` passes; returns the last one."""
+    import time
+
+    playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+    with playwright.sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
+            "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
+            "--use-angle=swiftshader", "--disable-background-networking"])
+        try:
+            page = browser.new_page(viewport={"width": width, "height": height})
+            page.goto(html_path.as_uri(), timeout=timeout_s * 1000)
+            deadline = time.monotonic() + timeout_s
+            while True:
+                page.screenshot(path=str(png_path))
+                image = cv2.imread(str(png_path))
+                assert image is not None, f"Chromium wrote no screenshot to {png_path}"
+                rgb = cv2.cvtColor(image, cv2.COLOR_BGR2RGB)
+                if drawn(rgb) or time.monotonic() > deadline:
+                    return rgb
+                page.wait_for_timeout(500)
+        finally:
+            browser.close()
 
 
 def test_static_html_of_a_view_run_shows_robot_and_cubes(tmp_path, scenario):
@@ -45,7 +64,8 @@ def test_static_html_of_a_view_run_shows_robot_and_cubes(tmp_path, scenario):
     html = tmp_path / "station.html"
     assert main(["view", "--duration", "0.1", "--html", str(html)]) == 0
     assert html.stat().st_size > 1_000_000  # Meshes are embedded: it works offline.
-    rgb = screenshot(html, tmp_path / "station.png")
+    rgb = screenshot_when(html, tmp_path / "station.png",
+                          lambda rgb: _scene_is_drawn(rgb, scenario))
     for cube in scenario.cubes.cubes:
         assert count_pixels_of_color(rgb, cube.rgba) >= 20, cube.name
     assert count_robot_blue_pixels(rgb) >= 200
@@ -88,7 +108,7 @@ def test_keyboard_in_a_real_browser_drives_the_robot():
         try:
             page = browser.new_page()
             page.goto(meshcat.web_url())
-            deadline = time.time() + 30
+            deadline = time.time() + 120
             while meshcat.GetNumActiveConnections() < 1 and time.time() < deadline:
                 time.sleep(0.1)
             # The buttons (and their key handlers) exist once the control panel shows them.
@@ -96,15 +116,19 @@ def test_keyboard_in_a_real_browser_drives_the_robot():
             page.mouse.click(400, 300)
             for _ in range(10):
                 page.keyboard.press("KeyW")
-            forward = source.button_names[0]
-            deadline = time.time() + 10  # The clicks reach Drake over the websocket.
-            while meshcat.GetButtonClicks(forward) < 10 and time.time() < deadline:
-                time.sleep(0.1)
-            assert meshcat.GetButtonClicks(forward) == 10
+            forward, grasp = source.button_names[0], source.button_names[-1]
+
+            def wait_for_clicks(button, count):  # They reach Drake over the websocket.
+                deadline = time.time() + 120
+                while meshcat.GetButtonClicks(button) < count and time.time() < deadline:
+                    time.sleep(0.05)
+                assert meshcat.GetButtonClicks(button) == count, button
+
+            wait_for_clicks(forward, 10)
             simulator.AdvanceTo(1.5)
             np.testing.assert_allclose(tcp() - p0, [0, 0.03, 0], atol=1.5e-3)
             page.keyboard.press("Space")
-            page.wait_for_timeout(500)
+            wait_for_clicks(grasp, 1)
             simulator.AdvanceTo(1.7)
             supervised = diagram.GetOutputPort("supervised").Eval(
                 diagram.GetMyContextFromRoot(simulator.get_context()))
