@@ -297,3 +297,14 @@ def test_comparison_with_the_paper():
     results = analyze_table(synthetic_table(va_effect=2.0), metrics=["mean_grasp_time_s"])
     rows = comparison_with_paper(results.table, results).set_index("effect")
     assert rows.loc["va", "agree"] == "no"
+
+
+def test_block_counts_get_a_mean_with_its_confidence_interval():
+    """0/1 counts per participant are drawn as a mean with a Student-t 95% interval."""
+    from mirage_drake.study.report import COUNT_METRICS, mean_confidence_interval
+
+    assert {"perfect_blocks", "bad_blocks"} <= set(COUNT_METRICS)
+    mean, half = mean_confidence_interval(np.array([0, 1, 1, 1]))
+    assert mean == 0.75
+    assert half == pytest.approx(0.25 * 3.182446, rel=1e-5)  # sem x t(0.975, 3)
+    assert mean_confidence_interval(np.array([1.0])) == (1.0, 0.0)

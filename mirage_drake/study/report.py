@@ -114,8 +114,42 @@ def _descriptives(table: pd.DataFrame, metrics: list[str]) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+# Per-participant counts of blocks (0 or 1 with one block per condition): a box of 0/1 values
+# shows nothing, so these are drawn as the mean with its 95% confidence interval.
+COUNT_METRICS = ("perfect_blocks", "bad_blocks")
+
+
+def mean_confidence_interval(values: np.ndarray, level: float = 0.95) -> tuple[float, float]:
+    """The mean and the half-width of its ``level`` confidence interval (Student's t; 0 for
+    fewer than two values)."""
+    from scipy import stats
+
+    values = np.asarray(values, dtype=float)
+    mean = float(values.mean()) if len(values) else float("nan")
+    if len(values) < 2:
+        return mean, 0.0
+    sem = float(values.std(ddof=1)) / math.sqrt(len(values))
+    return mean, sem * float(stats.t.ppf(0.5 + level / 2, len(values) - 1))
+
+
+def _DrawCounts(ax, data, colors) -> None:
+    """Bars of the per-condition means with 95% confidence intervals, and the points."""
+    rng = np.random.default_rng(0)  # Jitter only, so the picture is the same each time.
+    for i, (values, color) in enumerate(zip(data, colors, strict=True), start=1):
+        mean, half = mean_confidence_interval(values)
+        ax.bar(i, mean, width=0.6, color=color, edgecolor="black", linewidth=0.6)
+        # Counts are never negative: the interval is drawn from 0 at the lowest.
+        ax.errorbar(i, mean, yerr=[[min(half, mean)], [half]], color="black", capsize=4,
+                    linewidth=1)
+        ax.scatter(i + rng.uniform(-0.15, 0.15, len(values)), values, s=6, color="black",
+                   alpha=0.5, zorder=3)
+    ax.set_ylabel("mean, 95% CI", fontsize=7)
+
+
 def write_boxplots(table: pd.DataFrame, results: StudyResults, path: Path) -> Path:
-    """One panel per metric, conditions in the paper's order, stars on significant effects."""
+    """One panel per metric, conditions in the paper's order, stars on significant effects:
+    box plots, and for the block counts (``COUNT_METRICS``) bars of the mean with its 95%
+    confidence interval."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -130,11 +164,14 @@ def write_boxplots(table: pd.DataFrame, results: StudyResults, path: Path) -> Pa
     for ax, metric in zip(axes.flat, metrics, strict=False):
         data = [table.loc[table["condition"] == c, metric].dropna().to_numpy(float)
                 for c in CONDITIONS]
-        box = ax.boxplot(data, patch_artist=True, widths=0.6,
-                         medianprops={"color": "black"})
+        if metric in COUNT_METRICS:
+            _DrawCounts(ax, data, colors)
+        else:
+            box = ax.boxplot(data, patch_artist=True, widths=0.6,
+                             medianprops={"color": "black"})
+            for patch, color in zip(box["boxes"], colors, strict=True):
+                patch.set_facecolor(color)
         ax.set_xticks(range(1, len(CONDITIONS) + 1), CONDITIONS, fontsize=8)
-        for patch, color in zip(box["boxes"], colors, strict=True):
-            patch.set_facecolor(color)
         marks = [f"{EFFECT_NAMES[e]} {stars(stats.loc[(metric, e), 'p'])}" for e in EFFECTS
                  if stats.loc[(metric, e), "significant"]]
         test = stats.loc[(metric, "va"), "test"]
@@ -143,7 +180,8 @@ def write_boxplots(table: pd.DataFrame, results: StudyResults, path: Path) -> Pa
         ax.tick_params(axis="y", labelsize=7)
     for ax in list(axes.flat)[len(metrics):]:
         ax.axis("off")
-    fig.suptitle("Per condition; * p < .05, ** p < .01, *** p < .001", fontsize=9)
+    fig.suptitle("Per condition (box plots; block counts: mean and 95% CI); * p < .05, "
+                 "** p < .01, *** p < .001", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
