@@ -1,16 +1,5 @@
-"""The ``mirage`` command line.
-
-    mirage demo     the station holding its pose, then a grasp-and-lift (headless by default)
-    mirage view     the station in Meshcat, holding its pose; prints the URL
-    mirage teleop   drive the robot from the Meshcat page (keyboard or gamepad)
-    mirage sim      the tele-grasping task run by a simulated operator, with the metrics
-    mirage metrics  the same metrics recomputed from a recording
-    mirage recover  rewrite a cut (killed) recording with the index and footer tools need
-    mirage dataset  MMIPN samples from the simulated operator doing the task
-    mirage train    train MMIPN on a dataset; mirage ablation, mirage evaluate: its figures
-    mirage vr-client  stream a recording to a headset server (the network protocol)
-    mirage diagram  draw the teleop diagram (Graphviz)
-"""
+"""The ``mirage`` command line: one subcommand per job (``mirage --help`` lists them, the README
+documents each)."""
 
 from __future__ import annotations
 
@@ -400,10 +389,49 @@ def _cmd_diagram(args) -> int:
     return 0
 
 
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """One line per command in ``mirage --help``; every flag's help ends with its default
+    (unless it says it already, or there is none)."""
+
+    def __init__(self, prog):
+        super().__init__(prog, max_help_position=24, width=max(100, _TerminalWidth()))
+
+    def add_argument(self, action):
+        super().add_argument(action)
+        # Room for the longest command name (emulate-ur) beside its help, on one line.
+        self._action_max_length = max(self._action_max_length, 16)
+
+    def _get_help_string(self, action):
+        text = action.help or ""
+        if ("default" in text or not action.option_strings or action.required
+                or action.default in (None, False, True, argparse.SUPPRESS)):
+            return text
+        return f"{text} (default: %(default)s)"
+
+
+def _TerminalWidth() -> int:
+    import shutil
+
+    return shutil.get_terminal_size((100, 24)).columns
+
+
+class _Parser(argparse.ArgumentParser):
+    """Every parser of the command line, subcommands included, formats help the same way."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
+
+
+DESCRIPTION = """MIRAGE shared-control teleoperation on Drake: the simulated task, a headset or the
+browser driving the robot, MMIPN, the 2x2 study, and the same diagram on a real UR5e.
+`mirage COMMAND --help` gives a command's flags; the README documents each command."""
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="mirage", description=__doc__,
-                                     formatter_class=argparse.RawDescriptionHelpFormatter)
-    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser = _Parser(prog="mirage", description=DESCRIPTION)
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                     parser_class=_Parser, title="commands")
 
     demo = commands.add_parser("demo", help="hold the start pose, then grasp and lift a cube")
     _add_scenario_arguments(demo)

@@ -130,3 +130,40 @@ def test_diagram_command_writes_a_graph_naming_every_system(tmp_path, capsys):
 def test_diagram_command_refuses_an_unknown_format(tmp_path, capsys):
     assert main(["diagram", "--out", str(tmp_path / "d.jpg")]) == 2
     assert "use one of .dot" in capsys.readouterr().err
+
+
+def test_help_lists_every_command_on_one_line_and_every_flag_has_help():
+    """`mirage --help` names each subcommand once, on one line with its help; each flag of
+    each subcommand has help text, and its default shows (unless it has none)."""
+    import argparse
+
+    from mirage_drake.cli import build_parser
+
+    parser = build_parser()
+    commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    text = parser.format_help()
+    for name, subparser in commands.choices.items():
+        lines = [line for line in text.splitlines() if line.split()[:1] == [name]]
+        assert len(lines) == 1 and len(lines[0].split()) > 1, (name, text)
+        helped = subparser.format_help()
+        for action in subparser._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            assert action.help, f"mirage {name} {action.option_strings or action.dest}: no help"
+            if (action.option_strings and not action.required
+                    and action.default not in (None, False, True)):
+                assert "default" in subparser._get_formatter()._get_help_string(action), \
+                    (name, action.option_strings)
+        assert "%(" not in helped
+
+
+def test_the_readme_documents_every_command():
+    import argparse
+
+    from mirage_drake.cli import build_parser
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    commands = next(a for a in build_parser()._actions
+                    if isinstance(a, argparse._SubParsersAction))
+    for name in commands.choices:
+        assert f"`mirage {name}" in readme or f"mirage {name}`" in readme, name

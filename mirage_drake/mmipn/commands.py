@@ -31,13 +31,15 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--drop", choices=MODALITIES, help="leave one modality out")
     parser.add_argument("--variant", choices=VARIANTS, default="mmipn",
                         help="the paper's regression, or attention over the objects")
-    parser.add_argument("--epochs", type=int, default=100)
-    parser.add_argument("--batch", type=int, default=8)
-    parser.add_argument("--lr", type=float, default=0.005)
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--epochs", type=int, default=100, help="passes over the training set")
+    parser.add_argument("--batch", type=int, default=8, help="samples per gradient step")
+    parser.add_argument("--lr", type=float, default=0.005, help="Adam's learning rate")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the split, the weights and the batch order")
     parser.add_argument("--split", choices=SPLITS, default="sample",
                         help="held-out part by sample or by subject")
-    parser.add_argument("--val-fraction", type=float, default=0.2)
+    parser.add_argument("--val-fraction", type=float, default=0.2,
+                        help="the share of samples (or subjects) held out for validation")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=_run("mirage_drake.mmipn.train", "run_train"))
     return parser
@@ -47,9 +49,12 @@ def add_ablation_parser(subparsers) -> argparse.ArgumentParser:
     """Adds ``mirage ablation``."""
     parser = subparsers.add_parser("ablation", help="the MMIPN modality ablation (Table 1)")
     parser.add_argument("--data", type=Path, required=True, help="dataset directory")
-    parser.add_argument("--epochs", type=int, default=100)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--split", choices=SPLITS, default="sample")
+    parser.add_argument("--epochs", type=int, default=100,
+                        help="passes over the training set, for each model")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the split and the training, the same for every model")
+    parser.add_argument("--split", choices=SPLITS, default="sample",
+                        help="held-out part by sample or by subject")
     parser.add_argument("--no-select", action="store_true", help="skip the select variant")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.set_defaults(run=_run("mirage_drake.mmipn.evaluate", "run_ablation"))
