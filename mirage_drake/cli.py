@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 from mirage_drake.errors import MirageError
+from mirage_drake.interrupts import IgnoreFurtherInterrupts
 from mirage_drake.scenario import CONDITIONS
 
 
@@ -144,7 +145,7 @@ def _run_in_real_time(simulator, duration) -> None:
         while context.get_time() < end:
             simulator.AdvanceTo(min(end, context.get_time() + 0.1))
     except KeyboardInterrupt:
-        pass
+        IgnoreFurtherInterrupts()
 
 
 def _make_operator_source(args, scenario, meshcat, closing: contextlib.ExitStack):
@@ -365,8 +366,15 @@ def _cmd_study(args) -> int:
     scenario = _load_scenario(args)
     print(f"mirage study: {args.participants} participants x 4 conditions x {args.blocks} "
           f"block(s), operator {args.operator}, seed {args.seed} -> {args.out}", file=sys.stderr)
-    table = RunStudy(scenario, args.out, participants=args.participants, blocks=args.blocks,
-                     seed=args.seed, operator=args.operator, **_execution(args))
+    try:
+        table = RunStudy(scenario, args.out, participants=args.participants,
+                         blocks=args.blocks, seed=args.seed, operator=args.operator,
+                         **_execution(args))
+    except KeyboardInterrupt:
+        IgnoreFurtherInterrupts()
+        print(f"\nmirage study: interrupted; the finished runs are kept in {args.out / 'runs'}: "
+              "the same command resumes the study.", file=sys.stderr)
+        return 130
     means = table.groupby("condition", sort=False)[
         ["success_rate", "mean_grasp_time_s", "hand_path_length_m"]].mean()
     print(means.reindex([c for c in CONDITIONS if c in means.index]).to_string(
@@ -594,6 +602,10 @@ def main(argv: list[str] | None = None) -> int:
     except MirageError as e:
         print(f"mirage: error: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: the command stopped where it was, no traceback.
+        IgnoreFurtherInterrupts()
+        print("mirage: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -13,6 +13,7 @@ import sys
 import time
 
 from mirage_drake.hardware.ur_emulator import UrEmulator
+from mirage_drake.interrupts import IgnoreFurtherInterrupts
 from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS
 
 __all__ = ["add_arguments", "run"]
@@ -78,6 +79,7 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print("stopping", flush=True)
     finally:
+        IgnoreFurtherInterrupts()  # The servers close whatever is pressed now.
         emulator.stop()
     return 0
 

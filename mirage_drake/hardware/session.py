@@ -18,6 +18,7 @@ from pydrake.systems.analysis import Simulator
 
 from mirage_drake.errors import HardwareError
 from mirage_drake.hardware.station import MakeHardwareStation
+from mirage_drake.interrupts import IgnoreFurtherInterrupts
 from mirage_drake.scenario import Scenario
 from mirage_drake.teleop import MakeTeleopDiagram
 
@@ -50,6 +51,7 @@ def RunHardwareSession(scenario: Scenario, meshcat: Meshcat | None,
     try:
         station = MakeHardwareStation(scenario, meshcat)
     except KeyboardInterrupt:  # Whatever was connected has been closed.
+        IgnoreFurtherInterrupts()
         say(f"stopped (Ctrl-C) while connecting to the UR5e at {scenario.hardware.ur5e.robot_ip}:"
             " nothing was commanded")
         return 130
@@ -80,6 +82,7 @@ def RunHardwareSession(scenario: Scenario, meshcat: Meshcat | None,
                 except HardwareError as e:
                     say(f"re-arm refused: {e}")
     except KeyboardInterrupt:
+        IgnoreFurtherInterrupts()  # The arm is stopped below, whatever is pressed now.
         say("stopping (Ctrl-C)")
     finally:
         driver.Stop()

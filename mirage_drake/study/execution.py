@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 import sys
 import traceback
 from collections.abc import Callable, Iterator, Sequence
@@ -22,7 +23,10 @@ __all__ = ["RunJobs"]
 
 
 def _OneThreadPerWorker() -> None:
-    """Each worker is one run: numerical libraries must not spawn a thread per core each."""
+    """Each worker is one run: numerical libraries must not spawn a thread per core each.
+    Ctrl-C is the main process's to handle (it stops the workers): a terminal sends it to the
+    whole process group, and a worker would only print a traceback."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[name] = "1"
     import torch
@@ -114,13 +118,25 @@ def _RunHere(function, jobs) -> Iterator[tuple[Any, tuple[bool, Any]]]:
 def _RunOnPool(function, jobs, workers) -> Iterator[tuple[Any, tuple[bool, Any]]]:
     # spawn, not fork: forking a process that holds Drake's and torch's threads is unsafe.
     context = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=min(workers, max(len(jobs), 1)), mp_context=context,
-                             initializer=_OneThreadPerWorker) as pool:
+    pool = ProcessPoolExecutor(max_workers=min(workers, max(len(jobs), 1)), mp_context=context,
+                               initializer=_OneThreadPerWorker)
+    try:
         pending = {pool.submit(_Call, function, job): job for job in jobs}
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for future in finished:
                 yield pending.pop(future), future.result()
+    except BaseException:
+        # Ctrl-C (or the caller stopped): do not wait for the runs in progress, end them; what
+        # finished is kept by the caller (a study resumes from it).
+        processes = list((pool._processes or {}).values())
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in processes:
+            process.terminate()
+        for process in processes:
+            process.join(timeout=10)
+        raise
+    pool.shutdown(wait=True)
 
 
 def _RunOnRay(function, jobs, address, workers) -> Iterator[tuple[Any, tuple[bool, Any]]]:

@@ -308,8 +308,12 @@ class UrRtdeDriver(LeafSystem):
                     time.sleep(0.002)
             except Exception:  # noqa: BLE001 - a dead link: reported as the refusal.
                 cause = None
-            return self._Fault(status, cause or "the robot refused servoJ: its control program "
-                               "stopped (the watchdog, or stopped from the pendant)")
+            return self._Fault(status, cause or (
+                "the robot refused servoJ: its control program stopped, by the RTDE watchdog "
+                f"(no command for over {1000 / self._watchdog_min_frequency:.0f} ms: "
+                f"hardware.ur5e.watchdog_min_frequency = {self._watchdog_min_frequency:g} Hz; "
+                "a lower value allows longer gaps, a busy machine makes them) or from the "
+                "pendant"))
         return replace(status, target=target, commands_sent=status.commands_sent + 1)
 
     def _Fault(self, status: UrDriverStatus, reason: str) -> UrDriverStatus:

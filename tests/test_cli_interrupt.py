@@ -1,0 +1,61 @@
+"""Repeated Ctrl-C ends each long-running command cleanly: status 0 or 130, no traceback.
+
+Each command runs in a process group of its own; the test waits for the text that says it is
+running, then sends SIGINT to the group twice in quick succession, as a terminal does when a user
+presses Ctrl-C and again while it stops (workers of a pool get it too).
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import pytest
+
+RUNNING_LINE_TIMEOUT_S = 240  # Starting Drake on a loaded machine takes long.
+
+
+def _interrupt_twice(arguments, running_text):
+    process = subprocess.Popen([sys.executable, "-m", "mirage_drake", *arguments],
+                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                               start_new_session=True)
+    lines, running = [], threading.Event()
+
+    def read():  # In chunks: a progress bar ends its updates with \r, not a new line.
+        while chunk := process.stdout.read1(4096):
+            lines.append(chunk.decode(errors="replace"))
+            if running_text in "".join(lines):
+                running.set()
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        assert running.wait(RUNNING_LINE_TIMEOUT_S), "".join(lines)
+        os.killpg(process.pid, signal.SIGINT)
+        time.sleep(0.05)
+        os.killpg(process.pid, signal.SIGINT)
+        returncode = process.wait(timeout=120)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    reader.join(timeout=10)
+    output = "".join(lines)
+    assert returncode in (0, 130), output
+    assert "Traceback" not in output, output
+
+
+@pytest.mark.parametrize("arguments, running_text", [
+    (["view"], "Meshcat:"),
+    (["teleop", "--duration", "600"], "Meshcat:"),
+    (["sim", "--blocks", "3"], "trial 1"),
+    (["study", "--participants", "3", "--blocks", "1", "--workers", "2", "--out", "{tmp}"],
+     "study runs"),
+], ids=["view", "teleop", "sim", "study"])
+def test_repeated_ctrl_c_stops_a_command_cleanly(arguments, running_text, tmp_path):
+    _interrupt_twice([a.format(tmp=tmp_path) for a in arguments], running_text)
+
+
+def test_repeated_ctrl_c_stops_the_emulator_cleanly(loopback_host):
+    _interrupt_twice(["emulate-ur", "--host", loopback_host], "Ctrl-C to stop")
