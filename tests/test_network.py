@@ -631,6 +631,41 @@ def test_vr_client_replays_a_recording(source, tmp_path, capsys):
                                HAND_START + [0, 0, 0.05])
 
 
+def test_vr_client_reports_the_frames_the_server_acknowledged(source, tmp_path, capsys):
+    """With the source running, its states carry last_seq: vr-client reports the newest frame
+    the server took (all six), and a client sees it as `acknowledged`."""
+    _write_recording(tmp_path / "session.mcap", count=12)
+    simulator = Simulator(source)
+    simulator.set_target_realtime_rate(1.0)
+    simulator.Initialize()
+    done = threading.Event()
+
+    def simulate():  # The source publishes its state (about 30 Hz) while it runs.
+        while not done.is_set():
+            simulator.AdvanceTo(simulator.get_context().get_time() + 0.02)
+
+    runner = threading.Thread(target=simulate, daemon=True)
+    runner.start()
+    try:
+        args = _vr_client_args(["--replay", str(tmp_path / "session.mcap"), "--url",
+                                source.url, "--token", TOKEN])
+        assert args.run(args) == 0
+    finally:
+        done.set()
+        runner.join(timeout=10)
+    out = capsys.readouterr().out
+    assert "12 frames sent, the server has taken up to seq 12" in out, out
+    assert "Sent 12 frames" in out
+
+
+def test_state_acknowledges_the_newest_frame_and_round_trips():
+    from mirage_drake.network.protocol import decode_message, encode_message, state_message
+
+    message = decode_message(encode_message(state_message(1.0, last_seq=41)))
+    assert message["last_seq"] == 41
+    assert "last_seq" not in decode_message(encode_message(state_message(1.0)))
+
+
 def test_vr_client_errors_are_one_line_network_errors(source, tmp_path):
     """Refused or unreachable: a NetworkError (the CLI prints it on one line)."""
     _write_recording(tmp_path / "session.mcap", count=2)

@@ -11,7 +11,8 @@ from __future__ import annotations
 import argparse
 import threading
 import time
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
 from pathlib import Path
 
 from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
@@ -109,6 +110,13 @@ class HeadsetClient:
         """The seq of the last frame sent (0 before the first)."""
         return self._seq
 
+    @property
+    def acknowledged(self) -> int:
+        """The seq of the newest frame the server said it took (``state``'s ``last_seq``; 0
+        before the first)."""
+        state = self.latest_state
+        return int(state.get("last_seq", 0)) if state is not None else 0
+
     def send(self, frame: OperatorInput, t: float | None = None) -> int:
         """Sends ``frame`` with the next seq (``t``: client clock, default monotonic time).
 
@@ -164,17 +172,33 @@ def recording_frames(path: str | Path, topic: str = "/operator/input"
     return [(t, decode_operator_input(m)) for t, m in read_recording(path).messages(topic)]
 
 
+ACK_WAIT_S = 5.0  # s: how long a stream's end waits for the last frame's acknowledgement.
+
+
+@dataclass(frozen=True)
+class StreamReport:
+    """What a stream did: frames sent, the newest seq the server acknowledged, seconds."""
+
+    sent: int
+    acknowledged: int
+    seconds: float
+
+
 def stream_frames(frames: Iterable[tuple[float, OperatorInput]], url: str, token: str,
-                  rate: float | None = None, realtime: bool = True) -> int:
+                  rate: float | None = None, realtime: bool = True,
+                  report: Callable[[StreamReport], None] | None = None,
+                  report_period_s: float = 1.0) -> int:
     """Sends (time, frame) pairs with increasing seq; returns how many were sent.
 
     ``realtime``: frames leave at their time stamps (or every 1/``rate`` s when ``rate`` is
     given); otherwise as fast as possible (the server drops what exceeds its rate cap).
+    ``report`` is called about every ``report_period_s`` and once at the end (after waiting
+    up to ``ACK_WAIT_S`` for the server to acknowledge the last frame).
     """
     frames = list(frames)
     sent = 0
     with HeadsetClient(url, token) as client:
-        start = time.monotonic()
+        start = last_report = time.monotonic()
         t0 = frames[0][0] if frames else 0.0
         for i, (t, frame) in enumerate(frames):
             if realtime:
@@ -184,18 +208,29 @@ def stream_frames(frames: Iterable[tuple[float, OperatorInput]], url: str, token
                     time.sleep(delay)
             client.send(frame)
             sent += 1
+            if report is not None and time.monotonic() - last_report >= report_period_s:
+                last_report = time.monotonic()
+                report(StreamReport(sent, client.acknowledged, last_report - start))
+        if report is not None:
+            # States come at about 30 Hz; a server that is slow to say so gets a few seconds.
+            deadline = time.monotonic() + ACK_WAIT_S
+            while client.acknowledged < client.seq and time.monotonic() < deadline:
+                time.sleep(0.02)
+            report(StreamReport(sent, client.acknowledged, time.monotonic() - start))
     return sent
 
 
 def stream_recording(path: str | Path, url: str, token: str, rate: float | None = None,
-                     realtime: bool = True) -> int:
+                     realtime: bool = True,
+                     report: Callable[[StreamReport], None] | None = None) -> int:
     """Streams a recording's ``/operator/input`` frames to ``url``; returns how many were sent.
 
     Raises:
         RecordingError: The file cannot be read or has no such topic.
         NetworkError: The server is unreachable, refused the hello, or closed the connection.
     """
-    return stream_frames(recording_frames(path), url, token, rate=rate, realtime=realtime)
+    return stream_frames(recording_frames(path), url, token, rate=rate, realtime=realtime,
+                         report=report)
 
 
 def add_vr_client_parser(subparsers) -> argparse.ArgumentParser:
@@ -216,7 +251,14 @@ def add_vr_client_parser(subparsers) -> argparse.ArgumentParser:
 
 def run_vr_client(args: argparse.Namespace) -> int:
     """The ``vr-client`` command; errors are NetworkError/RecordingError (one line each)."""
-    sent = stream_recording(args.replay, args.url, args.token, rate=args.rate,
-                            realtime=not args.as_fast_as_possible)
+    frames = recording_frames(args.replay)
+    print(f"vr-client: {len(frames)} frames from {args.replay} to {args.url}", flush=True)
+
+    def report(progress: StreamReport) -> None:
+        print(f"  {progress.seconds:6.1f} s: {progress.sent} frames sent, the server has taken "
+              f"up to seq {progress.acknowledged}", flush=True)
+
+    sent = stream_frames(frames, args.url, args.token, rate=args.rate,
+                         realtime=not args.as_fast_as_possible, report=report)
     print(f"Sent {sent} frames from {args.replay} to {args.url}.")
     return 0

@@ -111,9 +111,12 @@ def input_message(seq: int, frame: OperatorInput, t: float | None = None) -> dic
 
 def state_message(t: float, joint_positions: Sequence[float] | None = None,
                   gripper_opening: float | None = None, supervised: float | None = None,
-                  prompt: str = "") -> dict:
-    """Server -> client: what the headset draws. Fields whose value is None are left out."""
+                  prompt: str = "", last_seq: int | None = None) -> dict:
+    """Server -> client: what the headset draws, and ``last_seq``, the seq of the newest valid
+    input from this client (its acknowledgement). Fields whose value is None are left out."""
     message: dict = {"v": PROTOCOL_VERSION, "type": "state", "t": float(t), "prompt": prompt}
+    if last_seq is not None:
+        message["last_seq"] = int(last_seq)
     if joint_positions is not None:
         message["joint_positions"] = [float(x) for x in joint_positions]
     if gripper_opening is not None:
@@ -243,6 +246,10 @@ def _decode_state(message: dict) -> dict:
         if not _is_int(message["supervised"]):
             raise ProtocolError("supervised must be an int")
         decoded["supervised"] = int(message["supervised"])
+    if "last_seq" in message:
+        if not _is_int(message["last_seq"]) or not 0 <= message["last_seq"] <= MAX_SEQ:
+            raise ProtocolError("last_seq must be a uint64")
+        decoded["last_seq"] = int(message["last_seq"])
     return decoded
 
 

@@ -206,8 +206,11 @@ class NetworkOperatorSource(LeafSystem):
         gripper = value(self._gripper_port)
         supervised = value(self._supervised_port)
         prompt = self._prompt_port.Eval(context) if self._prompt_port.HasValue(context) else ""
+        latest = self._server.Latest()  # The controller's newest valid frame: its ack.
+        acked = (latest.seq if latest is not None
+                 and latest.connection_id == self._server.ControllerId() else None)
         self._server.PublishState(state_message(
             context.get_time(), joint_positions=joints,
             gripper_opening=None if gripper is None else float(gripper[0]),
             supervised=None if supervised is None else float(supervised[0]),
-            prompt=str(prompt)))
+            prompt=str(prompt), last_seq=acked))
