@@ -289,9 +289,16 @@ def _cmd_sim(args) -> int:
     ValidateScenario(scenario)
     if args.blocks < 1:
         raise MirageError(f"--blocks must be at least 1, got {args.blocks}.")
+    if args.wait and not args.meshcat:
+        raise MirageError("--wait needs --meshcat: it waits for a browser on the Meshcat page.")
     meshcat = _make_meshcat(args) if (args.meshcat or args.html) else None
     if meshcat is not None:
-        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr, flush=True)
+    if args.wait:
+        print("waiting for a browser on the Meshcat page (Ctrl-C to stop)", file=sys.stderr,
+              flush=True)
+        while meshcat.GetNumActiveConnections() < 1:
+            time.sleep(0.1)
     print(f"mirage sim: condition {args.condition}, {args.blocks} block(s), operator "
           f"{args.operator}, seed {args.seed if args.seed is not None else scenario.seed}",
           file=sys.stderr)
@@ -302,6 +309,13 @@ def _cmd_sim(args) -> int:
     if args.record:
         print(f"recorded {args.record}", file=sys.stderr)
     _print_summary(run.summary, args.json)
+    if args.wait:
+        print("the final scene stays in Meshcat; Ctrl-C to exit", file=sys.stderr, flush=True)
+        try:
+            while True:
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            IgnoreFurtherInterrupts()
     return 0
 
 
@@ -527,6 +541,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="operator profile: novice, expert, or a YAML file (default: expert)")
     sim.add_argument("--record", type=Path, help="write every modality to this MCAP file")
     sim.add_argument("--meshcat", action="store_true", help="draw the run in Meshcat")
+    sim.add_argument("--wait", action="store_true",
+                     help="with --meshcat: start once a browser has the page open, and keep the "
+                     "final scene until Ctrl-C")
     _add_meshcat_arguments(sim)
     sim.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     sim.set_defaults(run=_cmd_sim)

@@ -59,3 +59,57 @@ def test_repeated_ctrl_c_stops_a_command_cleanly(arguments, running_text, tmp_pa
 
 def test_repeated_ctrl_c_stops_the_emulator_cleanly(loopback_host):
     _interrupt_twice(["emulate-ur", "--host", loopback_host], "Ctrl-C to stop")
+
+
+def test_sim_waits_for_a_browser_and_keeps_the_final_scene(tmp_path):
+    """`mirage sim --meshcat --wait` starts the task only once a client has the Meshcat page
+    open, and after the summary keeps running (the scene stays) until Ctrl-C, then exits 0."""
+    import re
+
+    from websockets.sync.client import connect
+
+    process = subprocess.Popen(
+        [sys.executable, "-m", "mirage_drake", "sim", "--meshcat", "--wait", "--scenario",
+         str(_one_cube_scenario(tmp_path))],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
+    chunks = []
+
+    def text():
+        return "".join(chunks)
+
+    def read():
+        while chunk := process.stdout.read1(4096):
+            chunks.append(chunk.decode(errors="replace"))
+
+    reader = threading.Thread(target=read, daemon=True)
+    reader.start()
+    try:
+        assert wait_for(lambda: "waiting for a browser" in text()), text()
+        assert "trial 1" not in text()  # Nothing ran before a browser came.
+        url = re.search(r"Meshcat: (http://\S+)", text()).group(1)
+        with connect(url.replace("http://", "ws://"), open_timeout=60):
+            assert wait_for(lambda: "stays in Meshcat" in text()), text()
+        assert "trial 1" in text() and process.poll() is None  # Still there, holding the scene.
+        os.killpg(process.pid, signal.SIGINT)
+        assert process.wait(timeout=120) == 0, text()
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+    reader.join(timeout=10)
+    assert "Traceback" not in text()
+
+
+def wait_for(condition, timeout_s=RUNNING_LINE_TIMEOUT_S):
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def _one_cube_scenario(tmp_path):
+    """A task of one cube (one trial): the quickest whole run."""
+    path = tmp_path / "one_cube.yaml"
+    path.write_text("cubes: {cubes: [{name: red, rgba: [0.85, 0.10, 0.10, 1.0]}]}\n")
+    return path
