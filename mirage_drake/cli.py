@@ -136,16 +136,22 @@ def _replay_to_html(meshcat, html: Path | None):
             _write_html(meshcat, html)
 
 
-def _run_in_real_time(simulator, duration) -> None:
-    """Advances in real time until ``duration`` simulated seconds (or forever) or Ctrl-C."""
+def _run_in_real_time(simulator, duration, status=None) -> None:
+    """Advances in real time until ``duration`` simulated seconds (or forever) or Ctrl-C,
+    updating ``status`` (a TeleopStatusLine) as it goes."""
     simulator.set_target_realtime_rate(1.0)
     context = simulator.get_context()
     end = duration if duration is not None else float("inf")
     try:
         while context.get_time() < end:
-            simulator.AdvanceTo(min(end, context.get_time() + 0.1))
+            simulator.AdvanceTo(min(end, context.get_time() + 0.05))
+            if status is not None:
+                status.Update(context)
     except KeyboardInterrupt:
         IgnoreFurtherInterrupts()
+    finally:
+        if status is not None:
+            status.Finish()
 
 
 def _make_operator_source(args, scenario, meshcat, closing: contextlib.ExitStack):
@@ -210,6 +216,7 @@ def _add_source_arguments(parser: argparse.ArgumentParser) -> None:
 def _cmd_teleop(args) -> int:
     from pydrake.systems.analysis import Simulator
 
+    from mirage_drake.status_line import TeleopStatusLine
     from mirage_drake.teleop import MakeTeleopDiagram
 
     scenario = _load_scenario(args)
@@ -223,7 +230,7 @@ def _cmd_teleop(args) -> int:
         print(f"Meshcat: {meshcat.web_url()}  (condition {args.condition}; Ctrl-C to stop)")
         sys.stdout.flush()
         with _replay_to_html(meshcat, args.html):
-            _run_in_real_time(simulator, args.duration)
+            _run_in_real_time(simulator, args.duration, TeleopStatusLine(diagram))
     return 0
 
 

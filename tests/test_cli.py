@@ -44,8 +44,44 @@ def test_console_script_and_module_entry_points_exist():
 def test_teleop_command_starts_meshcat_and_lists_the_keys(capsys):
     """`mirage teleop` prints the URL and the key map, then runs the diagram."""
     assert main(["teleop", "--condition", "va", "--duration", "0.2"]) == 0
-    out = capsys.readouterr().out
+    captured = capsys.readouterr()
+    out = captured.out
     assert "http://" in out and "G: grip (clutch) on/off" in out and "Space: grasp" in out
+    # The status line (a line a second when stderr is not a terminal).
+    status = [line for line in captured.err.splitlines() if line.startswith("t ")]
+    assert status, captured.err
+    assert all(field in status[0] for field in ("clutch on", "direct", "TCP (", "target -",
+                                                "IK ok", "input age", "RTF"))
+
+
+def test_the_status_line_rewrites_itself_on_a_terminal():
+    """On a terminal the line is redrawn in place (carriage return), then ended."""
+    import io
+
+    from pydrake.systems.analysis import Simulator
+
+    from mirage_drake.operator_input import OperatorInput
+    from mirage_drake.scenario import LoadScenario
+    from mirage_drake.status_line import TeleopStatusLine
+    from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
+    from mirage_drake.teleop import MakeTeleopDiagram
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    diagram = MakeTeleopDiagram(LoadScenario(), source=ScriptedOperatorSource(
+        lambda t: OperatorInput(controller_position=[0, 1.2, 0.3], grip=False)))
+    simulator = Simulator(diagram)
+    terminal = Terminal()
+    line = TeleopStatusLine(diagram, stream=terminal, period_s=0.0)
+    for _ in range(3):
+        simulator.AdvanceTo(simulator.get_context().get_time() + 0.05)
+        line.Update(simulator.get_context())
+    line.Finish()
+    text = terminal.getvalue()
+    assert text.count("\r") == 3 and text.endswith("\n") and text.count("\n") == 1
+    assert "clutch off" in text
 
 
 def test_help_does_not_import_torch():

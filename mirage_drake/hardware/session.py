@@ -20,6 +20,7 @@ from mirage_drake.errors import HardwareError
 from mirage_drake.hardware.station import MakeHardwareStation
 from mirage_drake.interrupts import IgnoreFurtherInterrupts
 from mirage_drake.scenario import Scenario
+from mirage_drake.status_line import TeleopStatusLine
 from mirage_drake.teleop import MakeTeleopDiagram
 
 __all__ = ["RunHardwareSession", "STEP"]
@@ -68,11 +69,14 @@ def RunHardwareSession(scenario: Scenario, meshcat: Meshcat | None,
             say(f"Meshcat: {meshcat.web_url()}")
         end = float("inf") if duration is None else duration
         last = None
+        line = TeleopStatusLine(diagram, extra=lambda context: "arm " + driver.GetStatus(
+            driver.GetMyContextFromRoot(context)).mode)
         while root.get_time() < end:
             simulator.AdvanceTo(min(end, root.get_time() + STEP))
             status = driver.GetStatus(driver_context)
             if (status.mode, status.message) != last:
                 last = (status.mode, status.message)
+                line.Finish()
                 say(f"[{root.get_time():8.2f} s] arm {status.mode}: {status.message}")
                 if status.mode == "fault":
                     say("clear the cause (pendant), then type r + Enter to re-arm")
@@ -81,9 +85,11 @@ def RunHardwareSession(scenario: Scenario, meshcat: Meshcat | None,
                     driver.Rearm(driver_context)
                 except HardwareError as e:
                     say(f"re-arm refused: {e}")
+            line.Update(root)
+        line.Finish()
     except KeyboardInterrupt:
         IgnoreFurtherInterrupts()  # The arm is stopped below, whatever is pressed now.
-        say("stopping (Ctrl-C)")
+        say("\nstopping (Ctrl-C)")
     finally:
         driver.Stop()
         if station.HasSubsystemNamed("gripper_driver"):
