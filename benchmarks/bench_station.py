@@ -170,18 +170,22 @@ class GraspOutcome:
 
 
 GRASP_HEIGHT = 0.013  # m, the pinch point above the table (teleop.grasp.grasp_height).
+# The fingers slide along the gripper base's y axis; the TCP frame has the base's orientation.
+FINGER_CLOSING_AXIS_TCP = np.array([0.0, 1.0, 0.0])
 GRASP_OFFSET = 0.005  # m, the largest horizontal offset of the grasp from the cube's centre.
 # s: settle, align above the cube, descend, close, lift 10 cm, hold.
 GRASP_SEGMENTS = (0.5, 2.0, 1.5, 1.0, 1.5, 1.5)
 
 
-def seeded_grasp(scenario_text: str, seed: int) -> GraspOutcome:
+def seeded_grasp(scenario_text: str, seed: int,
+                 offset: tuple[float, float] | None = None) -> GraspOutcome:
     """A vertical grasp as the teleoperation's supervised grasp makes it, through the ports.
 
     The seed places the cubes and picks the cube (seed mod 4) and an offset of up to 5 mm from
     its centre. The gripper keeps its starting orientation (it does not turn to the cube's
     yaw, which is random in +-45 deg, as in the task), goes above the target, descends to the
-    grasp height, closes, lifts 10 cm and holds 1.5 s.
+    grasp height, closes, lifts 10 cm and holds 1.5 s. ``offset`` (m: across the pads, along
+    the closing axis) replaces the random one.
     """
     scenario = LoadScenario(data=f"seed: {seed}\n{scenario_text}")
     builder = DiagramBuilder()
@@ -196,6 +200,10 @@ def seeded_grasp(scenario_text: str, seed: int) -> GraspOutcome:
 
     q0 = np.asarray(scenario.arm.initial_positions, dtype=float)
     R = (RigidTransform(ur5e_forward_kinematics(q0)) @ X_FLANGE_TCP).rotation()
+    if offset is not None:
+        closing = R.matrix() @ FINGER_CLOSING_AXIS_TCP  # Horizontal: the TCP points down.
+        across = np.cross([0.0, 0.0, 1.0], closing)
+        xy = p_cube[:2] + offset[0] * across[:2] + offset[1] * closing[:2]
     above, grasp, lifted = (RigidTransform(R, [*xy, GRASP_HEIGHT + dz]) for dz in (0.1, 0, 0.1))
     q_above = plan_joint_path([above], q0)
     q_grasp = plan_joint_path([grasp], q_above[-1])

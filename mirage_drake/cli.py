@@ -22,6 +22,9 @@ def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _add_meshcat_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, help="Meshcat port (default: first free from 7000)")
+    parser.add_argument("--contact-forces", action="store_true",
+                        help="draw contact forces as arrows in Meshcat (the simulated station; "
+                        "visualization.show_contact_forces)")
     parser.add_argument("--html", type=Path,
                         help="write a self-contained HTML replay of the run to this file")
 
@@ -32,6 +35,8 @@ def _load_scenario(args):
     scenario = LoadScenario(filename=args.scenario) if args.scenario else LoadScenario()
     if args.seed is not None:
         scenario.seed = args.seed
+    if getattr(args, "contact_forces", False):
+        scenario.visualization.show_contact_forces = True
     return scenario
 
 

@@ -103,7 +103,7 @@ class CubesConfig:
 CONTACT_MODELS = ("point", "hydroelastic_with_fallback")
 DISCRETE_CONTACT_APPROXIMATIONS = ("sap", "similar", "lagged", "tamsi")
 COLLISION_FILTERS = ("none", "arm_self", "task")
-PAD_GEOMETRIES = ("box", "spheres")
+PAD_GEOMETRIES = ("box", "spheres", "sphere_grid")  # See models/robotiq_2f85.py.
 CUBE_GEOMETRIES = ("box", "corners")
 HYDROELASTIC_PARTS = ("pads", "housing", "table", "floor", "cubes")
 
@@ -144,7 +144,9 @@ class PhysicsConfig:
     collision_filter: str = "task"
     # The finger pads' collision shape: box (one 22 x 8 x 37.5 mm box per pad: one contact
     # point under point contact, so nothing resists the cube turning about the grip axis) or
-    # spheres (a 2 x 3 grid of 4 mm spheres on each pad face: up to six points per pad).
+    # spheres (a 2 x 3 grid of 4 mm spheres on each pad face: up to six points per pad; it
+    # covers less than half the pad's face, see benchmarks/bench_grasp_offsets.py) or
+    # sphere_grid (3 x 3 spheres of 2 mm reaching the pad's edges: the whole face).
     pad_geometry: str = "spheres"
     # The cubes' collision shape: box (one box against everything) or corners (the box for the
     # gripper and the other cubes; against the table and the floor, a 1 mm sphere in each

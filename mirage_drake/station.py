@@ -336,14 +336,22 @@ def _MakeCamera(config: CameraConfig, scene_graph) -> RgbdSensor:
     )
 
 
-def _AddMeshcat(builder, plant, scene_graph, meshcat, scenario) -> None:
-    vis = scenario.visualization
-    # Meshcat's grid is its floor: put it at the floor, not at the table top (z = 0).
+# N per metre of a contact-force arrow: the 40 N squeeze of a grasp is 10 cm, in view.
+CONTACT_FORCE_NEWTONS_PER_METER = 400.0
+
+
+def ShowOperatorView(meshcat: Meshcat, scenario: Scenario) -> None:
+    """Opens the Meshcat page on the operator's view (from a little behind the eyes, so the
+    whole robot is in view), with Meshcat's grid on the floor rather than the table top."""
     meshcat.SetTransform("/Grid", RigidTransform([0, 0, -scenario.table.height]))
-    # Open the page on the operator's view, a little behind the eyes to see the whole robot.
     eye = np.asarray(scenario.camera.eye_position, dtype=float)
     target = np.asarray(scenario.camera.target_position, dtype=float)
     meshcat.SetCameraPose(eye + 0.4 * (eye - target), target)
+
+
+def _AddMeshcat(builder, plant, scene_graph, meshcat, scenario) -> None:
+    vis = scenario.visualization
+    ShowOperatorView(meshcat, scenario)
     MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
         publish_period=vis.publish_period, role=Role.kIllustration, prefix="illustration"))
     if vis.show_collision_geometry:
@@ -352,4 +360,5 @@ def _AddMeshcat(builder, plant, scene_graph, meshcat, scenario) -> None:
             visible_by_default=False))
     if vis.show_contact_forces:
         ContactVisualizer.AddToBuilder(builder, plant, meshcat, ContactVisualizerParams(
-            publish_period=vis.publish_period, newtons_per_meter=20.0))
+            publish_period=vis.publish_period,
+            newtons_per_meter=CONTACT_FORCE_NEWTONS_PER_METER))

@@ -47,6 +47,7 @@ from mirage_drake.models.ur5e import (
     AddUr5e,
 )
 from mirage_drake.scenario import Scenario, ValidateScenario
+from mirage_drake.station import ShowOperatorView
 from mirage_drake.systems.opencv_camera import OpenCvCamera
 from mirage_drake.systems.robotiq_gripper_driver import RobotiqGripperDriver
 from mirage_drake.systems.ur_rtde_driver import UrRtdeDriver
@@ -212,6 +213,7 @@ def _ShowMeasuredRobot(builder, scenario, meshcat, q_measured, opening, objects)
     MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
         publish_period=scenario.visualization.publish_period, role=Role.kIllustration,
         prefix="illustration"))
+    ShowOperatorView(meshcat, scenario)  # As in the simulation: the operator's view.
     size = scenario.cubes.size
     for cube, position in zip(scenario.cubes.cubes, objects, strict=True):
         path = f"known_objects/{cube.name}"

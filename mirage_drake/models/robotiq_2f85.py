@@ -33,6 +33,7 @@ from pydrake.multibody.tree import (
 from mirage_drake.models.asset_cache import cache_root
 from mirage_drake.models.contact import contact_properties
 from mirage_drake.models.mesh_conversion import convert_stl_to_obj
+from mirage_drake.scenario import PAD_GEOMETRIES
 
 GRIPPER_MAX_OPENING = 0.085  # m, between the pad faces.
 FINGER_TRAVEL = GRIPPER_MAX_OPENING / 2  # m, each finger.
@@ -69,7 +70,16 @@ _PAD_CENTER = np.array([0.0, 0.0493 - 0.0026, 0.11192 + 0.01875])  # m, base fra
 _PAD_SPHERE_RADIUS = 0.004  # m, half the pad thickness.
 _PAD_SPHERE_CENTERS = [(x, -_PAD_BOX_SIZE[1] / 2 + _PAD_SPHERE_RADIUS, z)
                        for x in (-0.007, 0.007) for z in (-0.0135, 0.0, 0.0135)]
-PAD_GEOMETRIES = ("box", "spheres")
+# The 2 x 3 grid above reaches 7 mm of the pad's 11 mm half-width and 13.5 of its 18.75 mm
+# half-length: less than half the pad's area. The full-face grid (3 x 3 smaller spheres, the
+# outer ones flush with the pad's edges) touches what the whole pad face would.
+_PAD_GRID_SPHERE_RADIUS = 0.002  # m
+_PAD_GRID_SPHERE_CENTERS = [
+    (x, -_PAD_BOX_SIZE[1] / 2 + _PAD_GRID_SPHERE_RADIUS, z)
+    for x in (-(_PAD_BOX_SIZE[0] / 2 - _PAD_GRID_SPHERE_RADIUS), 0.0,
+              _PAD_BOX_SIZE[0] / 2 - _PAD_GRID_SPHERE_RADIUS)
+    for z in (-(_PAD_BOX_SIZE[2] / 2 - _PAD_GRID_SPHERE_RADIUS), 0.0,
+              _PAD_BOX_SIZE[2] / 2 - _PAD_GRID_SPHERE_RADIUS)]
 
 
 @dataclass(frozen=True)
@@ -109,7 +119,8 @@ def AddRobotiq2F85(
         flange_frame: The UR5e tool flange.
         pad_friction: Coulomb friction coefficient of the pads (static = dynamic).
         finger_pd_gains: (kp (N/m), kd (N s/m)) of each finger's PD actuator.
-        pad_geometry: "box" (one box per pad) or "spheres" (a grid of 6 spheres per pad face).
+        pad_geometry: "box" (one box per pad), "spheres" (a grid of 6 spheres per pad face) or
+            "sphere_grid" (9 smaller spheres covering the whole pad face).
         hydroelastic_pads, hydroelastic_housing: Give the pads (boxes only) and the housing
             rigid hydroelastic properties; otherwise they touch through point contact.
     """
@@ -163,9 +174,12 @@ def AddRobotiq2F85(
                                             contact_properties(pad_friction, hydroelastic_pads))
         else:
             # A sphere has no rigid hydroelastic use here: spheres are for point contact.
-            for i, p in enumerate(_PAD_SPHERE_CENTERS):
+            centers, radius = ((_PAD_SPHERE_CENTERS, _PAD_SPHERE_RADIUS)
+                               if pad_geometry == "spheres"
+                               else (_PAD_GRID_SPHERE_CENTERS, _PAD_GRID_SPHERE_RADIUS))
+            for i, p in enumerate(centers):
                 plant.RegisterCollisionGeometry(finger, X_finger_pad @ RigidTransform(p),
-                                                Sphere(_PAD_SPHERE_RADIUS), f"{side}_pad_{i}",
+                                                Sphere(radius), f"{side}_pad_{i}",
                                                 contact_properties(pad_friction, False))
         frame_on_base = plant.AddFrame(
             FixedOffsetFrame(f"{side}_finger_slide", base.body_frame(), X_base_side)
