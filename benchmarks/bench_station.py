@@ -46,7 +46,8 @@ WINDOW = 0.05  # s of simulated time each run advances in its turn.
 # The configuration before issue 12, in today's scenario fields.
 OLD_SETTINGS = {
     "physics": {"contact_model": "hydroelastic_with_fallback", "collision_filter": "none",
-                "pad_geometry": "box", "cube_geometry": "box", "sampled_output_ports": True},
+                "pad_geometry": "box", "cube_geometry": "box", "sampled_output_ports": True,
+                "hydroelastic": ["pads", "housing", "table", "floor", "cubes"]},
     "gripper": {"command_period": 0.002},
     "camera": {"own_scene_graph": False},
 }
@@ -85,15 +86,15 @@ SWEEP = [
     ("  old + point contact, sphere pads, cube corners", scenario_text(
         OLD_SETTINGS, physics={"contact_model": "point", "pad_geometry": "spheres",
                                "cube_geometry": "corners"})),
-    ("new (default): all of the above", NEW),
-    ("  new, hydroelastic as before (boxes)", new_with(physics={
-        "contact_model": "hydroelastic_with_fallback", "pad_geometry": "box",
+    ("  old + hydroelastic only pads and cubes, corners", scenario_text(
+        OLD_SETTINGS, physics={"hydroelastic": ["pads", "cubes"], "cube_geometry": "corners"})),
+    ("new (default): all of the above but point contact", NEW),
+    ("  new, every part hydroelastic as before (boxes)", new_with(physics={
+        "hydroelastic": ["pads", "housing", "table", "floor", "cubes"],
         "cube_geometry": "box"})),
-    ("  new, hydroelastic cubes on the table only", new_with(physics={
-        "contact_model": "hydroelastic_with_fallback", "cube_geometry": "box",
-        "hydroelastic": ["table", "floor", "cubes"]})),
-    ("  new, box pads and box cubes", new_with(physics={
-        "pad_geometry": "box", "cube_geometry": "box"})),
+    ("  new, point contact, sphere pads (the last default)", new_with(physics={
+        "contact_model": "point", "pad_geometry": "spheres"})),
+    ("  new, point contact, box pads", new_with(physics={"contact_model": "point"})),
     ("  new, no collision filter", new_with(physics={"collision_filter": "none"})),
     ("  new, arm self-collision filter only", new_with(physics={"collision_filter": "arm_self"})),
     ("  new, camera in the plant's scene graph", new_with(camera={"own_scene_graph": False})),
@@ -105,7 +106,7 @@ SWEEP = [
         physics={"discrete_contact_approximation": "tamsi"})),
     ("  new, 4 ms step (control at 250 Hz: not allowed)", "time_step: 0.004"),
 ]
-NEW_ROW = 7
+NEW_ROW = 8
 
 
 @dataclass

@@ -112,9 +112,13 @@ HYDROELASTIC_PARTS = ("pads", "housing", "table", "floor", "cubes")
 class PhysicsConfig:
     """The plant's contact physics: which geometries can touch and how contact is computed.
 
-    The default is the fast configuration; the one before issue 12 is
-    ``{contact_model: hydroelastic_with_fallback, collision_filter: none, pad_geometry: box,
-    cube_geometry: box}`` with every part hydroelastic (``OLD_PHYSICS`` in
+    The default: a hydroelastic pressure patch where the pads grip a cube (its torsional
+    friction holds an off-centre grasp as the real silicone pads do; point contact there,
+    with spheres or a box per pad, dropped a third to all of the grasps 15-30 mm off the
+    cube's centre, ``benchmarks/bench_grasp_offsets.py``) and point contact for every other
+    pair (the cubes on the table by their corners, the arm). The configuration before issue 12
+    is ``{contact_model: hydroelastic_with_fallback, collision_filter: none, pad_geometry: box,
+    cube_geometry: box}`` with every part hydroelastic (``OLD_SETTINGS`` in
     ``benchmarks/bench_station.py``).
     """
 
@@ -122,7 +126,7 @@ class PhysicsConfig:
     # hydroelastic_with_fallback (a pressure patch where both geometries are in `hydroelastic`
     # below, one point elsewhere). Drake's pure "hydroelastic" is not offered: the arm's
     # capsules have no hydroelastic representation.
-    contact_model: str = "point"
+    contact_model: str = "hydroelastic_with_fallback"
     # Drake's discrete solver: sap, similar, lagged or tamsi. The plant's PD actuators (arm
     # servo, fingers) need sap, similar or lagged; TAMSI ignores their gains.
     discrete_contact_approximation: str = "sap"
@@ -147,7 +151,7 @@ class PhysicsConfig:
     # spheres (a 2 x 3 grid of 4 mm spheres on each pad face: up to six points per pad; it
     # covers less than half the pad's face, see benchmarks/bench_grasp_offsets.py) or
     # sphere_grid (3 x 3 spheres of 2 mm reaching the pad's edges: the whole face).
-    pad_geometry: str = "spheres"
+    pad_geometry: str = "box"
     # The cubes' collision shape: box (one box against everything) or corners (the box for the
     # gripper and the other cubes; against the table and the floor, a 1 mm sphere in each
     # corner instead). Drake's point contact between boxes is one point at a corner of the
@@ -155,8 +159,7 @@ class PhysicsConfig:
     cube_geometry: str = "corners"
     # The parts with hydroelastic properties (cubes compliant, the rest rigid), among pads,
     # housing, table, floor, cubes; used only by hydroelastic_with_fallback.
-    hydroelastic: list[str] = field(
-        default_factory=lambda: ["pads", "housing", "table", "floor", "cubes"])
+    hydroelastic: list[str] = field(default_factory=lambda: ["pads", "cubes"])
 
 
 @dataclass(kw_only=True)

@@ -19,7 +19,8 @@ from mirage_drake.station import MakeStation
 
 # The configuration before issue 12 (as in benchmarks/bench_station.py).
 OLD = ("physics: {contact_model: hydroelastic_with_fallback, collision_filter: none, "
-       "pad_geometry: box, cube_geometry: box, sampled_output_ports: true}\n"
+       "pad_geometry: box, cube_geometry: box, sampled_output_ports: true, "
+       "hydroelastic: [pads, housing, table, floor, cubes]}\n"
        "gripper: {command_period: 0.002}\ncamera: {own_scene_graph: false}")
 ARM_LINKS = ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link",
              "wrist_3_link")
@@ -94,17 +95,39 @@ def test_old_configuration_is_still_expressible():
     assert len(_candidate_pairs(station)) == 133  # Every pair Drake does not filter itself.
 
 
-def test_new_default_is_point_contact_with_sphere_pads_and_cube_corners():
-    """Point contact, SAP, six spheres per pad, eight corner spheres per cube."""
+def test_new_default_grips_with_a_hydroelastic_patch_and_rests_cubes_on_corner_points():
+    """Hydroelastic only where the pads grip a cube (a box per pad, rigid; the cube's box,
+    compliant); every other pair is point contact: the cube's eight corner spheres on the
+    table, the arm."""
     station = MakeStation(LoadScenario())
     plant = station.GetSubsystemByName("plant")
     inspector = station.GetSubsystemByName("scene_graph").model_inspector()
-    assert plant.get_contact_model().name == "kPoint"
+    assert plant.get_contact_model().name == "kHydroelasticWithFallback"
     assert plant.get_discrete_contact_approximation().name == "kSap"
-    assert len(plant.GetCollisionGeometriesForBody(plant.GetBodyByName("left_finger"))) == 6
-    cube = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("cube_red"))
-    assert len(cube) == 9
-    assert not any(inspector.GetProximityProperties(g).HasGroup("hydroelastic") for g in cube)
+
+    def hydroelastic(body):
+        return [inspector.GetProximityProperties(g).HasGroup("hydroelastic")
+                for g in plant.GetCollisionGeometriesForBody(plant.GetBodyByName(body))]
+
+    assert hydroelastic("left_finger") == [True]  # One box pad.
+    cube = hydroelastic("cube_red")
+    assert len(cube) == 9 and sum(cube) == 1  # The box (for the pads); 8 corner points.
+    assert not any(hydroelastic("table_top")) and not any(hydroelastic("gripper_base"))
+
+
+@pytest.mark.parametrize("offset_mm", [15.0, 25.0])
+def test_an_off_centre_grasp_holds_as_the_pads_overlap_the_cube(offset_mm):
+    """Closing 15 or 25 mm off the cube's centre across the pads (the pads still overlap the
+    cube's face, as in the task's novice grasps): lifted and held. Point contact lost these
+    (seed 0, with sphere pads or box pads)."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_station import seeded_grasp
+
+    outcome = seeded_grasp("", 0, offset=(offset_mm / 1000, 0.0))
+    assert outcome.success and outcome.lift_m > 0.095, outcome
 
 
 def _vertical_grasp(scenario, cube: str):
@@ -161,7 +184,7 @@ def test_new_default_lifts_and_holds_a_cube_the_gripper_meets_at_an_angle(seed, 
     X_cube = plant.EvalBodyPoseInWorld(plant.CreateDefaultContext(),
                                        plant.GetBodyByName(f"cube_{cube}"))
     X_tcp = RigidTransform(ur5e_forward_kinematics(scenario.arm.initial_positions)) @ X_FLANGE_TCP
-    closing = X_tcp.rotation().matrix()[:, 0]  # The fingers close along the TCP's x axis.
+    closing = X_tcp.rotation().matrix()[:, 1]  # The fingers close along the TCP's y axis.
     turn = np.degrees(RollPitchYaw(X_cube.rotation()).yaw_angle()
                       - np.arctan2(closing[1], closing[0]))
     assert 35 < abs((turn + 45) % 90 - 45)  # The pads meet the cube near its edges.

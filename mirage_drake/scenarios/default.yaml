@@ -3,11 +3,12 @@
 # Every field is optional; see mirage_drake/scenario.py for units and ranges.
 seed: 0
 time_step: 0.002            # s (UR e-Series control period, 500 Hz)
-physics:                    # the fast configuration (issue 12); see PhysicsConfig
-  contact_model: point
+physics:                    # see PhysicsConfig and the README's "Models"
+  contact_model: hydroelastic_with_fallback   # a pressure patch where pads grip cubes
+  hydroelastic: [pads, cubes]                 # ... and one point for every other pair
   discrete_contact_approximation: sap
   collision_filter: task    # no arm self-collision; shoulder and upper arm touch nothing
-  pad_geometry: spheres     # 6 spheres per pad face
+  pad_geometry: box         # one box per pad: its whole face grips
   cube_geometry: corners    # a 1 mm sphere in each corner meets the table and the floor
 arm:
   initial_positions: [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]   # rad
