@@ -18,10 +18,13 @@ import argparse
 from bench_station import NEW, OLD, new_with, seeded_grasp
 
 CONFIGURATIONS = [
-    ("old: hydroelastic box pads", OLD),
-    ("new (default): point contact, sphere pads", NEW),
-    ("  new, box pads", new_with(physics={"pad_geometry": "box"})),
-    ("  new, full-face sphere grid", new_with(physics={"pad_geometry": "sphere_grid"})),
+    ("old: every part hydroelastic, box pads", OLD),
+    ("new (default): hydroelastic pads and cubes", NEW),
+    ("  new, point contact, sphere pads (last default)",
+     new_with(physics={"contact_model": "point", "pad_geometry": "spheres"})),
+    ("  new, point contact, box pads", new_with(physics={"contact_model": "point"})),
+    ("  new, point contact, full-face sphere grid",
+     new_with(physics={"contact_model": "point", "pad_geometry": "sphere_grid"})),
 ]
 
 
