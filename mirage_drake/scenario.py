@@ -43,9 +43,8 @@ class GripperConfig:
     kp: float = 2000.0  # N/m, each finger's PD position gain.
     kd: float = 50.0  # N s/m, each finger's PD damping.
     # s, how often the simulated gripper samples gripper.command, >= time_step. The default is
-    # the control step: sampled every 10 ms (as the hardware driver polls the real gripper),
-    # the simulated novice's task grasps failed far more often (participant 1's baseline block:
-    # 4 of 4 at 2 ms, 3 of 6 at 10 ms; not yet understood, see README "Models").
+    # the control step (the hardware driver polls the real gripper every 10 ms; at 10 ms a
+    # study participant's task grasps failed more often in an A/B, see the README's Models).
     command_period: float = 0.002
 
 
