@@ -289,14 +289,23 @@ class UrRtdeDriver(LeafSystem):
         if not self._linked:
             return
         self._linked = False  # ur-rtde calls on a disconnected interface can block for good.
-        _Call(self._control.disconnect)
-        _Call(self._receive.disconnect)
+        # ur-rtde's disconnect on an interface whose link is already down crashed the process
+        # (a segfault in its socket code): only a link still up is closed.
+        for interface in (self._control, self._receive):
+            if _Call(interface.isConnected):
+                _Call(interface.disconnect)
 
     def _StopCause(self) -> str | None:
         """"protective stop", "emergency stop", or None, from the robot's safety status."""
         return _StopCauseOf(int(self._receive.getSafetyStatusBits()))
 
     def _Send(self, status: UrDriverStatus, target: np.ndarray) -> UrDriverStatus:
+        # A servoJ on a control link that has dropped makes ur-rtde reconnect inside the call,
+        # which crashed the process (a segfault in its socket code, seen against the emulator
+        # on a loaded machine): a link it already knows to be down is a fault, not a send.
+        if not _Call(self._control.isConnected):
+            self._Disconnect()
+            return self._Fault(status, "lost the connection to the robot (RTDE control)")
         # servoJ's speed and acceleration are unused by the controller in servo mode.
         ok = _Call(self._control.servoJ, target.tolist(), 0.0, 0.0, self._period,
                    self._lookahead, self._gain)
