@@ -64,3 +64,13 @@ def test_the_command_exits_1_on_drift_and_refuses_a_folder_that_is_no_study(tmp_
     assert "study.json" in capsys.readouterr().err
     with pytest.raises(StudyError, match="participants 1 to 16"):
         CheckStudyFolder(STUDY, participant=17)
+
+
+def test_a_missing_value_matches_only_a_missing_value():
+    """A CSV's empty cell (no successful grasp: no distance per success) equals today's None or
+    NaN, and nothing else."""
+    from mirage_drake.study.reproduce import _Same
+
+    assert _Same("", None) and _Same("", float("nan")) and _Same("nan", None)
+    assert not _Same("", 0.0) and not _Same("1.5", None)
+    assert _Same("1.5", 1.5) and not _Same("1.5", 1.6)

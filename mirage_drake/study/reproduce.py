@@ -49,7 +49,18 @@ class Difference:
     today: object
 
 
+def _Missing(value) -> bool:
+    """No value: an empty CSV cell, None, or NaN (e.g. distance per success without one)."""
+    if value is None:
+        return True
+    if isinstance(value, str):
+        return value.strip() in ("", "nan", "NaN")
+    return isinstance(value, float) and math.isnan(value)
+
+
 def _Same(committed, today) -> bool:
+    if _Missing(committed) or _Missing(today):
+        return _Missing(committed) and _Missing(today)
     try:
         a, b = float(committed), float(today)
     except (TypeError, ValueError):
