@@ -13,7 +13,10 @@ from typing import TextIO
 
 import numpy as np
 
-IK_STATUS_NAMES = {0: "ok", 1: "unreachable", 2: "branch jump refused"}
+from mirage_drake.systems.ur_analytic_ik import IK_BRANCH_JUMP, IK_OK, IK_UNREACHABLE
+
+IK_STATUS_NAMES = {IK_OK: "ok", IK_UNREACHABLE: "unreachable",
+                   IK_BRANCH_JUMP: "branch jump refused"}
 
 
 class TeleopStatusLine:
