@@ -359,6 +359,17 @@ def _cmd_recover(args) -> int:
     return 0
 
 
+def _cmd_export(args) -> int:
+    from mirage_drake.lerobot_export import export_lerobot_dataset
+
+    summary = export_lerobot_dataset(
+        args.recordings, args.lerobot, fps=args.fps, video_codec=args.vcodec,
+        overwrite=args.overwrite, progress=lambda line: print(line, file=sys.stderr))
+    print(f"mirage export: wrote {summary.output} (LeRobotDataset v3.0): {summary.episodes} "
+          f"episodes, {summary.frames} frames at {summary.fps} fps, {len(summary.tasks)} tasks")
+    return 0
+
+
 def _cmd_dataset(args) -> int:
     from mirage_drake.dataset_generation import GenerateDataset
 
@@ -572,6 +583,25 @@ def build_parser() -> argparse.ArgumentParser:
     recover.add_argument("output", type=Path, metavar="OUT.mcap",
                          help="the complete copy to write (not IN.mcap)")
     recover.set_defaults(run=_cmd_recover)
+
+    from mirage_drake import lerobot_export
+
+    export = commands.add_parser(
+        "export", help="recordings as a LeRobot dataset (v3.0), one episode per grasp attempt")
+    export.add_argument("--lerobot", type=Path, required=True, metavar="DIR",
+                        help="the LeRobot dataset folder to write (new or empty)")
+    export.add_argument("recordings", type=Path, nargs="+", metavar="RUN.mcap",
+                        help="mirage sim --record files; each complete grasp attempt (prompt "
+                        "to judged outcome) is one episode, its task 'grasp the red cube'")
+    export.add_argument("--fps", type=int, default=lerobot_export.DEFAULT_FPS,
+                        help=f"frames per second (1 to {lerobot_export.MAX_FPS}); each value is "
+                        "the latest message at or before its frame")
+    export.add_argument("--vcodec", choices=lerobot_export.VIDEO_CODECS,
+                        default=lerobot_export.DEFAULT_VIDEO_CODEC,
+                        help="video codec of the operator-view mp4 (libsvtav1: LeRobot's own)")
+    export.add_argument("--overwrite", action="store_true",
+                        help="replace the LeRobot dataset already in DIR")
+    export.set_defaults(run=_cmd_export)
 
     dataset = commands.add_parser("dataset", help="MMIPN samples from the simulated operator")
     dataset.add_argument("--subjects", type=int, default=3, help="operator participants")
