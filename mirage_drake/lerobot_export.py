@@ -37,6 +37,7 @@ import math
 import os
 import shutil
 import sys
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -352,7 +353,8 @@ class _Stats:
     @staticmethod
     def vector(values: np.ndarray) -> dict:
         values = np.asarray(values, dtype=float).reshape(len(values), -1)
-        with np.errstate(all="ignore"), _quiet_nan_warnings():
+        with warnings.catch_warnings():  # An all-NaN column (gaze never tracked) is NaN.
+            warnings.simplefilter("ignore", RuntimeWarning)
             stats = {"min": np.nanmin(values, axis=0), "max": np.nanmax(values, axis=0),
                      "mean": np.nanmean(values, axis=0), "std": np.nanstd(values, axis=0),
                      "count": np.array([len(values)])}
@@ -382,18 +384,6 @@ class _Stats:
         stats = {k: v.reshape(3, 1, 1) for k, v in stats.items()}
         stats["count"] = np.array([frames])
         return stats
-
-
-class _quiet_nan_warnings:
-    def __enter__(self):
-        import warnings
-
-        self._catch = warnings.catch_warnings()
-        self._catch.__enter__()
-        warnings.simplefilter("ignore", RuntimeWarning)
-
-    def __exit__(self, *exc_info):
-        self._catch.__exit__(*exc_info)
 
 
 def _json_ready(stats: dict) -> dict:
@@ -471,119 +461,143 @@ def video_info(path: str | Path) -> dict:
         }
 
 
+class _Recording:
+    """One recording's topics as arrays, its attempts and its operator views."""
+
+    def __init__(self, recording):
+        _require_topics(recording, REQUIRED_TOPICS)
+        self.path = recording.path
+        self.episodes = attempt_episodes(recording)
+        self.image_shape = (*_camera_size(recording), 3)
+        self._series = {
+            "/robot/joint_positions": _series(recording, "/robot/joint_positions", _vector_row),
+            "/robot/joint_commands": _series(recording, "/robot/joint_commands", _vector_row),
+            "/gripper/opening": _series(recording, "/gripper/opening", _vector_row),
+            "/robot/tcp_pose": _series(recording, "/robot/tcp_pose", _pose_row),
+            "/operator/input": _series(recording, "/operator/input", _operator_row),
+        }
+        # A run whose attempts all timed out has no view, and so no such topic.
+        self._images = (recording.messages(CAMERA_TOPIC) if CAMERA_TOPIC in recording.topics
+                        else [])
+        self._image_times = np.array([t for t, _ in self._images], dtype=float)
+        self._decoded: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # Image, its histogram.
+        black = np.zeros(self.image_shape, dtype=np.uint8)
+        self._black = (black, _Stats.histogram(black))
+
+    def at(self, topic: str, times: np.ndarray) -> np.ndarray:
+        """The latest values of ``topic`` at or before ``times``, one row per time."""
+        return self._series[topic].at(times, topic, self.path)
+
+    def frames(self, episode: AttemptEpisode, times: np.ndarray) -> dict[str, np.ndarray]:
+        """The episode's FEATURES at ``times`` (float32 arrays, one row per frame)."""
+        q = self.at("/robot/joint_positions", times)
+        g = self.at("/gripper/opening", times)
+        o = self.at("/operator/input", times)
+        _, age = self._views(episode, times)
+        frame = {
+            "observation.state": np.concatenate([q, g], axis=1),
+            "action": self.at("/robot/joint_commands", times),
+            "observation.joint_positions": q,
+            "observation.gripper_opening": g,
+            "observation.tcp_pose": self.at("/robot/tcp_pose", times),
+            "observation.operator.controller_pose": o[:, 0:7],
+            "observation.operator.head_pose": o[:, 7:14],
+            "observation.operator.gaze": o[:, 14:26],
+            "observation.operator.buttons": o[:, 26:28],
+            "observation.operator.tracking_valid": o[:, 28:29],
+            "observation.operator_view_age": age[:, None],
+        }
+        return {key: np.asarray(v, dtype=np.float32) for key, v in frame.items()}
+
+    def write_video(self, episode: AttemptEpisode, times: np.ndarray, video) -> np.ndarray:
+        """Appends the episode's frames to ``video``; returns their (3, 256) histogram."""
+        which, age = self._views(episode, times)
+        histogram = np.zeros((3, 256), dtype=np.int64)
+        for index, shown in zip(which, age >= 0, strict=True):
+            image, image_histogram = self._image(int(index)) if shown else self._black
+            video.write(image)
+            histogram += image_histogram
+        return histogram
+
+    def _views(self, episode: AttemptEpisode, times: np.ndarray):
+        """Per frame: the index of the view shown, and its age (s; -1: black)."""
+        if not len(self._image_times):
+            return np.full(len(times), -1), np.full(len(times), -1.0)
+        which = latest_before(self._image_times, times)
+        shown_time = self._image_times[np.maximum(which, 0)]
+        # Only the episode's own view: an image from before its prompt is not shown.
+        shown = (which >= 0) & (shown_time >= episode.start_time_s - TIME_SLACK_S)
+        return which, np.where(shown, np.maximum(times - shown_time, 0.0), -1.0)
+
+    def _image(self, index: int) -> tuple[np.ndarray, np.ndarray]:
+        from mirage_drake.recording import decode_compressed_image
+
+        if index not in self._decoded:
+            image = decode_compressed_image(self._images[index][1])
+            if image.shape != self.image_shape:
+                raise LeRobotExportError(
+                    f"{self.path}: the view at {self._image_times[index]:.3f} s is "
+                    f"{image.shape[1]}x{image.shape[0]}, not the scenario's "
+                    f"{self.image_shape[1]}x{self.image_shape[0]}.")
+            self._decoded[index] = (image, _Stats.histogram(image))
+        return self._decoded[index]
+
+
 def _write_dataset(paths, root: Path, fps: int, codec: str, read_recording, say,
                    output: Path) -> ExportSummary:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from mirage_drake.recording import decode_compressed_image
-
     tasks: dict[str, int] = {}
     episode_rows: list[dict] = []
-    global_stats: dict[str, list] = {}
+    all_frames: dict[str, list] = {}
     video_histogram = np.zeros((3, 256), dtype=np.int64)
-    video_frames = 0
-    total_frames = 0
-    image_shape = None
+    total_frames = files = 0
+    image_shape = video_path = None
     cut = []
-    video_path = None
-    for file_number, path in enumerate(paths):
+    for path in paths:
         recording = read_recording(path)
         if recording.truncated:
             cut.append(path)
             print(f"mirage export: warning: {path} was cut ({recording.error}); its complete "
                   "attempts are exported.", file=sys.stderr)
-        _require_topics(recording, REQUIRED_TOPICS)
-        episodes = attempt_episodes(recording)
-        if not episodes:
+        source = _Recording(recording)
+        if not source.episodes:
             say(f"{path}: no complete attempt, skipped")
             continue
-        height, width = _camera_size(recording)
-        if image_shape is None:
-            image_shape = (height, width, 3)
-        elif image_shape != (height, width, 3):
+        if image_shape is not None and source.image_shape != image_shape:
             raise LeRobotExportError(
-                f"{path}: its operator's view is {width}x{height}, the recordings before it "
-                f"{image_shape[1]}x{image_shape[0]}; one dataset has one camera size. Export "
-                "them into separate datasets.")
-        joints = _series(recording, "/robot/joint_positions", _vector_row)
-        commands = _series(recording, "/robot/joint_commands", _vector_row)
-        gripper = _series(recording, "/gripper/opening", _vector_row)
-        tcp = _series(recording, "/robot/tcp_pose", _pose_row)
-        operator = _series(recording, "/operator/input", _operator_row)
-        images = recording.messages(CAMERA_TOPIC) if CAMERA_TOPIC in recording.topics else []
-        image_times = np.array([t for t, _ in images], dtype=float)
-        black = np.zeros(image_shape, dtype=np.uint8)
-        black_histogram = _Stats.histogram(black)
-        chunk, file_index = divmod(file_number, CHUNKS_SIZE)
+                f"{path}: its operator's view is {source.image_shape[1]}x"
+                f"{source.image_shape[0]}, that of the recordings before it {image_shape[1]}x"
+                f"{image_shape[0]}; one dataset has one camera size. Export them into "
+                "separate datasets.")
+        image_shape = source.image_shape
+        chunk, file_index = divmod(files, CHUNKS_SIZE)
+        files += 1
         video_path = root / VIDEO_PATH.format(video_key=CAMERA_KEY, chunk_index=chunk,
                                               file_index=file_index)
-        video = _VideoFile(video_path, fps, height, width, codec)
+        video = _VideoFile(video_path, fps, image_shape[0], image_shape[1], codec)
         columns: dict[str, list] = {}
-        decoded: dict[int, tuple[np.ndarray, np.ndarray]] = {}  # Image, its histogram.
         file_from = total_frames
-        for episode in episodes:
+        for episode in source.episodes:
             times = frame_times(episode, fps)
             count = len(times)
-            q = joints.at(times, "/robot/joint_positions", path)
-            g = gripper.at(times, "/gripper/opening", path)
-            o = operator.at(times, "/operator/input", path)
-            if len(image_times):
-                which = latest_before(image_times, times)
-                shown_time = image_times[np.maximum(which, 0)]
-                # Only the episode's own view: an image from before its prompt is not shown.
-                in_episode = (which >= 0) & (shown_time >= episode.start_time_s - TIME_SLACK_S)
-                age = np.where(in_episode, np.maximum(times - shown_time, 0.0), -1.0)
-            else:
-                which = np.full(count, -1)
-                in_episode = np.zeros(count, dtype=bool)
-                age = np.full(count, -1.0)
-            histogram = np.zeros((3, 256), dtype=np.int64)
-            video_from = video.frames
-            for k in range(count):
-                if in_episode[k]:
-                    index = int(which[k])
-                    if index not in decoded:
-                        image = decode_compressed_image(images[index][1])
-                        if image.shape != image_shape:
-                            raise LeRobotExportError(
-                                f"{path}: the image at {image_times[index]:.3f} s is "
-                                f"{image.shape[1]}x{image.shape[0]}, not the scenario's "
-                                f"{width}x{height}.")
-                        decoded[index] = (image, _Stats.histogram(image))
-                    image, image_histogram = decoded[index]
-                else:
-                    image, image_histogram = black, black_histogram
-                video.write(image)
-                histogram += image_histogram
             task_index = tasks.setdefault(episode.task, len(tasks))
             episode_index = len(episode_rows)
-            frame = {
-                "observation.state": np.concatenate([q, g], axis=1),
-                "action": commands.at(times, "/robot/joint_commands", path),
-                "observation.joint_positions": q,
-                "observation.gripper_opening": g,
-                "observation.tcp_pose": tcp.at(times, "/robot/tcp_pose", path),
-                "observation.operator.controller_pose": o[:, [0, 1, 2, 3, 4, 5, 6]],
-                "observation.operator.head_pose": o[:, 7:14],
-                "observation.operator.gaze": o[:, 14:26],
-                "observation.operator.buttons": o[:, 26:28],
-                "observation.operator.tracking_valid": o[:, 28:29],
-                "observation.operator_view_age": age[:, None],
-            }
-            frame = {key: np.asarray(v, dtype=np.float32) for key, v in frame.items()}
+            frame = source.frames(episode, times)
             frame["timestamp"] = (np.arange(count) / fps).astype(np.float32)
             frame["frame_index"] = np.arange(count, dtype=np.int64)
             frame["episode_index"] = np.full(count, episode_index, dtype=np.int64)
             frame["index"] = np.arange(total_frames, total_frames + count, dtype=np.int64)
             frame["task_index"] = np.full(count, task_index, dtype=np.int64)
+            video_from = video.frames
+            histogram = source.write_video(episode, times, video)
+            video_histogram += histogram
             stats = {key: _Stats.vector(v) for key, v in frame.items()}
             stats[CAMERA_KEY] = _Stats.video(histogram, count)
-            video_histogram += histogram
-            video_frames += count
             for key, values in frame.items():
                 columns.setdefault(key, []).append(values)
-                global_stats.setdefault(key, []).append(values)
+                all_frames.setdefault(key, []).append(values)
             episode_rows.append({
                 "episode_index": episode_index,
                 "tasks": [episode.task],
@@ -614,12 +628,11 @@ def _write_dataset(paths, root: Path, fps: int, codec: str, read_recording, say,
         data_path = root / DATA_PATH.format(chunk_index=chunk, file_index=file_index)
         data_path.parent.mkdir(parents=True, exist_ok=True)
         pq.write_table(_frame_table(columns), data_path, compression="snappy")
-        say(f"{path}: {len(episodes)} episodes, {total_frames - file_from} frames")
+        say(f"{path}: {len(source.episodes)} episodes, {total_frames - file_from} frames")
     if not episode_rows:
         raise LeRobotExportError(
             "No recording holds a complete attempt (an attempt event in /task/events): "
             "nothing to export. Record at least one grasp attempt.")
-    features = _feature_schema(image_shape, video_info(video_path))
     info = {
         "codebase_version": CODEBASE_VERSION,
         "robot_type": ROBOT_TYPE,
@@ -633,17 +646,16 @@ def _write_dataset(paths, root: Path, fps: int, codec: str, read_recording, say,
         "splits": {"train": f"0:{len(episode_rows)}"},
         "data_path": DATA_PATH,
         "video_path": VIDEO_PATH,
-        "features": features,
+        "features": _feature_schema(image_shape, video_info(video_path)),
     }
-    meta = root / "meta"
     episodes_path = root / EPISODES_PATH.format(chunk_index=0, file_index=0)
     episodes_path.parent.mkdir(parents=True, exist_ok=True)
     pq.write_table(pa.Table.from_pylist(episode_rows), episodes_path, compression="snappy")
     _write_tasks(list(tasks), root / TASKS_PATH)
-    stats = {key: _Stats.vector(np.concatenate(parts)) for key, parts in global_stats.items()}
-    stats[CAMERA_KEY] = _Stats.video(video_histogram, video_frames)
-    (meta / "stats.json").write_text(json.dumps(_json_ready(stats), indent=4))
-    (meta / "info.json").write_text(json.dumps(info, indent=4))
+    stats = {key: _Stats.vector(np.concatenate(parts)) for key, parts in all_frames.items()}
+    stats[CAMERA_KEY] = _Stats.video(video_histogram, total_frames)
+    (root / "meta" / "stats.json").write_text(json.dumps(_json_ready(stats), indent=4))
+    (root / "meta" / "info.json").write_text(json.dumps(info, indent=4))
     return ExportSummary(output=output, recordings=paths, episodes=len(episode_rows),
                          frames=total_frames, tasks=tuple(tasks), fps=fps,
                          cut_recordings=tuple(cut))
