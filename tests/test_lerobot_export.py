@@ -275,3 +275,27 @@ def test_lerobots_own_reader_loads_the_dataset(recording, dataset):
         ours = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)][row]
     assert seen["image_mean"] == pytest.approx(ours.mean() / 255, abs=2e-3)
 
+
+
+def test_an_attempt_that_timed_out_is_an_episode_of_black_frames(tmp_path):
+    """A recording whose only attempt timed out has no operator view at all: its episode's
+    video is black throughout and the view's age is -1 on every frame."""
+    from mirage_drake.scenario import LoadScenario
+    from mirage_drake.sim import RunTask
+
+    path, attempts = tmp_path / "timeout.mcap", []
+    RunTask(LoadScenario(), blocks=1, seed=3, record=str(path), max_trial_seconds=0.5,
+            progress=lambda line: attempts.append(line) if "attempt" in line else None,
+            stop_when=lambda: len(attempts) >= 1)
+    assert "timeout" in attempts[0]
+    assert "/camera/operator_view" not in read_recording(path).topics
+    out = tmp_path / "dataset"
+    assert main(["export", "--lerobot", str(out), "--vcodec", "h264", str(path)]) == 0
+    frames = _frames(out)
+    assert len(frames["index"]) == 16  # 0.5 s at 30 fps, both ends included.
+    assert set(frames["observation.operator_view_age"]) == {-1.0}
+    with av.open(str(out / VIDEO)) as container:
+        video = [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+    assert len(video) == 16 and max(int(image.max()) for image in video) <= 8
+    episodes = pq.read_table(out / "meta/episodes/chunk-000/file-000.parquet").to_pydict()
+    assert episodes["mirage_outcome"] == ["timeout"]
