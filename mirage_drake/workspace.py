@@ -55,6 +55,7 @@ class TcpWorkspace:
                  elbow_margin: float = 0.15, shoulder_margin: float = 0.01):
         box = np.asarray(box, dtype=float).reshape(3, 2)
         self._lower, self._upper = box[:, 0].copy(), box[:, 1].copy()
+        self._bounds = tuple(zip(self._lower.tolist(), self._upper.tolist()))
         self._X_TF = X_FT.inverse()
         # The wrist centre (d6 behind the flange along its z) in the TCP frame: p5 = p + R c.
         X_TF = self._X_TF
@@ -69,6 +70,14 @@ class TcpWorkspace:
     def box(self) -> tuple[np.ndarray, np.ndarray]:
         """The box's lower and upper corners (m)."""
         return self._lower.copy(), self._upper.copy()
+
+    def ClipToBox(self, p) -> list[float]:
+        """A TCP position (m) clipped to the box, as a list (NaN stays NaN).
+
+        Scalar Python: for three numbers, numpy's per-call cost is most of the work, and this
+        runs twice per control tick.
+        """
+        return [min(max(v, low), high) for v, (low, high) in zip(p, self._bounds)]
 
     def InBox(self, p: np.ndarray) -> bool:
         """Whether a TCP position lies in the box."""
@@ -113,9 +122,9 @@ class TcpWorkspace:
         it at once. From a pose that is itself out of reach (an arm started stretched), any
         move the IK can solve is allowed, so the arm can come back into the workspace.
         """
-        p_in = X_to.translation()
-        p_to = np.minimum(np.maximum(p_in, self._lower), self._upper)
-        clipped = not np.array_equal(p_to, p_in)
+        p_in = X_to.translation().tolist()
+        p_to = self.ClipToBox(p_in)
+        clipped = p_to != p_in  # NaN is never equal: a non-finite target counts as clipped.
         X_goal = RigidTransform(X_to.rotation(), p_to) if clipped else X_to
         if self.IsReachable(X_goal):
             return X_goal, clipped

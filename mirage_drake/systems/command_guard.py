@@ -51,7 +51,6 @@ class CommandGuard(LeafSystem):
         super().__init__()
         self._workspace = (workspace if isinstance(workspace, TcpWorkspace)
                            else TcpWorkspace(workspace))
-        self._lower, self._upper = self._workspace.box
         self._max_step = max_speed * period
         self._max_turn = max_angular_speed * period
         self._desired_port = self.DeclareAbstractInputPort(
@@ -102,14 +101,16 @@ class CommandGuard(LeafSystem):
     def Limit(self, X_last: RigidTransform, X_in: RigidTransform) -> tuple[RigidTransform, bool]:
         """The guarded target one tick after ``X_last`` toward ``X_in``, and whether a limit
         changed it."""
-        p_in = X_in.translation()
-        p_goal = np.minimum(np.maximum(p_in, self._lower), self._upper)
-        limited = not np.array_equal(p_goal, p_in)
-        p_last = X_last.translation()
-        step = p_goal - p_last
-        norm = math.sqrt(float(step @ step))
+        p_in = X_in.translation().tolist()
+        p_goal = self._workspace.ClipToBox(p_in)
+        limited = p_goal != p_in
+        # Scalar Python for three numbers (numpy's per-call cost would dominate).
+        p_last = X_last.translation().tolist()
+        step = [goal - last for goal, last in zip(p_goal, p_last)]
+        norm = math.sqrt(step[0] * step[0] + step[1] * step[1] + step[2] * step[2])
         if norm > self._max_step:
-            step *= self._max_step / norm
+            scale = self._max_step / norm
+            step = [v * scale for v in step]
             limited = True
         R_last, R_in = X_last.rotation(), X_in.rotation()
         if np.array_equal(R_last.matrix(), R_in.matrix()):
@@ -120,5 +121,6 @@ class CommandGuard(LeafSystem):
                 turn = AngleAxis(self._max_turn, turn.axis())
                 limited = True
             R = R_last @ RotationMatrix(turn.rotation())
-        X_out, clamped = self._workspace.Clamp(X_last, RigidTransform(R, p_last + step))
+        p_next = [last + v for last, v in zip(p_last, step)]
+        X_out, clamped = self._workspace.Clamp(X_last, RigidTransform(R, p_next))
         return X_out, limited or clamped

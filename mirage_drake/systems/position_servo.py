@@ -64,11 +64,15 @@ class PositionServo(LeafSystem):
         if initial_position is None:
             initial_position = (self._lower + self._upper) / 2  # Replaced at initialization.
             self._measured_port = self.DeclareVectorInputPort("position_measured", n)
-            self.DeclareInitializationDiscreteUpdateEvent(self._Initialize)
+            self.DeclareInitializationUnrestrictedUpdateEvent(self._Initialize)
         initial = np.clip(np.asarray(initial_position, dtype=float), self._lower, self._upper)
         # State: [servo target (n), previous servo target (n), rejected count (1)].
         self._state = self.DeclareDiscreteState(np.concatenate([initial, initial, [0.0]]))
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
+        # An unrestricted update, as every System of the control chain: all of them then
+        # update from the same context in one pass, so each output feeding through the chain
+        # is computed once per tick (a discrete update would run after the unrestricted ones
+        # and make them compute their outputs again from the new state).
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
         self.DeclareVectorOutputPort("state_desired", 2 * n, self._CalcStateDesired,
                                      prerequisites_of_calc={self.xd_ticket()})
         self.DeclareVectorOutputPort("commands_rejected", 1, self._CalcRejected,
@@ -82,12 +86,12 @@ class PositionServo(LeafSystem):
         values[: 2 * self._n] = np.concatenate([position, position])
         state.set_value(values)
 
-    def _Initialize(self, context, discrete_state) -> None:
+    def _Initialize(self, context, state) -> None:
         q = self._measured_port.Eval(context)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(
+        state.get_mutable_discrete_state(self._state).SetFromVector(
             np.concatenate([q, q, [0.0]]))
 
-    def _Update(self, context, discrete_state) -> None:
+    def _Update(self, context, state) -> None:
         x = context.get_discrete_state(self._state).get_value()
         n = self._n
         target = x[:n]
@@ -99,7 +103,7 @@ class PositionServo(LeafSystem):
         else:
             new[2 * n] += 1  # Ignored and counted; the target holds.
         new[n:2 * n] = target
-        discrete_state.get_mutable_vector(self._state).set_value(new)
+        state.get_mutable_discrete_state(self._state).set_value(new)
 
     def _CalcStateDesired(self, context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()

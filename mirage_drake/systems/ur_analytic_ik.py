@@ -45,8 +45,9 @@ class UrAnalyticIK(LeafSystem):
             "X_RT_desired", AbstractValue.Make(RigidTransform()))
         self._measured_port = self.DeclareVectorInputPort("position_measured", 6)
         self._state = self.DeclareDiscreteState(8)  # [q (6), status, failures]
-        self.DeclareInitializationDiscreteUpdateEvent(self._Initialize)
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
+        # Unrestricted, as every System of the chain (see PositionServo): one pass per tick.
+        self.DeclareInitializationUnrestrictedUpdateEvent(self._Initialize)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
         # [q, status, failures] after this tick, solved once per tick for outputs and update.
         self._next = self.DeclareCacheEntry(
             "the IK state after this tick", ValueProducer(
@@ -64,13 +65,13 @@ class UrAnalyticIK(LeafSystem):
             "failures", 1, lambda c, o: o.SetAtIndex(0, self._next.Eval(c)[7]),
             prerequisites_of_calc=deps)
 
-    def _Initialize(self, context, discrete_state) -> None:
+    def _Initialize(self, context, state) -> None:
         q = self._measured_port.Eval(context)
-        discrete_state.get_mutable_vector(self._state).SetFromVector(
+        state.get_mutable_discrete_state(self._state).SetFromVector(
             np.concatenate([q, [IK_OK, 0.0]]))
 
-    def _Update(self, context, discrete_state) -> None:
-        discrete_state.get_mutable_vector(self._state).SetFromVector(self._next.Eval(context))
+    def _Update(self, context, state) -> None:
+        state.get_mutable_discrete_state(self._state).SetFromVector(self._next.Eval(context))
 
     def _Next(self, context) -> np.ndarray:
         """[q, status, failures] after this tick (a pure function of the state and input)."""

@@ -21,13 +21,17 @@ def attraction_force(p_robot: np.ndarray, p_objects: np.ndarray, gain: float,
     linearly to zero at the object, F_i = k_i (P_oi - P_r) / min_distance^2, which meets the
     1/r law at r = min_distance, never exceeds k_i / min_distance, and does not chatter.
     """
-    p_objects = np.asarray(p_objects, dtype=float).reshape(-1, 3)
-    if p_objects.size == 0:
-        return np.zeros(3)
-    d = p_objects - np.asarray(p_robot, dtype=float)
-    r = np.linalg.norm(d, axis=1)
-    scale = gain / np.maximum(r, min_distance) ** 2
-    return (scale[:, None] * d).sum(axis=0)
+    # Scalar Python, not numpy: with a handful of objects, numpy's per-call cost is most of it.
+    px, py, pz = (float(v) for v in np.ravel(p_robot))
+    fx = fy = fz = 0.0
+    for ox, oy, oz in np.asarray(p_objects, dtype=float).reshape(-1, 3).tolist():
+        dx, dy, dz = ox - px, oy - py, oz - pz
+        r = max(math.sqrt(dx * dx + dy * dy + dz * dz), min_distance)
+        scale = gain / (r * r)
+        fx += scale * dx
+        fy += scale * dy
+        fz += scale * dz
+    return np.array([fx, fy, fz])
 
 
 def backward_euler_matrices(mass: float, damping: float, stiffness: float, dt: float):
@@ -81,7 +85,8 @@ class VirtualAdmittance(LeafSystem):
         self._suspended_port = self.DeclareVectorInputPort("suspended", 1)
         self._clutch_port = self.DeclareVectorInputPort("clutch_engaged", 1)
         self._state = self.DeclareDiscreteState(6)  # [e (3), e' (3)]
-        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._Update)
+        # Unrestricted, as every System of the chain (see PositionServo): one pass per tick.
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
         self.DeclareAbstractOutputPort(
             "X_RT_commanded", lambda: AbstractValue.Make(RigidTransform()), self._CalcCommanded)
         self.DeclareVectorOutputPort("force", 3, self._CalcForce)
@@ -90,27 +95,24 @@ class VirtualAdmittance(LeafSystem):
                                                       .get_value()[:3]),
             prerequisites_of_calc={self.xd_ticket()})
 
-    def _objects(self, context) -> np.ndarray:
-        return np.asarray(self._objects_port.Eval(context), dtype=float)
-
     def _force(self, context, e: np.ndarray) -> np.ndarray:
         p_d = self._desired_port.Eval(context).translation()
-        objects = self._objects(context).reshape(-1, 3)
-        finite = np.isfinite(objects).all(axis=1)
-        if not finite.all():
-            objects = objects[finite]
+        objects = self._objects_port.Eval(context)
+        if not np.isfinite(objects).all():  # A lost object pulls nothing.
+            objects = np.asarray(objects, dtype=float).reshape(-1, 3)
+            objects = objects[np.isfinite(objects).all(axis=1)]
         return attraction_force(p_d + e, objects, self._gain, self._min_distance)
 
-    def _Update(self, context, discrete_state) -> None:
+    def _Update(self, context, state) -> None:
         x = context.get_discrete_state(self._state).get_value()
         if self._suspended_port.Eval(context)[0] > 0.5:
-            discrete_state.get_mutable_vector(self._state).SetZero()
+            state.get_mutable_discrete_state(self._state).SetZero()
             return
         e = x[:3]
         clutch = self._clutch_port
         if clutch.HasValue(context) and clutch.Eval(context)[0] < 0.5:
             # The operator is not driving: the pull holds still where it is.
-            discrete_state.get_mutable_vector(self._state).SetFromVector(
+            state.get_mutable_discrete_state(self._state).SetFromVector(
                 np.concatenate([e, np.zeros(3)]))
             return
         F = self._force(context, e)
@@ -123,7 +125,7 @@ class VirtualAdmittance(LeafSystem):
             e_next *= self._max_offset / norm
             u = e_next / self._max_offset
             e_dot_next -= max(0.0, float(e_dot_next @ u)) * u
-        discrete_state.get_mutable_vector(self._state).SetFromVector(x_next)
+        state.get_mutable_discrete_state(self._state).SetFromVector(x_next)
 
     def _CalcCommanded(self, context, output) -> None:
         X_d = self._desired_port.Eval(context)
