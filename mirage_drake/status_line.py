@@ -2,7 +2,9 @@
 hardware``): clutch, mode, TCP, grasp target, IK status, input age and the real-time factor.
 
 On a terminal the line is rewritten in place about 5 times a second; written to a file or a
-pipe it becomes one line per second (a log to read later).
+pipe it becomes one line per second (a log to read later). With a ``board`` the same state,
+the prompt first, is also drawn in the Meshcat scene (``MeshcatStatusBoard``) about 5 times a
+second, from the same wall-clock loop: never from a control tick.
 """
 
 from __future__ import annotations
@@ -28,10 +30,17 @@ class TeleopStatusLine:
         stream: Where to write (default: stderr).
         period_s: Wall seconds between lines on a terminal; 1 s otherwise.
         extra: Returns more text for the line (the hardware session adds the arm's mode).
+        board: Shows the state in the Meshcat scene too (a ``MeshcatStatusBoard``), redrawn
+            every ``board_period_s`` of wall time.
+        prompt: The board's first line (what the operator is to do).
+        keys: Returns the board's last line (e.g. ``KeyPressCounter.Text``: the key presses
+            that reached Drake).
+        board_period_s: Wall seconds between board redraws.
     """
 
     def __init__(self, diagram, stream: TextIO | None = None, period_s: float = 0.2,
-                 extra=None):
+                 extra=None, *, board=None, prompt: str = "", keys=None,
+                 board_period_s: float = 0.2):
         self._diagram = diagram
         self._stream = stream if stream is not None else sys.stderr
         self._live = bool(getattr(self._stream, "isatty", lambda: False)())
@@ -40,9 +49,29 @@ class TeleopStatusLine:
         self._last_wall: float | None = None
         self._last_sim = 0.0
         self._written = False
+        self._board = board
+        self._prompt = prompt
+        self._keys = keys
+        self._board_period_s = board_period_s
+        self._last_line_wall: float | None = None
+        self._last_board_wall: float | None = None
 
     def Text(self, root_context) -> str:
         """The status line for the diagram's state in ``root_context``."""
+        return " | ".join(self._Parts(root_context))
+
+    def BoardLines(self, root_context) -> list[str]:
+        """The board's lines: the prompt, the state (as on the terminal), the keys."""
+        return self._BoardLines(self._Parts(root_context))
+
+    def _BoardLines(self, parts: list[str]) -> list[str]:
+        lines = [self._prompt or "mirage teleop", " | ".join(parts[:3]),
+                 " | ".join(parts[3:5]), " | ".join(parts[5:])]
+        if self._keys is not None:
+            lines.append(self._keys())
+        return lines
+
+    def _Parts(self, root_context) -> list[str]:
         d, context = self._diagram, self._diagram.GetMyContextFromRoot(root_context)
         now = context.get_time()
         clutch = d.GetOutputPort("clutch_engaged").Eval(context)[0] > 0.5
@@ -64,13 +93,24 @@ class TeleopStatusLine:
                  f"IK {ik}", f"input age {1000 * age:4.0f} ms", f"RTF {rtf:4.2f}"]
         if self._extra is not None:
             parts.append(self._extra(root_context))
-        return " | ".join(parts)
+        return parts
 
     def Update(self, root_context) -> None:
-        """Writes the line if its period has passed (call it often)."""
-        if self._last_wall is not None and time.monotonic() - self._last_wall < self._period_s:
+        """Writes the line (and redraws the board) if its period has passed (call it often)."""
+        wall = time.monotonic()
+        board_due = self._board is not None and (
+            self._last_board_wall is None or wall - self._last_board_wall >= self._board_period_s)
+        line_due = self._last_line_wall is None or wall - self._last_line_wall >= self._period_s
+        if not (board_due or line_due):
             return
-        text = self.Text(root_context)
+        parts = self._Parts(root_context)  # Once: the real-time factor is over the interval.
+        if board_due:
+            self._last_board_wall = wall
+            self._board.Show(self._BoardLines(parts))
+        if not line_due:
+            return
+        self._last_line_wall = wall
+        text = " | ".join(parts)
         if self._live:
             self._stream.write("\r\x1b[2K" + text)
         else:

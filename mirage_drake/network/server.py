@@ -406,28 +406,48 @@ def _Abort(connection: ServerConnection) -> None:
 class WebXRPageServer:
     """Serves the WebXR headset page (``mirage_drake/network/webxr/index.html``) over HTTP.
 
+    The page shows the running diagram's Meshcat scene (it loads Drake's ``meshcat.js``, served
+    here from the installed Drake, and connects it to the Meshcat server's websocket) and, in
+    one immersive-vr session, draws it and streams the controller and head over the headset
+    protocol.
+
     Browsers allow WebXR only in a secure context: ``http://localhost`` / ``127.0.0.1`` (e.g.
-    a Quest with ``adb reverse tcp:PORT tcp:PORT``) or HTTPS. The page takes
-    ``?url=ws://HOST:PORT&token=T``; ``page_url(ws_url, token)`` builds it.
+    a Quest with ``adb reverse tcp:PORT tcp:PORT`` for this page, the headset server and
+    Meshcat) or HTTPS. The page takes ``?url=ws://HOST:PORT&token=T&meshcat=http://HOST:PORT``
+    and the operator's ``eye`` and ``target`` (m, Drake's world); ``page_url`` builds it.
 
     Raises:
         NetworkError: The address cannot be bound.
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0):
+        from pydrake.common import FindResourceOrThrow
+
         page = importlib.resources.files("mirage_drake.network").joinpath(
             "webxr/index.html").read_bytes()
+        # Drake's own viewer, from the installed Drake (the version that serves the scene):
+        # Drake's Meshcat serves it only under a content hash, which the page cannot know.
+        with open(FindResourceOrThrow("drake/geometry/meshcat.js"), "rb") as f:
+            viewer = f.read()
+        with open(FindResourceOrThrow("drake/geometry/meshcat.ico"), "rb") as f:
+            icon = f.read()
+        files = {"/": (page, "text/html; charset=utf-8"),
+                 "/index.html": (page, "text/html; charset=utf-8"),
+                 "/meshcat.js": (viewer, "text/javascript; charset=utf-8"),
+                 "/favicon.ico": (icon, "image/x-icon")}
 
         class Handler(http.server.BaseHTTPRequestHandler):
             def do_GET(self):  # noqa: N802 (http.server's name)
-                if self.path.split("?")[0] not in ("/", "/index.html"):
+                found = files.get(self.path.split("?")[0])
+                if found is None:
                     self.send_error(404)
                     return
+                body, content_type = found
                 self.send_response(200)
-                self.send_header("Content-Type", "text/html; charset=utf-8")
-                self.send_header("Content-Length", str(len(page)))
+                self.send_header("Content-Type", content_type)
+                self.send_header("Content-Length", str(len(body)))
                 self.end_headers()
-                self.wfile.write(page)
+                self.wfile.write(body)
 
             def log_message(self, format, *args):  # noqa: A002 (http.server's name)
                 LOGGER.debug("webxr page: " + format, *args)
@@ -446,11 +466,26 @@ class WebXRPageServer:
     def port(self) -> int:
         return self._port
 
-    def page_url(self, ws_url: str = "", token: str = "") -> str:
-        """The page's URL, with the WebSocket URL and token filled in when given."""
+    def page_url(self, ws_url: str = "", token: str = "", *, meshcat_url: str = "",
+                 eye=None, target=None) -> str:
+        """The page's URL, with what is given filled in.
+
+        Args:
+            ws_url: The headset server (``ws://HOST:PORT``).
+            token: Its shared token.
+            meshcat_url: Drake's Meshcat (``meshcat.web_url()``): the scene the page shows.
+            eye: Where the head starts in VR (3 numbers, m, Drake's world: the scenario's
+                ``camera.eye_position``).
+            target: What the head faces at the start (``camera.target_position``).
+        """
         from urllib.parse import urlencode
 
-        query = urlencode({k: v for k, v in (("url", ws_url), ("token", token)) if v})
+        def triple(v):
+            return None if v is None else ",".join(f"{float(x):g}" for x in v)
+
+        query = urlencode({k: v for k, v in (
+            ("url", ws_url), ("token", token), ("meshcat", meshcat_url.rstrip("/")),
+            ("eye", triple(eye)), ("target", triple(target))) if v}, safe=",:/")
         return f"http://{self._host}:{self._port}/" + (f"?{query}" if query else "")
 
     def Close(self) -> None:

@@ -1,0 +1,269 @@
+"""The headset page (WebXR) and the state board in the Meshcat scene.
+
+The browser tests run Debian's chromium headless through Playwright, as tests/test_browser.py
+does, and wait on conditions (the scene received, the acknowledgement shown, the TCP moved),
+never on a delay. A desktop browser has no XR device: what needs a headset is listed in the
+README ("A headset over the network").
+"""
+
+import io
+import os
+import shutil
+import threading
+import time
+import urllib.request
+from urllib.parse import parse_qs, urlparse
+
+import numpy as np
+import pytest
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+if CHROMIUM is None and os.environ.get("CI") == "true":
+    raise RuntimeError("CI=true but chromium is missing; scripts/setup should install it.")
+needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not "
+                                    "installed (apt-get install chromium); .ci/run installs it")
+CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
+                 "--use-angle=swiftshader", "--disable-background-networking"]
+TIMEOUT_MS = 120_000  # A loaded 2-core machine renders the scene in software: be patient.
+
+
+def test_page_server_serves_the_page_and_drakes_viewer():
+    """The page, Drake's own meshcat.js (byte for byte the installed one) beside it, and a URL
+    that carries the headset server, the token, the Meshcat URL and the operator's eyes."""
+    from pydrake.common import FindResourceOrThrow
+
+    from mirage_drake.network.server import WebXRPageServer
+
+    server = WebXRPageServer()
+    try:
+        url = server.page_url("ws://127.0.0.1:9", "s3cret", meshcat_url="http://localhost:7000/",
+                              eye=[-0.75, -0.15, 0.85], target=[0, 0.45, 0])
+        query = parse_qs(urlparse(url).query)
+        assert query == {"url": ["ws://127.0.0.1:9"], "token": ["s3cret"],
+                         "meshcat": ["http://localhost:7000"], "eye": ["-0.75,-0.15,0.85"],
+                         "target": ["0,0.45,0"]}
+        page = urllib.request.urlopen(url).read().decode()
+        assert "Enter VR" in page and "Send a test frame" in page
+        viewer = urllib.request.urlopen(f"http://127.0.0.1:{server.port}/meshcat.js").read()
+        with open(FindResourceOrThrow("drake/geometry/meshcat.js"), "rb") as f:
+            assert viewer == f.read()
+    finally:
+        server.Close()
+
+
+def test_board_image_draws_each_line():
+    """The board's image has text (bright pixels) on every line given, the prompt in amber."""
+    from mirage_drake.meshcat_status import _LINE_PIXELS, RenderBoardImage
+
+    image = RenderBoardImage(["Prompt", "clutch on | direct", "TCP (0, 0, 0) m"])
+    for line in range(3):
+        band = image[line * _LINE_PIXELS:(line + 1) * _LINE_PIXELS]
+        assert (band.max(axis=2) > 200).sum() > 50, line
+    band = image[:_LINE_PIXELS].reshape(-1, 3).astype(int)
+    assert np.any((band[:, 2] > 200) & (band[:, 0] < 150))  # BGR amber: the prompt.
+    assert (image[4 * _LINE_PIXELS:].max(axis=2) > 200).sum() == 0  # No fourth line.
+
+
+def test_status_line_redraws_the_board_at_its_own_rate():
+    """With a board the state goes to it too: the prompt first, then clutch, mode, TCP, target,
+    IK, input age, RTF and the keys; redrawn once per board period however often Update runs."""
+    from pydrake.systems.analysis import Simulator
+
+    from mirage_drake.operator_input import OperatorInput
+    from mirage_drake.scenario import LoadScenario
+    from mirage_drake.status_line import TeleopStatusLine
+    from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
+    from mirage_drake.teleop import MakeTeleopDiagram
+
+    class Board:
+        def __init__(self):
+            self.shown = []
+
+        def Show(self, lines):
+            self.shown.append(list(lines))
+
+    diagram = MakeTeleopDiagram(LoadScenario(), source=ScriptedOperatorSource(
+        lambda t: OperatorInput(controller_position=[0, 1.2, 0.3], grip=False)))
+    simulator = Simulator(diagram)
+    board = Board()
+    line = TeleopStatusLine(diagram, stream=io.StringIO(), board=board, prompt="Do this",
+                            keys=lambda: "keys received 0", board_period_s=3600.0)
+    for _ in range(5):
+        simulator.AdvanceTo(simulator.get_context().get_time() + 0.01)
+        line.Update(simulator.get_context())
+    assert len(board.shown) == 1
+    prompt, mode, tcp, rest, keys = board.shown[0]
+    assert prompt == "Do this" and "clutch off" in mode and "direct" in mode
+    assert tcp.startswith("TCP (") and "target -" in tcp
+    assert "IK ok" in rest and "input age" in rest and "RTF" in rest
+    assert keys == "keys received 0"
+
+
+def _LaunchChromium(playwright):
+    return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+
+
+def _RunWhileBrowsing(simulator, browse, after_step=None):
+    """Advances ``simulator`` in real time on this thread (Drake's Meshcat is used from the
+    thread that made it) while ``browse()`` runs on another; returns what it returns."""
+    result, error, done = {}, [], threading.Event()
+
+    def run():
+        try:
+            result["value"] = browse()
+        except BaseException as e:  # Re-raised on the test's thread.
+            error.append(e)
+        finally:
+            done.set()
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    simulator.set_target_realtime_rate(1.0)
+    context = simulator.get_context()
+    while not done.is_set():
+        simulator.AdvanceTo(context.get_time() + 0.02)
+        if after_step is not None:
+            after_step(context)
+    thread.join()
+    if error:
+        raise error[0]
+    return result.get("value")
+
+
+@pytest.mark.browser
+@needs_chromium
+def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robot():
+    """The headset page in Chromium: it loads the running diagram's Meshcat scene (the robot
+    and the state board), Enter VR is disabled with the reason (no XR device), and Send a test
+    frame connects, is acknowledged by the state's last_seq, shows the robot's reply, and moves
+    the robot's TCP forward in the diagram: the 5 cm stroke is 1.5 cm (k_m = 0.3) along +y (the
+    default calibration).
+
+    The source's stale limit is 5 s here, not 0.25 s: on a loaded 2-core machine Chromium's
+    timers stall for up to a second, and a stall past the limit lets the clutch go (the page
+    then says so) and loses part of the stroke. The limit itself is tested in test_network."""
+    playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+    from pydrake.common.value import AbstractValue
+    from pydrake.geometry import Meshcat
+    from pydrake.systems.analysis import Simulator
+
+    from mirage_drake.meshcat_status import MakeOperatorStatus
+    from mirage_drake.network.server import WebXRPageServer
+    from mirage_drake.scenario import LoadScenario
+    from mirage_drake.systems.network_operator_source import NetworkOperatorSource
+    from mirage_drake.teleop import MakeTeleopDiagram
+
+    scenario = LoadScenario()
+    meshcat = Meshcat()
+    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0)
+    page_server = WebXRPageServer()
+    try:
+        diagram = MakeTeleopDiagram(scenario, meshcat, source)
+        simulator = Simulator(diagram)
+        diagram.GetInputPort("prompt").FixValue(simulator.get_mutable_context(),
+                                                AbstractValue.Make("Grasp the red cube"))
+        simulator.Initialize()
+        status = MakeOperatorStatus(diagram, meshcat, scenario, source)
+        status._stream = io.StringIO()  # Keep the test's output quiet.
+        tcp = []  # The TCP after each step, appended on the simulating thread.
+
+        def after_step(context):
+            tcp.append(diagram.GetOutputPort("X_RT_measured").Eval(
+                diagram.GetMyContextFromRoot(context)).translation().copy())
+            status.Update(context)
+
+        url = page_server.page_url(source.url, "s3cret", meshcat_url=meshcat.web_url(),
+                                   eye=scenario.camera.eye_position,
+                                   target=scenario.camera.target_position)
+
+        def browse():
+            seen = {}
+            with playwright.sync_playwright() as p:
+                browser = _LaunchChromium(p)
+                try:
+                    page = browser.new_page(viewport={"width": 480, "height": 360})
+                    page.goto(url)
+                    # The scene: the robot's geometry and the board, from Drake's Meshcat.
+                    page.wait_for_function("""() => {
+                        const v = window.mirageHeadset.viewer();
+                        if (!v) return false;
+                        const c = v.scene_tree.children;
+                        return c.drake && c.drake.children.illustration &&
+                            Object.keys(c.drake.children.illustration.children).length > 3 &&
+                            c.mirage !== undefined; }""", timeout=TIMEOUT_MS)
+                    page.wait_for_function(
+                        "() => !document.getElementById('xr-reason').textContent"
+                        ".startsWith('Checking')", timeout=TIMEOUT_MS)
+                    seen["enter_disabled"] = page.is_disabled("#enter")
+                    seen["xr_reason"] = page.text_content("#xr-reason")
+                    seen["tcp_before"] = tcp[-1].copy()
+                    page.click("#test")
+                    page.wait_for_function(
+                        "() => document.getElementById('reply').textContent.includes('moved')",
+                        timeout=TIMEOUT_MS)
+                    for key in ("sent", "acked", "reply", "prompt", "status"):
+                        seen[key] = page.text_content("#" + key)
+                    # The robot follows the frames: wait for the TCP (14 mm of the 15 mm).
+                    deadline = time.monotonic() + TIMEOUT_MS / 1000
+                    while (tcp[-1][1] - seen["tcp_before"][1] < 14e-3
+                           and time.monotonic() < deadline):
+                        page.wait_for_timeout(50)
+                    seen["tcp_after"] = tcp[-1].copy()
+                finally:
+                    browser.close()
+            return seen
+
+        seen = _RunWhileBrowsing(simulator, browse, after_step)
+    finally:
+        source.Close()
+        page_server.Close()
+    assert seen["enter_disabled"], seen["xr_reason"]
+    assert seen["xr_reason"].startswith("Enter VR is off: this browser has"), seen["xr_reason"]
+    assert seen["sent"].startswith("Sent: test frames seq 1-30"), seen["sent"]
+    assert "last_seq is 30" in seen["acked"], seen["acked"]
+    assert seen["reply"].startswith("Robot's reply: joints"), seen["reply"]
+    assert seen["prompt"] == "Prompt: Grasp the red cube"
+    moved = seen["tcp_after"] - seen["tcp_before"]
+    np.testing.assert_allclose(moved, [0, 0.015, 0], atol=1e-3)  # Forward is robot +y.
+
+
+@pytest.mark.browser
+@needs_chromium
+def test_meshcat_page_board_counts_the_keys_that_arrive():
+    """On the Meshcat page itself (no panel opened) the board is in the scene with its text
+    texture, and the key counter counts the presses that reached Drake, naming the last key."""
+    playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+    from pydrake.geometry import Meshcat
+
+    from mirage_drake.meshcat_status import KeyPressCounter, MeshcatStatusBoard
+    from mirage_drake.scenario import LoadScenario
+    from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
+
+    meshcat = Meshcat()
+    source = MeshcatTeleopSource(meshcat)
+    counter = KeyPressCounter(meshcat, source.button_names)
+    board = MeshcatStatusBoard(meshcat, LoadScenario())
+    assert counter.Text().startswith("keys received 0")
+    board.Show(["prompt", counter.Text()])
+    with playwright.sync_playwright() as p:
+        browser = _LaunchChromium(p)
+        try:
+            page = browser.new_page(viewport={"width": 480, "height": 360})
+            page.goto(meshcat.web_url())
+            page.wait_for_function("""() => {
+                const n = viewer.scene_tree.find(["mirage", "status_board", "sign", "<object>"]);
+                let textured = false;
+                n.object.traverse((o) => { if (o.material && o.material.map &&
+                                               o.material.map.image) textured = true; });
+                return textured; }""", timeout=TIMEOUT_MS)
+            page.get_by_text(source.button_names[0]).wait_for(timeout=TIMEOUT_MS)
+            page.mouse.click(240, 180)
+            for key in ("KeyW", "KeyW", "KeyD"):
+                page.keyboard.press(key)
+            deadline = time.monotonic() + TIMEOUT_MS / 1000
+            while (sum(meshcat.GetButtonClicks(n) for n in source.button_names) < 3
+                   and time.monotonic() < deadline):
+                time.sleep(0.05)
+        finally:
+            browser.close()
+    assert counter.Text() == "keys received 3 (last: D)"
