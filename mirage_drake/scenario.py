@@ -297,6 +297,9 @@ class UrRtdeConfig:
     # `mirage hardware` gives up, naming the step. ur-rtde's own 5 s wait for the uploaded
     # control program to start comes on top.
     connect_timeout: float = 3.0
+    # Where ur-rtde runs: child (a child process: a crash of ur-rtde, seen when the link
+    # drops, is a fault and this process goes on) or in_process (no pipe round trips).
+    rtde_process: str = "child"
 
 
 @dataclass(kw_only=True)
@@ -493,6 +496,8 @@ def ValidateScenario(scenario: Scenario) -> None:
           hw.ur5e.max_state_age)
     check(0.1 <= hw.ur5e.connect_timeout <= 60, "hardware.ur5e.connect_timeout",
           "must be in [0.1, 60] s", hw.ur5e.connect_timeout)
+    check(hw.ur5e.rtde_process in ("child", "in_process"), "hardware.ur5e.rtde_process",
+          "must be child or in_process", hw.ur5e.rtde_process)
     check(0.05 <= hw.gripper.reply_timeout <= 30, "hardware.gripper.reply_timeout",
           "must be in [0.05, 30] s", hw.gripper.reply_timeout)
     check(hw.gripper.interface in GRIPPER_INTERFACES, "hardware.gripper.interface",

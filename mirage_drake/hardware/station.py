@@ -68,7 +68,8 @@ def ConnectUr5e(scenario: Scenario):
             ``ConnectionStepError`` names the step).
     """
     config = scenario.hardware.ur5e
-    return ConnectUrRtde(config.robot_ip, RTDE_FREQUENCY, config.connect_timeout)
+    return ConnectUrRtde(config.robot_ip, RTDE_FREQUENCY, config.connect_timeout,
+                         in_child=config.rtde_process == "child")
 
 
 def ConnectGripper(scenario: Scenario, *, activate_timeout: float = 10.0):

@@ -77,6 +77,7 @@ class ConnectionStepError(HardwareError):
 
     def __init__(self, step: str, address: str, what: str, hint: str = ""):
         self.step, self.address = step, address
+        self.parts = (step, address, what, hint)  # Rebuilds it (from ur-rtde's child process).
         what = " ".join(str(what).split()).rstrip(".")  # One line, whatever ur-rtde says.
         super().__init__(f"{step} at {address}: {what}." + (f" {hint}." if hint else ""))
 
@@ -259,15 +260,23 @@ def _Quietly(method: Callable[[], object]) -> None:
         method()
 
 
-def ConnectUrRtde(host: str, frequency: float, timeout: float):
+def ConnectUrRtde(host: str, frequency: float, timeout: float, *, in_child: bool = True):
     """Checks RTDE, the dashboard and the script port, then opens ur-rtde's receive and control
     interfaces (the control program is uploaded); each step ends within about ``timeout`` s.
     Returns ``(control, receive)``.
+
+    Args:
+        in_child: ur-rtde in a child process (``rtde_process``: a crash of ur-rtde is then a
+            fault, not the end of this process), returning its proxies; False: in this process.
 
     Raises:
         HardwareError: ur-rtde is missing.
         ConnectionStepError: a step failed; the message says which, where and what to check.
     """
+    if in_child:
+        from mirage_drake.hardware.rtde_process import ConnectInChild
+
+        return ConnectInChild(host, frequency, timeout)
     try:
         import rtde_control
         import rtde_receive
@@ -298,3 +307,6 @@ def DisconnectUrRtde(control, receive, timeout: float) -> None:
     with InterruptAfter(timeout):
         for method in (control.stopScript, control.disconnect, receive.disconnect):
             _Quietly(method)
+    process = getattr(control, "process", None)  # ur-rtde's child process (rtde_process).
+    if process is not None:
+        process.Close()

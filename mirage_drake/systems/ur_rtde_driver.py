@@ -28,6 +28,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from mirage_drake.errors import HardwareError
+from mirage_drake.hardware.rtde_process import RtdeProcessError
 from mirage_drake.immutable import Immutable
 from mirage_drake.systems.position_servo import LimitStep
 
@@ -91,7 +92,10 @@ class UrRtdeDriver(LeafSystem):
         """
         Args:
             control, receive: Connected ``rtde_control.RTDEControlInterface`` and
-                ``rtde_receive.RTDEReceiveInterface`` (or objects with the same methods).
+                ``rtde_receive.RTDEReceiveInterface``, or their proxies in ur-rtde's child
+                process (``rtde_process.ChildControl``, ``ChildReceive``: their batched
+                ``servo_j_checked`` and ``read_state`` make a tick two round trips), or
+                objects with the same methods.
             period: The servo period (s): servoJ's ``time`` argument.
             lower, upper, max_speed: Joint limits (rad, rad/s) a target must respect.
             servo_lookahead_time: servoJ's lookahead (0.03-0.2 s): longer is smoother but lags.
@@ -201,13 +205,15 @@ class UrRtdeDriver(LeafSystem):
 
     def Stop(self) -> None:
         """Stops the arm and the control program and closes the links (end of a session).
-        Never raises."""
-        if not self._linked:
-            return
-        self._linked = False
-        for method in (self._control.servoStop, self._control.stopScript,
-                       self._control.disconnect, self._receive.disconnect):
-            _Call(method)
+        Never raises; returns at once if ur-rtde's child process died."""
+        if self._linked:
+            self._linked = False
+            for method in (self._control.servoStop, self._control.stopScript,
+                           self._control.disconnect, self._receive.disconnect):
+                _Call(method)
+        process = getattr(self._control, "process", None)  # ur-rtde's child (rtde_process).
+        if process is not None:
+            process.Close()
 
     # ---------------------------------------------------------------- the tick
 
@@ -255,17 +261,18 @@ class UrRtdeDriver(LeafSystem):
         return self._Send(status, LimitStep(previous, goal, self._max_step))
 
     def _Read(self, status: UrDriverStatus) -> dict:
-        receive = self._receive
         try:
-            if not receive.isConnected():
+            connected, q, qd, bits, stamp = _ReadState(self._receive)
+            if not connected:
                 raise _Fault("lost the connection to the robot (RTDE receive)")
-            q = np.array(receive.getActualQ(), dtype=float)
-            qd = np.array(receive.getActualQd(), dtype=float)
-            bits = int(receive.getSafetyStatusBits())
-            stamp = float(receive.getTimestamp())
+            q, qd = np.array(q, dtype=float), np.array(qd, dtype=float)
+            bits, stamp = int(bits), float(stamp)
         except _Fault:
             self._Disconnect()
             raise
+        except RtdeProcessError as e:  # ur-rtde's child process died: the message says how.
+            self._Disconnect()
+            raise _Fault(f"lost the connection to the robot: {e}") from e
         except Exception as e:  # noqa: BLE001 - ur-rtde raises RuntimeError on a dead link.
             self._Disconnect()
             raise _Fault(f"reading the robot failed: {e}") from e
@@ -303,12 +310,18 @@ class UrRtdeDriver(LeafSystem):
         # A servoJ on a control link that has dropped makes ur-rtde reconnect inside the call,
         # which crashed the process (a segfault in its socket code, seen against the emulator
         # on a loaded machine): a link it already knows to be down is a fault, not a send.
-        if not _Call(self._control.isConnected):
+        # servoJ's speed and acceleration are unused by the controller in servo mode.
+        try:
+            connected, ok = _ServoJ(self._control, target.tolist(), 0.0, 0.0, self._period,
+                                    self._lookahead, self._gain)
+        except RtdeProcessError as e:
+            self._Disconnect()
+            return self._Fault(status, f"lost the connection to the robot: {e}")
+        except Exception:  # noqa: BLE001 - ur-rtde raised: counted as a refusal.
+            connected, ok = True, False
+        if not connected:
             self._Disconnect()
             return self._Fault(status, "lost the connection to the robot (RTDE control)")
-        # servoJ's speed and acceleration are unused by the controller in servo mode.
-        ok = _Call(self._control.servoJ, target.tolist(), 0.0, 0.0, self._period,
-                   self._lookahead, self._gain)
         if not ok:
             # Name the stop if the robot reports one (the refusal can come first).
             try:
@@ -342,6 +355,29 @@ class UrRtdeDriver(LeafSystem):
     def _CalcQd(self, context, output) -> None:
         qd = self.GetStatus(context).qd_measured
         output.SetFromVector(qd if qd is not None else np.zeros(6))
+
+
+def _ReadState(receive) -> tuple:
+    """(connected, q, qd, safety_status_bits, timestamp): one round trip through ur-rtde's
+    child process (``read_state``), else ur-rtde's own calls. Raises what they raise."""
+    read_state = getattr(receive, "read_state", None)
+    if read_state is not None:
+        return read_state()
+    if not receive.isConnected():
+        return False, None, None, None, None
+    return (True, receive.getActualQ(), receive.getActualQd(), receive.getSafetyStatusBits(),
+            receive.getTimestamp())
+
+
+def _ServoJ(control, *args) -> tuple[bool, bool]:
+    """(connected, accepted): servoJ only on a control link that is up; one round trip through
+    ur-rtde's child process (``servo_j_checked``). Raises what they raise (RtdeProcessError)."""
+    checked = getattr(control, "servo_j_checked", None)
+    if checked is not None:
+        return checked(*args)
+    if not _Call(control.isConnected):
+        return False, False
+    return True, _Call(control.servoJ, *args)
 
 
 def _Call(method, *args) -> bool:
