@@ -179,7 +179,12 @@ def _make_operator_source(args, scenario, meshcat, closing: contextlib.ExitStack
         page = WebXRPageServer(args.host)
         closing.callback(page.Close)
         print(f"Headset server: {source.url} (protocol: docs/headset_protocol.md)")
-        print(f"WebXR page: {page.page_url(source.url, args.token)}")
+        print("WebXR page (the scene in VR, and the stream): " + page.page_url(
+            source.url, args.token, meshcat_url=meshcat.web_url(),
+            eye=scenario.camera.eye_position, target=scenario.camera.target_position))
+        print("  a Quest over USB: " + "; ".join(
+            f"adb reverse tcp:{port} tcp:{port}" for port in (page.port, source.port,
+                                                              meshcat.port())))
         return source
     if args.source == "replay":
         from mirage_drake.systems.replay_operator_source import ReplayOperatorSource
@@ -219,9 +224,10 @@ def _add_source_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def _cmd_teleop(args) -> int:
+    from pydrake.common.value import AbstractValue
     from pydrake.systems.analysis import Simulator
 
-    from mirage_drake.status_line import TeleopStatusLine
+    from mirage_drake.meshcat_status import MakeOperatorStatus, OperatorPrompt
     from mirage_drake.teleop import MakeTeleopDiagram
 
     scenario = _load_scenario(args)
@@ -231,11 +237,15 @@ def _cmd_teleop(args) -> int:
         source = _make_operator_source(args, scenario, meshcat, closing)
         diagram = MakeTeleopDiagram(scenario, meshcat, source)
         simulator = Simulator(diagram)
+        if diagram.HasInputPort("prompt"):  # The headset's prompt (its state messages).
+            diagram.GetInputPort("prompt").FixValue(simulator.get_mutable_context(),
+                                                    AbstractValue.Make(OperatorPrompt(source)))
         simulator.Initialize()
         print(f"Meshcat: {meshcat.web_url()}  (condition {args.condition}; Ctrl-C to stop)")
         sys.stdout.flush()
         with _replay_to_html(meshcat, args.html):
-            _run_in_real_time(simulator, args.duration, TeleopStatusLine(diagram))
+            _run_in_real_time(simulator, args.duration,
+                              MakeOperatorStatus(diagram, meshcat, scenario, source))
     return 0
 
 

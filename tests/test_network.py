@@ -548,7 +548,7 @@ def test_webxr_page_is_served():
     pages = WebXRPageServer()
     try:
         with urllib.request.urlopen(pages.page_url(), timeout=5) as response:
-            assert b"MIRAGE headset client" in response.read()
+            assert b"MIRAGE headset page" in response.read()
         with pytest.raises(urllib.error.HTTPError):
             urllib.request.urlopen(pages.page_url() + "nothing", timeout=5)
     finally:
@@ -561,7 +561,7 @@ CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 @pytest.mark.browser
 @pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed")
 def test_webxr_page_in_a_real_browser_says_hello_and_sends_a_frame(source):
-    """The page's msgpack speaks the protocol: welcome, then a valid frame (head gaze)."""
+    """The page's msgpack speaks the protocol: welcome, then valid frames (head gaze)."""
     playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
     from mirage_drake.network.server import WebXRPageServer
 
@@ -575,17 +575,17 @@ def test_webxr_page_in_a_real_browser_says_hello_and_sends_a_frame(source):
             try:
                 page = browser.new_page()
                 page.goto(pages.page_url(source.url, TOKEN))
-                page.click("#connect")
-                page.wait_for_selector("#test:not([disabled])", timeout=10000)
-                page.click("#test")
+                page.click("#test")  # It connects first, then sends a 30-frame stroke.
                 assert wait_until(lambda: source.server.Latest() is not None, 10.0)
                 message, _, dropped = _sample(simulator, source)  # Still connected.
             finally:
                 browser.close()
     finally:
         pages.Close()
-    assert dropped == 0 and message.grip and source.server.Latest().seq == 1
-    np.testing.assert_allclose(message.controller_position, [0, 1.2, 0.3])  # -z -> +z.
+    assert dropped == 0 and message.grip and source.server.Latest().seq >= 1
+    # The stroke starts 0.3 m in front (WebXR -z, Unity +z) and moves 5 cm further forward.
+    np.testing.assert_allclose(message.controller_position[:2], [0, 1.2])
+    assert 0.3 <= message.controller_position[2] <= 0.35 + 1e-9
     np.testing.assert_allclose(message.gaze_left_direction, [0, 0, 1])
     np.testing.assert_allclose(message.gaze_right_origin, [0, 1.7, 0])
 

@@ -19,8 +19,8 @@ from pydrake.systems.analysis import Simulator
 from mirage_drake.errors import HardwareError
 from mirage_drake.hardware.station import MakeHardwareStation
 from mirage_drake.interrupts import IgnoreFurtherInterrupts
+from mirage_drake.meshcat_status import MakeOperatorStatus
 from mirage_drake.scenario import Scenario
-from mirage_drake.status_line import TeleopStatusLine
 from mirage_drake.teleop import MakeTeleopDiagram
 
 __all__ = ["RunHardwareSession", "STEP"]
@@ -59,7 +59,8 @@ def RunHardwareSession(scenario: Scenario, meshcat: Meshcat | None,
     driver = station.GetSubsystemByName("ur5e_driver")
     driver_context = None
     try:
-        diagram = MakeTeleopDiagram(scenario, meshcat, make_source(), station=station)
+        source = make_source()
+        diagram = MakeTeleopDiagram(scenario, meshcat, source, station=station)
         simulator = Simulator(diagram)
         simulator.set_target_realtime_rate(1.0)
         root = simulator.get_mutable_context()
@@ -69,8 +70,9 @@ def RunHardwareSession(scenario: Scenario, meshcat: Meshcat | None,
             say(f"Meshcat: {meshcat.web_url()}")
         end = float("inf") if duration is None else duration
         last = None
-        line = TeleopStatusLine(diagram, extra=lambda context: "arm " + driver.GetStatus(
-            driver.GetMyContextFromRoot(context)).mode)
+        line = MakeOperatorStatus(diagram, meshcat, scenario, source,
+                                  extra=lambda context: "arm " + driver.GetStatus(
+                                      driver.GetMyContextFromRoot(context)).mode)
         while root.get_time() < end:
             simulator.AdvanceTo(min(end, root.get_time() + STEP))
             status = driver.GetStatus(driver_context)
