@@ -35,7 +35,6 @@ import socket
 import subprocess
 import sys
 import threading
-import time
 from multiprocessing.connection import Connection
 
 from mirage_drake.errors import HardwareError
