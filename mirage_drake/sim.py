@@ -144,6 +144,11 @@ def RunTask(
     task_seed, operator_seed, placement_seed = np.random.SeedSequence(seed).spawn(3)
     source = MakeSimulatedOperator(scenario, operator, operator_seed, participant_seed)
     teleop = MakeTeleopDiagram(scenario, meshcat, source, grasp_planner=grasp_planner)
+    board = None
+    if meshcat is not None:  # The prompt in the scene too (the panel opens collapsed).
+        from mirage_drake.meshcat_status import MeshcatStatusBoard
+
+        board = MeshcatStatusBoard(meshcat, scenario)
     builder = DiagramBuilder()
     builder.AddNamedSystem("teleop", teleop)
     writer = None
@@ -190,8 +195,10 @@ def RunTask(
             if event["type"] != "attempt_start":  # The trial and attempt lines say enough.
                 say(_Describe(event, blocks))
         if meshcat is not None and task.target is not None:
-            _ShowPrompt(meshcat, f"Block {task.block}/{blocks}, trial {task.trial}/"
-                        f"{len(task.order)}: grasp the {task.target} cube")
+            prompt = (f"Block {task.block}/{blocks}, trial {task.trial}/{len(task.order)}: "
+                      f"grasp the {task.target} cube")
+            _ShowPrompt(meshcat, prompt)
+            board.Show([prompt, f"condition {scenario.teleop.condition}, operator {operator}"])
 
     def step():
         simulator.AdvanceTo(root.get_time() + HAND_SAMPLE_PERIOD)
@@ -321,7 +328,8 @@ def _WriteCameraImage(writer, station, station_context, time_s: float) -> None:
 
 
 def _ShowPrompt(meshcat: Meshcat, text: str) -> None:
-    """The prompt bar: Meshcat has no text overlay, so a control-panel button carries it."""
+    """The prompt in the control panel: a button's label (the board in the scene shows it
+    too, without opening the panel)."""
     for name in meshcat.GetButtonNames():
         if name.startswith("Block "):
             meshcat.DeleteButton(name)
