@@ -1,10 +1,11 @@
 """Cost of one 500 Hz control tick, and of the IK alone, beside the alternatives.
 
 Prints p50 and p99 (microseconds), all in one process on the same poses:
-  - one control tick of the MIRAGE chain: IncrementalMapping + VirtualAdmittance +
-    ModeSwitcher + CommandGuard + UrAnalyticIK + the joint limiter (PositionServo), each its
-    own System, advanced by Drake's Simulator (the real per-tick cost), the hand circling with
-    the clutch held and the admittance pulling toward four cubes;
+  - one control tick of the MIRAGE chain (wall time, and this thread's CPU time):
+    IncrementalMapping + VirtualAdmittance + ModeSwitcher + CommandGuard + UrAnalyticIK + the
+    joint limiter (PositionServo), each its own System, advanced by Drake's Simulator (the
+    real per-tick cost), the hand circling with the clutch held and the admittance pulling
+    toward four cubes;
   - our closed-form IK alone (`closest_ik_solution`), against `ur-analytic-ik` (C++, the
     independent implementation) and Drake's numerical `InverseKinematics` (SNOPT/IPOPT, warm
     started) on the same poses;
@@ -54,8 +55,10 @@ def percentiles(samples_s) -> tuple[float, float]:
     return float(np.percentile(us, 50)), float(np.percentile(us, 99))
 
 
-def control_chain_ticks() -> list[float]:
-    """Wall time of each 2 ms tick of the chain, the hand circling with the clutch held."""
+def control_chain_ticks() -> tuple[list[float], list[float]]:
+    """Wall and CPU time (this thread's) of each 2 ms tick of the chain, the hand circling
+    with the clutch held. On a shared machine the wall time includes waiting for a core; the
+    CPU time does not."""
     builder = DiagramBuilder()
 
     def hand(t):
@@ -100,13 +103,14 @@ def control_chain_ticks() -> list[float]:
     simulator = Simulator(builder.Build())
     simulator.Initialize()
     context = simulator.get_context()
-    ticks = []
+    ticks, cpu = [], []
     for _ in range(TICKS):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.thread_time()
         simulator.AdvanceTo(context.get_time() + DT)
         ticks.append(time.perf_counter() - start)
+        cpu.append(time.thread_time() - start_cpu)
     assert ik.GetOutputPort("status").Eval(ik.GetMyContextFromRoot(context))[0] == 0
-    return ticks
+    return ticks, cpu
 
 
 def _value(x):
@@ -158,7 +162,8 @@ def drake_numerical_ik():
 
 def main() -> None:
     pairs = ik_poses()
-    chain = percentiles(control_chain_ticks())
+    chain_wall, chain_cpu = control_chain_ticks()
+    chain, chain_cpu = percentiles(chain_wall), percentiles(chain_cpu)
     ours = percentiles(time_each(closest_ik_solution, pairs))
     theirs = percentiles(time_each(
         lambda X, q: ur_analytic_ik.ur5e.inverse_kinematics_closest(X, *q), pairs))
@@ -168,6 +173,7 @@ def main() -> None:
     print(f"{'':58s} {'p50 us':>9s} {'p99 us':>9s}")
     rows = [
         ("one control tick: mapping, VA, modes, guard, IK, limiter", chain),
+        ("  the same ticks, CPU time of this thread", chain_cpu),
         ("IK alone: mirage_drake closest_ik_solution (Python)", ours),
         ("compared: ur-analytic-ik inverse_kinematics_closest (C++)", theirs),
         ("compared: Drake InverseKinematics, numerical, warm start", numerical),

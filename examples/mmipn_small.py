@@ -14,7 +14,7 @@ A handful of samples teaches the network little (the paper used 3 x 125): this s
 pipeline, not MMIPN's accuracy. Each sample costs a grasp decision of simulated task (about
 10 s of simulation), so the dataset dominates the run time.
 
-    .venv/bin/python examples/mmipn_small.py               # 4 samples, 20 epochs, 40 s-1 min
+    .venv/bin/python examples/mmipn_small.py               # 3 samples, 20 epochs, about 35 s
     .venv/bin/python examples/mmipn_small.py --samples 8   # more data
     .venv/bin/python examples/mmipn_small.py --short       # 2 samples, 3 epochs (the test)
 """
@@ -54,7 +54,7 @@ def ParseArguments() -> argparse.Namespace:
 
 def main() -> int:
     args = ParseArguments()
-    samples = args.samples or (2 if args.short else 4)
+    samples = args.samples or (2 if args.short else 3)
     epochs = args.epochs or (3 if args.short else 20)
     out = args.out or Path(tempfile.mkdtemp(prefix="mirage_mmipn_small_"))
     out.mkdir(parents=True, exist_ok=True)

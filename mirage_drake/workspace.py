@@ -55,7 +55,7 @@ class TcpWorkspace:
                  elbow_margin: float = 0.15, shoulder_margin: float = 0.01):
         box = np.asarray(box, dtype=float).reshape(3, 2)
         self._lower, self._upper = box[:, 0].copy(), box[:, 1].copy()
-        self._bounds = tuple(zip(self._lower.tolist(), self._upper.tolist()))
+        self._bounds = tuple(zip(self._lower.tolist(), self._upper.tolist(), strict=True))
         self._X_TF = X_FT.inverse()
         # The wrist centre (d6 behind the flange along its z) in the TCP frame: p5 = p + R c.
         X_TF = self._X_TF
@@ -77,7 +77,7 @@ class TcpWorkspace:
         Scalar Python: for three numbers, numpy's per-call cost is most of the work, and this
         runs twice per control tick.
         """
-        return [min(max(v, low), high) for v, (low, high) in zip(p, self._bounds)]
+        return [min(max(v, low), high) for v, (low, high) in zip(p, self._bounds, strict=True)]
 
     def InBox(self, p: np.ndarray) -> bool:
         """Whether a TCP position lies in the box."""

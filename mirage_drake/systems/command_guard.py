@@ -106,7 +106,7 @@ class CommandGuard(LeafSystem):
         limited = p_goal != p_in
         # Scalar Python for three numbers (numpy's per-call cost would dominate).
         p_last = X_last.translation().tolist()
-        step = [goal - last for goal, last in zip(p_goal, p_last)]
+        step = [goal - last for goal, last in zip(p_goal, p_last, strict=True)]
         norm = math.sqrt(step[0] * step[0] + step[1] * step[1] + step[2] * step[2])
         if norm > self._max_step:
             scale = self._max_step / norm
@@ -121,6 +121,6 @@ class CommandGuard(LeafSystem):
                 turn = AngleAxis(self._max_turn, turn.axis())
                 limited = True
             R = R_last @ RotationMatrix(turn.rotation())
-        p_next = [last + v for last, v in zip(p_last, step)]
+        p_next = [last + v for last, v in zip(p_last, step, strict=True)]
         X_out, clamped = self._workspace.Clamp(X_last, RigidTransform(R, p_next))
         return X_out, limited or clamped
