@@ -20,13 +20,13 @@ from collections.abc import Sequence
 import cv2
 import numpy as np
 from pydrake.geometry import Mesh, Meshcat
-from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.math import RigidTransform, RotationMatrix
 
 from mirage_drake.scenario import Scenario
 
 BOARD_PATH = "/mirage/status_board"
 BOARD_WIDTH_M = 1.2  # m, the sign's width in the scene (its height follows the image).
-BOARD_PIXELS = (1024, 224)  # (width, height) of the text image.
+BOARD_PIXELS = (1024, 272)  # (width, height) of the text image: five lines.
 BOARD_DISTANCE_M = 0.75  # m beyond the workspace's middle, away from the operator.
 BOARD_HEIGHT_M = 0.55  # m above the table top (its centre).
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
@@ -38,15 +38,18 @@ _PROMPT = (90, 215, 255)  # BGR amber: the prompt's line.
 
 def BoardPose(scenario: Scenario) -> RigidTransform:
     """Where the board stands (the robot base frame R = Meshcat's world): beyond the middle of
-    the workspace as the operator sees it, raised, its face (+z of the quad) toward the eyes."""
+    the workspace as the operator sees it, raised, its face (+z of the quad) toward the eyes and
+    its rows of text level."""
     eye = np.asarray(scenario.camera.eye_position, dtype=float)
     target = np.asarray(scenario.camera.target_position, dtype=float)
     away = target[:2] - eye[:2]
     away /= np.linalg.norm(away)
     centre = np.array([*(target[:2] + BOARD_DISTANCE_M * away), BOARD_HEIGHT_M])
-    yaw = np.arctan2(-away[1], -away[0])  # The face's normal points back toward the eyes.
-    # The quad lies in its x-y plane facing +z: stand it up (+z to horizontal), then turn it.
-    return RigidTransform(RollPitchYaw(np.pi / 2, 0.0, yaw + np.pi / 2), centre)
+    normal = (eye - centre) / np.linalg.norm(eye - centre)
+    right = np.cross(-normal, [0.0, 0.0, 1.0])  # The reader's right: forward x up.
+    right /= np.linalg.norm(right)
+    return RigidTransform(RotationMatrix(np.column_stack([right, np.cross(normal, right),
+                                                          normal])), centre)
 
 
 def RenderBoardImage(lines: Sequence[str], size: tuple[int, int] = BOARD_PIXELS) -> np.ndarray:
@@ -59,7 +62,7 @@ def RenderBoardImage(lines: Sequence[str], size: tuple[int, int] = BOARD_PIXELS)
         y += _LINE_PIXELS
         if y > height:
             break
-        scale, thickness = (1.15, 2) if i == 0 else (0.95, 2)
+        scale, thickness = (1.2, 2) if i == 0 else (1.1, 2)
         text_width = cv2.getTextSize(line, _FONT, scale, thickness)[0][0]
         if text_width > width - 24:
             scale *= (width - 24) / text_width
