@@ -267,3 +267,51 @@ def test_meshcat_page_board_counts_the_keys_that_arrive():
         finally:
             browser.close()
     assert counter.Text() == "keys received 3 (last: D)"
+
+
+@pytest.mark.browser
+@needs_chromium
+def test_enter_vr_follows_what_the_browser_supports():
+    """Enter VR is disabled with the reason when navigator.xr is missing, enabled when the
+    browser reports immersive-vr support (a stand-in navigator.xr), and a refused session
+    request is shown, not thrown."""
+    playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+    from mirage_drake.network.server import WebXRPageServer
+
+    server = WebXRPageServer()
+    no_xr = "Object.defineProperty(navigator, 'xr', { value: undefined });"
+    fake_xr = """Object.defineProperty(navigator, 'xr', { value: {
+        isSessionSupported: async (mode) => mode === 'immersive-vr',
+        requestSession: async () => { throw new Error('no device in this test'); } } });"""
+    reasons = {}
+    try:
+        with playwright.sync_playwright() as p:
+            browser = _LaunchChromium(p)
+            try:
+                for name, script in (("none", no_xr), ("supported", fake_xr)):
+                    page = browser.new_page(viewport={"width": 480, "height": 360})
+                    page.add_init_script(script)
+                    page.goto(server.page_url("ws://127.0.0.1:9", "t"))
+                    page.wait_for_function(
+                        "() => !document.getElementById('xr-reason').textContent"
+                        ".startsWith('Checking')", timeout=TIMEOUT_MS)
+                    reasons[name] = (page.is_disabled("#enter"),
+                                     page.text_content("#xr-reason"),
+                                     page.text_content("#scene-status"))
+                    if name == "supported":
+                        page.click("#enter")
+                        page.wait_for_function(
+                            "() => document.getElementById('xr-reason').textContent"
+                            ".startsWith('Enter VR failed')", timeout=TIMEOUT_MS)
+                        reasons["refused"] = page.text_content("#xr-reason")
+                    page.close()
+            finally:
+                browser.close()
+    finally:
+        server.Close()
+    disabled, reason, scene = reasons["none"]
+    assert disabled and "navigator.xr is missing" in reason, reason
+    assert scene.startswith("No scene: the page was opened without ?meshcat="), scene
+    disabled, reason, _ = reasons["supported"]
+    assert not disabled and reason.startswith("Enter VR: no scene was loaded"), reason
+    assert reasons["refused"] == "Enter VR failed: no device in this test"
