@@ -176,7 +176,7 @@ def _make_operator_source(args, scenario, meshcat, closing: contextlib.ExitStack
         source = NetworkOperatorSource(args.host, args.headset_port, token=args.token,
                                        control_lease_s=args.control_lease)
         closing.callback(source.Close)
-        page = WebXRPageServer(args.host)
+        page = WebXRPageServer(args.host, args.page_port)
         closing.callback(page.Close)
         print(f"Headset server: {source.url} (protocol: docs/headset_protocol.md)")
         print("WebXR page (the scene in VR, and the stream): " + page.page_url(
@@ -217,6 +217,9 @@ def _add_source_arguments(parser: argparse.ArgumentParser) -> None:
                         help="--source network: interface to listen on (default: this machine)")
     parser.add_argument("--headset-port", type=int, default=0,
                         help="--source network: WebSocket port (default: a free one)")
+    parser.add_argument("--page-port", type=int, default=0,
+                        help="--source network: the headset page's HTTP port (default: a free "
+                        "one; fix it, --headset-port and --port to run adb reverse once)")
     parser.add_argument("--control-lease", type=float, default=DEFAULT_CONTROL_LEASE_S,
                         metavar="SECONDS",
                         help="--source network: a headset that sends no valid frame for this "
