@@ -113,3 +113,64 @@ def _one_cube_scenario(tmp_path):
     path = tmp_path / "one_cube.yaml"
     path.write_text("cubes: {cubes: [{name: red, rgba: [0.85, 0.10, 0.10, 1.0]}]}\n")
     return path
+
+
+def _children(pid: int) -> set[int]:
+    """The processes whose parent is ``pid`` (Linux /proc)."""
+    found = set()
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as stat:
+                    fields = stat.read().rsplit(")", 1)[1].split()
+            except OSError:  # Gone meanwhile.
+                continue
+            if int(fields[1]) == pid:
+                found.add(int(entry))
+    return found
+
+
+def _cmdline(pid: int) -> bytes:
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as cmdline:
+            return cmdline.read()
+    except OSError:  # Gone meanwhile.
+        return b""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().rsplit(")", 1)[1].split()[0] != "Z"  # A zombie has ended.
+    except OSError:
+        return False
+
+
+def test_a_killed_study_leaves_no_workers_behind(tmp_path):
+    """SIGKILL to `mirage study` (no chance to stop its pool): its workers end by themselves
+    instead of finishing their runs as orphans."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "mirage_drake", "study", "--participants", "3", "--blocks", "1",
+         "--workers", "2", "--out", str(tmp_path / "study")],
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    workers: set[int] = set()  # The pool's workers (not its resource tracker).
+    try:
+        deadline = time.monotonic() + RUNNING_LINE_TIMEOUT_S
+        while len(workers) < 2 and time.monotonic() < deadline and process.poll() is None:
+            workers = {pid for pid in _children(process.pid)
+                       if b"spawn_main" in _cmdline(pid) and b"resource_tracker" not in
+                       _cmdline(pid)}
+            time.sleep(0.2)
+        assert len(workers) == 2, "the study did not start two workers"
+        process.kill()
+        process.wait(timeout=30)
+        deadline = time.monotonic() + 60  # They end at once; a loaded machine is slow.
+        while any(_alive(pid) for pid in workers) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not any(_alive(pid) for pid in workers), "workers outlived the killed study"
+    finally:
+        if process.poll() is None:
+            process.kill()
+        for pid in workers:  # Nothing left running after a failure either.
+            if _alive(pid):
+                os.kill(pid, signal.SIGKILL)

@@ -9,9 +9,11 @@ job has finished, so nothing finished is lost.
 from __future__ import annotations
 
 import multiprocessing
+import multiprocessing.connection
 import os
 import signal
 import sys
+import threading
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -27,11 +29,31 @@ def _OneThreadPerWorker() -> None:
     Ctrl-C is the main process's to handle (it stops the workers): a terminal sends it to the
     whole process group, and a worker would only print a traceback."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _EndWithTheStudy()
     for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
         os.environ[name] = "1"
     import torch
 
     torch.set_num_threads(1)
+
+
+def _EndWithTheStudy() -> None:
+    """A pool worker ends at once when the process that started it dies.
+
+    A study killed outright (SIGKILL, the machine's out-of-memory killer) cannot end its
+    workers; without this they would finish their runs as orphans, holding the cores, and write
+    results nobody collects (a new study resumes those runs anyway). A Ray worker is Ray's to
+    manage; this is for the local pool's spawned workers.
+    """
+    parent = multiprocessing.parent_process()
+    if parent is None:
+        return
+
+    def watch() -> None:
+        multiprocessing.connection.wait([parent.sentinel])  # Readable once the parent is gone.
+        os._exit(1)
+
+    threading.Thread(target=watch, name="end with the study", daemon=True).start()
 
 
 def _Call(function: Callable, job: Any) -> tuple[bool, Any]:
