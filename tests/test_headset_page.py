@@ -315,3 +315,63 @@ def test_enter_vr_follows_what_the_browser_supports():
     disabled, reason, _ = reasons["supported"]
     assert not disabled and reason.startswith("Enter VR: no scene was loaded"), reason
     assert reasons["refused"] == "Enter VR failed: no device in this test"
+
+
+@pytest.mark.browser
+@needs_chromium
+def test_the_https_gateway_serves_the_page_and_relays_the_scene_and_the_stream(tmp_path):
+    """Over HTTPS (a self-signed certificate made with openssl, as the README says) the page
+    loads Drake's viewer, gets the scene through wss://.../meshcat and the headset protocol
+    through wss://.../headset: its test frames are acknowledged by the headset server."""
+    import subprocess
+
+    playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+    if shutil.which("openssl") is None:
+        pytest.skip("openssl is not installed")
+    from pydrake.geometry import Box, Meshcat, Rgba
+    from pydrake.systems.analysis import Simulator
+
+    from mirage_drake.network.gateway import HttpsHeadsetGateway
+    from mirage_drake.systems.network_operator_source import NetworkOperatorSource
+
+    cert, key = tmp_path / "cert.pem", tmp_path / "key.pem"
+    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1",
+                    "-keyout", str(key), "-out", str(cert), "-subj", "/CN=127.0.0.1",
+                    "-addext", "subjectAltName=IP:127.0.0.1"], check=True, capture_output=True)
+    meshcat = Meshcat()
+    meshcat.SetObject("/gateway_test/box", Box(0.1, 0.1, 0.1), Rgba(1, 0, 0, 1))
+    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0)
+    gateway = HttpsHeadsetGateway(source.url, meshcat.web_url(), certfile=str(cert),
+                                  keyfile=str(key), host="127.0.0.1")
+    try:
+        url = gateway.page_url("127.0.0.1", "s3cret")
+        assert url.startswith("https://127.0.0.1:") and "url=wss://127.0.0.1:" in url
+
+        def browse():
+            with playwright.sync_playwright() as p:
+                browser = p.chromium.launch(executable_path=CHROMIUM, args=[
+                    *CHROMIUM_ARGS, "--ignore-certificate-errors"])
+                try:
+                    page = browser.new_page(viewport={"width": 320, "height": 240})
+                    page.goto(url)
+                    page.wait_for_function("""() => {
+                        const v = window.mirageHeadset.viewer();
+                        return v && v.scene_tree.children.gateway_test !== undefined; }""",
+                                           timeout=TIMEOUT_MS)
+                    secure = page.evaluate("() => window.isSecureContext")
+                    page.click("#test")
+                    page.wait_for_function(
+                        "() => document.getElementById('acked').textContent.length > 0",
+                        timeout=TIMEOUT_MS)
+                    return secure, page.text_content("#acked")
+                finally:
+                    browser.close()
+
+        simulator = Simulator(source)
+        simulator.Initialize()
+        secure, acked = _RunWhileBrowsing(simulator, browse)
+    finally:
+        gateway.Close()
+        source.Close()
+    assert secure
+    assert "last_seq is 30" in acked, acked

@@ -403,6 +403,37 @@ def _Abort(connection: ServerConnection) -> None:
         pass
 
 
+def HeadsetPageQuery(ws_url: str = "", token: str = "", meshcat_url: str = "", eye=None,
+                     target=None) -> str:
+    """The headset page's query string (see ``WebXRPageServer.page_url``)."""
+    from urllib.parse import urlencode
+
+    def triple(v):
+        return None if v is None else ",".join(f"{float(x):g}" for x in v)
+
+    return urlencode({k: v for k, v in (
+        ("url", ws_url), ("token", token), ("meshcat", meshcat_url.rstrip("/")),
+        ("eye", triple(eye)), ("target", triple(target))) if v}, safe=",:/")
+
+
+def HeadsetPageFiles() -> dict[str, tuple[bytes, str]]:
+    """The headset page's files by URL path: (body, content type). Drake's own viewer comes from
+    the installed Drake (the version that serves the scene): Drake's Meshcat serves it only
+    under a content hash, which the page cannot know."""
+    from pydrake.common import FindResourceOrThrow
+
+    page = importlib.resources.files("mirage_drake.network").joinpath(
+        "webxr/index.html").read_bytes()
+    with open(FindResourceOrThrow("drake/geometry/meshcat.js"), "rb") as f:
+        viewer = f.read()
+    with open(FindResourceOrThrow("drake/geometry/meshcat.ico"), "rb") as f:
+        icon = f.read()
+    return {"/": (page, "text/html; charset=utf-8"),
+            "/index.html": (page, "text/html; charset=utf-8"),
+            "/meshcat.js": (viewer, "text/javascript; charset=utf-8"),
+            "/favicon.ico": (icon, "image/x-icon")}
+
+
 class WebXRPageServer:
     """Serves the WebXR headset page (``mirage_drake/network/webxr/index.html``) over HTTP.
 
@@ -421,20 +452,7 @@ class WebXRPageServer:
     """
 
     def __init__(self, host: str = "127.0.0.1", port: int = 0):
-        from pydrake.common import FindResourceOrThrow
-
-        page = importlib.resources.files("mirage_drake.network").joinpath(
-            "webxr/index.html").read_bytes()
-        # Drake's own viewer, from the installed Drake (the version that serves the scene):
-        # Drake's Meshcat serves it only under a content hash, which the page cannot know.
-        with open(FindResourceOrThrow("drake/geometry/meshcat.js"), "rb") as f:
-            viewer = f.read()
-        with open(FindResourceOrThrow("drake/geometry/meshcat.ico"), "rb") as f:
-            icon = f.read()
-        files = {"/": (page, "text/html; charset=utf-8"),
-                 "/index.html": (page, "text/html; charset=utf-8"),
-                 "/meshcat.js": (viewer, "text/javascript; charset=utf-8"),
-                 "/favicon.ico": (icon, "image/x-icon")}
+        files = HeadsetPageFiles()
 
         class Handler(http.server.BaseHTTPRequestHandler):
             def do_GET(self):  # noqa: N802 (http.server's name)
@@ -478,14 +496,7 @@ class WebXRPageServer:
                 ``camera.eye_position``).
             target: What the head faces at the start (``camera.target_position``).
         """
-        from urllib.parse import urlencode
-
-        def triple(v):
-            return None if v is None else ",".join(f"{float(x):g}" for x in v)
-
-        query = urlencode({k: v for k, v in (
-            ("url", ws_url), ("token", token), ("meshcat", meshcat_url.rstrip("/")),
-            ("eye", triple(eye)), ("target", triple(target))) if v}, safe=",:/")
+        query = HeadsetPageQuery(ws_url, token, meshcat_url, eye, target)
         return f"http://{self._host}:{self._port}/" + (f"?{query}" if query else "")
 
     def Close(self) -> None:
