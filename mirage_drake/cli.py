@@ -185,6 +185,20 @@ def _make_operator_source(args, scenario, meshcat, closing: contextlib.ExitStack
         print("  a Quest over USB: " + "; ".join(
             f"adb reverse tcp:{port} tcp:{port}" for port in (page.port, source.port,
                                                               meshcat.port())))
+        https = (args.https_cert, args.https_key, args.https_address)
+        if any(v is not None for v in https):
+            if not all(v is not None for v in https):
+                raise MirageError("HTTPS needs --https-cert, --https-key and --https-address "
+                                  "together (README: the headset page over HTTPS).")
+            from mirage_drake.network.gateway import HttpsHeadsetGateway
+
+            gateway = HttpsHeadsetGateway(source.url, meshcat.web_url(),
+                                          certfile=str(args.https_cert),
+                                          keyfile=str(args.https_key), port=args.https_port)
+            closing.callback(gateway.Close)
+            print("Headset page over HTTPS: " + gateway.page_url(
+                args.https_address, args.token, eye=scenario.camera.eye_position,
+                target=scenario.camera.target_position))
         return source
     if args.source == "replay":
         from mirage_drake.systems.replay_operator_source import ReplayOperatorSource
@@ -220,6 +234,18 @@ def _add_source_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--page-port", type=int, default=0,
                         help="--source network: the headset page's HTTP port (default: a free "
                         "one; fix it, --headset-port and --port to run adb reverse once)")
+    parser.add_argument("--https-cert", type=Path, metavar="CERT.pem",
+                        help="--source network: also serve the headset page over HTTPS with "
+                        "this certificate (with --https-key and --https-address), for a headset "
+                        "on the LAN without adb")
+    parser.add_argument("--https-key", type=Path, metavar="KEY.pem",
+                        help="--source network: the certificate's private key")
+    parser.add_argument("--https-address",
+                        help="--source network: this machine's address as the headset reaches "
+                        "it (the name or IP address in the certificate)")
+    parser.add_argument("--https-port", type=int, default=8443,
+                        help="--source network: the HTTPS port, on every interface "
+                        "(default: 8443)")
     parser.add_argument("--control-lease", type=float, default=DEFAULT_CONTROL_LEASE_S,
                         metavar="SECONDS",
                         help="--source network: a headset that sends no valid frame for this "
