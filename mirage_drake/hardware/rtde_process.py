@@ -118,6 +118,7 @@ class UrRtdeProcess:
             theirs.close()
         self._conn = Connection(ours.detach())
         self._failure, self._ready = None, False
+        self.connected: set[str] = set()  # The interfaces made in this child.
         return self
 
     def WaitReady(self) -> None:
@@ -160,9 +161,30 @@ class UrRtdeProcess:
             self._failure = self._failure or "the ur-rtde process was closed"
 
     def Restart(self) -> None:
-        """A fresh child for a dead one (a re-arm): its interfaces are made on first use."""
-        self.Close(0.5)
+        """A fresh child in place of this one, which is killed (a re-arm after a lost link:
+        ur-rtde's own reconnect on a broken session was seen to segfault or block); the new
+        child's interfaces are connected by ``Connect``."""
+        with self._lock:
+            if self._process is not None and self._process.poll() is None:
+                self._process.kill()
+        self.Close(1.0)
         self.Start().WaitReady()
+
+    def Connect(self, which: str) -> None:
+        """Makes ur-rtde's ``which`` interface ("control" or "receive") in the child, each
+        step within ``connect_timeout`` (the child enforces it; ur_connection's errors).
+
+        Raises:
+            ConnectionStepError: a step failed. RtdeProcessError: the child died meanwhile.
+        """
+        from mirage_drake.hardware.ur_connection import UR_RTDE_SCRIPT_START_WAIT
+
+        timeout = self.connect_timeout + _CONNECT_MARGIN
+        if which == "control":
+            timeout += UR_RTDE_SCRIPT_START_WAIT  # ur-rtde's wait for the uploaded program.
+        self.Request("connect", which, self.host, self.frequency, self.connect_timeout,
+                     timeout=timeout)
+        self.connected.add(which)
 
     # ------------------------------------------------------------ requests
 
@@ -181,7 +203,8 @@ class UrRtdeProcess:
                 self._conn.send((op, args))
             except (OSError, ValueError):
                 self._Died()
-            kind, value = self._Receive(op, timeout)
+            label = f"{args[0]}.{args[1]}" if op == "call" else op
+            kind, value = self._Receive(label, timeout)
         if kind == "ok":
             return value
         if kind == "step":  # A ConnectionStepError's parts, raised here as it was there.
@@ -240,15 +263,15 @@ class _Proxy:
         self._Call("disconnect")
 
     def reconnect(self) -> bool:
-        """ur-rtde's reconnect; after the child died, a fresh child and a new session."""
-        if not self.process.alive:
-            self.process.Restart()
-        timeout = self.process.connect_timeout + _CONNECT_MARGIN
-        if self._which == "control":
-            timeout += 5.0  # ur-rtde's wait for the uploaded program (UR_RTDE_SCRIPT_START_WAIT).
+        """A new session, as ur-rtde's reconnect, in a fresh child if this interface's session
+        is in the current one or it died (ur-rtde's reconnect on a session whose link dropped
+        was seen to segfault, or to block its next call): the other interface then reports
+        itself disconnected until its own ``reconnect``."""
         process = self.process
-        return process.Request("reconnect", self._which, process.host, process.frequency,
-                               process.connect_timeout, timeout=timeout)
+        if not process.alive or self._which in process.connected:
+            process.Restart()
+        process.Connect(self._which)
+        return True
 
 
 class ChildControl(_Proxy):
@@ -324,10 +347,8 @@ def ConnectInChild(host: str, frequency: float, timeout: float) -> tuple[ChildCo
         uc.CheckRtdeHandshake(host, uc.RTDE_PORT, timeout)
         uc.CheckDashboard(host, uc.DASHBOARD_PORT, timeout)
         uc.CheckScriptPort(host, uc.SCRIPT_PORT, timeout)
-        process.Request("connect", "receive", host, frequency, timeout,
-                        timeout=timeout + _CONNECT_MARGIN)
-        process.Request("connect", "control", host, frequency, timeout,
-                        timeout=timeout + uc.UR_RTDE_SCRIPT_START_WAIT + _CONNECT_MARGIN)
+        process.Connect("receive")
+        process.Connect("control")
     except BaseException:  # Ctrl-C included: the child and its sessions go.
         process.Close(0.5)
         raise
@@ -389,13 +410,9 @@ def _ChildMain(fd: int) -> None:
                     return False
                 raise RuntimeError(f"ur-rtde's {which} interface is not connected")
             return getattr(interface, method)(*call_args)
-        if op == "connect" or (op == "reconnect" and interfaces[args[0]] is None):
-            interfaces[args[0]] = connect(*args)  # A fresh child's reconnect connects.
+        if op == "connect":
+            interfaces[args[0]] = connect(*args)
             return True
-        if op == "reconnect":
-            which, _, _, timeout = args
-            with uc.InterruptAfter(timeout + uc.UR_RTDE_SCRIPT_START_WAIT):
-                return interfaces[which].reconnect()
         raise ValueError(f"unknown request {op!r}")
 
     while True:

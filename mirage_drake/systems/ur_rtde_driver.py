@@ -185,6 +185,9 @@ class UrRtdeDriver(LeafSystem):
                 if not self._control.isProgramRunning():
                     raise HardwareError("The UR5e's control program did not start: check the "
                                         "pendant (remote control, no popup), then re-arm.")
+        except RtdeProcessError as e:  # The next re-arm starts a fresh ur-rtde process.
+            raise HardwareError(f"Could not re-arm the UR5e: {e}. Check that it is powered, "
+                                "in remote control and reachable, then re-arm.") from e
         except HardwareError:
             raise
         except Exception as e:  # noqa: BLE001 - ur-rtde raises RuntimeError and more.
