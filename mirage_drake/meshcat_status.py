@@ -169,14 +169,15 @@ def OperatorPrompt(source) -> str:
 
 
 def MakeOperatorStatus(diagram, meshcat: Meshcat | None, scenario: Scenario, source,
-                       extra=None):
-    """The terminal status line, plus the board in the Meshcat scene when there is a page
-    (with the key-press count for the keyboard source)."""
+                       extra=None, stream=None):
+    """The terminal status line (on ``stream``, default stderr), plus the board in the Meshcat
+    scene when there is a page (with the key-press count for the keyboard source)."""
     from mirage_drake.status_line import TeleopStatusLine
 
     if meshcat is None:
-        return TeleopStatusLine(diagram, extra=extra)
+        return TeleopStatusLine(diagram, stream=stream, extra=extra)
     keys = (KeyPressCounter(meshcat, source.button_names).Text
             if hasattr(source, "button_names") else None)
-    return TeleopStatusLine(diagram, extra=extra, board=MeshcatStatusBoard(meshcat, scenario),
+    return TeleopStatusLine(diagram, stream=stream, extra=extra,
+                            board=MeshcatStatusBoard(meshcat, scenario),
                             prompt=OperatorPrompt(source), keys=keys)

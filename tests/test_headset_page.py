@@ -163,8 +163,7 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
         diagram.GetInputPort("prompt").FixValue(simulator.get_mutable_context(),
                                                 AbstractValue.Make("Grasp the red cube"))
         simulator.Initialize()
-        status = MakeOperatorStatus(diagram, meshcat, scenario, source)
-        status._stream = io.StringIO()  # Keep the test's output quiet.
+        status = MakeOperatorStatus(diagram, meshcat, scenario, source, stream=io.StringIO())
         tcp = []  # The TCP after each step, appended on the simulating thread.
 
         def after_step(context):
@@ -194,6 +193,15 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
                     page.wait_for_function(
                         "() => !document.getElementById('xr-reason').textContent"
                         ".startsWith('Checking')", timeout=TIMEOUT_MS)
+                    # What Enter VR calls exists in this Drake's viewer, and the camera goes
+                    # to the operator's eyes (the XR session itself needs a headset).
+                    seen["xr_api"] = page.evaluate("""() => {
+                        const v = window.mirageHeadset.viewer();
+                        window.mirageHeadset.placeCameraAtEyes();
+                        const p = v.camera.position;
+                        return [typeof v.enable_webxr, typeof v.renderer.xr.setSession,
+                                typeof v.renderer.xr.setReferenceSpaceType,
+                                [p.x, p.y, p.z]]; }""")
                     seen["enter_disabled"] = page.is_disabled("#enter")
                     seen["xr_reason"] = page.text_content("#xr-reason")
                     seen["tcp_before"] = tcp[-1].copy()
@@ -217,6 +225,9 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
     finally:
         source.Close()
         page_server.Close()
+    assert seen["xr_api"][:3] == ["function"] * 3
+    eye = scenario.camera.eye_position
+    np.testing.assert_allclose(seen["xr_api"][3], [eye[0], eye[2], -eye[1]])  # z up -> y up.
     assert seen["enter_disabled"], seen["xr_reason"]
     assert seen["xr_reason"].startswith("Enter VR is off: this browser has"), seen["xr_reason"]
     assert seen["sent"].startswith("Sent: test frames seq 1-30"), seen["sent"]
