@@ -97,6 +97,10 @@ class CubesConfig:
     hydroelastic_modulus: float = 1.0e7  # Pa: compliant, so contact patches form.
     cubes: list[CubeConfig] = field(default_factory=_default_cubes)
     placement: PlacementConfig = field(default_factory=PlacementConfig)
+    # true: each simulated cube carries its ArUco marker (hardware.perception's dictionary,
+    # marker_ids and marker_size) on its top face, so ArucoObjectPositions can run on the
+    # rendered camera images; false (default): plain coloured cubes.
+    aruco_markers: bool = False
 
 
 CONTACT_MODELS = ("point", "hydroelastic_with_fallback")
@@ -325,6 +329,55 @@ class RobotiqConfig:
     reply_timeout: float = 1.0
 
 
+PERCEPTION_SOURCES = ("config", "aruco")
+# OpenCV's predefined ArUco dictionaries (cv2.aruco.DICT_*) and how many ids each holds.
+ARUCO_DICTIONARY_SIZES = {
+    **{f"DICT_{b}X{b}_{n}": n for b in (4, 5, 6, 7) for n in (50, 100, 250, 1000)},
+    "DICT_ARUCO_ORIGINAL": 1024, "DICT_APRILTAG_16h5": 30, "DICT_APRILTAG_25h9": 35,
+    "DICT_APRILTAG_36h10": 2320, "DICT_APRILTAG_36h11": 587,
+}
+
+
+@dataclass(kw_only=True)
+class PerceptionConfig:
+    """Where the hardware station's ``objects.positions`` come from (see ArucoObjectPositions)."""
+
+    # config: the known placement (hardware.objects_positions, else the seeded one); aruco:
+    # found in hardware.camera's images from an ArUco marker on each cube.
+    source: str = "config"
+    dictionary: str = "DICT_4X4_50"  # OpenCV's ArUco dictionary of the printed markers.
+    # The marker id on each cube, one per cube of `cubes.cubes`, distinct, in the dictionary.
+    marker_ids: list[int] = field(default_factory=lambda: [0, 1, 2, 3])
+    # m, the edge of a marker's black square as printed, in (0, cubes.size]; leave a white
+    # margin around it on the face (the simulated markers: 4 cm on 5 cm cubes).
+    marker_size: float = 0.04
+    period: float = 0.1  # s between detections, in [time_step, 10]: images cost milliseconds.
+    # s, in [0, 60]: a cube not seen keeps its last position this long, then is reported
+    # missing (a NaN row in objects.positions).
+    hold_s: float = 1.0
+    # How a marker gives its cube's centre: table (where the ray through the marker's centre
+    # meets the top face of a cube resting on the table, z = cubes.size: millimetres from
+    # markers a few tens of pixels wide) or pose (the marker's full pose: any height, but its
+    # depth is only as good as the marker's apparent size).
+    estimate: str = "table"
+    # OpenCV's corner refinement: subpix (fast; on small markers the corners sit a little
+    # inside the square), apriltag (the corners within 0.3%, 4 times slower, found fewer small
+    # markers in the benchmark) or none. See benchmarks/bench_aruco.py.
+    corner_refinement: str = "subpix"
+    # The camera's intrinsics [fx, fy, cx, cy] (pixels) at `calibrated_size`. Empty: the
+    # simulated camera's, from camera.fov_y_deg, camera.width and camera.height.
+    camera_matrix: list[float] = field(default_factory=list)
+    # [width, height] (pixels) of the images camera_matrix was measured on; images of another
+    # size (hardware.camera is resized to camera.width x camera.height) scale it. Empty:
+    # [camera.width, camera.height].
+    calibrated_size: list[int] = field(default_factory=list)
+    distortion: list[float] = field(default_factory=list)  # OpenCV's k1, k2, p1, p2[, k3].
+    # X_RC, the camera in the robot base frame: [x, y, z (m), qw, qx, qy, qz], in OpenCV's
+    # camera frame (= Drake's: +z along the view, +x right, +y down in the image). Empty: the
+    # simulated camera's pose, from camera.eye_position looking at camera.target_position.
+    camera_pose: list[float] = field(default_factory=list)
+
+
 @dataclass(kw_only=True)
 class HardwareConfig:
     """The real station (``MakeStation(..., hardware=True)``)."""
@@ -337,6 +390,7 @@ class HardwareConfig:
     # Where the cubes are (m, base frame), one [x, y, z] per cube of `cubes.cubes`. Empty:
     # the placement the seed gives, as in the simulation (lay them out to match).
     objects_positions: list[list[float]] = field(default_factory=list)
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
 
 
 @dataclass(kw_only=True)
@@ -510,3 +564,51 @@ def ValidateScenario(scenario: Scenario) -> None:
     check(not hw.objects_positions or (len(hw.objects_positions) == len(c.cubes) and all(
         len(p) == 3 for p in hw.objects_positions)), "hardware.objects_positions",
           f"needs one [x, y, z] per cube ({len(c.cubes)}) or nothing", hw.objects_positions)
+    _ValidatePerception(scenario, check)
+
+
+def _ValidatePerception(scenario: Scenario, check) -> None:
+    """hardware.perception, where it is used: by the hardware station (source: aruco) or by
+    the simulated cubes' markers (cubes.aruco_markers)."""
+    per, n = scenario.hardware.perception, len(scenario.cubes.cubes)
+    check(per.source in PERCEPTION_SOURCES, "hardware.perception.source",
+          f"must be one of {PERCEPTION_SOURCES}", per.source)
+    if per.source != "aruco" and not scenario.cubes.aruco_markers:
+        return  # Unused: a scenario with other cubes need not match the default markers.
+    check(per.dictionary in ARUCO_DICTIONARY_SIZES, "hardware.perception.dictionary",
+          "must be one of OpenCV's ArUco dictionaries, e.g. DICT_4X4_50 (the printed markers')",
+          per.dictionary)
+    size = ARUCO_DICTIONARY_SIZES.get(per.dictionary, 0)
+    check(len(per.marker_ids) == n and len(set(per.marker_ids)) == n
+          and all(0 <= i < size for i in per.marker_ids), "hardware.perception.marker_ids",
+          f"needs one distinct id per cube ({n}), each in [0, {size}) for {per.dictionary}",
+          per.marker_ids)
+    check(0 < per.marker_size <= scenario.cubes.size, "hardware.perception.marker_size",
+          f"must be in (0, cubes.size = {scenario.cubes.size}] m: the black square, as printed "
+          "and measured, on a cube face", per.marker_size)
+    check(scenario.time_step <= per.period <= 10, "hardware.perception.period",
+          f"must be in [time_step = {scenario.time_step}, 10] s", per.period)
+    check(per.estimate in ("table", "pose"), "hardware.perception.estimate",
+          "must be table (cubes resting on the table) or pose (the marker's full pose)",
+          per.estimate)
+    check(per.corner_refinement in ("subpix", "apriltag", "none"),
+          "hardware.perception.corner_refinement", "must be subpix, apriltag or none",
+          per.corner_refinement)
+    check(0 <= per.hold_s <= 60, "hardware.perception.hold_s", "must be in [0, 60] s",
+          per.hold_s)
+    check(len(per.camera_matrix) in (0, 4) and all(v > 0 for v in per.camera_matrix[:2]),
+          "hardware.perception.camera_matrix",
+          "needs [fx, fy, cx, cy] in pixels (fx, fy > 0), or nothing for the simulated camera's",
+          per.camera_matrix)
+    check(len(per.calibrated_size) in (0, 2) and all(v > 0 for v in per.calibrated_size),
+          "hardware.perception.calibrated_size",
+          "needs [width, height] in pixels, or nothing for [camera.width, camera.height]",
+          per.calibrated_size)
+    check(len(per.distortion) in (0, 4, 5, 8, 12, 14), "hardware.perception.distortion",
+          "needs OpenCV's 4, 5, 8, 12 or 14 coefficients (k1, k2, p1, p2[, k3 ...]) or nothing",
+          per.distortion)
+    pose = per.camera_pose
+    check(len(pose) == 0 or (len(pose) == 7 and abs(sum(q * q for q in pose[3:]) - 1) < 1e-3),
+          "hardware.perception.camera_pose", "needs [x, y, z, qw, qx, qy, qz] with a unit "
+          "quaternion (the camera in the robot base frame), or nothing for the simulated "
+          "camera's pose", pose)

@@ -201,9 +201,21 @@ def _AddModels(plant: MultibodyPlant, scenario: Scenario, hydroelastic: list[str
     AddTable(plant, scenario.table, hydroelastic_table="table" in hydroelastic,
              hydroelastic_floor="floor" in hydroelastic)
     cubes = AddCubes(plant, scenario.cubes, hydroelastic="cubes" in hydroelastic,
-                     geometry=scenario.physics.cube_geometry)
+                     geometry=scenario.physics.cube_geometry,
+                     marker_textures=_MarkerTextures(scenario))
     plant.Finalize()
     return ur5e, gripper, cubes
+
+
+def _MarkerTextures(scenario: Scenario):
+    """The cubes' ArUco marker textures with ``cubes.aruco_markers``, else None."""
+    if not scenario.cubes.aruco_markers:
+        return None
+    from mirage_drake.models.aruco_markers import ArucoMarkerTexture
+
+    perception = scenario.hardware.perception
+    return [ArucoMarkerTexture(perception.dictionary, marker_id, scenario.cubes.size,
+                               perception.marker_size) for marker_id in perception.marker_ids]
 
 
 def _AddCameraSceneGraph(builder: DiagramBuilder, plant: MultibodyPlant,

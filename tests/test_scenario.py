@@ -69,6 +69,29 @@ def test_badly_typed_field_is_named(data, named):
         ("gripper: {initial_opening: 0.2}", "gripper.initial_opening"),
         ("hardware: {gripper: {interface: usb}}", "hardware.gripper.interface"),
         ("hardware: {gripper: {interface: modbus, slave_id: 300}}", "hardware.gripper.slave_id"),
+        ("hardware: {perception: {source: camera}}", "hardware.perception.source"),
+        ("hardware: {perception: {source: aruco, dictionary: DICT_9X9_50}}",
+         "hardware.perception.dictionary"),
+        ("hardware: {perception: {source: aruco, marker_ids: [0, 1, 1, 2]}}",
+         r"hardware.perception.marker_ids.*one distinct id per cube \(4\)"),
+        ("hardware: {perception: {source: aruco, marker_ids: [0, 1, 2, 50]}}",
+         r"hardware.perception.marker_ids.*\[0, 50\) for DICT_4X4_50"),
+        ("cubes: {aruco_markers: true}\nhardware: {perception: {marker_size: 0.06}}",
+         "hardware.perception.marker_size"),
+        ("hardware: {perception: {source: aruco, period: 0}}", "hardware.perception.period"),
+        ("hardware: {perception: {source: aruco, hold_s: -1}}", "hardware.perception.hold_s"),
+        ("hardware: {perception: {source: aruco, estimate: depth}}",
+         "hardware.perception.estimate"),
+        ("hardware: {perception: {source: aruco, corner_refinement: fast}}",
+         "hardware.perception.corner_refinement"),
+        ("hardware: {perception: {source: aruco, camera_matrix: [900, 900, 640]}}",
+         "hardware.perception.camera_matrix"),
+        ("hardware: {perception: {source: aruco, calibrated_size: [1280]}}",
+         "hardware.perception.calibrated_size"),
+        ("hardware: {perception: {source: aruco, distortion: [0.1, 0.0]}}",
+         "hardware.perception.distortion"),
+        ("hardware: {perception: {source: aruco, camera_pose: [0, 0, 1, 1, 1, 0, 0]}}",
+         "hardware.perception.camera_pose.*unit quaternion"),
     ],
 )
 def test_out_of_range_value_is_named(data, named):
@@ -119,3 +142,14 @@ def test_impossible_placement_raises_with_advice():
     config = LoadScenario(data="cubes: {placement: {region: [0.0, 0.05, 0.4, 0.45]}}").cubes
     with pytest.raises(PlacementError, match="Enlarge cubes.placement.region"):
         sample_cube_poses(config, np.random.default_rng(0), max_tries=200)
+
+
+def test_perception_settings_are_checked_only_where_they_are_used():
+    """With perception off and plain cubes, a scenario with other cubes need not match the
+    default markers (four ids, a 4 cm marker); with either on, it must."""
+    LoadScenario(data="cubes: {size: 0.03, cubes: [{name: red}]}")
+    for used in ("cubes: {size: 0.03, cubes: [{name: red}], aruco_markers: true}",
+                 "cubes: {size: 0.03, cubes: [{name: red}]}\n"
+                 "hardware: {perception: {source: aruco}}"):
+        with pytest.raises(ScenarioError, match="hardware.perception.marker_ids"):
+            LoadScenario(data=used)

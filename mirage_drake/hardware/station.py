@@ -10,7 +10,10 @@ station=...)`` drives it exactly as it drives the simulation. Ports (as the simu
     output ur5e.status (UrDriverStatus), ur5e.halted (1 unless streaming)
     output gripper.position_measured (1, m)
     output camera.rgb_image           only when hardware.camera names an OpenCV capture
-    output objects.positions ((n, 3)) the scenario's known placement
+    output objects.positions ((n, 3)) the scenario's known placement, or the cubes found by
+                                      ArucoObjectPositions in the camera's images
+                                      (hardware.perception.source: aruco), which adds
+    output objects.seen (n), objects.age (n, s)
 
 Meshcat, when given, shows the measured robot (a MultibodyPlant used for its geometry only).
 """
@@ -32,7 +35,7 @@ from pydrake.systems.primitives import (
 )
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 
-from mirage_drake.errors import HardwareError
+from mirage_drake.errors import HardwareError, ScenarioError
 from mirage_drake.hardware.ur_connection import (
     ConnectionStepError,
     ConnectUrRtde,
@@ -53,7 +56,7 @@ from mirage_drake.systems.robotiq_gripper_driver import RobotiqGripperDriver
 from mirage_drake.systems.ur_rtde_driver import UrRtdeDriver
 
 __all__ = ["ConnectUr5e", "ConnectGripper", "MakeHardwareStation", "KnownObjectPositions",
-           "RTDE_FREQUENCY"]
+           "AddObjectPositions", "RTDE_FREQUENCY"]
 
 RTDE_FREQUENCY = 500.0  # Hz, the e-Series rate: one servoJ target per 2 ms.
 
@@ -119,6 +122,37 @@ def KnownObjectPositions(scenario: Scenario) -> np.ndarray:
     return np.array([X.translation() for X in poses])
 
 
+def AddObjectPositions(builder: DiagramBuilder, scenario: Scenario,
+                       rgb_image) -> np.ndarray | None:
+    """Adds and exports ``objects.positions``: the known placement (``hardware.perception.source:
+    config``), or ``ArucoObjectPositions`` on the camera's ``rgb_image`` (``aruco``), which
+    also exports ``objects.seen`` and ``objects.age``. Returns the known positions (None with
+    perception: they are not known in advance).
+
+    Raises:
+        ScenarioError: ``aruco`` without a camera (``rgb_image`` None).
+    """
+    if scenario.hardware.perception.source != "aruco":
+        objects = KnownObjectPositions(scenario)
+        known = builder.AddNamedSystem("object_positions",
+                                       ConstantValueSource(AbstractValue.Make(objects)))
+        builder.ExportOutput(known.get_output_port(), "objects.positions")
+        return objects
+    if rgb_image is None:
+        raise ScenarioError("hardware.perception.source is aruco, but hardware.camera is empty: "
+                            "set hardware.camera to the OpenCV capture that sees the cubes' "
+                            "markers, or set hardware.perception.source to config.")
+    from mirage_drake.perception import MakeArucoObjectPositions
+
+    perception = builder.AddNamedSystem("aruco_object_positions",
+                                        MakeArucoObjectPositions(scenario))
+    builder.Connect(rgb_image, perception.get_rgb_image_input_port())
+    builder.ExportOutput(perception.get_positions_output_port(), "objects.positions")
+    builder.ExportOutput(perception.get_seen_output_port(), "objects.seen")
+    builder.ExportOutput(perception.get_age_output_port(), "objects.age")
+    return None
+
+
 def MakeHardwareStation(scenario: Scenario, meshcat: Meshcat | None = None, *, control=None,
                         receive=None, gripper=None) -> Diagram:
     """Builds the hardware station (see the module's docstring).
@@ -171,10 +205,8 @@ def MakeHardwareStation(scenario: Scenario, meshcat: Meshcat | None = None, *, c
             hw.camera, width=scenario.camera.width, height=scenario.camera.height))
         builder.ExportOutput(camera.GetOutputPort("rgb_image"), "camera.rgb_image")
 
-    objects = KnownObjectPositions(scenario)
-    known = builder.AddNamedSystem("object_positions",
-                                   ConstantValueSource(AbstractValue.Make(objects)))
-    builder.ExportOutput(known.get_output_port(), "objects.positions")
+    objects = AddObjectPositions(
+        builder, scenario, camera.GetOutputPort("rgb_image") if hw.camera else None)
 
     if meshcat is not None:
         _ShowMeasuredRobot(builder, scenario, meshcat, arm.GetOutputPort("position_measured"),
@@ -185,7 +217,8 @@ def MakeHardwareStation(scenario: Scenario, meshcat: Meshcat | None = None, *, c
 
 
 def _ShowMeasuredRobot(builder, scenario, meshcat, q_measured, opening, objects) -> None:
-    """Draws the robot at its measured joints and opening; the cubes where they are known."""
+    """Draws the robot at its measured joints and opening; the cubes where they are known
+    (``objects`` None: found by perception, not drawn)."""
     from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
 
     scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
@@ -216,7 +249,8 @@ def _ShowMeasuredRobot(builder, scenario, meshcat, q_measured, opening, objects)
         prefix="illustration"))
     ShowOperatorView(meshcat, scenario)  # As in the simulation: the operator's view.
     size = scenario.cubes.size
-    for cube, position in zip(scenario.cubes.cubes, objects, strict=True):
+    for cube, position in zip(scenario.cubes.cubes, () if objects is None else objects,
+                              strict=objects is not None):
         path = f"known_objects/{cube.name}"
         meshcat.SetObject(path, Box(size, size, size), Rgba(*cube.rgba))
         meshcat.SetTransform(path, RigidTransform(position))

@@ -2,10 +2,20 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
-from pydrake.geometry import Box, GeometryId, Sphere
+from pydrake.geometry import (
+    Box,
+    GeometryId,
+    GeometryInstance,
+    IllustrationProperties,
+    PerceptionProperties,
+    Rgba,
+    Sphere,
+)
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Body, ModelInstanceIndex, SpatialInertia
@@ -25,6 +35,9 @@ CUBE_CORNER_SPHERE_RADIUS = 0.001
 CUBE_GEOMETRIES = ("box", "corners")
 _TABLE_TOP_THICKNESS = 0.04  # m
 _LEG_SIZE = 0.05  # m
+# m, the thickness of a marker label on a cube's top face (cubes.aruco_markers): its top is
+# this far above the cube's, a bias below 0.1 mm that perception does not correct.
+MARKER_LABEL_THICKNESS = 0.0001
 
 
 @dataclass(frozen=True)
@@ -72,7 +85,8 @@ def AddTable(plant: MultibodyPlant, config: TableConfig, *, hydroelastic_table: 
 
 
 def AddCubes(plant: MultibodyPlant, config: CubesConfig, *, hydroelastic: bool = True,
-             geometry: str = "box") -> list[CubeModel]:
+             geometry: str = "box",
+             marker_textures: Sequence[Path] | None = None) -> list[CubeModel]:
     """Adds one free cube per configured colour, each in its own model instance.
 
     Args:
@@ -85,6 +99,9 @@ def AddCubes(plant: MultibodyPlant, config: CubesConfig, *, hydroelastic: bool =
             the box. Drake's point contact between two boxes is one point at a corner of the
             touching face, which jumps between steps: a cube resting on it rocks and turns
             (seen: 30 degrees of yaw in 3 s). Four corner spheres on a face give four points.
+        marker_textures: One PNG per cube (``models.aruco_markers``): a thin visual label on
+            its top face carries it (a diffuse map, which Drake's VTK renderer draws on a box).
+            None: plain cubes.
     """
     if geometry not in CUBE_GEOMETRIES:
         raise ValueError(f"geometry must be one of {CUBE_GEOMETRIES}, not {geometry!r}.")
@@ -97,6 +114,9 @@ def AddCubes(plant: MultibodyPlant, config: CubesConfig, *, hydroelastic: bool =
         body = plant.AddRigidBody(f"cube_{cube.name}", instance, SpatialInertia.SolidBoxWithMass(
             config.mass, config.size, config.size, config.size))
         plant.RegisterVisualGeometry(body, RigidTransform(), box, f"cube_{cube.name}", cube.rgba)
+        if marker_textures is not None:
+            _AddMarkerLabel(plant, body, config.size, f"cube_{cube.name}_marker",
+                            marker_textures[len(cubes)])
         props = (compliant_hydroelastic_properties(config.friction, config.hydroelastic_modulus)
                  if hydroelastic else point_contact_properties(config.friction))
         box_id = plant.RegisterCollisionGeometry(body, RigidTransform(), box,
@@ -111,6 +131,20 @@ def AddCubes(plant: MultibodyPlant, config: CubesConfig, *, hydroelastic: bool =
                     (sx, sy, sz) for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)))
         cubes.append(CubeModel(cube.name, body, box_id, corners))
     return cubes
+
+
+def _AddMarkerLabel(plant: MultibodyPlant, body: Body, size: float, name: str,
+                    texture: Path) -> None:
+    """A square label ``size`` wide on the top face, textured with ``texture``."""
+    instance = GeometryInstance(
+        RigidTransform([0, 0, size / 2 + MARKER_LABEL_THICKNESS / 2]),
+        Box(size, size, MARKER_LABEL_THICKNESS), name)
+    for properties, setter in ((IllustrationProperties(), instance.set_illustration_properties),
+                               (PerceptionProperties(), instance.set_perception_properties)):
+        properties.AddProperty("phong", "diffuse", Rgba(1, 1, 1, 1))
+        properties.AddProperty("phong", "diffuse_map", str(texture))
+        setter(properties)
+    plant.RegisterVisualGeometry(body, instance)
 
 
 def sample_cube_poses(
