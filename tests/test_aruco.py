@@ -1,0 +1,295 @@
+"""ArucoObjectPositions: cube centres from ArUco markers, on synthetic and on rendered images."""
+
+import cv2
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantValueSource
+from pydrake.systems.sensors import CameraInfo, ImageRgb8U
+
+from mirage_drake.errors import ScenarioError
+from mirage_drake.hardware.station import AddObjectPositions
+from mirage_drake.kinematics import closest_ik_solution, ur5e_forward_kinematics
+from mirage_drake.models.aruco_markers import ArucoMarkerTexture
+from mirage_drake.models.scene import sample_cube_poses
+from mirage_drake.perception import MakeArucoObjectPositions, PerceptionCamera
+from mirage_drake.scenario import LoadScenario
+from mirage_drake.station import CameraPoseFromLookAt, MakeStation
+from mirage_drake.systems.aruco_object_positions import (
+    ArucoObjectPositions,
+    CameraMatrixFromFieldOfView,
+    ScaledCameraMatrix,
+)
+
+CUBE = 0.05  # m
+MARKER = 0.04  # m
+# The synthetic camera: 640 x 480, looking straight down on the workspace from 0.8 m.
+WIDTH, HEIGHT, FOV_Y = 640, 480, np.deg2rad(45.0)
+K_SYNTHETIC = CameraMatrixFromFieldOfView(WIDTH, HEIGHT, FOV_Y)
+X_RC_SYNTHETIC = CameraPoseFromLookAt([0.05, 0.45, 0.85], [0.0, 0.5, 0.0])
+
+
+def _Synthetic(cubes: dict[int, RigidTransform], size=(WIDTH, HEIGHT)) -> ImageRgb8U:
+    """A grey image with the top face of each cube (marker id -> pose X_RB of its centre) drawn
+    through the synthetic camera, by a homography from its texture."""
+    image = np.full((size[1], size[0], 3), 110, np.uint8)
+    K = ScaledCameraMatrix(K_SYNTHETIC, (WIDTH, HEIGHT), size)
+    X_CR = X_RC_SYNTHETIC.inverse()
+    for marker_id, X_RB in cubes.items():
+        face = cv2.imread(str(ArucoMarkerTexture("DICT_4X4_50", marker_id, CUBE, MARKER)))
+        n = face.shape[0]
+        # Texture (u right, v down) seen from above: u along +x, v along -y of the cube.
+        corners = [(-1, 1), (1, 1), (1, -1), (-1, -1)]
+        pixels = []
+        for sx, sy in corners:
+            p_C = X_CR.multiply(X_RB.multiply([sx * CUBE / 2, sy * CUBE / 2, CUBE / 2]))
+            uvw = K @ p_C
+            pixels.append(uvw[:2] / uvw[2])
+        H = cv2.getPerspectiveTransform(
+            np.float32([[0, 0], [n, 0], [n, n], [0, n]]) - 0.5, np.float32(pixels))
+        warped = cv2.warpPerspective(face, H, size, flags=cv2.INTER_AREA)
+        mask = cv2.warpPerspective(np.full((n, n), 255, np.uint8), H, size) > 127
+        image[mask] = warped[mask]
+    drake_image = ImageRgb8U(*size)
+    drake_image.mutable_data[:] = image
+    return drake_image
+
+
+def _Dut(**kwargs) -> ArucoObjectPositions:
+    return ArucoObjectPositions(**{
+        "marker_ids": [0, 1, 2], "marker_size": MARKER, "cube_size": CUBE,
+        "camera_matrix": K_SYNTHETIC, "calibrated_size": (WIDTH, HEIGHT),
+        "X_RC": X_RC_SYNTHETIC, "period": 0.1, "hold_s": 1.0, **kwargs})
+
+
+def _Resting(x, y, yaw=0.0) -> RigidTransform:
+    return RigidTransform(RotationMatrix.MakeZRotation(yaw), [x, y, CUBE / 2])
+
+
+LAYOUT = {0: _Resting(0.0, 0.5, 0.3), 1: _Resting(0.15, 0.4, -0.5), 2: _Resting(-0.12, 0.6, 1.2)}
+
+
+def _Detect(dut, context, image, time):
+    """Runs the periodic detection on ``image`` at ``time``; the outputs after it."""
+    context.SetTime(time)
+    dut.get_rgb_image_input_port().FixValue(context, image)
+    context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
+    return (dut.get_positions_output_port().Eval(context).copy(),
+            dut.get_seen_output_port().Eval(context).copy(),
+            dut.get_age_output_port().Eval(context).copy())
+
+
+def test_camera_matrix_is_drakes_and_scales_with_the_image():
+    """The pinhole matrix equals Drake's CameraInfo's; a resized image scales it per axis."""
+    np.testing.assert_allclose(CameraMatrixFromFieldOfView(WIDTH, HEIGHT, FOV_Y),
+                               CameraInfo(WIDTH, HEIGHT, FOV_Y).intrinsic_matrix(), atol=1e-9)
+    np.testing.assert_allclose(ScaledCameraMatrix(K_SYNTHETIC, (WIDTH, HEIGHT), (320, 240)),
+                               CameraInfo(320, 240, FOV_Y).intrinsic_matrix(), atol=1e-9)
+
+
+@pytest.mark.parametrize("estimate, tolerance", [("table", 0.001), ("pose", 0.004)])
+def test_centres_of_synthetic_markers(estimate, tolerance):
+    """Markers drawn through a known camera give their cubes' centres (both estimates), also
+    from an image resized from the calibrated size."""
+    dut = _Dut(estimate=estimate, corner_refinement="apriltag")
+    truth = np.array([LAYOUT[i].translation() for i in range(3)])
+    for size in ((WIDTH, HEIGHT), (960, 720)):
+        centres, detections = dut.DetectInImage(_Synthetic(LAYOUT, size).data)
+        assert sorted(d.marker_id for d in detections) == [0, 1, 2]
+        np.testing.assert_allclose(centres, truth, atol=tolerance)
+
+
+def test_an_unseen_cube_keeps_its_place_for_hold_s_then_is_missing():
+    """Seen: its centre, seen 1, age 0. Unseen: the last centre while age <= hold_s, then NaN;
+    a cube never seen is NaN with age inf."""
+    dut = _Dut()
+    context = dut.CreateDefaultContext()
+    positions, seen, age = (dut.get_positions_output_port().Eval(context),
+                            dut.get_seen_output_port().Eval(context),
+                            dut.get_age_output_port().Eval(context))
+    assert np.isnan(positions).all() and not seen.any() and np.isinf(age).all()
+    two = {0: LAYOUT[0], 1: LAYOUT[1]}
+    positions, seen, age = _Detect(dut, context, _Synthetic(two), 2.0)
+    np.testing.assert_array_equal(seen, [1, 1, 0])
+    np.testing.assert_array_equal(age, [0, 0, np.inf])
+    first = positions[:2].copy()
+    np.testing.assert_allclose(first, [LAYOUT[0].translation(), LAYOUT[1].translation()],
+                               atol=0.003)
+    assert np.isnan(positions[2]).all()
+    # Cube 1 goes out of view: held for hold_s.
+    positions, seen, age = _Detect(dut, context, _Synthetic({0: LAYOUT[0]}), 2.6)
+    np.testing.assert_array_equal(seen, [1, 0, 0])
+    np.testing.assert_allclose(age[:2], [0, 0.6])
+    np.testing.assert_array_equal(positions[1], first[1])
+    # Between detections the outputs follow the time alone: past hold_s, missing.
+    context.SetTime(3.5)
+    positions = dut.get_positions_output_port().Eval(context)
+    np.testing.assert_allclose(dut.get_age_output_port().Eval(context)[:2], [0.9, 1.5])
+    assert np.isfinite(positions[0]).all() and np.isnan(positions[1:]).all()
+    # Back in view, at a new place.
+    moved = _Resting(0.2, 0.55)
+    positions, seen, _ = _Detect(dut, context, _Synthetic({0: LAYOUT[0], 1: moved}), 3.8)
+    np.testing.assert_array_equal(seen, [1, 1, 0])
+    np.testing.assert_allclose(positions[1], moved.translation(), atol=0.003)
+
+
+def test_outputs_come_from_state_and_detection_from_the_periodic_event():
+    """No output depends on the image directly; evaluating outputs never detects; the System
+    declares one periodic update at ``period``."""
+    dut = _Dut(period=0.25)
+    for i in range(dut.num_output_ports()):
+        assert not dut.HasDirectFeedthrough(0, i)
+    context = dut.CreateDefaultContext()
+    dut.get_rgb_image_input_port().FixValue(context, _Synthetic(LAYOUT))
+    for _ in range(3):
+        dut.get_positions_output_port().Eval(context)
+    assert dut.detection_seconds == []
+    assert dut.GetUniquePeriodicDiscreteUpdateAttribute().period_sec() == 0.25
+    dut.EvalUniquePeriodicDiscreteUpdate(context)  # The update: it detects once.
+    assert len(dut.detection_seconds) == 1
+
+
+def test_marker_ids_must_be_distinct_and_settings_known():
+    with pytest.raises(ValueError, match="distinct"):
+        _Dut(marker_ids=[0, 0])
+    with pytest.raises(ValueError, match="estimate"):
+        _Dut(estimate="depth")
+
+
+def test_hardware_station_objects_from_configuration_or_perception():
+    """source config: the known placement, one port; aruco: ArucoObjectPositions on the camera
+    image, with objects.seen and objects.age; aruco without a camera: an error saying what
+    to set."""
+    scenario = LoadScenario()
+    builder = DiagramBuilder()
+    known = AddObjectPositions(builder, scenario, None)
+    diagram = builder.Build()
+    assert [diagram.get_output_port(i).get_name()
+            for i in range(diagram.num_output_ports())] == ["objects.positions"]
+    np.testing.assert_array_equal(
+        diagram.GetOutputPort("objects.positions").Eval(diagram.CreateDefaultContext()), known)
+
+    scenario = LoadScenario(data="hardware: {perception: {source: aruco}}")
+    with pytest.raises(ScenarioError, match="hardware.camera is empty"):
+        AddObjectPositions(DiagramBuilder(), scenario, None)
+    builder = DiagramBuilder()
+    image = builder.AddSystem(ConstantValueSource(
+        _SimpleValue(ImageRgb8U(scenario.camera.width, scenario.camera.height))))
+    assert AddObjectPositions(builder, scenario, image.get_output_port()) is None
+    diagram = builder.Build()
+    names = {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
+    assert names == {"objects.positions", "objects.seen", "objects.age"}
+    perception = diagram.GetSubsystemByName("aruco_object_positions")
+    K, size, X_RC = PerceptionCamera(scenario)
+    assert size == (160, 160) and perception._K.tolist() == K.tolist()
+
+
+def _SimpleValue(value):
+    from pydrake.common.value import AbstractValue
+
+    return AbstractValue.Make(value)
+
+
+def test_perception_camera_from_configuration():
+    """Configured intrinsics and pose are used as given (quaternion w, x, y, z)."""
+    scenario = LoadScenario(data="""
+hardware:
+  perception:
+    source: aruco
+    camera_matrix: [900, 910, 640, 360]
+    calibrated_size: [1280, 720]
+    camera_pose: [0.1, 0.2, 1.0, 0.0, 1.0, 0.0, 0.0]
+""")
+    K, size, X_RC = PerceptionCamera(scenario)
+    np.testing.assert_array_equal(K, [[900, 0, 640], [0, 910, 360], [0, 0, 1]])
+    assert size == (1280, 720)
+    np.testing.assert_allclose(X_RC.translation(), [0.1, 0.2, 1.0])
+    np.testing.assert_allclose(X_RC.rotation().matrix(), np.diag([1.0, -1.0, -1.0]), atol=1e-12)
+
+
+# The rendered test: the station's own camera (the operator's view), larger than its default
+# 160 x 160 so the 4 cm markers span 25-45 pixels (a 720p camera at the same place sees them
+# about as large).
+RENDERED = "cubes: {aruco_markers: true}\ncamera: {width: 960, height: 960}"
+
+
+@pytest.fixture(scope="module")
+def rendered():
+    scenario = LoadScenario(data=RENDERED)
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", MakeStation(scenario))
+    perception = builder.AddNamedSystem("perception", MakeArucoObjectPositions(scenario))
+    builder.Connect(station.GetOutputPort("camera.rgb_image"),
+                    perception.get_rgb_image_input_port())
+    diagram = builder.Build()
+    return scenario, diagram, station, perception
+
+
+def _Place(rendered, seed: int, context) -> np.ndarray:
+    """Puts the cubes of ``seed``'s layout in ``context``; returns their true centres."""
+    scenario, _, station, _ = rendered
+    plant = station.GetSubsystemByName("plant")
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    poses = sample_cube_poses(scenario.cubes, np.random.default_rng(seed))
+    for cube, X in zip(scenario.cubes.cubes, poses, strict=True):
+        plant.SetFreeBodyPose(plant_context, plant.GetBodyByName(f"cube_{cube.name}"), X)
+    return station.GetOutputPort("objects.positions").Eval(
+        station.GetMyContextFromRoot(context)).copy()
+
+
+def _Perceive(rendered, context, time):
+    _, _, _, perception = rendered
+    own = perception.GetMyMutableContextFromRoot(context)
+    context.SetTime(time)
+    own.SetDiscreteState(perception.EvalUniquePeriodicDiscreteUpdate(own))
+    return (perception.get_positions_output_port().Eval(own).copy(),
+            perception.get_seen_output_port().Eval(own).copy())
+
+
+def test_rendered_cubes_are_found_within_millimetres(rendered):
+    """On Drake's rendered operator view (VTK), every cube of 3 seeded layouts is found, each
+    centre within 4 mm of the plant's (benchmarks/bench_aruco.py: 20 layouts)."""
+    _, diagram, _, _ = rendered
+    context = diagram.CreateDefaultContext()
+    errors = []
+    for seed in range(3):
+        truth = _Place(rendered, seed, context)
+        positions, seen = _Perceive(rendered, context, 0.1 * seed)
+        np.testing.assert_array_equal(seen, 1)
+        errors.append(np.linalg.norm(positions - truth, axis=1))
+    assert np.max(errors) < 0.004, np.round(1000 * np.array(errors), 2)
+
+
+def OccludingJoints(scenario, top: np.ndarray) -> np.ndarray:
+    """Arm joints that put the gripper between the camera and a cube's top face ``top``: the
+    gripper's body 10 cm above the cube, on the ray to the camera."""
+    eye = np.asarray(scenario.camera.eye_position, dtype=float)
+    ray = (eye - top) / np.linalg.norm(eye - top)
+    point = top + ray * (0.10 / ray[2])
+    q0 = np.asarray(scenario.arm.initial_positions, dtype=float)
+    X = ur5e_forward_kinematics(q0)  # The flange, facing down as at the start.
+    X[:3, 3] = point + [0.0, 0.0, 0.08]
+    return closest_ik_solution(X, q0)
+
+
+def test_a_cube_hidden_by_the_gripper_is_held_then_missing(rendered):
+    """The gripper moved over a cube hides its marker: seen 0, its last centre held for hold_s
+    (1 s), then a NaN row; the other cubes stay found."""
+    scenario, diagram, station, _ = rendered
+    context = diagram.CreateDefaultContext()
+    truth = _Place(rendered, 0, context)
+    positions, seen = _Perceive(rendered, context, 0.0)
+    np.testing.assert_array_equal(seen, 1)
+    plant = station.GetSubsystemByName("plant")  # Not simulated: the arm is only posed.
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context),
+                       plant.GetModelInstanceByName("ur5e"),
+                       OccludingJoints(scenario, truth[0] + [0, 0, CUBE / 2]))
+    held, seen = _Perceive(rendered, context, 0.5)
+    assert seen[0] == 0
+    np.testing.assert_array_equal(held[0], positions[0])
+    later, seen = _Perceive(rendered, context, 1.6)
+    assert seen[0] == 0 and np.isnan(later[0]).all()
+    visible = seen > 0
+    assert visible.sum() >= 2  # The arm may hide another one too.
+    np.testing.assert_allclose(later[visible], truth[visible], atol=0.004)
