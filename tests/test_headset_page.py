@@ -12,6 +12,7 @@ import shutil
 import threading
 import time
 import urllib.request
+from pathlib import Path
 from urllib.parse import parse_qs, urlparse
 
 import numpy as np
@@ -386,3 +387,94 @@ def test_the_https_gateway_serves_the_page_and_relays_the_scene_and_the_stream(t
         source.Close()
     assert secure
     assert "last_seq is 30" in acked, acked
+
+
+IWER = Path(__file__).resolve().parent / "vendor" / "iwer" / "iwer-2.5.0.min.js"
+
+
+@pytest.mark.browser
+@needs_chromium
+def test_in_an_emulated_quest_one_session_draws_the_scene_and_streams_the_controller():
+    """With Meta's WebXR emulator (IWER, an emulated Quest 3 in place of the browser's
+    navigator.xr), Enter VR starts one immersive session in which Drake's viewer presents the
+    scene (its XR handling ran) and the page streams the right controller: frames arrive with
+    the squeeze as the clutch and valid tracking, and 10 cm of controller forward (WebXR -z)
+    moves the TCP 3 cm along +y. (The emulator's offset reference spaces do not follow the
+    spec, so where Drake's viewer puts the head is left to a real headset.)"""
+    playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+    from pydrake.geometry import Meshcat
+    from pydrake.systems.analysis import Simulator
+
+    from mirage_drake.network.server import WebXRPageServer
+    from mirage_drake.scenario import LoadScenario
+    from mirage_drake.systems.network_operator_source import NetworkOperatorSource
+    from mirage_drake.teleop import MakeTeleopDiagram
+
+    scenario = LoadScenario()
+    meshcat = Meshcat()
+    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0)  # See the test above.
+    page_server = WebXRPageServer()
+    try:
+        diagram = MakeTeleopDiagram(scenario, meshcat, source)
+        simulator = Simulator(diagram)
+        simulator.Initialize()
+        tcp = []
+
+        def after_step(context):
+            tcp.append(diagram.GetOutputPort("X_RT_measured").Eval(
+                diagram.GetMyContextFromRoot(context)).translation().copy())
+
+        url = page_server.page_url(source.url, "s3cret", meshcat_url=meshcat.web_url(),
+                                   eye=scenario.camera.eye_position,
+                                   target=scenario.camera.target_position)
+
+        def browse():
+            seen = {}
+            with playwright.sync_playwright() as p:
+                browser = _LaunchChromium(p)
+                try:
+                    page = browser.new_page(viewport={"width": 320, "height": 240})
+                    page.add_init_script(path=str(IWER))
+                    page.add_init_script(
+                        "window.iwerDevice = new IWER.XRDevice(IWER.metaQuest3);"
+                        "window.iwerDevice.installRuntime({ forceInstall: true });")
+                    page.goto(url)
+                    page.wait_for_function(
+                        "() => window.mirageHeadset.viewer() && "
+                        "window.mirageHeadset.viewer().scene_tree.children.drake",
+                        timeout=TIMEOUT_MS)
+                    page.wait_for_selector("#enter:not([disabled])", timeout=TIMEOUT_MS)
+                    seen["xr_reason"] = page.text_content("#xr-reason")
+                    page.evaluate("""() => { const c = window.iwerDevice.controllers.right;
+                        c.position.set(0.2, 1.2, -0.3); c.updateButtonValue('squeeze', 1); }""")
+                    page.click("#enter")
+                    page.wait_for_function("""() => {
+                        const v = window.mirageHeadset.viewer();
+                        return v.renderer.xr.isPresenting && v.webxr_session_active; }""",
+                                           timeout=TIMEOUT_MS)
+                    deadline = time.monotonic() + TIMEOUT_MS / 1000
+                    while source.server.Latest() is None and time.monotonic() < deadline:
+                        page.wait_for_timeout(50)
+                    seen["first"] = source.server.Latest()
+                    seen["tcp_before"] = tcp[-1].copy()
+                    page.evaluate("""() => new Promise((resolve) => {
+                        const c = window.iwerDevice.controllers.right; let k = 0;
+                        const timer = setInterval(() => {
+                            c.position.z -= 0.002;
+                            if (++k === 50) { clearInterval(timer); resolve(); } }, 16); })""")
+                    while (tcp[-1][1] - seen["tcp_before"][1] < 0.029
+                           and time.monotonic() < deadline):
+                        page.wait_for_timeout(50)
+                    seen["tcp_after"] = tcp[-1].copy()
+                finally:
+                    browser.close()
+            return seen
+
+        seen = _RunWhileBrowsing(simulator, browse, after_step)
+    finally:
+        source.Close()
+        page_server.Close()
+    assert seen["xr_reason"] == "Enter VR: the scene and the stream, one session."
+    first = seen["first"]
+    assert first is not None and first.frame.grip and first.frame.tracking_valid
+    np.testing.assert_allclose(seen["tcp_after"] - seen["tcp_before"], [0, 0.03, 0], atol=1.5e-3)
