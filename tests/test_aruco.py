@@ -1,5 +1,8 @@
 """ArucoObjectPositions: cube centres from ArUco markers, on synthetic and on rendered images."""
 
+import sys
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -10,7 +13,6 @@ from pydrake.systems.sensors import CameraInfo, ImageRgb8U
 
 from mirage_drake.errors import ScenarioError
 from mirage_drake.hardware.station import AddObjectPositions
-from mirage_drake.kinematics import closest_ik_solution, ur5e_forward_kinematics
 from mirage_drake.models.aruco_markers import ArucoMarkerTexture
 from mirage_drake.models.scene import sample_cube_poses
 from mirage_drake.perception import MakeArucoObjectPositions, PerceptionCamera
@@ -21,6 +23,9 @@ from mirage_drake.systems.aruco_object_positions import (
     CameraMatrixFromFieldOfView,
     ScaledCameraMatrix,
 )
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+from bench_aruco import OccludingJoints  # noqa: E402 (the benchmark's occluding arm pose)
 
 CUBE = 0.05  # m
 MARKER = 0.04  # m
@@ -259,18 +264,6 @@ def test_rendered_cubes_are_found_within_millimetres(rendered):
         np.testing.assert_array_equal(seen, 1)
         errors.append(np.linalg.norm(positions - truth, axis=1))
     assert np.max(errors) < 0.004, np.round(1000 * np.array(errors), 2)
-
-
-def OccludingJoints(scenario, top: np.ndarray) -> np.ndarray:
-    """Arm joints that put the gripper between the camera and a cube's top face ``top``: the
-    gripper's body 10 cm above the cube, on the ray to the camera."""
-    eye = np.asarray(scenario.camera.eye_position, dtype=float)
-    ray = (eye - top) / np.linalg.norm(eye - top)
-    point = top + ray * (0.10 / ray[2])
-    q0 = np.asarray(scenario.arm.initial_positions, dtype=float)
-    X = ur5e_forward_kinematics(q0)  # The flange, facing down as at the start.
-    X[:3, 3] = point + [0.0, 0.0, 0.08]
-    return closest_ik_solution(X, q0)
 
 
 def test_a_cube_hidden_by_the_gripper_is_held_then_missing(rendered):
