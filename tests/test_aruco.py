@@ -286,3 +286,32 @@ def test_a_cube_hidden_by_the_gripper_is_held_then_missing(rendered):
     visible = seen > 0
     assert visible.sum() >= 2  # The arm may hide another one too.
     np.testing.assert_allclose(later[visible], truth[visible], atol=0.004)
+
+
+def test_missing_cube_rows_downstream():
+    """NaN rows (cubes perception has lost): the admittance pulls toward the known cubes only;
+    MMIPN estimates from the known cubes (finite, as with those rows alone) and, with none
+    known, grasps straight below the gripper."""
+    from mirage_drake.grasp_planning import GraspRequest
+    from mirage_drake.systems.mmipn_grasp_planner import MmipnGraspPlanner
+    from mirage_drake.systems.virtual_admittance import attraction_force
+
+    known = np.array([[0.1, 0.4, 0.025], [0.3, 0.5, 0.025], [-0.3, 0.55, 0.025]])
+    lost = np.insert(known, 2, np.nan, axis=0)
+    finite = lost[np.all(np.isfinite(lost), axis=1)]  # What VirtualAdmittance keeps.
+    np.testing.assert_array_equal(finite, known)
+    assert np.isfinite(attraction_force(np.array([0.0, 0.45, 0.2]), finite, 0.1, 0.05)).all()
+
+    planner = MmipnGraspPlanner()
+
+    def Request(objects):
+        return GraspRequest(time=0.0, X_RT=RigidTransform([0.1, 0.4, 0.2]),
+                            objects_positions=objects,
+                            robot_positions=np.tile([0.1, 0.4, 0.2], (3, 1)),
+                            gaze=np.tile([0, 0, 0, 0, 0, 1.0] * 2, (3, 1)),
+                            camera_image=lambda: np.zeros((160, 160, 3), np.uint8))
+
+    np.testing.assert_allclose(planner.Plan(Request(lost)), planner.Plan(Request(known)))
+    assert len(planner.estimates) == 2 and np.isfinite(planner.estimates).all()
+    np.testing.assert_allclose(planner.Plan(Request(np.full((4, 3), np.nan))), [0.1, 0.4, 0.013])
+    assert len(planner.estimates) == 2 and planner.fallbacks >= 1

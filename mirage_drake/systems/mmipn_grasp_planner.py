@@ -77,11 +77,18 @@ class MmipnGraspPlanner(GraspPlannerSystem):
             if request.camera_image is None:
                 return np.full(3, np.nan)  # Without the view there is no estimate: no grasp.
             image = request.camera_image()
-        estimate = self._estimator.estimate(
-            image, last_frames(request.robot_positions, 3),
-            np.asarray(request.objects_positions, dtype=float), last_frames(request.gaze, 12))
-        estimate = np.asarray(estimate, dtype=float)
-        self.estimates.append(estimate)
+        objects = np.asarray(request.objects_positions, dtype=float).reshape(-1, 3)
+        # A cube that perception has lost is a NaN row (ArucoObjectPositions): the network
+        # pools over the objects, so it is given the known ones; with none, no estimate.
+        objects = objects[np.all(np.isfinite(objects), axis=1)]
+        if len(objects):
+            estimate = self._estimator.estimate(
+                image, last_frames(request.robot_positions, 3), objects,
+                last_frames(request.gaze, 12))
+            estimate = np.asarray(estimate, dtype=float)
+            self.estimates.append(estimate)
+        else:
+            estimate = np.full(3, np.nan)
         x0, x1, y0, y1 = self._workspace
         if not (np.all(np.isfinite(estimate)) and x0 <= estimate[0] <= x1
                 and y0 <= estimate[1] <= y1):
