@@ -315,3 +315,52 @@ def test_missing_cube_rows_downstream():
     assert len(planner.estimates) == 2 and np.isfinite(planner.estimates).all()
     np.testing.assert_allclose(planner.Plan(Request(np.full((4, 3), np.nan))), [0.1, 0.4, 0.013])
     assert len(planner.estimates) == 2 and planner.fallbacks >= 1
+
+
+def test_hardware_path_from_a_video_of_the_rendered_view(rendered, tmp_path):
+    """The hardware station's path: a video of the rendered view (MJPG, as a capture would give
+    it) read by OpenCvCamera and resized to another size than the calibration's, then
+    ArucoObjectPositions through AddObjectPositions: every cube within 5 mm."""
+    import time
+
+    from pydrake.systems.analysis import Simulator
+
+    from mirage_drake.systems.opencv_camera import OpenCvCamera
+
+    scenario, diagram, station, _ = rendered
+    context = diagram.CreateDefaultContext()
+    truth = _Place(rendered, 4, context)
+    frame = station.GetOutputPort("camera.rgb_image").Eval(
+        station.GetMyContextFromRoot(context)).data
+    size = scenario.camera.width
+    video = tmp_path / "view.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (size, size))
+    for _ in range(5):
+        writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+    writer.release()
+    K, _, _ = PerceptionCamera(scenario)  # The simulated camera's, at its 960 x 960.
+    fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    hardware = LoadScenario(data=f"""
+camera: {{width: 800, height: 800}}
+hardware:
+  camera: '{video}'
+  perception: {{source: aruco, camera_matrix: [{fx}, {fy}, {cx}, {cy}],
+                calibrated_size: [{size}, {size}], camera_pose: []}}
+""")
+    # camera_pose empty: the look-at of camera.eye_position/target_position, as rendered.
+    builder = DiagramBuilder()
+    camera = builder.AddNamedSystem("camera", OpenCvCamera(str(video), width=800, height=800))
+    AddObjectPositions(builder, hardware, camera.GetOutputPort("rgb_image"))
+    rig = builder.Build()
+    try:
+        simulator = Simulator(rig)
+        deadline = time.monotonic() + 20
+        seen = np.zeros(4)
+        while not seen.all() and time.monotonic() < deadline:
+            simulator.AdvanceTo(simulator.get_context().get_time() + 0.1)
+            seen = rig.GetOutputPort("objects.seen").Eval(simulator.get_context())
+        np.testing.assert_array_equal(seen, 1)
+        positions = rig.GetOutputPort("objects.positions").Eval(simulator.get_context())
+        np.testing.assert_allclose(positions, truth, atol=0.005)
+    finally:
+        camera.Close()
