@@ -139,11 +139,13 @@ def _AddMarkerLabel(plant: MultibodyPlant, body: Body, size: float, name: str,
     instance = GeometryInstance(
         RigidTransform([0, 0, size / 2 + MARKER_LABEL_THICKNESS / 2]),
         Box(size, size, MARKER_LABEL_THICKNESS), name)
-    for properties, setter in ((IllustrationProperties(), instance.set_illustration_properties),
-                               (PerceptionProperties(), instance.set_perception_properties)):
-        properties.AddProperty("phong", "diffuse", Rgba(1, 1, 1, 1))
-        properties.AddProperty("phong", "diffuse_map", str(texture))
-        setter(properties)
+    illustration = IllustrationProperties()  # Meshcat draws no texture on a box: white.
+    illustration.AddProperty("phong", "diffuse", Rgba(1, 1, 1, 1))
+    instance.set_illustration_properties(illustration)
+    perception = PerceptionProperties()
+    perception.AddProperty("phong", "diffuse", Rgba(1, 1, 1, 1))
+    perception.AddProperty("phong", "diffuse_map", str(texture))
+    instance.set_perception_properties(perception)
     plant.RegisterVisualGeometry(body, instance)
 
 
