@@ -41,12 +41,14 @@ def PerceptionCamera(scenario: Scenario) -> tuple[np.ndarray, tuple[int, int], R
     return K, (int(size[0]), int(size[1])), X_RC
 
 
-def MakeArucoObjectPositions(scenario: Scenario) -> ArucoObjectPositions:
-    """The perception System of ``scenario`` (one row per cube of ``cubes.cubes``)."""
+def MakeArucoObjectPositions(scenario: Scenario, *,
+                             worker_thread: bool = False) -> ArucoObjectPositions:
+    """The perception System of ``scenario`` (one row per cube of ``cubes.cubes``);
+    ``worker_thread``: detect in a thread of its own (the hardware station's choice)."""
     per = scenario.hardware.perception
     K, size, X_RC = PerceptionCamera(scenario)
     return ArucoObjectPositions(
         marker_ids=per.marker_ids, marker_size=per.marker_size, cube_size=scenario.cubes.size,
         camera_matrix=K, calibrated_size=size, X_RC=X_RC, distortion=per.distortion,
         dictionary=per.dictionary, period=per.period, hold_s=per.hold_s, estimate=per.estimate,
-        corner_refinement=per.corner_refinement)
+        corner_refinement=per.corner_refinement, worker_thread=worker_thread)

@@ -364,3 +364,31 @@ hardware:
         np.testing.assert_allclose(positions, truth, atol=0.005)
     finally:
         camera.Close()
+
+
+def test_worker_thread_detects_off_the_update_and_stamps_the_image_time():
+    """With worker_thread the update hands the image to a thread and stores the detection it
+    finished: the centres as without it, the age counted from the image's time."""
+    import time
+
+    dut = _Dut(worker_thread=True)
+    try:
+        context = dut.CreateDefaultContext()
+        dut.get_rgb_image_input_port().FixValue(context, _Synthetic(LAYOUT))
+        context.SetTime(1.0)
+        context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
+        assert not dut.get_seen_output_port().Eval(context).any()  # Handed over, not done.
+        deadline, step = time.monotonic() + 10, 1
+        while not dut.get_seen_output_port().Eval(context).all() \
+                and time.monotonic() < deadline:
+            time.sleep(0.01)
+            context.SetTime(1.0 + 0.1 * step)
+            context.SetDiscreteState(dut.EvalUniquePeriodicDiscreteUpdate(context))
+            step += 1
+        np.testing.assert_array_equal(dut.get_seen_output_port().Eval(context), 1)
+        np.testing.assert_allclose(dut.get_age_output_port().Eval(context),
+                                   context.get_time() - 1.0)
+        np.testing.assert_allclose(dut.get_positions_output_port().Eval(context),
+                                   _Dut().DetectInImage(_Synthetic(LAYOUT).data)[0])
+    finally:
+        dut.Close()

@@ -144,8 +144,9 @@ def AddObjectPositions(builder: DiagramBuilder, scenario: Scenario,
                             "markers, or set hardware.perception.source to config.")
     from mirage_drake.perception import MakeArucoObjectPositions
 
+    # Detection in a thread of its own: the 500 Hz loop does not wait for OpenCV.
     perception = builder.AddNamedSystem("aruco_object_positions",
-                                        MakeArucoObjectPositions(scenario))
+                                        MakeArucoObjectPositions(scenario, worker_thread=True))
     builder.Connect(rgb_image, perception.get_rgb_image_input_port())
     builder.ExportOutput(perception.get_positions_output_port(), "objects.positions")
     builder.ExportOutput(perception.get_seen_output_port(), "objects.seen")

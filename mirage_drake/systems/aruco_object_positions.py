@@ -26,6 +26,7 @@ Frames: OpenCV's camera frame and Drake's are the same (+z along the view, +x ri
 from __future__ import annotations
 
 import math
+import threading
 import time
 from collections.abc import Sequence
 
@@ -168,6 +169,53 @@ def CubeCentresFromMarkers(detections: Sequence[MarkerDetection], marker_ids: Se
     return centres
 
 
+class _DetectionWorker:
+    """A thread that runs ``detect(image)`` on the latest image handed to it, one at a time, so
+    the control loop's thread never waits for OpenCV (which releases the GIL while it works)."""
+
+    def __init__(self, detect):
+        self._detect = detect
+        self._condition = threading.Condition()
+        self._job: tuple[float, np.ndarray] | None = None
+        self._result: tuple[float, np.ndarray] | None = None
+        self._busy = self._closing = False
+        self._thread = threading.Thread(target=self._Run, daemon=True, name="aruco-detection")
+        self._thread.start()
+
+    def Exchange(self, time_s: float, image):
+        """The finished detection ``(time of its image, centres)`` or None; hands a copy of
+        ``image()`` (taken at ``time_s``) to the thread if it is idle."""
+        with self._condition:
+            result, self._result = self._result, None
+            if not self._busy and not self._closing:
+                self._job, self._busy = (time_s, np.array(image())), True
+                self._condition.notify()
+        return result
+
+    def Close(self) -> None:
+        with self._condition:
+            self._closing = True
+            self._condition.notify()
+        self._thread.join(timeout=2.0)
+
+    def _Run(self) -> None:
+        while True:
+            with self._condition:
+                while self._job is None and not self._closing:
+                    self._condition.wait()
+                if self._closing:
+                    return
+                (time_s, image), self._job = self._job, None
+            try:
+                centres = self._detect(image)
+            except Exception:  # A bad frame must not end the thread: it is skipped.
+                centres = None
+            with self._condition:
+                if centres is not None:
+                    self._result = (time_s, centres)
+                self._busy = False
+
+
 class ArucoObjectPositions(LeafSystem):
     """Cube centres in the robot base frame from ArUco markers in a camera image.
 
@@ -182,13 +230,21 @@ class ArucoObjectPositions(LeafSystem):
 
     State: discrete [p (3n), last seen time (n; NaN: never), seen (n)], updated every ``period``
     from the image. The outputs depend on the state and the time only.
+
+    With ``worker_thread`` (the hardware station's choice) the update does not detect itself:
+    it hands the image to a thread and stores the last detection that thread finished (at most
+    one detection late; a cube's age counts from the time of the image it was seen in), so the
+    500 Hz loop never waits for OpenCV. The state then depends on wall-clock timing: the
+    simulation and the tests detect in the update itself (the default). One thread per System:
+    use it with one Context.
     """
 
     def __init__(self, *, marker_ids: Sequence[int], marker_size: float, cube_size: float,
                  camera_matrix: np.ndarray, calibrated_size: tuple[int, int],
                  X_RC: RigidTransform, distortion: Sequence[float] = (),
                  dictionary: str = "DICT_4X4_50", period: float = 0.1, hold_s: float = 1.0,
-                 estimate: str = "table", corner_refinement: str = "subpix"):
+                 estimate: str = "table", corner_refinement: str = "subpix",
+                 worker_thread: bool = False):
         """
         Args:
             marker_ids: The marker id on each cube, one per cube (rows of ``positions``).
@@ -204,6 +260,7 @@ class ArucoObjectPositions(LeafSystem):
             estimate: ``table`` or ``pose``, how a marker gives a centre (see
                 ``CubeCentresFromMarkers``).
             corner_refinement: ``subpix``, ``apriltag`` or ``none`` (``CORNER_REFINEMENTS``).
+            worker_thread: Detect in a thread of its own (above); ``Close()`` ends it.
         """
         super().__init__()
         if len(set(marker_ids)) != len(marker_ids):
@@ -242,6 +299,12 @@ class ArucoObjectPositions(LeafSystem):
         self._age_port = self.DeclareVectorOutputPort("age", n, self._CalcAge,
                                                       prerequisites_of_calc=prerequisites)
         self.detection_seconds: list[float] = []  # Not state: a profile, for the benchmark.
+        self._worker = _DetectionWorker(self._TimedCentres) if worker_thread else None
+
+    def Close(self) -> None:
+        """Ends the detection thread (``worker_thread``); nothing otherwise."""
+        if self._worker is not None:
+            self._worker.Close()
 
     def get_rgb_image_input_port(self):
         return self._image_port
@@ -267,19 +330,31 @@ class ArucoObjectPositions(LeafSystem):
         return CubeCentresFromMarkers(detections, self._marker_ids, self._cube_size,
                                       self._X_RC, self._estimate), detections
 
+    def _TimedCentres(self, rgb: np.ndarray) -> np.ndarray:
+        start = time.perf_counter()
+        centres, _ = self.DetectInImage(rgb)
+        self.detection_seconds.append(time.perf_counter() - start)
+        return centres
+
     def _Detect(self, context, discrete_state) -> None:
         if not self._image_port.HasValue(context):
             return
-        start = time.perf_counter()
-        centres, _ = self.DetectInImage(self._image_port.Eval(context).data)
-        self.detection_seconds.append(time.perf_counter() - start)
+        if self._worker is None:
+            image_time = context.get_time()
+            centres = self._TimedCentres(self._image_port.Eval(context).data)
+        else:
+            done = self._worker.Exchange(context.get_time(),
+                                         lambda: self._image_port.Eval(context).data)
+            if done is None:
+                return  # None finished since the last update: the state stays.
+            image_time, centres = done
         n = self._n
         x = context.get_discrete_state(self._state).get_value().copy()
         seen = np.all(np.isfinite(centres), axis=1)
         positions = x[:3 * n].reshape(n, 3)
         positions[seen] = centres[seen]
         x[:3 * n] = positions.ravel()
-        x[3 * n:4 * n][seen] = context.get_time()
+        x[3 * n:4 * n][seen] = image_time
         x[4 * n:] = seen.astype(float)
         discrete_state.get_mutable_vector(self._state).SetFromVector(x)
 
