@@ -50,8 +50,9 @@ def ArucoDictionary(name: str):
 
 
 def CameraMatrixFromFieldOfView(width: int, height: int, fov_y_rad: float) -> np.ndarray:
-    """The pinhole camera matrix of Drake's ``CameraInfo(width, height, fov_y)`` (square
-    pixels, the principal point at the image centre, pixel centres at half-integers)."""
+    """The pinhole camera matrix of Drake's ``CameraInfo(width, height, fov_y)``: square
+    pixels, the principal point at the image's centre, (w/2 - 0.5, h/2 - 0.5) in OpenCV's
+    pixel coordinates (a pixel's centre at integers)."""
     f = height / 2.0 / math.tan(fov_y_rad / 2.0)
     return np.array([[f, 0.0, width / 2.0 - 0.5], [0.0, f, height / 2.0 - 0.5], [0, 0, 1.0]])
 
