@@ -6,6 +6,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource
@@ -180,7 +181,7 @@ def test_hardware_station_objects_from_configuration_or_perception():
         AddObjectPositions(DiagramBuilder(), scenario, None)
     builder = DiagramBuilder()
     image = builder.AddSystem(ConstantValueSource(
-        _SimpleValue(ImageRgb8U(scenario.camera.width, scenario.camera.height))))
+        AbstractValue.Make(ImageRgb8U(scenario.camera.width, scenario.camera.height))))
     assert AddObjectPositions(builder, scenario, image.get_output_port()) is None
     diagram = builder.Build()
     names = {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
@@ -188,12 +189,6 @@ def test_hardware_station_objects_from_configuration_or_perception():
     perception = diagram.GetSubsystemByName("aruco_object_positions")
     K, size, X_RC = PerceptionCamera(scenario)
     assert size == (160, 160) and perception._K.tolist() == K.tolist()
-
-
-def _SimpleValue(value):
-    from pydrake.common.value import AbstractValue
-
-    return AbstractValue.Make(value)
 
 
 def test_perception_camera_from_configuration():
