@@ -3,12 +3,13 @@
 Drake's Meshcat has no text or HTML overlay API (its only text is the control panel's button
 and slider labels, and the panel opens collapsed). A sign *in the scene* needs no panel, and is
 the one thing that a headset in Drake's WebXR mode shows too: so the board is a textured quad
-(an OBJ with an MTL whose ``map_Kd`` is a PNG of the text, drawn with OpenCV), placed beyond the
-workspace and turned to face the operator's eyes (``camera.eye_position``).
+(an OBJ with an MTL whose ``map_Kd`` is a grey PNG of the text, drawn with OpenCV), placed
+beyond the workspace and turned to face the operator's eyes (``camera.eye_position``).
 
-Redrawing costs a PNG encode and one ``SetObject`` (a few kB over Meshcat's websocket): the
-board is redrawn only when its text changes, and its callers do that from the wall-clock loop
-about 5 times a second, never from a control tick.
+Redrawing costs about 6 ms on a loaded 2-core machine (the text drawn and encoded as a
+1024 x 272 grey PNG of about 30 kB, and one ``SetObject`` over Meshcat's websocket): the board
+is redrawn only when its text changes, and its callers do that from the wall-clock loop about
+5 times a second, never from a control tick.
 """
 
 from __future__ import annotations
@@ -31,9 +32,9 @@ BOARD_DISTANCE_M = 0.75  # m beyond the workspace's middle, away from the operat
 BOARD_HEIGHT_M = 0.55  # m above the table top (its centre).
 _FONT = cv2.FONT_HERSHEY_SIMPLEX
 _LINE_PIXELS = 52  # One line's height in the image.
-_BACKGROUND = (30, 30, 36)  # BGR: dark, so white text reads in the bright scene.
-_TEXT = (245, 245, 245)
-_PROMPT = (90, 215, 255)  # BGR amber: the prompt's line.
+_BACKGROUND = 30  # Grey level: dark, so white text reads in the bright scene.
+_PROMPT_BAND = 85  # The prompt's line stands out on a lighter band.
+_TEXT = 250
 
 
 def BoardPose(scenario: Scenario) -> RigidTransform:
@@ -53,10 +54,12 @@ def BoardPose(scenario: Scenario) -> RigidTransform:
 
 
 def RenderBoardImage(lines: Sequence[str], size: tuple[int, int] = BOARD_PIXELS) -> np.ndarray:
-    """The board's text as a BGR image: the first line (the prompt) in amber, the rest white;
-    each line shrunk to fit the width."""
+    """The board's text as a grey image (one channel: a third of the PNG of a colour one, and
+    quicker to draw and encode): the first line (the prompt) on a lighter band, each line shrunk
+    to fit the width."""
     width, height = size
-    image = np.full((height, width, 3), _BACKGROUND, dtype=np.uint8)
+    image = np.full((height, width), _BACKGROUND, dtype=np.uint8)
+    image[:_LINE_PIXELS] = _PROMPT_BAND
     y = 0
     for i, line in enumerate(lines):
         y += _LINE_PIXELS
@@ -64,10 +67,9 @@ def RenderBoardImage(lines: Sequence[str], size: tuple[int, int] = BOARD_PIXELS)
             break
         scale, thickness = (1.2, 2) if i == 0 else (1.1, 2)
         text_width = cv2.getTextSize(line, _FONT, scale, thickness)[0][0]
-        if text_width > width - 24:
-            scale *= (width - 24) / text_width
-        cv2.putText(image, line, (12, y - 14), _FONT, scale, _PROMPT if i == 0 else _TEXT,
-                    thickness, cv2.LINE_AA)
+        if text_width > width - 24:  # The stroke does not shrink with the scale: spare 5%.
+            scale *= 0.95 * (width - 24) / text_width
+        cv2.putText(image, line, (12, y - 14), _FONT, scale, _TEXT, thickness, cv2.LINE_AA)
     return image
 
 

@@ -53,16 +53,16 @@ def test_page_server_serves_the_page_and_drakes_viewer():
 
 
 def test_board_image_draws_each_line():
-    """The board's image has text (bright pixels) on every line given, the prompt in amber."""
+    """The board's image has text (bright pixels) on every line given, the prompt on a
+    lighter band than the rest."""
     from mirage_drake.meshcat_status import _LINE_PIXELS, RenderBoardImage
 
     image = RenderBoardImage(["Prompt", "clutch on | direct", "TCP (0, 0, 0) m"])
     for line in range(3):
         band = image[line * _LINE_PIXELS:(line + 1) * _LINE_PIXELS]
-        assert (band.max(axis=2) > 200).sum() > 50, line
-    band = image[:_LINE_PIXELS].reshape(-1, 3).astype(int)
-    assert np.any((band[:, 2] > 200) & (band[:, 0] < 150))  # BGR amber: the prompt.
-    assert (image[4 * _LINE_PIXELS:].max(axis=2) > 200).sum() == 0  # No fourth line.
+        assert (band > 200).sum() > 50, line
+    assert np.median(image[:_LINE_PIXELS]) > np.median(image[_LINE_PIXELS:]) + 30
+    assert (image[3 * _LINE_PIXELS:] > 200).sum() == 0  # Nothing past the third line.
 
 
 def test_status_line_redraws_the_board_at_its_own_rate():
