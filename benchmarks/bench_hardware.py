@@ -1,24 +1,31 @@
 """Timing of the hardware loop against the UR emulator: period jitter and missed 2 ms deadlines.
 
-Three loops stream servoJ to ``mirage emulate-ur`` (started here, in a child process) through
-the real ur-rtde client, one after the other in one process, each for ``--seconds``:
+Loops stream servoJ to ``mirage emulate-ur`` (started here, in a child process) through the
+real ur-rtde client, one after the other in one process, each for ``--seconds``:
 
 1. compared: ur-rtde's own loop in plain Python (``initPeriod``/``servoJ``/``waitPeriod``, the
-   way its examples stream), holding the pose;
+   way its examples stream), holding the pose, ur-rtde in this process;
 2. the hardware station alone in Drake's Simulator at real-time rate 1, holding the pose;
 3. the whole teleoperation diagram on the hardware station, driven by a scripted hand.
 
-The time of every servoJ call is taken where it leaves this process (a pass-through around
-ur-rtde's control interface), so the figures are what the controller receives. Jitter is
+Rows 2 and 3 run side by side with ur-rtde in this process (``hardware.ur5e.rtde_process:
+in_process``) and in its child process (``child``, the default), there with servoJ pipelined
+(the default: a tick waits on the child once, for ``read_state``; ``servo_j_checked`` answers
+with the previous target's reply) and awaited (two round trips a tick). The time of every
+servoJ is taken where it leaves this process (a pass-through around the control interface or
+its proxy), so the figures are what the controller receives, give or take the pipe (0.1-0.2 ms
+here). Jitter is
 |period - 2 ms|; a missed deadline is a period over 3 ms (the controller then repeats its last
-target for a cycle).
+target for a cycle). The last rows time one tick's reads alone (``read_state``, or the five
+ur-rtde calls it batches).
 
-Run: python benchmarks/bench_hardware.py [--seconds 60]
+Run: python benchmarks/bench_hardware.py [--seconds 60] [--order child,in_process]
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import numpy as np
@@ -47,6 +54,13 @@ class TimedControl:
         return self._control.servoJ(*args)
 
     def __getattr__(self, name):
+        if name == "servo_j_checked":  # The child process's batched servoJ (rtde_process).
+            checked = self._control.servo_j_checked
+
+            def stamped(*args):
+                self.stamps.append(time.perf_counter())
+                return checked(*args)
+            return stamped
         return getattr(self._control, name)
 
 
@@ -99,26 +113,74 @@ def _station_loop(scenario, control, receive, seconds: float, teleop: bool) -> l
     return timed.stamps
 
 
+def _round_trips(receive, seconds: float) -> str:
+    """Times ``read_state`` (the child's) or the five ur-rtde reads it batches (in process)."""
+    times = []
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end:
+        start = time.perf_counter()
+        if hasattr(receive, "read_state"):
+            receive.read_state()
+        else:
+            receive.isConnected(), receive.getActualQ(), receive.getActualQd()
+            receive.getSafetyStatusBits(), receive.getTimestamp()
+        times.append(time.perf_counter() - start)
+        time.sleep(0.002)
+    t = np.asarray(times) * 1e6
+    return f"{len(t):7d} reads: p50 {np.median(t):6.0f} us, p99 {np.percentile(t, 99):6.0f} us"
+
+
+def _close(control, receive) -> None:
+    control.stopScript()
+    control.disconnect()
+    receive.disconnect()
+    if hasattr(control, "process"):  # ur-rtde's child process.
+        control.process.Close()
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0)
+    parser.add_argument("--order", default="in_process,child",
+                        help="which ur-rtde runs first (the machine's load drifts)")
     args = parser.parse_args()
-    # A 2 Hz watchdog: a stall must show in the figures, not end the run.
-    scenario = LoadScenario(data="hardware: {gripper: {interface: none}, "
-                            "ur5e: {watchdog_min_frequency: 2.0}}")
-    q0 = scenario.arm.initial_positions
+    order = args.order.split(",")
+    assert sorted(order) == ["child", "in_process"], args.order
+    # A 1 Hz watchdog and a 2 s stale-state limit: a stall must show in the figures, not end
+    # the run.
+    scenarios = {where: LoadScenario(data="hardware: {gripper: {interface: none}, "
+                                     "ur5e: {watchdog_min_frequency: 1.0, max_state_age: 2.0, "
+                                     f"rtde_process: {where}}}}}")
+                 for where in ("in_process", "child")}
+    q0 = scenarios["child"].arm.initial_positions
     emulator = UrEmulatorProcess(initial_q=q0, gripper_port=None).start()
+    rows, reads = [], {}
+
+    def done(name, stamps):
+        rows.append((name, stamps))
+        print(f"  ({time.strftime('%H:%M:%S')}) {name}: done", file=sys.stderr, flush=True)
     try:
-        control, receive = ConnectUr5e(scenario)
-        rows = [("compared: ur-rtde initPeriod/waitPeriod loop", _plain_loop(control, args.seconds,
-                                                                           q0))]
-        rows.append(("hardware station alone (Simulator, RTF 1)",
-                     _station_loop(scenario, control, receive, args.seconds, teleop=False)))
-        rows.append(("teleop diagram on the hardware station",
-                     _station_loop(scenario, control, receive, args.seconds, teleop=True)))
-        control.stopScript()
-        control.disconnect()
-        receive.disconnect()
+        control = receive = None
+        # One session at a time (the controller takes one RTDE control client).
+        for where in order:
+            if control is not None:
+                _close(control, receive)
+            control, receive = ConnectUr5e(scenarios[where])
+            if where == "in_process":  # ur-rtde's own loop, on its own interfaces.
+                done("compared: ur-rtde initPeriod/waitPeriod loop",
+                     _plain_loop(control, args.seconds, q0))
+            reads[where] = _round_trips(receive, min(args.seconds, 5.0))
+            # The child: servoJ pipelined (the default), then awaited (one more round trip).
+            for pipelined in ((True, False) if where == "child" else (None,)):
+                label = where
+                if pipelined is not None:
+                    control.pipelined = pipelined
+                    label += ", servoJ " + ("pipelined" if pipelined else "awaited")
+                done(f"station alone, {label}", _station_loop(
+                    scenarios[where], control, receive, args.seconds, teleop=False))
+                done(f"teleop diagram, {label}", _station_loop(
+                    scenarios[where], control, receive, args.seconds, teleop=True))
+        _close(control, receive)
     finally:
         emulator.stop()
     print(f"hardware loop against the UR emulator, {args.seconds:g} s each, servoJ at 500 Hz")
@@ -126,6 +188,9 @@ def main() -> None:
           f"{'missed (> 3 ms)':>15s}")
     for name, stamps in rows:
         print(_figures(name, stamps))
+    for where, line in reads.items():
+        name = f"one tick's reads, {where}"
+        print(f"{name:44s} {line}")
 
 
 if __name__ == "__main__":

@@ -235,3 +235,24 @@ def _still_hand(tmp_path) -> Path:
                 schema=OPERATOR_INPUT_SCHEMA)
     return log
 
+
+
+def test_a_pipelined_servo_j_reports_a_refusal_with_the_next_target(robot):
+    """servo_j_checked answers with the previous target's reply: a stopped program's refusal
+    shows one call later; a command in between (servoStop) drops a stale one."""
+    control, receive = ConnectUr5e(_scenario(robot.host, gripper=False))
+    try:
+        assert control.pipelined
+        servo = (Q0, 0.0, 0.0, 0.002, 0.1, 300.0)
+        assert control.servo_j_checked(*servo) == (True, True)
+        assert control.servo_j_checked(*servo) == (True, True)
+        robot.call("trigger_protective_stop")  # The program stops: servoJ is refused.
+        assert wait_until(lambda: not control.isProgramRunning())
+        control.servo_j_checked(*servo)  # Refused; answered with the one before.
+        assert control.servo_j_checked(*servo) == (True, False)
+        control.servo_j_checked(*servo)
+        control.servoStop()  # The refusal before it no longer counts.
+        assert control.servo_j_checked(*servo) == (True, True)
+        assert control.servo_j_checked(*servo) == (True, False)  # The cause is still there.
+    finally:
+        control.process.Close()

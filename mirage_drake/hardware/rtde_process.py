@@ -118,6 +118,8 @@ class UrRtdeProcess:
             theirs.close()
         self._conn = Connection(ours.detach())
         self._failure, self._ready = None, False
+        self._posted: str | None = None  # A request sent whose reply is not read yet.
+        self._posted_reply: tuple | None = None  # The last posted request's reply, once read.
         self.connected: set[str] = set()  # The interfaces made in this child.
         return self
 
@@ -182,6 +184,7 @@ class UrRtdeProcess:
         timeout = self.connect_timeout + _CONNECT_MARGIN
         if which == "control":
             timeout += UR_RTDE_SCRIPT_START_WAIT  # ur-rtde's wait for the uploaded program.
+        self.ForgetPosted()
         self.Request("connect", which, self.host, self.frequency, self.connect_timeout,
                      timeout=timeout)
         self.connected.add(which)
@@ -196,24 +199,56 @@ class UrRtdeProcess:
                 ``timeout`` s (it is then killed).
         """
         with self._lock:
-            if self._failure is not None:
-                raise RtdeProcessError(self._failure)
-            self.WaitReady()
-            try:
-                self._conn.send((op, args))
-            except (OSError, ValueError):
-                self._Died()
+            self._SendLocked(op, args)
             label = f"{args[0]}.{args[1]}" if op == "call" else op
             kind, value = self._Receive(label, timeout)
-        if kind == "ok":
-            return value
-        if kind == "step":  # A ConnectionStepError's parts, raised here as it was there.
-            from mirage_drake.hardware.ur_connection import ConnectionStepError
+        return _Unpack(kind, value)
 
-            raise ConnectionStepError(*value)
-        if kind == "hardware":
-            raise HardwareError(value)
-        raise RuntimeError(value)  # What ur-rtde raised (the driver's dead-link case).
+    def Post(self, op: str, *args) -> tuple | None:
+        """Sends one request without waiting for its reply (read before the next request's,
+        within ``STREAM_REPLY_TIMEOUT``); returns the reply of the request posted before it
+        (``(kind, value)``; None if there was none).
+
+        Raises:
+            RtdeProcessError: the child is dead or died now.
+        """
+        with self._lock:
+            self._DrainLocked()
+            previous, self._posted_reply = self._posted_reply, None
+            self._SendLocked(op, args)
+            self._posted = op
+        return previous
+
+    def ForgetPosted(self) -> None:
+        """Drops the posted request's reply: after a command that stops or restarts the
+        stream (servoStop, setWatchdog, a re-upload), a servoJ refused before it must not
+        count against the servoJ after it (a cause still there shows in that one's reply).
+
+        Raises:
+            RtdeProcessError: the child is dead or died now.
+        """
+        with self._lock:
+            if self._failure is not None:
+                raise RtdeProcessError(self._failure)
+            self._DrainLocked()
+            self._posted_reply = None
+
+    def _SendLocked(self, op: str, args: tuple) -> None:
+        if self._failure is not None:
+            raise RtdeProcessError(self._failure)
+        self.WaitReady()
+        self._DrainLocked()
+        try:
+            self._conn.send((op, args))
+        except (OSError, ValueError):
+            self._Died()
+
+    def _DrainLocked(self) -> None:
+        """Reads the reply of the posted request, if one is outstanding (replies come in
+        order)."""
+        if self._posted is not None:
+            op, self._posted = self._posted, None
+            self._posted_reply = self._Receive(op, STREAM_REPLY_TIMEOUT)
 
     def _Receive(self, op: str, timeout: float):
         try:
@@ -244,6 +279,19 @@ class UrRtdeProcess:
         raise RtdeProcessError(why)
 
 
+def _Unpack(kind: str, value):
+    """A reply's value, or what the child raised, raised here."""
+    if kind == "ok":
+        return value
+    if kind == "step":  # A ConnectionStepError's parts, raised here as it was there.
+        from mirage_drake.hardware.ur_connection import ConnectionStepError
+
+        raise ConnectionStepError(*value)
+    if kind == "hardware":
+        raise HardwareError(value)
+    raise RuntimeError(value)  # What ur-rtde raised (the driver's dead-link case).
+
+
 class _Proxy:
     """ur-rtde's interface ``which`` ("control" or "receive") in the child."""
 
@@ -253,7 +301,11 @@ class _Proxy:
         self.process = process
 
     def _Call(self, method: str, *args):
-        timeout = STREAM_REPLY_TIMEOUT if method in _STREAMING else COMMAND_REPLY_TIMEOUT
+        if method in _STREAMING:
+            timeout = STREAM_REPLY_TIMEOUT
+        else:
+            timeout = COMMAND_REPLY_TIMEOUT
+            self.process.ForgetPosted()
         return self.process.Request("call", self._which, method, args, timeout=timeout)
 
     def isConnected(self) -> bool:  # noqa: N802 - ur-rtde's names, here and below.
@@ -282,11 +334,29 @@ class ChildControl(_Proxy):
     def servoJ(self, q, speed, acceleration, time_s, lookahead_time, gain) -> bool:  # noqa: N802
         return self._Call("servoJ", list(q), speed, acceleration, time_s, lookahead_time, gain)
 
+    # True: servo_j_checked does not wait for its reply (it answers with the previous one's).
+    pipelined = True
+
     def servo_j_checked(self, q, speed, acceleration, time_s, lookahead_time,
                         gain) -> tuple[bool, bool]:
-        """(connected, accepted): isConnected, then servoJ only if connected; one round trip."""
-        return self.process.Request("servo", list(q), speed, acceleration, time_s,
-                                    lookahead_time, gain, timeout=STREAM_REPLY_TIMEOUT)
+        """(connected, accepted): isConnected, then servoJ only if connected.
+
+        Pipelined (the default), it sends the target and returns at once, answering with the
+        previous target's reply (read meanwhile, by the next tick's ``read_state``): a refusal
+        or a lost control link is reported one tick (2 ms) later, as ur-rtde's own servoJ
+        reports the program's state from the last data package it received. The tick then
+        waits on the child once (``read_state``) instead of twice. Else one round trip.
+        """
+        args = (list(q), speed, acceleration, time_s, lookahead_time, gain)
+        if not self.pipelined:
+            return self.process.Request("servo", *args, timeout=STREAM_REPLY_TIMEOUT)
+        previous = self.process.Post("servo", *args)
+        if previous is None:
+            return True, True  # The first: nothing is known against it yet.
+        try:
+            return tuple(_Unpack(*previous))
+        except RuntimeError:  # ur-rtde raised in servoJ: a refusal.
+            return True, False
 
     def servoStop(self, deceleration: float = 10.0) -> bool:  # noqa: N802
         return self._Call("servoStop", deceleration)
@@ -304,6 +374,7 @@ class ChildControl(_Proxy):
         return self._Call("isProgramRunning")
 
     def reuploadScript(self) -> bool:  # noqa: N802
+        self.process.ForgetPosted()
         return self.process.Request("call", "control", "reuploadScript", (),
                                     timeout=self.process.connect_timeout + _CONNECT_MARGIN + 5)
 
