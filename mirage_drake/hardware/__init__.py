@@ -5,6 +5,8 @@
 - ``session``: ``mirage hardware``, the teleoperation diagram on it in real time.
 - ``ur_connection``: connecting to the controller in steps that each end within a timeout
   (RTDE handshake, dashboard, script port, ur-rtde's sessions), with one clear error.
+- ``rtde_process``: ur-rtde's interfaces in a child process, and their proxies here (a crash
+  of ur-rtde is a fault, not the end of this process).
 - ``robotiq_socket``, ``robotiq_modbus``: non-blocking clients of the Robotiq 2F-85, through the
   URCap socket (port 63352) or over Modbus RTU (a serial device, or the tool's RS-485 over TCP);
   ``robotiq_link`` holds what they share (the worker thread, the state).

@@ -14,8 +14,10 @@ mirage_drake.hardware.rtde_process``), and this process holds proxies with the m
   ``getTimestamp``, ``reconnect``, ``disconnect``, and ``read_state`` (isConnected, q, qd, the
   safety bits and the timestamp in one round trip).
 
-The driver's 500 Hz tick takes two round trips (``read_state``, ``servo_j_checked``) instead of
-seven ur-rtde calls. Every reply is awaited with a timeout; a child that died (a segfault, a
+The driver's 500 Hz tick makes two requests (``read_state``, ``servo_j_checked``) instead of
+seven ur-rtde calls, and waits on the child once: servoJ is pipelined (sent without waiting; its
+reply, read with the next request's, answers the next ``servo_j_checked``). Every reply is
+awaited with a timeout; a child that died (a segfault, a
 kill) or stopped answering makes every later call raise ``RtdeProcessError``, whose message
 names how it died (``the ur-rtde process died (SIGSEGV)``): the driver reports that as a lost
 connection. A child that stops answering is killed (the robot then sees its link drop and its
