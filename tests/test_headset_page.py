@@ -140,9 +140,11 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
     the robot's TCP forward in the diagram: the 5 cm stroke is 1.5 cm (k_m = 0.3) along +y (the
     default calibration).
 
-    The source's stale limit is 5 s here, not 0.25 s: on a loaded 2-core machine Chromium's
-    timers stall for up to a second, and a stall past the limit lets the clutch go (the page
-    then says so) and loses part of the stroke. The limit itself is tested in test_network."""
+    The source's stale limit is 5 s here, not 0.25 s, and its control lease 60 s, not 3 s: on a
+    loaded 2-core machine Chromium's timers stall for a second or more, and a stall past the
+    stale limit lets the clutch go (the page then says so) and loses part of the stroke, one
+    past the lease ends control (the page says the stroke was cut). Both limits are tested in
+    test_network."""
     playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
     from pydrake.common.value import AbstractValue
     from pydrake.geometry import Meshcat
@@ -156,7 +158,7 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
 
     scenario = LoadScenario()
     meshcat = Meshcat()
-    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0)
+    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0, control_lease_s=60.0)
     page_server = WebXRPageServer()
     try:
         diagram = MakeTeleopDiagram(scenario, meshcat, source)
@@ -207,11 +209,14 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
                     seen["xr_reason"] = page.text_content("#xr-reason")
                     seen["tcp_before"] = tcp[-1].copy()
                     page.click("#test")
-                    page.wait_for_function(
-                        "() => document.getElementById('reply').textContent.includes('moved')",
-                        timeout=TIMEOUT_MS)
-                    for key in ("sent", "acked", "reply", "prompt", "status"):
-                        seen[key] = page.text_content("#" + key)
+                    try:
+                        page.wait_for_function(
+                            "() => document.getElementById('reply').textContent"
+                            ".includes('moved')", timeout=TIMEOUT_MS)
+                    finally:
+                        for key in ("sent", "acked", "reply", "prompt", "status"):
+                            seen[key] = page.text_content("#" + key)
+                        print("The page's lines:", seen)
                     # The robot follows the frames: wait for the TCP (14 mm of the 15 mm).
                     deadline = time.monotonic() + TIMEOUT_MS / 1000
                     while (tcp[-1][1] - seen["tcp_before"][1] < 14e-3
@@ -352,7 +357,7 @@ def test_the_https_gateway_serves_the_page_and_relays_the_scene_and_the_stream(t
                     "-addext", "subjectAltName=IP:127.0.0.1"], check=True, capture_output=True)
     meshcat = Meshcat()
     meshcat.SetObject("/gateway_test/box", Box(0.1, 0.1, 0.1), Rgba(1, 0, 0, 1))
-    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0)
+    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0, control_lease_s=60.0)
     gateway = HttpsHeadsetGateway(source.url, meshcat.web_url(), certfile=str(cert),
                                   keyfile=str(key), host="127.0.0.1")
     try:
@@ -412,7 +417,8 @@ def test_in_an_emulated_quest_one_session_draws_the_scene_and_streams_the_contro
 
     scenario = LoadScenario()
     meshcat = Meshcat()
-    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0)  # See the test above.
+    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0,  # See the test above.
+                                   control_lease_s=60.0)
     page_server = WebXRPageServer()
     try:
         diagram = MakeTeleopDiagram(scenario, meshcat, source)
