@@ -9,6 +9,7 @@ or SIGSEGV as ur-rtde's own crash would end it) or frozen (SIGSTOP) while the st
 from __future__ import annotations
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -127,8 +128,9 @@ def test_a_frozen_ur_rtde_process_is_given_up_on_within_the_reply_timeout(robot)
         waited = time.monotonic() - start
         status = rig.status()
         assert status.mode == "fault", status.message
-        assert f"gave no reply to read_state within {STREAM_REPLY_TIMEOUT:g} s" in \
-            status.message, status.message
+        # The reply waited on: read_state's, or the pipelined servoJ's before it.
+        assert re.search(f"gave no reply to (read_state|servoJ) within "
+                         f"{STREAM_REPLY_TIMEOUT:g} s", status.message), status.message
         assert STREAM_REPLY_TIMEOUT <= waited < STREAM_REPLY_TIMEOUT + 10.0
     finally:
         start = time.monotonic()

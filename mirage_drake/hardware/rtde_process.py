@@ -351,8 +351,8 @@ class ChildControl(_Proxy):
         """
         args = (list(q), speed, acceleration, time_s, lookahead_time, gain)
         if not self.pipelined:
-            return self.process.Request("servo", *args, timeout=STREAM_REPLY_TIMEOUT)
-        previous = self.process.Post("servo", *args)
+            return self.process.Request("servoJ", *args, timeout=STREAM_REPLY_TIMEOUT)
+        previous = self.process.Post("servoJ", *args)
         if previous is None:
             return True, True  # The first: nothing is known against it yet.
         try:
@@ -470,7 +470,7 @@ def _ChildMain(fd: int) -> None:
                 return (False, None, None, None, None)
             return (True, receive.getActualQ(), receive.getActualQd(),
                     receive.getSafetyStatusBits(), receive.getTimestamp())
-        if op == "servo":
+        if op == "servoJ":
             control = interfaces["control"]
             if control is None or not control.isConnected():
                 return (False, False)

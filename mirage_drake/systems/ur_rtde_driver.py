@@ -163,7 +163,9 @@ class UrRtdeDriver(LeafSystem):
         """
         status = self.GetStatus(context)
         try:
-            if not self._linked or not self._receive.isConnected():
+            # _Call: a dead ur-rtde child process counts as a link down (reconnect starts a
+            # fresh one).
+            if not self._linked or not _Call(self._receive.isConnected):
                 self._receive.reconnect()
             # The receive side lags the controller by a few packets: give a stop just cleared
             # a moment to show.
@@ -173,7 +175,7 @@ class UrRtdeDriver(LeafSystem):
             if cause is not None:
                 raise HardwareError(f"The robot is still in a {cause}: clear it on the teach "
                                     "pendant, then re-arm.")
-            if not self._linked or not self._control.isConnected():
+            if not self._linked or not _Call(self._control.isConnected):
                 self._control.reconnect()
             self._linked = True
             if not self._control.isProgramRunning():
@@ -342,7 +344,10 @@ class UrRtdeDriver(LeafSystem):
         return replace(status, target=target, commands_sent=status.commands_sent + 1)
 
     def _Fault(self, status: UrDriverStatus, reason: str) -> UrDriverStatus:
-        if self._linked:
+        # servoStop waits for the control script's answer: on a control link already down it
+        # blocks (ur-rtde's child is then given up on after its reply timeout), so only a link
+        # still up is asked (a refused servoJ can come from a link that just dropped).
+        if self._linked and _Call(self._control.isConnected):
             _Call(self._control.servoStop)
         message = f"fault: {reason}. The arm is stopped; clear the cause, then re-arm."
         return replace(status, mode=FAULT, message=message, faults=status.faults + (reason,))
