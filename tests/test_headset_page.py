@@ -104,6 +104,15 @@ def _LaunchChromium(playwright):
     return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
 
 
+def _TcpAfterForward(page, tcp, before, metres):
+    """The TCP once it has moved ``metres`` forward (+y) of ``before`` (or at the timeout):
+    ``tcp`` is the list the simulation thread appends the TCP to."""
+    deadline = time.monotonic() + TIMEOUT_MS / 1000
+    while tcp[-1][1] - before[1] < metres and time.monotonic() < deadline:
+        page.wait_for_timeout(50)
+    return tcp[-1].copy()
+
+
 def _RunWhileBrowsing(simulator, browse, after_step=None):
     """Advances ``simulator`` in real time on this thread (Drake's Meshcat is used from the
     thread that made it) while ``browse()`` runs on another; returns what it returns."""
@@ -218,11 +227,7 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
                             seen[key] = page.text_content("#" + key)
                         print("The page's lines:", seen)
                     # The robot follows the frames: wait for the TCP (14 mm of the 15 mm).
-                    deadline = time.monotonic() + TIMEOUT_MS / 1000
-                    while (tcp[-1][1] - seen["tcp_before"][1] < 14e-3
-                           and time.monotonic() < deadline):
-                        page.wait_for_timeout(50)
-                    seen["tcp_after"] = tcp[-1].copy()
+                    seen["tcp_after"] = _TcpAfterForward(page, tcp, seen["tcp_before"], 14e-3)
                 finally:
                     browser.close()
             return seen
@@ -468,10 +473,7 @@ def test_in_an_emulated_quest_one_session_draws_the_scene_and_streams_the_contro
                         const timer = setInterval(() => {
                             c.position.z -= 0.002;
                             if (++k === 50) { clearInterval(timer); resolve(); } }, 16); })""")
-                    while (tcp[-1][1] - seen["tcp_before"][1] < 0.029
-                           and time.monotonic() < deadline):
-                        page.wait_for_timeout(50)
-                    seen["tcp_after"] = tcp[-1].copy()
+                    seen["tcp_after"] = _TcpAfterForward(page, tcp, seen["tcp_before"], 0.029)
                 finally:
                     browser.close()
             return seen
