@@ -525,10 +525,13 @@ def test_a_replayed_session_drives_the_emulated_robot_from_the_cli(robot, tmp_pa
     assert done.returncode == 0, done.stderr[-2000:]
     assert time.monotonic() - start >= 3.0  # Real time.
     assert "arm streaming" in done.stderr
-    # The status line (one a second without a terminal): clutch, mode, TCP, IK, arm.
+    # The status line (one a wall-clock second without a terminal): clutch, mode, TCP, IK,
+    # arm. Which moment of the replay the last line catches depends on the machine's load (the
+    # clutch is held from 0.1 s to the replay's end at 2.5 s): some line shows it held.
     status = [line for line in done.stderr.splitlines() if line.startswith("t ")]
-    assert status and all(f in status[-1] for f in ("clutch on", "direct", "TCP (", "IK ok",
-                                                      "input age", "RTF", "arm streaming"))
+    assert status and all(f in status[-1] for f in ("direct", "TCP (", "IK ok", "input age",
+                                                      "RTF", "arm streaming")), status
+    assert any("clutch on" in line for line in status), status
     np.testing.assert_allclose(_flange(robot.actual_q) - _flange(Q0), [0, 0.03, 0], atol=4e-3)
     assert wait_until(lambda: robot.get("program_running") is False)  # stopScript at the end.
 

@@ -20,6 +20,7 @@ from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from typing import Any
 
 from mirage_drake.errors import StudyError
+from mirage_drake.interrupts import InterruptsDeferred
 
 __all__ = ["RunJobs"]
 
@@ -140,23 +141,29 @@ def _RunHere(function, jobs) -> Iterator[tuple[Any, tuple[bool, Any]]]:
 def _RunOnPool(function, jobs, workers) -> Iterator[tuple[Any, tuple[bool, Any]]]:
     # spawn, not fork: forking a process that holds Drake's and torch's threads is unsafe.
     context = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=min(workers, max(len(jobs), 1)), mp_context=context,
-                               initializer=_OneThreadPerWorker)
+    # Submitting spawns the workers: a Ctrl-C inside multiprocessing's bookkeeping left
+    # half-made objects that printed tracebacks at exit, so it waits until they are started.
+    with InterruptsDeferred():
+        pool = ProcessPoolExecutor(max_workers=min(workers, max(len(jobs), 1)),
+                                   mp_context=context, initializer=_OneThreadPerWorker)
     try:
-        pending = {pool.submit(_Call, function, job): job for job in jobs}
+        with InterruptsDeferred():
+            pending = {pool.submit(_Call, function, job): job for job in jobs}
         while pending:
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for future in finished:
                 yield pending.pop(future), future.result()
     except BaseException:
         # Ctrl-C (or the caller stopped): do not wait for the runs in progress, end them; what
-        # finished is kept by the caller (a study resumes from it).
-        processes = list((pool._processes or {}).values())
-        pool.shutdown(wait=False, cancel_futures=True)
-        for process in processes:
-            process.terminate()
-        for process in processes:
-            process.join(timeout=10)
+        # finished is kept by the caller (a study resumes from it). A second Ctrl-C waits
+        # until the workers are ended.
+        with InterruptsDeferred():
+            processes = list((pool._processes or {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for process in processes:
+                process.terminate()
+            for process in processes:
+                process.join(timeout=10)
         raise
     pool.shutdown(wait=True)
 
