@@ -5,25 +5,16 @@ Each waits on what it checks (the scene drawn, the clicks received), not on a de
 Needs Debian's chromium (``.ci/run`` installs it); skipped with a reason when it is missing.
 """
 
-import os
-import shutil
 
 import cv2
 import numpy as np
 import pytest
+from chromium import LaunchChromium, needs_chromium
 from image_colors import count_pixels_of_color, count_robot_blue_pixels
 
 from mirage_drake.cli import main
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-if CHROMIUM is None and os.environ.get("CI") == "true":
-    # CI installs chromium (scripts/setup): a missing browser there is a failure, not a skip.
-    raise RuntimeError("CI=true but chromium is missing; scripts/setup should install it.")
-pytestmark = [
-    pytest.mark.browser,
-    pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed "
-                       "(apt-get install chromium); .ci/run installs it"),
-]
+pytestmark = [pytest.mark.browser, needs_chromium]
 
 
 def _scene_is_drawn(rgb, scenario) -> bool:
@@ -40,9 +31,7 @@ def screenshot_when(html_path, png_path, drawn, width=800, height=600, timeout_s
 
     playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
     with playwright.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
-            "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-            "--use-angle=swiftshader", "--disable-background-networking"])
+        browser = LaunchChromium(p)
         try:
             page = browser.new_page(viewport={"width": width, "height": height})
             page.goto(html_path.as_uri(), timeout=timeout_s * 1000)
@@ -102,9 +91,7 @@ def test_keyboard_in_a_real_browser_drives_the_robot():
 
     p0 = tcp()
     with playwright.sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=CHROMIUM, args=[
-            "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-            "--use-angle=swiftshader", "--disable-background-networking"])
+        browser = LaunchChromium(p)
         try:
             page = browser.new_page()
             page.goto(meshcat.web_url())

@@ -7,7 +7,6 @@ README ("A headset over the network").
 """
 
 import io
-import os
 import shutil
 import threading
 import time
@@ -17,14 +16,8 @@ from urllib.parse import parse_qs, urlparse
 
 import numpy as np
 import pytest
+from chromium import CHROMIUM, CHROMIUM_ARGS, LaunchChromium, needs_chromium
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-if CHROMIUM is None and os.environ.get("CI") == "true":
-    raise RuntimeError("CI=true but chromium is missing; scripts/setup should install it.")
-needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not "
-                                    "installed (apt-get install chromium); .ci/run installs it")
-CHROMIUM_ARGS = ["--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
-                 "--use-angle=swiftshader", "--disable-background-networking"]
 TIMEOUT_MS = 120_000  # A loaded 2-core machine renders the scene in software: be patient.
 
 
@@ -98,10 +91,6 @@ def test_status_line_redraws_the_board_at_its_own_rate():
     assert tcp.startswith("TCP (") and "target -" in tcp
     assert "IK ok" in rest and "input age" in rest and "RTF" in rest
     assert keys == "keys received 0"
-
-
-def _LaunchChromium(playwright):
-    return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
 
 
 def _TcpAfterForward(page, tcp, before, metres):
@@ -190,7 +179,7 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
         def browse():
             seen = {}
             with playwright.sync_playwright() as p:
-                browser = _LaunchChromium(p)
+                browser = LaunchChromium(p)
                 try:
                     page = browser.new_page(viewport={"width": 480, "height": 360})
                     page.goto(url)
@@ -268,7 +257,7 @@ def test_meshcat_page_board_counts_the_keys_that_arrive():
     assert counter.Text().startswith("keys received 0")
     board.Show(["prompt", counter.Text()])
     with playwright.sync_playwright() as p:
-        browser = _LaunchChromium(p)
+        browser = LaunchChromium(p)
         try:
             page = browser.new_page(viewport={"width": 480, "height": 360})
             page.goto(meshcat.web_url())
@@ -308,7 +297,7 @@ def test_enter_vr_follows_what_the_browser_supports():
     reasons = {}
     try:
         with playwright.sync_playwright() as p:
-            browser = _LaunchChromium(p)
+            browser = LaunchChromium(p)
             try:
                 for name, script in (("none", no_xr), ("supported", fake_xr)):
                     page = browser.new_page(viewport={"width": 480, "height": 360})
@@ -442,7 +431,7 @@ def test_in_an_emulated_quest_one_session_draws_the_scene_and_streams_the_contro
         def browse():
             seen = {}
             with playwright.sync_playwright() as p:
-                browser = _LaunchChromium(p)
+                browser = LaunchChromium(p)
                 try:
                     page = browser.new_page(viewport={"width": 320, "height": 240})
                     page.add_init_script(path=str(IWER))

@@ -7,7 +7,6 @@ import base64
 import math
 import os
 import queue
-import shutil
 import socket
 import subprocess
 import sys
@@ -18,6 +17,7 @@ from urllib.parse import urlparse
 import msgpack
 import numpy as np
 import pytest
+from chromium import LaunchChromium, needs_chromium
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from polling import wait_until
@@ -555,11 +555,8 @@ def test_webxr_page_is_served():
         pages.Close()
 
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-
-
 @pytest.mark.browser
-@pytest.mark.skipif(CHROMIUM is None, reason="Debian's chromium is not installed")
+@needs_chromium
 def test_webxr_page_in_a_real_browser_says_hello_and_sends_a_frame(source):
     """The page's msgpack speaks the protocol: welcome, then valid frames (head gaze)."""
     playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
@@ -570,8 +567,7 @@ def test_webxr_page_in_a_real_browser_says_hello_and_sends_a_frame(source):
     simulator.Initialize()
     try:
         with playwright.sync_playwright() as p:
-            browser = p.chromium.launch(executable_path=CHROMIUM, args=[
-                "--no-sandbox", "--disable-gpu", "--disable-background-networking"])
+            browser = LaunchChromium(p)
             try:
                 page = browser.new_page()
                 page.goto(pages.page_url(source.url, TOKEN))
