@@ -183,7 +183,7 @@ def MakeTeleopDiagram(
     # Joint-side guard: limits, the teleop joint speed, and no NaN reach the robot.
     limiter = builder.AddNamedSystem("joint_limiter", PositionServo(
         initial_position=None, lower=UR5E_POSITION_LOWER, upper=UR5E_POSITION_UPPER,
-        max_speed=np.full(6, teleop.guard.max_joint_speed), period=dt))
+        max_speed=np.full(6, teleop.guard.max_joint_speed), period=dt, feedthrough=True))
     builder.Connect(ik.GetOutputPort("position_commanded"),
                     limiter.GetInputPort("position_commanded"))
     builder.Connect(station.GetOutputPort("ur5e.position_measured"),

@@ -392,6 +392,40 @@ def test_position_servo_starts_at_the_measured_position():
     np.testing.assert_allclose(dut.GetOutputPort("state_desired").Eval(context)[:2], [0.3, -0.2])
 
 
+def test_feedthrough_limiter_passes_a_command_in_its_tick_and_still_limits_the_rate():
+    """The teleop chain's joint limiter (feedthrough=True): a new command shows at the output
+    before any update (the same tick), at most max_speed * period from the last output; a
+    non-finite command holds the last output and is counted; the desired velocity is the
+    step's rate."""
+    period = 0.002
+    dut = PositionServo(initial_position=None, lower=-np.ones(2), upper=np.ones(2),
+                        max_speed=np.ones(2), period=period, feedthrough=True)
+    assert dut.HasDirectFeedthrough(
+        dut.GetInputPort("position_commanded").get_index(),
+        dut.GetOutputPort("state_desired").get_index())
+    simulator = Simulator(dut)
+    context = simulator.get_mutable_context()
+    dut.GetInputPort("position_measured").FixValue(context, [0.3, -0.2])
+    command = dut.GetInputPort("position_commanded")
+    command.FixValue(context, [0.3, -0.2])
+    simulator.Initialize()
+    desired = dut.GetOutputPort("state_desired")
+    np.testing.assert_allclose(desired.Eval(context), [0.3, -0.2, 0.0, 0.0])
+    command.FixValue(context, [0.3 + 0.0005, 0.9])  # No update in between.
+    step = desired.Eval(context)
+    # The whole step is scaled to the limit on the farther joint (0.002 rad), same direction.
+    np.testing.assert_allclose(step[:2], [0.3 + 0.0005 * 0.002 / 1.1, -0.2 + 0.002])
+    np.testing.assert_allclose(step[2:], (step[:2] - [0.3, -0.2]) / period)
+    simulator.AdvanceTo(period)  # The tick keeps what it showed as the last output.
+    command.FixValue(context, [np.nan, 0.0])
+    np.testing.assert_allclose(desired.Eval(context)[:2], step[:2])
+    np.testing.assert_allclose(desired.Eval(context)[2:], 0.0)
+    simulator.AdvanceTo(2 * period)
+    assert dut.GetOutputPort("commands_rejected").Eval(context)[0] == 1
+    command.FixValue(context, [-5.0, step[1]])  # Beyond the limit: toward -1, limited.
+    np.testing.assert_allclose(desired.Eval(context)[:2], step[:2] + [-0.002, 0.0], atol=1e-12)
+
+
 def test_guard_keeps_the_target_within_the_arm_s_reach():
     """A target in the box but out of reach (far front, high up): the guarded target stops at
     the edge of reach, where the IK still solves, and comes back with the first step back."""

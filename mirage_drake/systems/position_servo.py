@@ -36,11 +36,16 @@ class PositionServo(LeafSystem):
     ``position_measured`` input at initialization (so the first command equals the robot's
     position); otherwise it starts at ``initial_position``.
 
+    With ``feedthrough=True`` (the teleop chain's joint limiter) the output is the limited step
+    from the last output toward the command at the input now, so a command reaches the robot
+    in the tick that computed it (a sampled servo, the station's, takes it one tick later); the
+    state keeps the last output, so the rate limit still holds between ticks.
+
     Ports:
         input ``position_commanded`` (n): the command (rad or m).
         input ``position_measured`` (n): only with ``initial_position=None``.
-        output ``state_desired`` (2n): [position, velocity] for the PD actuators (discrete
-            state, so there is no direct feedthrough).
+        output ``state_desired`` (2n): [position, velocity] for the PD actuators (from the
+            discrete state only, unless ``feedthrough``).
         output ``commands_rejected`` (1): how many non-finite commands were ignored.
     """
 
@@ -52,12 +57,14 @@ class PositionServo(LeafSystem):
         upper: np.ndarray,
         max_speed: np.ndarray,
         period: float,
+        feedthrough: bool = False,
     ):
         super().__init__()
         self._lower = np.asarray(lower, dtype=float)
         self._upper = np.asarray(upper, dtype=float)
         self._max_step = np.asarray(max_speed, dtype=float) * period
         self._period = period
+        self._feedthrough = feedthrough
         n = self._lower.size
         self._n = n
         self._command_port = self.DeclareVectorInputPort("position_commanded", n)
@@ -73,8 +80,15 @@ class PositionServo(LeafSystem):
         # is computed once per tick (a discrete update would run after the unrestricted ones
         # and make them compute their outputs again from the new state).
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
-        self.DeclareVectorOutputPort("state_desired", 2 * n, self._CalcStateDesired,
-                                     prerequisites_of_calc={self.xd_ticket()})
+        if feedthrough:
+            self._desired_port = self.DeclareVectorOutputPort(
+                "state_desired", 2 * n, self._CalcStepTowardCommand,
+                prerequisites_of_calc={self.xd_ticket(),
+                                       self._command_port.ticket()})
+        else:
+            self._desired_port = self.DeclareVectorOutputPort(
+                "state_desired", 2 * n, self._CalcStateDesired,
+                prerequisites_of_calc={self.xd_ticket()})
         self.DeclareVectorOutputPort("commands_rejected", 1, self._CalcRejected,
                                      prerequisites_of_calc={self.xd_ticket()})
 
@@ -94,16 +108,28 @@ class PositionServo(LeafSystem):
     def _Update(self, context, state) -> None:
         x = context.get_discrete_state(self._state).get_value()
         n = self._n
-        target = x[:n]
-        command = self._command_port.Eval(context)
         new = x.copy()  # [new target, this target (the previous one next tick), rejected]
+        if self._feedthrough:
+            # What the output showed this tick becomes the last output (its cached value).
+            new[:n] = self._desired_port.Eval(context)[:n]
+            new[2 * n] += not np.isfinite(self._command_port.Eval(context)).all()
+        else:
+            new[:n], rejected = self._Step(x[:n], self._command_port.Eval(context))
+            new[2 * n] += rejected
+        new[n:2 * n] = x[:n]
+        state.get_mutable_discrete_state(self._state).set_value(new)
+
+    def _Step(self, target: np.ndarray, command: np.ndarray) -> tuple[np.ndarray, bool]:
+        """(the next servo target from ``target`` toward ``command``, whether it was refused)."""
         if np.isfinite(command).all():
             goal = np.minimum(np.maximum(command, self._lower), self._upper)
-            new[:n] = LimitStep(target, goal, self._max_step)
-        else:
-            new[2 * n] += 1  # Ignored and counted; the target holds.
-        new[n:2 * n] = target
-        state.get_mutable_discrete_state(self._state).set_value(new)
+            return LimitStep(target, goal, self._max_step), False
+        return target, True  # Ignored (and counted by the caller); the target holds.
+
+    def _CalcStepTowardCommand(self, context, output: BasicVector) -> None:
+        last = context.get_discrete_state(self._state).get_value()[:self._n]
+        new, _ = self._Step(last, self._command_port.Eval(context))
+        output.SetFromVector(np.concatenate([new, (new - last) / self._period]))
 
     def _CalcStateDesired(self, context, output: BasicVector) -> None:
         x = context.get_discrete_state(self._state).get_value()
