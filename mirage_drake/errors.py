@@ -31,3 +31,8 @@ class StudyError(MirageError, RuntimeError):
 
 class HardwareError(MirageError, RuntimeError):
     """A robot or gripper link failed: refused connection, timeout, garbled or refused reply."""
+
+
+class CalibrationError(MirageError, ValueError):
+    """A calibration cannot be made from its inputs (board not found, too few or degenerate
+    views or points)."""
