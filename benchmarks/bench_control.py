@@ -28,7 +28,11 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
-from mirage_drake.kinematics import closest_ik_solution, ur5e_forward_kinematics
+from mirage_drake.kinematics import (
+    ClosestIkSolver,
+    closest_ik_solution,
+    ur5e_forward_kinematics,
+)
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.models.ur5e import (
     UR5E_HOME_POSITIONS,
@@ -80,7 +84,7 @@ def control_chain_ticks() -> tuple[list[float], list[float]]:
     ik = builder.AddSystem(UrAnalyticIK())
     limiter = builder.AddSystem(PositionServo(
         initial_position=None, lower=UR5E_POSITION_LOWER, upper=UR5E_POSITION_UPPER,
-        max_speed=np.full(6, 1.5), period=DT))
+        max_speed=np.full(6, 1.5), period=DT, feedthrough=True))
     builder.Connect(source.get_output_port(), mapping.GetInputPort("operator_input"))
     builder.Connect(measured.get_output_port(), mapping.GetInputPort("X_RT_measured"))
     builder.Connect(zero.get_output_port(), mapping.GetInputPort("reanchor"))
@@ -165,6 +169,8 @@ def main() -> None:
     chain_wall, chain_cpu = control_chain_ticks()
     chain, chain_cpu = percentiles(chain_wall), percentiles(chain_cpu)
     ours = percentiles(time_each(closest_ik_solution, pairs))
+    limited = ClosestIkSolver(UR5E_POSITION_LOWER, UR5E_POSITION_UPPER)
+    ours_limited = percentiles(time_each(limited.Solve, pairs))
     theirs = percentiles(time_each(
         lambda X, q: ur_analytic_ik.ur5e.inverse_kinematics_closest(X, *q), pairs))
     numerical_solve = drake_numerical_ik()
@@ -175,6 +181,7 @@ def main() -> None:
         ("one control tick: mapping, VA, modes, guard, IK, limiter", chain),
         ("  the same ticks, CPU time of this thread", chain_cpu),
         ("IK alone: mirage_drake closest_ik_solution (Python)", ours),
+        ("  with the UR5e's joint limits, as UrAnalyticIK runs it", ours_limited),
         ("compared: ur-analytic-ik inverse_kinematics_closest (C++)", theirs),
         ("compared: Drake InverseKinematics, numerical, warm start", numerical),
         ("budget: the control period", (2000.0, 2000.0)),

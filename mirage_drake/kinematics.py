@@ -601,6 +601,8 @@ def closest_ik_solution(
             reference or limits are not 6-vectors, or a lower limit exceeds
             the upper one.
     """
+    if joint_lower is None and joint_upper is None:
+        return _UNLIMITED_SOLVER.Solve(X_BE, q_reference)
     return ClosestIkSolver(joint_lower, joint_upper).Solve(X_BE, q_reference)
 
 
@@ -689,3 +691,6 @@ class ClosestIkSolver:
                     if cost < best_squared:
                         best, best_squared = [s1, j2[0], j3[0], j4[0], s5, s6], cost
         return None if best is None else np.array(best)
+
+
+_UNLIMITED_SOLVER = ClosestIkSolver()  # closest_ik_solution without limits checks nothing twice.
