@@ -29,14 +29,17 @@ import math
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import cv2
 import numpy as np
 import yaml
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform, RotationMatrix
 
 from mirage_drake.errors import CalibrationError
+
+if TYPE_CHECKING:
+    import cv2
 
 __all__ = [
     "CharucoBoardConfig", "MakeCharucoBoard", "CharucoBoardImage", "WriteCharucoBoardImage",
@@ -47,6 +50,9 @@ __all__ = [
     "CameraPoseFragment", "HeadsetFragment", "PoseVector", "PoseFromVector",
     "WriteScenarioFragment", "FRAGMENT_HEADER",
 ]
+
+# OpenCV is imported by the functions that use it: `mirage --help` builds the calibrate
+# parser from this module's defaults without loading it (tests/test_cli.py).
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 # The first line of every fragment this module writes: such a file is merged into, not refused.
@@ -69,6 +75,8 @@ class CharucoBoardConfig:
 
 def MakeCharucoBoard(config: CharucoBoardConfig) -> cv2.aruco.CharucoBoard:
     """The OpenCV board of ``config``; raises CalibrationError on an impossible geometry."""
+    import cv2
+
     if not hasattr(cv2.aruco, config.dictionary) or not config.dictionary.startswith("DICT_"):
         raise CalibrationError(f"Unknown ArUco dictionary {config.dictionary!r}: use one of "
                                "OpenCV's, e.g. DICT_5X5_100 (the default board's).")
@@ -126,6 +134,8 @@ class CharucoView:
 
 
 def _Gray(image: np.ndarray) -> np.ndarray:
+    import cv2
+
     image = np.asarray(image)
     if image.ndim == 3 and image.shape[2] == 4:
         image = image[:, :, :3]
@@ -138,6 +148,8 @@ def DetectCharucoBoard(board: cv2.aruco.CharucoBoard, image: np.ndarray,
                        min_corners: int = 6) -> CharucoView | None:
     """The board's inner corners in ``image`` (grey, RGB or BGR), or None where fewer than
     ``min_corners`` are found or they lie on one line (no pose, no calibration)."""
+    import cv2
+
     gray = _Gray(image)
     parameters = cv2.aruco.DetectorParameters()
     parameters.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
@@ -157,6 +169,8 @@ def DetectCharucoBoard(board: cv2.aruco.CharucoBoard, image: np.ndarray,
 
 def ImagesFromFolder(folder: str | Path) -> Iterator[tuple[str, np.ndarray]]:
     """(name, BGR image) of every image file in ``folder``, by name."""
+    import cv2
+
     folder = Path(folder)
     paths = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
     if not paths:
@@ -170,6 +184,8 @@ def ImagesFromFolder(folder: str | Path) -> Iterator[tuple[str, np.ndarray]]:
 
 def ImagesFromVideo(path: str | Path, every: int = 1) -> Iterator[tuple[str, np.ndarray]]:
     """(name, BGR frame) of every ``every``-th frame of a video file."""
+    import cv2
+
     capture = cv2.VideoCapture(str(path))
     if not capture.isOpened():
         raise CalibrationError(f"OpenCV cannot open the video {path}.")
@@ -191,6 +207,8 @@ def ImagesFromDevice(device: int, frames: int, interval: float,
     """``frames`` frames of capture device ``device``, ``interval`` s apart (move the board
     between them); ``progress(line)`` is told of each."""
     import time
+
+    import cv2
 
     capture = cv2.VideoCapture(int(device))
     if not capture.isOpened():
@@ -246,6 +264,8 @@ def CalibrateCamera(images: Iterable[tuple[str, np.ndarray]], board: CharucoBoar
     Raises:
         CalibrationError: Images of different sizes, or the board in fewer than ``min_views``.
     """
+    import cv2
+
     if distortion_terms not in DISTORTION_TERMS:
         raise CalibrationError(f"distortion_terms must be one of {DISTORTION_TERMS}.")
     cv_board = MakeCharucoBoard(board)
@@ -305,6 +325,8 @@ def _TooFewViews(found: int, total: int, board: CharucoBoardConfig, needed: int)
 
 
 def _ReprojectionRms(view: CharucoView, K, distortion, rvec, tvec) -> float:
+    import cv2
+
     projected, _ = cv2.projectPoints(view.object_points, rvec, tvec, K,
                                      np.asarray(distortion, dtype=float))
     residual = projected.reshape(-1, 2) - view.image_points
@@ -333,11 +355,15 @@ def PoseFromVector(pose: Sequence[float]) -> RigidTransform:
 
 
 def _PoseFromRvecTvec(rvec, tvec) -> RigidTransform:
+    import cv2
+
     R, _ = cv2.Rodrigues(np.asarray(rvec, dtype=float).reshape(3))
     return RigidTransform(RotationMatrix(R), np.asarray(tvec, dtype=float).reshape(3))
 
 
 def _RvecTvec(X: RigidTransform) -> tuple[np.ndarray, np.ndarray]:
+    import cv2
+
     rvec, _ = cv2.Rodrigues(X.rotation().matrix())
     return rvec.reshape(3), X.translation().copy()
 
@@ -356,6 +382,8 @@ def _DistortionArray(distortion: Sequence[float] | None) -> np.ndarray:
 
 def _BoardPoseInCamera(view: CharucoView, K, distortion) -> RigidTransform:
     """X_CB of one view by PnP."""
+    import cv2
+
     ok, rvec, tvec = cv2.solvePnP(view.object_points, view.image_points, K, distortion,
                                   flags=cv2.SOLVEPNP_ITERATIVE)
     if not ok:
@@ -438,6 +466,7 @@ def CameraPoseFromHandEye(images: Iterable[tuple[str, np.ndarray]],
         CalibrationError: Images and poses differ in number, the board is in fewer than
             ``min_views`` views, or the TCP turned too little between them.
     """
+    import cv2
     from scipy.optimize import least_squares
 
     images = list(images)

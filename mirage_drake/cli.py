@@ -594,6 +594,10 @@ def build_parser() -> argparse.ArgumentParser:
     emulate_cli.add_arguments(emulate)
     emulate.set_defaults(run=emulate_cli.run)
 
+    from mirage_drake.calibrate_cli import add_calibrate_parser
+
+    add_calibrate_parser(commands)
+
     sim = commands.add_parser("sim", help="run the tele-grasping task with a simulated operator")
     _add_scenario_arguments(sim)
     sim.add_argument("--condition", choices=CONDITIONS,

@@ -7,9 +7,11 @@ import math
 import cv2
 import numpy as np
 import pytest
+import yaml
 from pydrake.geometry import Box, GeometryInstance, PerceptionProperties, Rgba
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
+from mirage_drake import cli
 from mirage_drake.calibration import (
     CalibrateCamera,
     CameraPoseFromBoard,
@@ -18,6 +20,7 @@ from mirage_drake.calibration import (
     CharucoBoardImage,
     FitHeadsetToRobot,
     PoseVector,
+    ReadTcpPoses,
     WriteCharucoBoardImage,
     WriteScenarioFragment,
 )
@@ -363,3 +366,57 @@ def test_printable_board_is_found_at_its_size(tmp_path):
 
     view = DetectCharucoBoard(MakeCharucoBoard(CharucoBoardConfig()), cv2.imread(str(path)))
     assert view is not None and len(view.ids) == 24
+
+
+def test_cli_calibrate_commands(tmp_path, scene, intrinsic_images, hand_eye_views, capsys):
+    """mirage calibrate camera, camera-pose (board and hand-eye) and headset write one merged
+    fragment from files, and print their errors."""
+    views = tmp_path / "views"
+    views.mkdir()
+    for name, image in intrinsic_images:
+        cv2.imwrite(str(views / f"{name.replace(' ', '_')}.png"),
+                    cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    out = tmp_path / "cell.yaml"
+    board = ["--square-length", "0.05", "--marker-length", "0.037"]
+    assert cli.main(["calibrate", "camera", "--images", str(views), "--out", str(out),
+                     *board]) == 0
+    printed = capsys.readouterr().out
+    assert "RMS reprojection error" in printed
+    table = tmp_path / "table.png"
+    cv2.imwrite(str(table), cv2.cvtColor(scene.RenderBoardAt(X_RB_TABLE), cv2.COLOR_RGB2BGR))
+    pose = [str(v) for v in PoseVector(X_RB_TABLE)]
+    assert cli.main(["calibrate", "camera-pose", "--images", str(table), "--board-pose", *pose,
+                     "--scenario", str(out), "--out", str(out), *board]) == 0
+    scenario = LoadScenario(filename=out)
+    mm, deg = _PoseError(PerceptionCamera(scenario)[2], scene.X_RC)
+    assert mm < 5.0 and deg < 0.3
+    # Hand-eye: the images and a CSV of UR poses (m, rotation vector).
+    rows = ["image,x,y,z,rx,ry,rz"]
+    for (name, image), X in zip(*hand_eye_views, strict=True):
+        file = f"{name.replace(' ', '_')}.png"
+        cv2.imwrite(str(tmp_path / file), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+        rvec, _ = cv2.Rodrigues(X.rotation().matrix())
+        rows.append(",".join([file, *(f"{v:.6f}" for v in X.translation()),
+                              *(f"{v:.6f}" for v in rvec.reshape(3))]))
+    poses = tmp_path / "poses.csv"
+    poses.write_text("\n".join(rows) + "\n")
+    assert len(ReadTcpPoses(poses)[1]) == len(hand_eye_views[1])
+    hand_eye_out = tmp_path / "hand_eye.yaml"
+    assert cli.main(["calibrate", "camera-pose", "--hand-eye", str(poses), "--scenario",
+                     str(out), "--out", str(hand_eye_out), *board]) == 0
+    mm, deg = _PoseError(PerceptionCamera(LoadScenario(filename=hand_eye_out))[2], scene.X_RC)
+    assert mm < 5.0 and deg < 0.3
+    pairs = tmp_path / "pairs.csv"
+    p_H = _HeadsetPoints(TOUCHED)
+    pairs.write_text("hx,hy,hz,rx,ry,rz\n" + "\n".join(
+        ",".join(f"{v:.5f}" for v in [*h, *r]) for h, r in zip(p_H, TOUCHED, strict=True)))
+    assert cli.main(["calibrate", "headset", str(pairs), "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "residual" in printed
+    document = yaml.safe_load(out.read_text())
+    assert set(document["hardware"]["perception"]) == {
+        "camera_matrix", "calibrated_size", "distortion", "camera_pose"}
+    np.testing.assert_allclose(document["teleop"]["mapping"]["headset_to_robot"],
+                               A_TRUE.reshape(-1), atol=0.02)
+    assert cli.main(["calibrate", "board", "--out", str(tmp_path / "print.png")]) == 0
+    assert (tmp_path / "print.png").is_file()
