@@ -6,7 +6,15 @@ real ur-rtde client, one after the other in one process, each for ``--seconds``:
 1. compared: ur-rtde's own loop in plain Python (``initPeriod``/``servoJ``/``waitPeriod``, the
    way its examples stream), holding the pose, ur-rtde in this process;
 2. the hardware station alone in Drake's Simulator at real-time rate 1, holding the pose;
-3. the whole teleoperation diagram on the hardware station, driven by a scripted hand.
+3. the whole teleoperation diagram on the hardware station, driven by a scripted hand;
+4. the same with Meshcat drawing it and Debian's chromium (headless, software WebGL: it takes
+   the CPU a browser takes on a machine without a GPU) on the Meshcat page, the loop at normal
+   priority (compared) and at ``hardware.ur5e.realtime_priority`` (80, the default).
+
+The loops run as ``mirage hardware`` runs them, the thread under SCHED_FIFO at the scenario's
+``realtime_priority`` where this user may (``hardware/realtime.py``; the first line printed says
+whether it may), and ur-rtde's child too; the emulator, the robot's stand-in (a real controller
+is a machine of its own), runs at SCHED_FIFO 90 where allowed.
 
 Rows 2 and 3 run side by side with ur-rtde in this process (``hardware.ur5e.rtde_process:
 in_process``) and in its child process (``child``, the default), there with servoJ pipelined
@@ -19,18 +27,24 @@ here). Jitter is
 target for a cycle). The last rows time one tick's reads alone (``read_state``, or the five
 ur-rtde calls it batches).
 
-Run: python benchmarks/bench_hardware.py [--seconds 60] [--order child,in_process]
+Run: python benchmarks/bench_hardware.py [--seconds 60] [--order child,in_process] [--no-browser]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
 import sys
+import threading
 import time
 
 import numpy as np
+from bench_live import BrowserOn
+from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
+from mirage_drake.hardware.realtime import RealtimePriority, RequestRealtimePriority
 from mirage_drake.hardware.station import ConnectUr5e, MakeHardwareStation
 from mirage_drake.hardware.ur_emulator import UrEmulatorProcess
 from mirage_drake.operator_input import OperatorInput
@@ -85,14 +99,45 @@ def _plain_loop(control, seconds: float, q) -> list[float]:
     return timed.stamps
 
 
-def _station_loop(scenario, control, receive, seconds: float, teleop: bool) -> list[float]:
+def _station_loop(scenario, control, receive, seconds: float, teleop: bool,
+                  browser: bool = False) -> list[float]:
+    if not browser:
+        return _run_station(scenario, control, receive, seconds, teleop, None)
+    meshcat = Meshcat()
+    # The browser first, the watchdog kicked meanwhile: its start takes longer than the
+    # watchdog allows between two runs.
+    kicker = _WatchdogKicker(control)
+    with BrowserOn(meshcat):
+        kicker.stop()
+        return _run_station(scenario, control, receive, seconds, teleop, meshcat)
+
+
+class _WatchdogKicker:
+    """Kicks the control program's watchdog from a thread until ``stop()``."""
+
+    def __init__(self, control):
+        self._done = threading.Event()
+        self._thread = threading.Thread(target=self._run, args=(control,), daemon=True)
+        self._thread.start()
+
+    def _run(self, control) -> None:
+        while not self._done.wait(0.1):
+            control.kickWatchdog()
+
+    def stop(self) -> None:
+        self._done.set()
+        self._thread.join()
+
+
+def _run_station(scenario, control, receive, seconds: float, teleop: bool,
+                 meshcat) -> list[float]:
     timed = TimedControl(control)
-    station = MakeHardwareStation(scenario, control=timed, receive=receive)
+    station = MakeHardwareStation(scenario, meshcat, control=timed, receive=receive)
     if teleop:
         def hand(t):  # Clutch held, the hand circles slowly: the arm keeps moving.
             p = np.array([0.05 * np.sin(0.5 * t), 1.2, 0.3 + 0.05 * np.cos(0.5 * t) - 0.05])
             return OperatorInput(controller_position=p, grip=True)
-        system = MakeTeleopDiagram(scenario, source=ScriptedOperatorSource(hand),
+        system = MakeTeleopDiagram(scenario, meshcat, source=ScriptedOperatorSource(hand),
                                    station=station)
     else:
         system = station
@@ -103,8 +148,9 @@ def _station_loop(scenario, control, receive, seconds: float, teleop: bool) -> l
         q = receive.getActualQ()
         station.GetInputPort("ur5e.position").FixValue(context, q)
         station.GetInputPort("gripper.command").FixValue(context, [0.085])
-    simulator.Initialize()
-    simulator.AdvanceTo(seconds)
+    with RealtimePriority(scenario.hardware.ur5e.realtime_priority):
+        simulator.Initialize()
+        simulator.AdvanceTo(seconds)
     driver = station.GetSubsystemByName("ur5e_driver")
     status = driver.GetStatus(driver.GetMyContextFromRoot(context))
     if status.mode != "streaming":
@@ -138,22 +184,50 @@ def _close(control, receive) -> None:
         control.process.Close()
 
 
+def _Scenario(where: str, realtime_priority: int | None = None):
+    """A 1 Hz watchdog and a 2 s stale-state limit: a stall must show in the figures, not end
+    the run. ``realtime_priority`` None: the default."""
+    priority = "" if realtime_priority is None else f", realtime_priority: {realtime_priority}"
+    return LoadScenario(data="hardware: {gripper: {interface: none}, ur5e: "
+                        "{watchdog_min_frequency: 1.0, max_state_age: 2.0, "
+                        f"rtde_process: {where}{priority}}}}}")
+
+
+def _SetChildPriority(control, priority: int) -> None:
+    """Every thread of ur-rtde's child process to SCHED_FIFO ``priority`` (0: normal)."""
+    pid = control.process.pid
+    for tid in map(int, os.listdir(f"/proc/{pid}/task")):
+        with contextlib.suppress(OSError):
+            os.sched_setscheduler(tid, os.SCHED_FIFO if priority else os.SCHED_OTHER,
+                                  os.sched_param(priority))
+
+
+def _RealtimeAllowed() -> str:
+    """Whether this user may run the loop real-time (tried in a throwaway thread)."""
+    line = []
+    thread = threading.Thread(target=lambda: line.append(RequestRealtimePriority(
+        80, who="real-time scheduling for the loop")[1]))
+    thread.start()
+    thread.join()
+    return line[0].split(";")[0]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0)
     parser.add_argument("--order", default="in_process,child",
                         help="which ur-rtde runs first (the machine's load drifts)")
+    parser.add_argument("--no-browser", action="store_true",
+                        help="leave out the rows with chromium on the Meshcat page")
     args = parser.parse_args()
+    print(_RealtimeAllowed())
     order = args.order.split(",")
     assert sorted(order) == ["child", "in_process"], args.order
     # A 1 Hz watchdog and a 2 s stale-state limit: a stall must show in the figures, not end
     # the run.
-    scenarios = {where: LoadScenario(data="hardware: {gripper: {interface: none}, "
-                                     "ur5e: {watchdog_min_frequency: 1.0, max_state_age: 2.0, "
-                                     f"rtde_process: {where}}}}}")
-                 for where in ("in_process", "child")}
+    scenarios = {where: _Scenario(where) for where in ("in_process", "child")}
     q0 = scenarios["child"].arm.initial_positions
-    emulator = UrEmulatorProcess(initial_q=q0, gripper_port=None).start()
+    emulator = UrEmulatorProcess(initial_q=q0, gripper_port=None, realtime_priority=90).start()
     rows, reads = [], {}
 
     def done(name, stamps):
@@ -180,6 +254,14 @@ def main() -> None:
                     scenarios[where], control, receive, args.seconds, teleop=False))
                 done(f"teleop diagram, {label}", _station_loop(
                     scenarios[where], control, receive, args.seconds, teleop=True))
+            if where == "child" and not args.no_browser:
+                control.pipelined = True
+                for priority in (0, scenarios[where].hardware.ur5e.realtime_priority):
+                    _SetChildPriority(control, priority)  # The child as the loop.
+                    done("teleop+Meshcat+chromium, " + (f"SCHED_FIFO {priority}" if priority
+                                                        else "normal priority"),
+                         _station_loop(_Scenario(where, priority), control, receive,
+                                       args.seconds, teleop=True, browser=True))
         _close(control, receive)
     finally:
         emulator.stop()

@@ -304,6 +304,11 @@ class UrRtdeConfig:
     # Where ur-rtde runs: child (a child process: a crash of ur-rtde, seen when the link
     # drops, is a fault and this process goes on) or in_process (no pipe round trips).
     rtde_process: str = "child"
+    # SCHED_FIFO priority (1-99; 0: normal priority) of the session's 500 Hz loop and of
+    # ur-rtde's child process, where the system allows it (root, CAP_SYS_NICE or an rtprio
+    # limit; otherwise the session says how to allow it and runs on): a browser or other work
+    # on the same machine then cannot delay the servoJ stream (hardware/realtime.py).
+    realtime_priority: int = 80
 
 
 @dataclass(kw_only=True)
@@ -548,6 +553,9 @@ def ValidateScenario(scenario: Scenario) -> None:
           "must be > 0 Hz", hw.ur5e.watchdog_min_frequency)
     check(hw.ur5e.max_state_age >= 0.01, "hardware.ur5e.max_state_age", "must be >= 0.01 s",
           hw.ur5e.max_state_age)
+    check(0 <= hw.ur5e.realtime_priority <= 99, "hardware.ur5e.realtime_priority",
+          "must be 0 (normal priority) or a SCHED_FIFO priority in 1-99",
+          hw.ur5e.realtime_priority)
     check(0.1 <= hw.ur5e.connect_timeout <= 60, "hardware.ur5e.connect_timeout",
           "must be in [0.1, 60] s", hw.ur5e.connect_timeout)
     check(hw.ur5e.rtde_process in ("child", "in_process"), "hardware.ur5e.rtde_process",

@@ -23,6 +23,7 @@ from polling import wait_until
 
 pytest.importorskip("rtde_control", reason="needs ur-rtde (pip install ur-rtde==1.6.5)")
 from test_hardware_station import Q0, HardwareRig, _forward, _scenario, robot  # noqa: E402, F401
+from test_realtime import CanRunRealtime  # noqa: E402
 
 from mirage_drake.hardware.rtde_process import (  # noqa: E402
     STREAM_REPLY_TIMEOUT,
@@ -136,6 +137,26 @@ def test_a_frozen_ur_rtde_process_is_given_up_on_within_the_reply_timeout(robot)
         start = time.monotonic()
         rig.close()
         assert time.monotonic() - start < 5.0
+
+
+@pytest.mark.skipif(not CanRunRealtime(), reason="this user may not set SCHED_FIFO")
+def test_the_child_runs_at_the_scenario_s_realtime_priority(robot):
+    """hardware.ur5e.realtime_priority: the child (and the threads ur-rtde starts in it) under
+    SCHED_FIFO at that priority; 0: normal priority."""
+    for priority, policy in ((80, os.SCHED_FIFO), (0, os.SCHED_OTHER)):
+        scenario = _scenario(robot.host, gripper=False)
+        scenario.hardware.ur5e.realtime_priority = priority
+        control, receive = ConnectUr5e(scenario)
+        try:
+            pid = control.process.pid
+            threads = [int(t) for t in os.listdir(f"/proc/{pid}/task")]
+            assert len(threads) > 1  # ur-rtde's own threads, started after the request.
+            for tid in threads:
+                assert os.sched_getscheduler(tid) == policy, (priority, tid)
+                assert os.sched_getparam(tid).sched_priority == priority
+        finally:
+            control.stopScript()
+            control.process.Close()
 
 
 def test_every_call_on_a_dead_process_raises_at_once_and_names_its_death(robot):

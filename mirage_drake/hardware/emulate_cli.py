@@ -12,6 +12,7 @@ import errno
 import sys
 import time
 
+from mirage_drake.hardware.realtime import MAX_PRIORITY, RequestRealtimePriority
 from mirage_drake.hardware.ur_emulator import UrEmulator
 from mirage_drake.interrupts import IgnoreFurtherInterrupts
 from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS
@@ -40,6 +41,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="initial joint positions (rad; default the home pose)")
     parser.add_argument("--duration", type=float, default=None,
                         help="seconds to run (default: until Ctrl-C)")
+    parser.add_argument("--realtime-priority", type=int, default=0, metavar="P",
+                        help="run under SCHED_FIFO priority P (1-99) where allowed, as a real "
+                             "controller keeps its 500 Hz beside a busy client on the same "
+                             "machine (default 0: normal priority)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -52,6 +57,13 @@ def run(args: argparse.Namespace) -> int:
     if rs485_port is None:  # Tests that move the gripper socket off 63352 stay off 54321 too.
         rs485_port = 54321 if args.gripper_port == 63352 else -1
     rs485_port = None if rs485_port < 0 else rs485_port
+    if not 0 <= args.realtime_priority <= MAX_PRIORITY:
+        print(f"error: --realtime-priority must be 0 (normal) or 1-{MAX_PRIORITY}",
+              file=sys.stderr)
+        return 2
+    if args.realtime_priority:  # Before the emulator's threads start: they inherit it.
+        print(RequestRealtimePriority(args.realtime_priority, who="the UR emulator")[1],
+              flush=True)
     emulator = UrEmulator(host=args.host, rtde_port=args.rtde_port,
                           dashboard_port=args.dashboard_port, script_ports=args.script_ports,
                           gripper_port=gripper_port, rs485_port=rs485_port,

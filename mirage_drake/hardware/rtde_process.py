@@ -90,10 +90,14 @@ class UrRtdeProcess:
     Args:
         host, frequency, connect_timeout: The controller, the RTDE rate (Hz) and each
             connection step's timeout (s), as ``ur_connection.ConnectUrRtde`` takes them.
+        realtime_priority: The child's SCHED_FIFO priority (0: normal), set by the child
+            before ur-rtde starts its threads (they inherit it); a refusal leaves it normal.
     """
 
-    def __init__(self, host: str, frequency: float, connect_timeout: float):
+    def __init__(self, host: str, frequency: float, connect_timeout: float,
+                 realtime_priority: int = 0):
         self.host, self.frequency = host, float(frequency)
+        self.realtime_priority = int(realtime_priority)
         self.connect_timeout = float(connect_timeout)
         self._lock = threading.Lock()
         self._process: subprocess.Popen | None = None
@@ -112,7 +116,8 @@ class UrRtdeProcess:
         try:
             self._process = subprocess.Popen(
                 [sys.executable, "-m", "mirage_drake.hardware.rtde_process",
-                 str(theirs.fileno())], pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL)
+                 str(theirs.fileno()), str(self.realtime_priority)],
+                pass_fds=(theirs.fileno(),), stdin=subprocess.DEVNULL)
         except BaseException:
             ours.close()
             raise
@@ -404,8 +409,8 @@ class ChildReceive(_Proxy):
         return self._Call("getTimestamp")
 
 
-def ConnectInChild(host: str, frequency: float, timeout: float) -> tuple[ChildControl,
-                                                                           ChildReceive]:
+def ConnectInChild(host: str, frequency: float, timeout: float,
+                   realtime_priority: int = 0) -> tuple[ChildControl, ChildReceive]:
     """``ur_connection.ConnectUrRtde`` with ur-rtde in a child process: the protocol checks
     here (the child starts meanwhile), ur-rtde's sessions there, with the same errors.
 
@@ -415,7 +420,7 @@ def ConnectInChild(host: str, frequency: float, timeout: float) -> tuple[ChildCo
     """
     from mirage_drake.hardware import ur_connection as uc
 
-    process = UrRtdeProcess(host, frequency, timeout).Start()
+    process = UrRtdeProcess(host, frequency, timeout, realtime_priority).Start()
     try:
         uc.CheckRtdeHandshake(host, uc.RTDE_PORT, timeout)
         uc.CheckDashboard(host, uc.DASHBOARD_PORT, timeout)
@@ -438,9 +443,12 @@ def _DieWithParent() -> None:
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGKILL))  # PDEATHSIG
 
 
-def _ChildMain(fd: int) -> None:
+def _ChildMain(fd: int, realtime_priority: int = 0) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # The parent decides when this ends.
     _DieWithParent()
+    from mirage_drake.hardware.realtime import RequestRealtimePriority
+
+    RequestRealtimePriority(realtime_priority)  # Refused: as the parent's loop, it says why.
     conn = Connection(fd)
     try:
         import rtde_control
@@ -507,4 +515,4 @@ def _ChildMain(fd: int) -> None:
 
 
 if __name__ == "__main__":
-    _ChildMain(int(sys.argv[1]))
+    _ChildMain(int(sys.argv[1]), int(sys.argv[2]) if len(sys.argv) > 2 else 0)

@@ -17,6 +17,7 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
 from mirage_drake.errors import HardwareError
+from mirage_drake.hardware.realtime import RealtimePriority
 from mirage_drake.hardware.station import MakeHardwareStation
 from mirage_drake.interrupts import IgnoreFurtherInterrupts
 from mirage_drake.meshcat_status import MakeOperatorStatus
@@ -73,21 +74,26 @@ def RunHardwareSession(scenario: Scenario, meshcat: Meshcat | None,
         line = MakeOperatorStatus(diagram, meshcat, scenario, source,
                                   extra=lambda context: "arm " + driver.GetStatus(
                                       driver.GetMyContextFromRoot(context)).mode)
-        while root.get_time() < end:
-            simulator.AdvanceTo(min(end, root.get_time() + STEP))
-            status = driver.GetStatus(driver_context)
-            if (status.mode, status.message) != last:
-                last = (status.mode, status.message)
-                line.Finish()
-                say(f"[{root.get_time():8.2f} s] arm {status.mode}: {status.message}")
-                if status.mode == "fault":
-                    say("clear the cause (pendant), then type r + Enter to re-arm")
-            if status.mode == "fault" and _RearmRequested():
-                try:
-                    driver.Rearm(driver_context)
-                except HardwareError as e:
-                    say(f"re-arm refused: {e}")
-            line.Update(root)
+        # The loop's thread real-time while it streams (restored after: the caller may be a
+        # longer-lived process); Meshcat's and the other threads were started at normal
+        # priority before, so drawing cannot delay a tick.
+        with RealtimePriority(scenario.hardware.ur5e.realtime_priority, say=say,
+                              who="the 500 Hz loop"):
+            while root.get_time() < end:
+                simulator.AdvanceTo(min(end, root.get_time() + STEP))
+                status = driver.GetStatus(driver_context)
+                if (status.mode, status.message) != last:
+                    last = (status.mode, status.message)
+                    line.Finish()
+                    say(f"[{root.get_time():8.2f} s] arm {status.mode}: {status.message}")
+                    if status.mode == "fault":
+                        say("clear the cause (pendant), then type r + Enter to re-arm")
+                if status.mode == "fault" and _RearmRequested():
+                    try:
+                        driver.Rearm(driver_context)
+                    except HardwareError as e:
+                        say(f"re-arm refused: {e}")
+                line.Update(root)
         line.Finish()
     except KeyboardInterrupt:
         IgnoreFurtherInterrupts()  # The arm is stopped below, whatever is pressed now.

@@ -260,7 +260,8 @@ def _Quietly(method: Callable[[], object]) -> None:
         method()
 
 
-def ConnectUrRtde(host: str, frequency: float, timeout: float, *, in_child: bool = True):
+def ConnectUrRtde(host: str, frequency: float, timeout: float, *, in_child: bool = True,
+                  realtime_priority: int = 0):
     """Checks RTDE, the dashboard and the script port, then opens ur-rtde's receive and control
     interfaces (the control program is uploaded); each step ends within about ``timeout`` s.
     Returns ``(control, receive)``.
@@ -268,6 +269,8 @@ def ConnectUrRtde(host: str, frequency: float, timeout: float, *, in_child: bool
     Args:
         in_child: ur-rtde in a child process (``rtde_process``: a crash of ur-rtde is then a
             fault, not the end of this process), returning its proxies; False: in this process.
+        realtime_priority: the child's SCHED_FIFO priority (0: normal; see ``realtime``). In
+            this process, the session's loop sets its own.
 
     Raises:
         HardwareError: ur-rtde is missing.
@@ -276,7 +279,7 @@ def ConnectUrRtde(host: str, frequency: float, timeout: float, *, in_child: bool
     if in_child:
         from mirage_drake.hardware.rtde_process import ConnectInChild
 
-        return ConnectInChild(host, frequency, timeout)
+        return ConnectInChild(host, frequency, timeout, realtime_priority)
     try:
         import rtde_control
         import rtde_receive

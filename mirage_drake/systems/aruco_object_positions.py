@@ -37,6 +37,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.sensors import ImageRgb8U
 
+from mirage_drake.hardware.realtime import DropRealtimePriority
+
 __all__ = ["ArucoObjectPositions", "MarkerDetection", "DetectMarkers", "CubeCentresFromMarkers",
            "ScaledCameraMatrix", "CameraMatrixFromFieldOfView", "ArucoDictionary",
            "ESTIMATES", "CORNER_REFINEMENTS"]
@@ -200,6 +202,7 @@ class _DetectionWorker:
         self._thread.join(timeout=2.0)
 
     def _Run(self) -> None:
+        DropRealtimePriority()  # Started from a real-time loop: not its rival.
         while True:
             with self._condition:
                 while self._job is None and not self._closing:

@@ -16,6 +16,7 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgb8U
 
 from mirage_drake.errors import HardwareError
+from mirage_drake.hardware.realtime import DropRealtimePriority
 
 __all__ = ["OpenCvCamera"]
 
@@ -59,6 +60,7 @@ class OpenCvCamera(LeafSystem):
         return ImageRgb8U(self._width, self._height)
 
     def _Read(self) -> None:
+        DropRealtimePriority()  # Started from a real-time loop: not its rival.
         while not self._closing.is_set():
             ok, frame = self._capture.read()
             if not ok:  # End of a file: start again; a dead device: try again shortly.
