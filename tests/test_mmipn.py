@@ -298,3 +298,88 @@ def test_grasp_planner_uses_the_estimate(tiny, tmp_path):
     expected = predict(model, tiny, [0])[0]
     np.testing.assert_allclose(p[:2], expected[:2], atol=1e-6)
     assert p[2] == 0.02
+
+
+@pytest.fixture(scope="module")
+def five_subjects():
+    return ds.MakeSyntheticDataset(100, seed=3, image_size=SMALL_IMAGE, n_subjects=5)
+
+
+def test_early_stopping_validates_on_training_subjects_only(five_subjects):
+    """Split by subject with patience: the validation samples are whole subjects of the
+    training part, never held-out ones, and are not fitted; the normalisation sees only the
+    fitted samples."""
+    model, history = train(five_subjects, epochs=4, seed=0, split="subject", patience=2,
+                           progress=False)
+    subjects = five_subjects["subject"]
+    fitted = set(subjects[history["train_indices"]])
+    validation = set(subjects[history["validation_indices"]])
+    held_out = set(subjects[history["val_indices"]])
+    assert validation and fitted and held_out
+    assert not validation & held_out and not validation & fitted and not fitted & held_out
+    n = len(subjects)
+    assert (len(history["train_indices"]) + len(history["validation_indices"])
+            + len(history["val_indices"])) == n
+    expected = ds.ComputeNormalisation(ds.SubsetArrays(five_subjects, history["train_indices"]))
+    for key, value in expected.items():
+        np.testing.assert_allclose(history["normalisation"][key], value)
+
+
+def test_early_stopping_keeps_the_epoch_of_lowest_validation_mae(five_subjects):
+    """The kept weights are those of the epoch with the lowest validation MAE; training stops
+    `patience` epochs after it (or at the last epoch)."""
+    model, history = train(five_subjects, epochs=40, seed=0, lr=0.02, patience=3,
+                           progress=False)
+    losses = history["validation_loss"]
+    best = history["best_epoch"]
+    assert len(losses) == history["epochs_run"] == len(history["train_loss"])
+    assert losses[best - 1] == min(losses)
+    assert history["epochs_run"] == min(40, best + 3)
+    validation = ds.SubsetArrays(five_subjects, history["validation_indices"])
+    kept = metrics(predict(model, validation), validation)["mae_mm"] / 1000
+    assert kept == pytest.approx(min(losses), rel=1e-5)
+
+
+def test_the_held_out_samples_never_choose_the_epoch(five_subjects):
+    """Held-out targets moved by a metre: the same epoch is kept and the same weights."""
+    corrupted = {k: v.copy() for k, v in five_subjects.items()}
+    _, test_idx = split_indices(five_subjects, "sample", 0.2, seed=0)
+    corrupted["target_position"][test_idx] += 1.0
+    a, history_a = train(five_subjects, epochs=12, seed=0, patience=2, progress=False)
+    b, history_b = train(corrupted, epochs=12, seed=0, patience=2, progress=False)
+    assert history_a["best_epoch"] == history_b["best_epoch"]
+    assert history_a["val_loss"] != history_b["val_loss"]  # The held-out MAE did change.
+    for key, value in a.state_dict().items():
+        torch.testing.assert_close(value, b.state_dict()[key])
+
+
+def test_early_stopping_without_enough_training_subjects_says_what_to_do(tiny):
+    two = {k: v.copy() for k, v in tiny.items()}
+    two["subject"] = np.arange(len(two["subject"])) % 2  # One trains, one is held out.
+    with pytest.raises(MirageError, match="patience 0"):
+        train(two, epochs=1, split="subject", patience=2, progress=False)
+    with pytest.raises(MirageError, match="patience must be >= 0"):
+        train(tiny, epochs=1, patience=-1, progress=False)
+
+
+def test_cli_train_draws_the_curves(five_subjects, tmp_path, capsys):
+    """mirage train --patience N --plot FILE.png: the chosen epoch on stdout, a PNG drawn."""
+    import cv2
+
+    ds.WriteDataset(tmp_path / "data", five_subjects, ds.DefaultMeta(creator="test"))
+    parser = argparse.ArgumentParser(prog="mirage")
+    add_train_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["train", "--data", str(tmp_path / "data"), "--out",
+                              str(tmp_path / "m.pt"), "--epochs", "6", "--patience", "2",
+                              "--split", "subject", "--plot", str(tmp_path / "curves.png"),
+                              "--quiet"])
+    assert args.run(args) == 0
+    out = capsys.readouterr().out
+    assert "samples carved from the training subjects" in out and "held-out MAE" in out
+    image = cv2.imread(str(tmp_path / "curves.png"))
+    assert image is not None and image.shape[0] > 300 and image.shape[1] > 600
+    assert len(np.unique(image.reshape(-1, 3), axis=0)) > 20  # Curves, not a blank canvas.
+    args = parser.parse_args(["train", "--data", str(tmp_path / "data"), "--out",
+                              str(tmp_path / "m.pt"), "--plot", str(tmp_path / "c.svg")])
+    with pytest.raises(MirageError, match="PNG"):
+        args.run(args)

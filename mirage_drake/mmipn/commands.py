@@ -23,6 +23,16 @@ def _run(module: str, function: str):
     return run
 
 
+def _add_early_stopping_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--patience", type=int, default=10, metavar="N",
+                        help="early stopping: keep the epoch with the lowest validation MAE, "
+                        "stop after N epochs without a lower one (0: train every epoch, keep "
+                        "the last; default 10)")
+    parser.add_argument("--validation-fraction", type=float, default=0.2,
+                        help="with --patience: the share of the training samples (or "
+                        "training subjects, with --split subject) carved out for validation")
+
+
 def add_train_parser(subparsers) -> argparse.ArgumentParser:
     """Adds ``mirage train`` to an argparse subparsers object."""
     parser = subparsers.add_parser("train", help="train MMIPN on a grasp-intention dataset")
@@ -39,7 +49,11 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--split", choices=SPLITS, default="sample",
                         help="held-out part by sample or by subject")
     parser.add_argument("--val-fraction", type=float, default=0.2,
-                        help="the share of samples (or subjects) held out for validation")
+                        help="the share of samples (or subjects) held out (tested, never used "
+                        "to choose)")
+    _add_early_stopping_arguments(parser)
+    parser.add_argument("--plot", type=Path, metavar="FILE.png",
+                        help="draw the training, validation and held-out curves into FILE.png")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.set_defaults(run=_run("mirage_drake.mmipn.train", "run_train"))
     return parser
@@ -55,6 +69,7 @@ def add_ablation_parser(subparsers) -> argparse.ArgumentParser:
                         help="seed of the split and the training, the same for every model")
     parser.add_argument("--split", choices=SPLITS, default="sample",
                         help="held-out part by sample or by subject")
+    _add_early_stopping_arguments(parser)
     parser.add_argument("--no-select", action="store_true", help="skip the select variant")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.set_defaults(run=_run("mirage_drake.mmipn.evaluate", "run_ablation"))

@@ -140,9 +140,12 @@ def evaluate(data, model_path=None) -> dict:
 
 def ablation(data, epochs: int = 100, seed: int = 0, *, split: str = "sample",
              val_fraction: float = 0.2, batch: int = 8, lr: float = 0.005,
-             include_select: bool = True, progress: bool = False) -> dict:
+             include_select: bool = True, progress: bool = False, patience: int = 0,
+             validation_fraction: float = 0.2) -> dict:
     """The paper's modality ablation: the full model and the four pruned ones (and the select
     variant) trained with the same settings on the same split, tested on the held-out part.
+    With ``patience`` each model keeps its epoch of lowest MAE on the same validation part,
+    carved from the training part (see ``train``).
 
     Returns:
         ``{"rows": [...], "split": ..., "n_train": ..., "n_test": ..., "epochs": ...,
@@ -163,15 +166,18 @@ def ablation(data, epochs: int = 100, seed: int = 0, *, split: str = "sample",
             name, modality = "MMIPN-select", "all modalities, attention over the objects"
         model, history = train(arrays, drop=drop, epochs=epochs, batch=batch, lr=lr, seed=seed,
                                variant=variant, indices=(train_idx, test_idx),
-                               progress=progress)
+                               progress=progress, patience=patience,
+                               validation_fraction=validation_fraction)
         rows.append({"model": name, "modality": modality, "kind": "model",
-                     "wall_s": history["wall_s"],
+                     "wall_s": history["wall_s"], "best_epoch": history["best_epoch"],
                      **metrics(predict(model, arrays, test_idx), test)})
     for name, values in baselines(test).items():
         rows.append({"model": name, "modality": "baseline (no learning)", "kind": "baseline",
                      "wall_s": None, **values})
     return {"rows": rows, "split": split, "n_train": int(len(train_idx)),
-            "n_test": int(len(test_idx)), "epochs": epochs, "seed": seed}
+            "n_test": int(len(test_idx)), "epochs": epochs, "seed": seed,
+            "patience": patience,
+            "n_validation": int(len(history["validation_indices"]))}
 
 
 def format_table(rows) -> str:
@@ -208,12 +214,19 @@ def _json_safe(value):
 
 def run_ablation(args: argparse.Namespace) -> int:
     result = ablation(args.data, epochs=args.epochs, seed=args.seed, split=args.split,
-                      include_select=not args.no_select, progress=not args.json)
+                      include_select=not args.no_select, progress=not args.json,
+                      patience=args.patience, validation_fraction=args.validation_fraction)
     if args.json:
         print(json.dumps(_json_safe(result)))
     else:
+        stopping = (f"early stopping (patience {result['patience']}, {result['n_validation']} "
+                    "of the training samples for validation; epochs kept: "
+                    + ", ".join(f"{row['model']} {row['best_epoch']}"
+                                for row in result["rows"] if row["kind"] == "model") + ")"
+                    if result["patience"] else "every epoch, the last kept")
         print(f"held-out by {result['split']}: {result['n_train']} training, "
-              f"{result['n_test']} test samples, {result['epochs']} epochs, seed {result['seed']}")
+              f"{result['n_test']} test samples, {result['epochs']} epochs, seed {result['seed']}, "
+              f"{stopping}")
         print(format_table(result["rows"]))
     return 0
 

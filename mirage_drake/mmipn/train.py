@@ -1,9 +1,12 @@
 """Training MMIPN as the paper does (L1 loss, Adam, lr 0.005, batch 8, 100 epochs), seeded.
 
 ``train`` splits the data (by sample or by subject), fits the normalisation on the training part,
-trains, and records the training and held-out MAE per epoch. ``save_checkpoint`` /
-``load_checkpoint`` store the configuration, normalisation and weights as plain tensors, dicts,
-lists and strings, so ``torch.load(path, weights_only=True)`` reads them.
+trains, and records the training and held-out MAE per epoch. With ``patience`` it also carves a
+validation part out of the training part (whole training subjects with the subject split, never
+a held-out one), selects the epoch by the validation MAE and stops after ``patience`` epochs
+without a better one; the held-out MAE is recorded per epoch but never chooses anything.
+``save_checkpoint`` / ``load_checkpoint`` store the configuration, normalisation and weights as
+plain tensors, dicts, lists and strings, so ``torch.load(path, weights_only=True)`` reads them.
 """
 
 from __future__ import annotations
@@ -77,6 +80,31 @@ def split_indices(arrays: dict, split: str = "sample", val_fraction: float = 0.2
     return np.flatnonzero(~is_test), np.flatnonzero(is_test)
 
 
+def carve_validation(arrays: dict, train_idx: np.ndarray, split: str, fraction: float,
+                     seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """(the samples to fit, the validation samples) out of the training part ``train_idx``:
+    by subject (whole training subjects) or by sample, as ``split`` holds out; seeded apart
+    from the held-out split.
+
+    Raises:
+        MirageError: the training part is too small to carve from (what to do instead).
+    """
+    train_idx = np.asarray(train_idx, dtype=np.int64)
+    part = SubsetArrays(arrays, train_idx)
+    try:
+        fit, validation = split_indices(part, split, fraction, seed + _VALIDATION_SEED_OFFSET)
+    except DatasetError as e:
+        subjects = len(np.unique(arrays["subject"][train_idx]))
+        raise MirageError(
+            f"Early stopping needs a validation part carved from the training part, which has "
+            f"{len(train_idx)} samples of {subjects} subject(s): {e} Give more subjects or "
+            "samples, split by sample, or train every epoch without it (patience 0).") from e
+    return train_idx[fit], train_idx[validation]
+
+
+_VALIDATION_SEED_OFFSET = 7919  # The validation carve's own random stream.
+
+
 @contextlib.contextmanager
 def _deterministic(threads: int | None):
     """Deterministic algorithms and (if given) a torch thread count, both restored after.
@@ -97,14 +125,20 @@ def _deterministic(threads: int | None):
         torch.set_num_threads(previous_threads)
 
 
+def _Mae(model: torch.nn.Module, arrays: dict, indices: np.ndarray) -> float:
+    """The model's MAE (m) on the samples at ``indices``."""
+    estimate = predict(model, arrays, indices)
+    return float(np.abs(estimate - arrays["target_position"][indices]).mean())
+
+
 def _progress(epoch: int, epochs: int, train_loss: float, val_loss: float | None,
-              start: float, stream) -> None:
+              start: float, stream, final: bool = False) -> None:
     width = 30
     done = int(width * epoch / epochs)
     val = f" val MAE {val_loss * 1000:7.2f} mm" if val_loss is not None else ""
     stream.write(f"\r[{'#' * done}{'.' * (width - done)}] epoch {epoch:3d}/{epochs} "
                  f"train MAE {train_loss * 1000:7.2f} mm{val} {time.perf_counter() - start:5.1f} s")
-    if epoch == epochs:
+    if epoch == epochs or final:
         stream.write("\n")
     stream.flush()
 
@@ -135,7 +169,8 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
           lr: float = 0.005, seed: int = 0, split: str = "sample", val_fraction: float = 0.2,
           progress: bool = True, variant: str = "mmipn", modalities=None,
           selection_loss_weight: float = 0.0, indices=None, config: MmipnConfig | None = None,
-          threads: int | None = 1) -> tuple[torch.nn.Module, dict]:
+          threads: int | None = 1, patience: int = 0,
+          validation_fraction: float = 0.2) -> tuple[torch.nn.Module, dict]:
     """Trains one MMIPN model with the L1 (MAE) loss and Adam.
 
     Args:
@@ -154,11 +189,18 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
             the same split to every model).
         config: A full architecture config (overrides variant / modalities / drop).
         threads: torch threads while training (restored after); None keeps the current count.
+        patience: 0 trains every epoch and keeps the last; N > 0 carves a validation part out
+            of the training part (``carve_validation``), keeps the weights of the epoch with
+            the lowest validation MAE and stops after N epochs without a lower one.
+        validation_fraction: The share of the training part's samples (or subjects) carved
+            out for validation, with ``patience``.
 
     Returns:
-        The trained model (eval mode) and the history: ``train_loss`` and ``val_loss`` (m, per
-        epoch; val is the held-out MAE), ``train_indices``, ``val_indices``, ``config``,
-        ``normalisation``, ``wall_s``.
+        The trained model (eval mode) and the history: ``train_loss``, ``val_loss`` (the
+        held-out MAE; never used to choose) and ``validation_loss`` (empty without patience),
+        m, per epoch run; ``train_indices`` (the samples fitted), ``val_indices`` (held out),
+        ``validation_indices``, ``best_epoch`` (the epoch whose weights were kept, 1-based),
+        ``epochs_run``, ``config``, ``normalisation``, ``wall_s``.
     """
     arrays = _arrays(data)
     if epochs < 1 or batch < 1 or lr <= 0:
@@ -167,6 +209,12 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
         train_idx, val_idx = split_indices(arrays, split, val_fraction, seed)
     else:
         train_idx, val_idx = (np.asarray(i, dtype=np.int64) for i in indices)
+    if patience < 0:
+        raise MirageError(f"patience must be >= 0 epochs (0: no early stopping), got {patience}.")
+    validation_idx = np.zeros(0, dtype=np.int64)
+    if patience:
+        train_idx, validation_idx = carve_validation(arrays, train_idx, split,
+                                                     validation_fraction, seed)
     if config is None:
         chosen = tuple(modalities) if modalities is not None else ModalitiesWithout(drop)
         config = MmipnConfig(variant=variant, modalities=chosen,
@@ -175,9 +223,11 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
     normalisation = ComputeNormalisation(SubsetArrays(arrays, train_idx))
     dataset = MmipnDataset(arrays, normalisation)
     start = time.perf_counter()
-    history = {"train_loss": [], "val_loss": [], "train_indices": train_idx,
-               "val_indices": val_idx, "config": config.to_dict(),
+    history = {"train_loss": [], "val_loss": [], "validation_loss": [],
+               "train_indices": train_idx, "val_indices": val_idx,
+               "validation_indices": validation_idx, "config": config.to_dict(),
                "normalisation": normalisation}
+    best_loss, best_state, best_epoch = float("inf"), None, 0
     generator = torch.Generator().manual_seed(seed)
     with _deterministic(threads):
         torch.manual_seed(seed)
@@ -204,12 +254,26 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
             history["train_loss"].append(total / count)
             val_loss = None
             if len(val_idx):
-                estimate = predict(model, arrays, val_idx)
-                val_loss = float(np.abs(estimate - arrays["target_position"][val_idx]).mean())
+                val_loss = _Mae(model, arrays, val_idx)
                 history["val_loss"].append(val_loss)
+            stop = False
+            if patience:
+                validation_loss = _Mae(model, arrays, validation_idx)
+                history["validation_loss"].append(validation_loss)
+                if validation_loss < best_loss:
+                    best_loss, best_epoch = validation_loss, epoch
+                    best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+                stop = epoch - best_epoch >= patience
             if progress:
-                _progress(epoch, epochs, total / count, val_loss, start, sys.stderr)
+                _progress(epoch, epochs, total / count, val_loss, start, sys.stderr,
+                          final=stop)
+            if stop:
+                break
+    if best_state is not None:
+        model.load_state_dict(best_state)
     model.eval()
+    history["epochs_run"] = len(history["train_loss"])
+    history["best_epoch"] = best_epoch if patience else history["epochs_run"]
     history["wall_s"] = time.perf_counter() - start
     return model, history
 
@@ -260,14 +324,63 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[torch.nn.Module, MmipnConf
 # ---------------------------------------------------------------------------------------------
 # CLI hooks.
 
+def PlotTrainingCurves(history: dict, path: str | os.PathLike, title: str = "") -> Path:
+    """Draws the training, validation and held-out MAE per epoch (mm) and the epoch kept
+    into ``path`` (a PNG); returns it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    epochs = np.arange(1, len(history["train_loss"]) + 1)
+    figure, axes = plt.subplots(figsize=(7, 4), dpi=120)
+    axes.plot(epochs, 1000 * np.asarray(history["train_loss"]), label="training (fitted)")
+    if history.get("validation_loss"):
+        axes.plot(epochs, 1000 * np.asarray(history["validation_loss"]),
+                  label=f"validation ({len(history['validation_indices'])} samples, "
+                        "chooses the epoch)")
+    if history["val_loss"]:
+        axes.plot(epochs, 1000 * np.asarray(history["val_loss"]), "--",
+                  label=f"held out ({len(history['val_indices'])} samples, reported only)")
+    axes.axvline(history["best_epoch"], color="grey", linewidth=1)
+    axes.annotate(f"kept: epoch {history['best_epoch']}", (history["best_epoch"], 1.0),
+                  xycoords=("data", "axes fraction"), xytext=(3, -12),
+                  textcoords="offset points", fontsize=8)
+    axes.set_xlabel("epoch")
+    axes.set_ylabel("MAE (mm)")
+    axes.set_yscale("log")
+    axes.set_title(title or "MMIPN training")
+    axes.legend(fontsize=8)
+    figure.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    figure.savefig(path)
+    plt.close(figure)
+    return path
+
+
 def run_train(args: argparse.Namespace) -> int:
     """Trains, saves the checkpoint, prints the held-out MAE; returns the exit status."""
+    if args.plot is not None and args.plot.suffix.lower() != ".png":
+        raise MirageError(f"--plot writes a PNG: give a FILE.png, got {args.plot}.")
     model, history = train(args.data, drop=args.drop, epochs=args.epochs, batch=args.batch,
                            lr=args.lr, seed=args.seed, split=args.split,
                            val_fraction=args.val_fraction, progress=not args.quiet,
-                           variant=args.variant)
+                           variant=args.variant, patience=args.patience,
+                           validation_fraction=args.validation_fraction)
     save_checkpoint(args.out, model, model.config, history["normalisation"])
-    val = history["val_loss"][-1] * 1000 if history["val_loss"] else float("nan")
-    print(f"wrote {args.out}: held-out MAE {val:.1f} mm ({len(history['val_indices'])} samples, "
-          f"split by {args.split}), trained in {history['wall_s']:.1f} s")
+    best = history["best_epoch"]
+    val = history["val_loss"][best - 1] * 1000 if history["val_loss"] else float("nan")
+    if args.patience:
+        chosen = (f"epoch {best} of {history['epochs_run']} run (validation MAE "
+                  f"{1000 * history['validation_loss'][best - 1]:.1f} mm on "
+                  f"{len(history['validation_indices'])} samples carved from the training "
+                  f"{'subjects' if args.split == 'subject' else 'part'})")
+    else:
+        chosen = f"the last of {history['epochs_run']} epochs (no early stopping)"
+    print(f"wrote {args.out}: {chosen}; held-out MAE {val:.1f} mm "
+          f"({len(history['val_indices'])} samples, split by {args.split}), trained in "
+          f"{history['wall_s']:.1f} s")
+    if args.plot is not None:
+        print(f"wrote {PlotTrainingCurves(history, args.plot, title=str(args.data))}")
     return 0
