@@ -415,11 +415,26 @@ class Scenario:
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
 
 
+def PackagedScenarios() -> list[str]:
+    """The names of the scenarios shipped in ``mirage_drake/scenarios`` (``default``, the
+    clutter ones), each loadable by name: ``LoadScenario(filename="clutter8")``."""
+    folder = resources.files("mirage_drake.scenarios")
+    return sorted(entry.name.removesuffix(".yaml") for entry in folder.iterdir()
+                  if entry.name.endswith(".yaml"))
+
+
+def PackagedScenarioFile(name: str) -> Path:
+    """The file of the packaged scenario ``name`` (see ``PackagedScenarios``)."""
+    return Path(str(resources.files("mirage_drake.scenarios") / f"{name}.yaml"))
+
+
 def LoadScenario(*, filename: str | Path | None = None, data: str | None = None) -> Scenario:
     """Loads a scenario from a YAML file or a YAML string, over the defaults.
 
     Args:
-        filename: A YAML file. With neither argument, the default scenario of the package.
+        filename: A YAML file, or the name of one shipped in the package (``clutter6``,
+            ``clutter8``; see ``PackagedScenarios``) where no such file exists. With neither
+            argument, the default scenario of the package.
         data: YAML text (for tests and ``--scenario-text``). Applied after ``filename``.
 
     Raises:
@@ -427,12 +442,16 @@ def LoadScenario(*, filename: str | Path | None = None, data: str | None = None)
             type, or a value is out of range. The message names the field by its full path.
     """
     if filename is None and data is None:
-        filename = Path(str(resources.files("mirage_drake.scenarios") / DEFAULT_SCENARIO_FILE))
+        filename = PackagedScenarioFile(DEFAULT_SCENARIO_FILE.removesuffix(".yaml"))
     scenario = Scenario()
     sources = []
     if filename is not None:
+        if not Path(filename).is_file() and str(filename) in PackagedScenarios():
+            filename = PackagedScenarioFile(str(filename))
         if not Path(filename).is_file():
-            raise ScenarioError(f"Scenario file {filename} does not exist.")
+            raise ScenarioError(f"Scenario file {filename} does not exist (the scenarios "
+                                f"shipped in the package, by name: "
+                                f"{', '.join(PackagedScenarios())}).")
         sources.append((str(filename), Path(filename).read_text()))
     if data is not None:
         sources.append(("<data>", data))
@@ -509,8 +528,10 @@ def ValidateScenario(scenario: Scenario) -> None:
           "cubes.placement.region", "needs [x_min, x_max, y_min, y_max] with min < max", p.region)
     check(0 <= p.min_radius < p.max_radius, "cubes.placement.min_radius",
           "must be >= 0 and below max_radius", p.min_radius)
-    check(p.min_separation >= c.size * 2**0.5, "cubes.placement.min_separation",
-          f"must be at least the cube diagonal {c.size * 2**0.5:.3f} m so cubes never overlap",
+    # Below the diagonal, turned cubes could overlap: the sampler then redraws a cube until
+    # its footprint is 5 mm clear of the others (models/scene.py, CUBE_CLEARANCE).
+    check(p.min_separation >= c.size + 0.005, "cubes.placement.min_separation",
+          f"must be at least the cube size + 5 mm ({c.size + 0.005:.3f} m) so cubes never touch",
           p.min_separation)
     cam = scenario.camera
     check(cam.width > 0 and cam.height > 0, "camera.width/height", "must be > 0 pixels",

@@ -213,6 +213,40 @@ def test_cubes_rest_still_without_turning():
         assert X0.rotation().InvertAndCompose(X.rotation()).ToAngleAxis().angle() < 1e-3
 
 
+@pytest.mark.parametrize("name", ["clutter6", "clutter8"])
+def test_close_cubes_of_the_clutter_scenarios_rest_still(name):
+    """Six or eight cubes 6-8 cm apart (turned ones redrawn until 5 mm apart) start clear of
+    each other and rest: none sinks, slides, turns or is pushed by a neighbour over 1 s."""
+    from mirage_drake.models.scene import sample_cube_poses
+
+    scenario = LoadScenario(filename=name)
+
+    def closest(seed):
+        xy = np.array([X.translation()[:2] for X in
+                       sample_cube_poses(scenario.cubes, np.random.default_rng(seed))])
+        return (np.linalg.norm(xy[:, None] - xy[None], axis=-1) + np.eye(len(xy))).min()
+
+    scenario.seed = min(range(50), key=closest)  # The closest layout of 50.
+    station = MakeStation(scenario)
+    simulator = Simulator(station)
+    context = simulator.get_mutable_context()
+    station.GetInputPort("ur5e.position").FixValue(
+        context, np.asarray(scenario.arm.initial_positions))
+    station.GetInputPort("gripper.command").FixValue(context, [0.085])
+    plant = station.GetSubsystemByName("plant")
+    plant_context = plant.GetMyContextFromRoot(context)
+    bodies = [plant.GetBodyByName(f"cube_{c.name}") for c in scenario.cubes.cubes]
+    before = [plant.EvalBodyPoseInWorld(plant_context, b) for b in bodies]
+    centres = np.array([X.translation()[:2] for X in before])
+    gaps = np.linalg.norm(centres[:, None] - centres[None], axis=-1) + np.eye(len(bodies))
+    assert gaps.min() < scenario.cubes.placement.min_separation + 0.005  # As close as meant.
+    simulator.AdvanceTo(1.0)
+    for body, X0 in zip(bodies, before, strict=True):
+        X = plant.EvalBodyPoseInWorld(plant_context, body)
+        np.testing.assert_allclose(X.translation(), X0.translation(), atol=2e-4)
+        assert X0.rotation().InvertAndCompose(X.rotation()).ToAngleAxis().angle() < 1e-3
+
+
 def _push(station_data: str, dq) -> tuple[float, float]:
     """Commands the home pose + ``dq`` (rad) for 1.5 s; returns the lowest z (m) of the arm's
     and gripper's collision geometry and the largest joint error left (rad)."""

@@ -137,6 +137,51 @@ def test_cubes_never_overlap_and_stay_reachable_over_many_seeds():
         np.testing.assert_allclose(xyz[:, 2], config.size / 2)
 
 
+def _corners(X, half):
+    R = X.rotation().matrix()[:2, :2]
+    return X.translation()[:2] + np.array([[sx, sy] for sx in (-half, half)
+                                           for sy in (-half, half)]) @ R.T
+
+
+def _footprint_gap(a, b, half) -> float:
+    """The separation (m) of two turned squares along their best separating axis (< 0: they
+    overlap), computed from the corners, independently of SquaresOverlap."""
+    ca, cb = _corners(a, half), _corners(b, half)
+    best = -np.inf
+    for X in (a, b):
+        R = X.rotation().matrix()[:2, :2]
+        for axis in R.T:
+            pa, pb = ca @ axis, cb @ axis
+            best = max(best, pb.min() - pa.max(), pa.min() - pb.max())
+    return best
+
+
+@pytest.mark.parametrize("name, n, separation", [("clutter6", 6, 0.08), ("clutter8", 8, 0.06)])
+def test_clutter_scenarios_ship_close_cubes_that_never_touch(name, n, separation):
+    """Loaded by name; n cubes at least `separation` apart and, turned, at least 5 mm apart
+    (their diagonal is 7.1 cm: centre distance alone would let them overlap), in 200 seeds."""
+    from mirage_drake.scenario import PackagedScenarios
+
+    assert {"default", "clutter6", "clutter8"} <= set(PackagedScenarios())
+    scenario = LoadScenario(filename=name)
+    config = scenario.cubes
+    assert len(config.cubes) == n == len({c.name for c in config.cubes})
+    assert config.placement.min_separation == separation
+    closest_gap = np.inf
+    for seed in range(200):
+        poses = sample_cube_poses(config, np.random.default_rng(seed))
+        xy = np.array([X.translation()[:2] for X in poses])
+        for i in range(n):
+            for j in range(i + 1, n):
+                assert np.linalg.norm(xy[i] - xy[j]) >= separation
+                gap = _footprint_gap(poses[i], poses[j], config.size / 2)
+                assert gap >= 0.005 - 1e-9, (seed, i, j, gap)
+                closest_gap = min(closest_gap, gap)
+    assert closest_gap < separation - 0.045  # The sampler does place cubes this close.
+    with pytest.raises(ScenarioError, match="clutter8"):  # An unknown name lists the shipped.
+        LoadScenario(filename="clutter9")
+
+
 def test_impossible_placement_raises_with_advice():
     """A region too small for the cubes gives PlacementError, not an endless loop."""
     config = LoadScenario(data="cubes: {placement: {region: [0.0, 0.05, 0.4, 0.45]}}").cubes

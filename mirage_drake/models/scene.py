@@ -149,6 +149,24 @@ def _AddMarkerLabel(plant: MultibodyPlant, body: Body, size: float, name: str,
     plant.RegisterVisualGeometry(body, instance)
 
 
+CUBE_CLEARANCE = 0.005  # m, the least gap between two placed cubes' footprints.
+
+
+def SquaresOverlap(c1, yaw1: float, c2, yaw2: float, half: float, clearance: float = 0.0) -> bool:
+    """Whether two squares of half-edge ``half`` (centres ``c1``, ``c2``, turned ``yaw1``,
+    ``yaw2`` about z) come closer than ``clearance`` along some axis: the separating-axis test
+    over the four edge normals, each square grown by ``clearance / 2``."""
+    d = np.asarray(c2, float) - np.asarray(c1, float)
+    grown = half + clearance / 2
+    for yaw in (yaw1, yaw2):
+        for axis in ((np.cos(yaw), np.sin(yaw)), (-np.sin(yaw), np.cos(yaw))):
+            reach = sum(grown * (abs(np.cos(other - yaw)) + abs(np.sin(other - yaw)))
+                        for other in (yaw1, yaw2))
+            if abs(d[0] * axis[0] + d[1] * axis[1]) >= reach:
+                return False  # A separating axis: they keep the clearance.
+    return True
+
+
 def sample_cube_poses(
     config: CubesConfig, rng: np.random.Generator, max_tries: int = 10000
 ) -> list[RigidTransform]:
@@ -163,7 +181,9 @@ def sample_cube_poses(
     placement: PlacementConfig = config.placement
     x0, x1, y0, y1 = placement.region
     positions: list[np.ndarray] = []
+    yaws: list[float] = []
     poses = []
+    half = config.size / 2
     for cube in config.cubes:
         for _ in range(max_tries):
             xy = rng.uniform([x0, y0], [x1, y1])
@@ -172,6 +192,13 @@ def sample_cube_poses(
                 continue
             if any(np.linalg.norm(xy - other) < placement.min_separation for other in positions):
                 continue
+            # The yaw is drawn once the centre is accepted (as it always was: with centres far
+            # enough apart that no turn can make two cubes touch, the default's 0.11 m, the
+            # random stream and so every layout are what they were).
+            yaw = rng.uniform(-np.pi / 4, np.pi / 4) if placement.random_yaw else 0.0
+            if any(SquaresOverlap(xy, yaw, other, other_yaw, half, CUBE_CLEARANCE)
+                   for other, other_yaw in zip(positions, yaws, strict=True)):
+                continue  # Close cubes turned into each other (clutter): draw again.
             break
         else:
             raise PlacementError(
@@ -181,7 +208,7 @@ def sample_cube_poses(
                 "Enlarge cubes.placement.region or lower cubes.placement.min_separation."
             )
         positions.append(xy)
-        yaw = rng.uniform(-np.pi / 4, np.pi / 4) if placement.random_yaw else 0.0
+        yaws.append(yaw)
         poses.append(RigidTransform(RotationMatrix.MakeZRotation(yaw),
                                     [xy[0], xy[1], config.size / 2]))
     return poses

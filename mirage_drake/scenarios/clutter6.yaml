@@ -1,0 +1,16 @@
+# Clutter (issue 13): six 5 cm cubes, centres at least 8 cm apart (3 cm between faces where the
+# cubes are square to each other; turned cubes are redrawn until 5 mm apart). The paper's claim
+# is about many objects: with cubes this close, where the gripper stops no longer names the
+# intended one. Over the defaults, as any scenario file: `mirage sim --scenario clutter6`.
+cubes:
+  cubes:
+    - {name: red,    rgba: [0.85, 0.10, 0.10, 1.0]}
+    - {name: green,  rgba: [0.10, 0.70, 0.20, 1.0]}
+    - {name: blue,   rgba: [0.10, 0.25, 0.90, 1.0]}
+    - {name: yellow, rgba: [0.95, 0.85, 0.10, 1.0]}
+    - {name: purple, rgba: [0.55, 0.15, 0.75, 1.0]}
+    - {name: orange, rgba: [1.00, 0.50, 0.05, 1.0]}
+  placement:
+    min_separation: 0.08    # m, between centres (the paper's four: 0.11)
+hardware:
+  perception: {marker_ids: [0, 1, 2, 3, 4, 5]}
