@@ -16,7 +16,7 @@ from mirage_drake.errors import CalibrationError
 
 
 def add_calibrate_parser(subparsers) -> argparse.ArgumentParser:
-    """Adds ``mirage calibrate JOB`` (board, camera, camera-pose, headset)."""
+    """Adds ``mirage calibrate JOB`` (board, camera, capture, camera-pose, headset)."""
     parser = subparsers.add_parser(
         "calibrate", help="the camera, its pose and the headset mapping, as scenario fragments",
         description="Each calibration writes a scenario fragment (--out FRAGMENT.yaml): pass it "
@@ -47,6 +47,44 @@ def add_calibrate_parser(subparsers) -> argparse.ArgumentParser:
     _add_out_argument(camera)
     camera.set_defaults(run=_RunCamera)
 
+    capture = jobs.add_parser(
+        "capture", help="hand-eye views: camera frames and the robot's TCP pose over RTDE, "
+        "written for camera-pose --hand-eye",
+        description="The board on the flange, the camera still: for each capture move the arm "
+        "(freedrive or jog) so that the board is tilted 20-40 degrees differently, let go; the "
+        "capture waits until the TCP holds still, takes a fresh frame, reads RTDE's "
+        "actual_TCP_pose (ur-rtde getActualTCPPose) and keeps the view if the board is found. "
+        "It writes DIR/capture_NN.png and DIR/poses.csv (image,x,y,z,rx,ry,rz and the joints): "
+        "then mirage calibrate camera-pose --hand-eye DIR/poses.csv with the same board flags. "
+        "The TCP: the pose is the controller's active TCP; any TCP offset set on the pendant "
+        "gives the same camera pose as long as it stays the same for every capture (a change "
+        "is refused). TCP 0 (the flange) makes the board pose camera-pose prints the board on "
+        "the flange; with the gripper's TCP set it is in that TCP's frame.")
+    capture.add_argument("--robot-ip", required=True, metavar="HOST",
+                         help="the UR controller (127.0.0.1: mirage emulate-ur)")
+    capture.add_argument("--connect-timeout", type=float, default=3.0, metavar="S",
+                         help="each connection step's timeout, s")
+    group = capture.add_argument_group("where the frames come from (one of)")
+    source = group.add_mutually_exclusive_group(required=True)
+    source.add_argument("--device", type=int, metavar="N", help="an OpenCV capture device")
+    source.add_argument("--video", metavar="FILE|URL",
+                        help="a stream URL (rtsp://, http://: live like --device), or a video "
+                        "file: each capture takes its next --every-th frame (dry runs)")
+    source.add_argument("--images", type=Path, nargs="+", metavar="PATH",
+                        help="image files or folders: each capture takes the next (dry runs)")
+    group.add_argument("--every", type=int, default=1, help="--video FILE: every N-th frame")
+    when = capture.add_argument_group("when to capture (one of)").add_mutually_exclusive_group()
+    when.add_argument("--on-enter", action="store_true",
+                      help="at each Enter (the default); q + Enter or Ctrl-D finishes")
+    when.add_argument("--interval", type=float, metavar="S",
+                      help="every S seconds (move the arm and hold it still in between)")
+    capture.add_argument("--frames", type=int, default=15, metavar="K",
+                         help="views to keep (the board found, the arm still; take 10-20)")
+    _add_board_arguments(capture)
+    capture.add_argument("--out", type=Path, required=True, metavar="DIR",
+                         help="the folder to write (a new one, or one without poses.csv)")
+    capture.set_defaults(run=_RunCapture)
+
     pose = jobs.add_parser(
         "camera-pose", help="the camera in the robot base frame: a board at a known pose, or "
         "hand-eye with the board on the flange")
@@ -60,7 +98,8 @@ def add_calibrate_parser(subparsers) -> argparse.ArgumentParser:
     how.add_argument("--hand-eye", type=Path, metavar="POSES.csv",
                      help="the board on the flange: a CSV of image,x,y,z,rx,ry,rz (the TCP pose "
                      "of each image as UR gives it: m, rotation vector; or qw,qx,qy,qz), image "
-                     "paths relative to the CSV")
+                     "paths relative to the CSV; mirage calibrate capture writes one. Any TCP "
+                     "offset, the same in every row")
     _add_image_arguments(pose, required=False)
     _add_board_arguments(pose)
     pose.add_argument("--scenario", type=Path,
@@ -211,6 +250,85 @@ def _Intrinsics(args, image_size: tuple[int, int]):
     if tuple(size) != tuple(image_size):
         K = ScaledCameraMatrix(K, size, image_size)
     return K, perception.distortion
+
+
+def _BoardFlags(args) -> str:
+    """The board flags that differ from the default, as they are typed."""
+    default = calibration.CharucoBoardConfig()
+    flags = []
+    for name in ("squares_x", "squares_y", "square_length", "marker_length", "dictionary"):
+        if getattr(args, name) != getattr(default, name):
+            flags.append(f"--{name.replace('_', '-')} {getattr(args, name)}")
+    return "".join(f" {f}" for f in flags)
+
+
+def _RunCapture(args) -> int:
+    from mirage_drake import calibration_capture as capture
+
+    if args.frames < 1 or (args.interval is not None and args.interval <= 0):
+        raise CalibrationError("--frames must be at least 1 and --interval positive.")
+    board = _Board(args)
+    calibration.MakeCharucoBoard(board)  # A wrong board flag is told before anything opens.
+    if args.device is not None:
+        frames = capture.LiveCamera(args.device)
+    elif args.video is not None and "://" in args.video:
+        frames = capture.LiveCamera(args.video)
+    elif args.video is not None:
+        if not Path(args.video).is_file():
+            raise CalibrationError(f"No video file {args.video} (a stream needs its URL).")
+        frames = calibration.ImagesFromVideo(args.video, every=args.every)
+    else:
+        frames = _ImagesFromPaths(args.images)
+    count = args.frames
+
+    def on_enter(number: int) -> bool:
+        try:
+            line = input(f"capture {number}/{count}: move the arm, let go, press Enter "
+                         "(q + Enter: finish) ")
+        except (EOFError, KeyboardInterrupt):
+            print()
+            return False
+        return line.strip().lower() not in ("q", "quit")
+
+    def on_interval(number: int) -> bool:
+        _Progress(f"capture {number}/{count} in {args.interval:g} s: move the arm, let go")
+        try:
+            time.sleep(args.interval)
+        except KeyboardInterrupt:
+            return False
+        return True
+
+    try:
+        robot = capture.RobotTcpReader(args.robot_ip, args.connect_timeout)
+        try:
+            first = robot.Read()
+            _Progress(f"connected to {args.robot_ip}: TCP "
+                      f"[{', '.join(f'{v:.4f}' for v in first.tcp)}] (m, rotation vector)")
+            result = capture.CaptureHandEyeViews(
+                frames, robot, args.out, board, count=count,
+                wait=on_interval if args.interval is not None else on_enter,
+                progress=_Progress)
+        finally:
+            robot.Close()
+    finally:
+        close = getattr(frames, "close", None)
+        if close is not None:
+            close()
+    skipped = f", {len(result.skipped)} attempt(s) not kept" if result.skipped else ""
+    if not result.images:
+        raise CalibrationError(f"No view was captured{skipped}: the board must be found in the "
+                               "frame (whole, sharp, the board flags as printed) and the arm "
+                               "still.")
+    print(f"wrote {len(result.images)} views to {args.out} ({capture.POSES_FILE} and the "
+          f"images){skipped}")
+    if not result.rotations_suffice:
+        print(f"warning: these views do not turn enough for a hand-eye calibration (at least "
+              f"{calibration.MIN_HAND_EYE_TURN_DEG:.0f} degrees about two different axes, 3 "
+              "views or more): capture more into another --out, tilting the board 20-40 "
+              "degrees about the tool's x and y", file=sys.stderr)
+    print(f"next: mirage calibrate camera-pose --hand-eye {result.poses_file} --scenario "
+          f"cell.yaml --out cell.yaml{_BoardFlags(args)}")
+    return 0
 
 
 def _RunCameraPose(args) -> int:

@@ -420,3 +420,138 @@ def test_cli_calibrate_commands(tmp_path, scene, intrinsic_images, hand_eye_view
                                A_TRUE.reshape(-1), atol=0.02)
     assert cli.main(["calibrate", "board", "--out", str(tmp_path / "print.png")]) == 0
     assert (tmp_path / "print.png").is_file()
+
+
+# --- mirage calibrate capture: camera frames and the (emulated) robot's TCP over RTDE ---------
+
+Q0 = [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]  # The scenario's start pose.
+
+
+@pytest.fixture
+def emulated_robot(loopback_host):
+    """An emulated UR5e on the standard ports of a loopback address of its own; ur-rtde blocks
+    without a timeout in this process, so a hang fails the run loudly."""
+    import faulthandler
+
+    from mirage_drake.hardware.ur_emulator import UrEmulatorProcess
+
+    faulthandler.dump_traceback_later(120, exit=True)
+    emulator = UrEmulatorProcess(host=loopback_host, initial_q=Q0, gripper_port=None).start()
+    try:
+        yield emulator
+    finally:
+        emulator.stop()
+        faulthandler.cancel_dump_traceback_later()
+
+
+def _PoseRows(path):
+    import csv
+
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_capture_writes_frames_and_the_emulators_tcp(tmp_path, emulated_robot, capsys):
+    """mirage calibrate capture --video --interval: each kept view is a PNG and a poses.csv row
+    holding the emulator's TCP (its q through ur5e_forward_kinematics) and q; a frame without
+    the board is skipped and said so; views that do not turn are warned about."""
+    from mirage_drake.kinematics import ur5e_forward_kinematics
+
+    board = CharucoBoardImage(CharucoBoardConfig(), 80, 40)
+    frame = cv2.cvtColor(cv2.resize(board, (640, 480)), cv2.COLOR_GRAY2BGR)
+    video = tmp_path / "camera.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10, (640, 480))
+    for image in (frame, np.full_like(frame, 200), frame):
+        writer.write(image)
+    writer.release()
+    out = tmp_path / "views"
+    assert cli.main(["calibrate", "capture", "--robot-ip", emulated_robot.host, "--video",
+                     str(video), "--interval", "0.01", "--frames", "3", "--out",
+                     str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "frame 1): no board found in the frame: not captured" in captured.err
+    assert "capture 2 is turned only 0.0 deg from capture 1" in captured.err
+    assert "do not turn enough for a hand-eye calibration" in captured.err
+    assert f"camera-pose --hand-eye {out / 'poses.csv'}" in captured.out
+    rows = _PoseRows(out / "poses.csv")
+    assert [r["image"] for r in rows] == ["capture_01.png", "capture_02.png"]
+    X = ur5e_forward_kinematics(emulated_robot.actual_q)
+    served = emulated_robot.get("actual_tcp_pose")  # At a half turn: the rotation vector's
+    np.testing.assert_allclose([float(rows[0][k]) for k in ("x", "y", "z", "rx", "ry", "rz")],
+                               served, atol=1e-6)  # sign is the controller's: kept as served.
+    images, poses = ReadTcpPoses(out / "poses.csv")  # What camera-pose --hand-eye reads.
+    assert [p.name for p in images] == ["capture_01.png", "capture_02.png"]
+    for row, image, pose in zip(rows, images, poses, strict=True):
+        np.testing.assert_allclose(pose.GetAsMatrix4(), X, atol=1e-6)
+        np.testing.assert_allclose([float(row[f"q{i}"]) for i in range(6)], Q0, atol=1e-6)
+        assert cv2.imread(str(image)).shape == (480, 640, 3)
+    # A second session into the same folder is refused rather than mixed in.
+    assert cli.main(["calibrate", "capture", "--robot-ip", emulated_robot.host, "--video",
+                     str(video), "--interval", "0.01", "--out", str(out)]) == 2
+    assert "poses.csv exists" in capsys.readouterr().err
+
+
+def test_capture_from_an_unreachable_or_silent_robot_is_a_clear_error(tmp_path, silent_listener,
+                                                                      loopback_host, capsys):
+    """No controller at --robot-ip (nothing listens) is refused at once; one that accepts and
+    never answers is named within the connect timeout; neither hangs or leaves a poses.csv."""
+    import time
+
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    cv2.imwrite(str(frames / "a.png"), CharucoBoardImage(CharucoBoardConfig(), 40, 20))
+    command = ["calibrate", "capture", "--images", str(frames), "--interval", "0.01", "--out",
+               str(tmp_path / "views"), "--connect-timeout", "0.5", "--robot-ip"]
+    start = time.monotonic()
+    assert cli.main([*command, loopback_host]) == 2
+    error = capsys.readouterr().err
+    assert f"UR5e RTDE handshake at {loopback_host}:30004: cannot connect" in error
+    assert "ping it" in error and time.monotonic() - start < 2.0
+    host, _ = silent_listener(30004)
+    start = time.monotonic()
+    assert cli.main([*command, host]) == 2
+    error = capsys.readouterr().err
+    assert (f"UR5e RTDE handshake at {host}:30004: no reply to the protocol-version request "
+            "within 0.5 s") in error
+    assert time.monotonic() - start < 2.0
+    assert not (tmp_path / "views" / "poses.csv").exists()
+
+
+def test_capture_then_hand_eye_recovers_the_camera_pose(tmp_path, scene, intrinsics,
+                                                        hand_eye_views, emulated_robot,
+                                                        monkeypatch, capsys):
+    """End to end: at each Enter the emulated arm is at the next of 8 poses and the camera
+    frame is the station's rendering of the board it carries there; capture writes the
+    emulator's TCP (the plant's flange pose, to 1e-6 m) and camera-pose --hand-eye on that
+    folder recovers the camera within 5 mm and 0.5 degrees."""
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for i, (_, image) in enumerate(hand_eye_views[0]):
+        cv2.imwrite(str(frames / f"view_{i:02d}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    joints = iter(_HandEyeJoints(scene))
+
+    def enter(prompt=""):
+        emulated_robot.set_actual_q(next(joints))  # The operator moves the arm, lets go.
+        return ""
+
+    monkeypatch.setattr("builtins.input", enter)
+    out = tmp_path / "views"
+    board = ["--square-length", "0.05", "--marker-length", "0.037"]
+    assert cli.main(["calibrate", "capture", "--robot-ip", emulated_robot.host, "--images",
+                     str(frames), "--on-enter", "--frames", "8", "--out", str(out),
+                     *board]) == 0
+    captured = capsys.readouterr()
+    assert "wrote 8 views" in captured.out and "warning" not in captured.err
+    images, poses = ReadTcpPoses(out / "poses.csv")
+    assert len(images) == 8
+    for X, X_RF in zip(poses, hand_eye_views[1], strict=True):
+        np.testing.assert_allclose(X.GetAsMatrix4(), X_RF.GetAsMatrix4(), atol=1e-6)
+    from mirage_drake.calibration import IntrinsicsFragment
+
+    cell = tmp_path / "cell.yaml"
+    WriteScenarioFragment(cell, IntrinsicsFragment(intrinsics))
+    assert cli.main(["calibrate", "camera-pose", "--hand-eye", str(out / "poses.csv"),
+                     "--scenario", str(cell), "--out", str(cell), *board]) == 0
+    mm, deg = _PoseError(PerceptionCamera(LoadScenario(filename=cell))[2], scene.X_RC)
+    print(f"capture + hand-eye: the camera {mm:.2f} mm, {deg:.3f} deg from the truth")
+    assert mm < 5.0 and deg < 0.5

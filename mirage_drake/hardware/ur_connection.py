@@ -42,6 +42,7 @@ __all__ = [
     "CheckRtdeHandshake",
     "CheckScriptPort",
     "ConnectUrRtde",
+    "ConnectUrRtdeReceive",
     "ConnectionStepError",
     "DisconnectUrRtde",
     "InterruptAfter",
@@ -302,6 +303,25 @@ def ConnectUrRtde(host: str, frequency: float, timeout: float, *, in_child: bool
             _Quietly(receive.disconnect)
         raise
     return control, receive
+
+
+def ConnectUrRtdeReceive(host: str, frequency: float, timeout: float):
+    """Checks RTDE, then opens ur-rtde's receive interface alone, in this process (reading the
+    robot's state moves nothing: no dashboard, no uploaded program, the robot may be in local
+    control or freedrive); each step ends within about ``timeout`` s. Returns the interface.
+
+    Raises:
+        HardwareError: ur-rtde is missing.
+        ConnectionStepError: a step failed; the message says which, where and what to check.
+    """
+    try:
+        import rtde_receive
+    except ImportError as e:
+        raise HardwareError("Reading the robot needs ur-rtde: pip install "
+                            "'mirage-drake[hardware]' (ur-rtde 1.6.5).") from e
+    CheckRtdeHandshake(host, RTDE_PORT, timeout)
+    return _UrRtde("UR5e RTDE receive session", f"{host}:{RTDE_PORT}", timeout, RTDE_HINT,
+                   lambda: rtde_receive.RTDEReceiveInterface(host, frequency))
 
 
 def DisconnectUrRtde(control, receive, timeout: float) -> None:
