@@ -16,7 +16,8 @@ from mirage_drake.scenario import CONDITIONS
 
 
 def _add_scenario_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--scenario", type=Path, help="scenario YAML file (default: packaged)")
+    parser.add_argument("--scenario", type=Path, help="scenario YAML file, or a packaged one by "
+                        "name: default, clutter6, clutter8 (default: default)")
     parser.add_argument("--seed", type=int, help="seed for the cube placement (overrides file)")
 
 
@@ -654,7 +655,8 @@ def build_parser() -> argparse.ArgumentParser:
     dataset.add_argument("--operator", default="expert",
                          help="profile name (novice, expert) or a YAML file")
     dataset.add_argument("--out", type=Path, required=True, help="dataset directory to write")
-    dataset.add_argument("--scenario", type=Path, help="scenario YAML file")
+    dataset.add_argument("--scenario", type=Path, help="scenario YAML file, or a packaged one by "
+                         "name (clutter6, clutter8)")
     dataset.add_argument("--from-recording", type=Path, nargs="+", metavar="FILE.mcap",
                          help="rebuild the samples from mirage sim recordings instead (one "
                          "subject per file)")
