@@ -9,11 +9,11 @@ real ur-rtde client, one after the other in one process, each for ``--seconds``:
 3. the whole teleoperation diagram on the hardware station, driven by a scripted hand;
 4. the same with Meshcat drawing it and Debian's chromium (headless, software WebGL: it takes
    the CPU a browser takes on a machine without a GPU) on the Meshcat page, the loop at normal
-   priority (compared) and at ``hardware.ur5e.realtime_priority`` (80, the default).
+   priority (compared) and at ``teleop.realtime_priority`` (80, the default).
 
 The loops run as ``mirage hardware`` runs them, the thread under SCHED_FIFO at the scenario's
-``realtime_priority`` where this user may (``hardware/realtime.py``; the first line printed says
-whether it may), and ur-rtde's child too; the emulator, the robot's stand-in (a real controller
+``realtime_priority`` where this user may (``mirage_drake/realtime.py``; the first line printed
+says whether it may), and ur-rtde's child too; the emulator, the robot's stand-in (a real controller
 is a machine of its own), runs at SCHED_FIFO 90 where allowed.
 
 Rows 2 and 3 run side by side with ur-rtde in this process (``hardware.ur5e.rtde_process:
@@ -40,14 +40,14 @@ import threading
 import time
 
 import numpy as np
-from bench_live import BrowserOn
+from bench_live import BrowserOn, RequestRealtimePriorityLine
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
-from mirage_drake.hardware.realtime import RealtimePriority, RequestRealtimePriority
 from mirage_drake.hardware.station import ConnectUr5e, MakeHardwareStation
 from mirage_drake.hardware.ur_emulator import UrEmulatorProcess
 from mirage_drake.operator_input import OperatorInput
+from mirage_drake.realtime import RealtimePriority
 from mirage_drake.scenario import LoadScenario
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 from mirage_drake.teleop import MakeTeleopDiagram
@@ -148,7 +148,7 @@ def _run_station(scenario, control, receive, seconds: float, teleop: bool,
         q = receive.getActualQ()
         station.GetInputPort("ur5e.position").FixValue(context, q)
         station.GetInputPort("gripper.command").FixValue(context, [0.085])
-    with RealtimePriority(scenario.hardware.ur5e.realtime_priority):
+    with RealtimePriority(scenario.teleop.realtime_priority):
         simulator.Initialize()
         simulator.AdvanceTo(seconds)
     driver = station.GetSubsystemByName("ur5e_driver")
@@ -187,10 +187,11 @@ def _close(control, receive) -> None:
 def _Scenario(where: str, realtime_priority: int | None = None):
     """A 1 Hz watchdog and a 2 s stale-state limit: a stall must show in the figures, not end
     the run. ``realtime_priority`` None: the default."""
-    priority = "" if realtime_priority is None else f", realtime_priority: {realtime_priority}"
+    priority = ("" if realtime_priority is None
+                else f"\nteleop: {{realtime_priority: {realtime_priority}}}")
     return LoadScenario(data="hardware: {gripper: {interface: none}, ur5e: "
                         "{watchdog_min_frequency: 1.0, max_state_age: 2.0, "
-                        f"rtde_process: {where}{priority}}}}}")
+                        f"rtde_process: {where}}}}}{priority}")
 
 
 def _SetChildPriority(control, priority: int) -> None:
@@ -202,16 +203,6 @@ def _SetChildPriority(control, priority: int) -> None:
                                   os.sched_param(priority))
 
 
-def _RealtimeAllowed() -> str:
-    """Whether this user may run the loop real-time (tried in a throwaway thread)."""
-    line = []
-    thread = threading.Thread(target=lambda: line.append(RequestRealtimePriority(
-        80, who="real-time scheduling for the loop")[1]))
-    thread.start()
-    thread.join()
-    return line[0].split(";")[0]
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0)
@@ -220,7 +211,7 @@ def main() -> None:
     parser.add_argument("--no-browser", action="store_true",
                         help="leave out the rows with chromium on the Meshcat page")
     args = parser.parse_args()
-    print(_RealtimeAllowed())
+    print(RequestRealtimePriorityLine(80))
     order = args.order.split(",")
     assert sorted(order) == ["child", "in_process"], args.order
     # A 1 Hz watchdog and a 2 s stale-state limit: a stall must show in the figures, not end
@@ -256,7 +247,7 @@ def main() -> None:
                     scenarios[where], control, receive, args.seconds, teleop=True))
             if where == "child" and not args.no_browser:
                 control.pipelined = True
-                for priority in (0, scenarios[where].hardware.ur5e.realtime_priority):
+                for priority in (0, scenarios[where].teleop.realtime_priority):
                     _SetChildPriority(control, priority)  # The child as the loop.
                     done("teleop+Meshcat+chromium, " + (f"SCHED_FIFO {priority}" if priority
                                                         else "normal priority"),

@@ -2,12 +2,14 @@
 
 `mirage teleop` advances the teleop diagram at a target real-time rate of 1 in steps of 50 ms
 (`cli._run_in_real_time`), with the status line and, when Meshcat is on, the board in the
-scene. This benchmark runs that same loop with a scripted hand (clutch held, circling, so the
-arm moves and every Meshcat publish has new poses) in three configurations, one after the
-other in one process:
+scene, its thread under SCHED_FIFO at ``teleop.realtime_priority`` (80) where this user may
+(``mirage_drake/realtime.py``; the first line printed says whether it may). This benchmark runs
+that same loop with a scripted hand (clutch held, circling, so the arm moves and every Meshcat
+publish has new poses) in four configurations, one after the other in one process:
   - headless (no Meshcat),
   - Meshcat with no browser connected,
   - Meshcat with Debian's chromium (headless, software WebGL, via Playwright) showing the page,
+    the loop at normal priority (compared: before the loop ran real-time) and at SCHED_FIFO 80,
 and prints for each: the real-time factor over the run (simulated / wall seconds; the loop
 cannot run ahead of real time, so 1.00 means it kept up), how far it fell behind real time at
 worst, the share of 50 ms steps that finished late, and the free-running factor (no real-time
@@ -23,6 +25,7 @@ import argparse
 import contextlib
 import os
 import shutil
+import threading
 import time
 
 import numpy as np
@@ -31,6 +34,7 @@ from pydrake.systems.analysis import Simulator
 
 from mirage_drake.meshcat_status import MakeOperatorStatus
 from mirage_drake.operator_input import OperatorInput
+from mirage_drake.realtime import RealtimePriority, RequestRealtimePriority
 from mirage_drake.scenario import LoadScenario
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 from mirage_drake.teleop import MakeTeleopDiagram
@@ -58,21 +62,23 @@ def _Build(scenario, meshcat):
     return simulator, status
 
 
-def RunLive(scenario, meshcat, seconds: float) -> dict:
-    """The `mirage teleop` loop at real-time rate 1 for ``seconds`` of simulated time."""
+def RunLive(scenario, meshcat, seconds: float, realtime_priority: int = 0) -> dict:
+    """The `mirage teleop` loop at real-time rate 1 for ``seconds`` of simulated time, its
+    thread under SCHED_FIFO ``realtime_priority`` where allowed (0: normal)."""
     simulator, status = _Build(scenario, meshcat)
     simulator.set_target_realtime_rate(1.0)
     context = simulator.get_context()
     t0, wall0 = context.get_time(), time.monotonic()
     behind, late, steps = 0.0, 0, 0
-    while context.get_time() - t0 < seconds:
-        target = context.get_time() + STEP_S
-        simulator.AdvanceTo(target)
-        status.Update(context)
-        lag = (time.monotonic() - wall0) - (context.get_time() - t0)
-        behind = max(behind, lag)
-        late += lag > STEP_S
-        steps += 1
+    with RealtimePriority(realtime_priority):
+        while context.get_time() - t0 < seconds:
+            target = context.get_time() + STEP_S
+            simulator.AdvanceTo(target)
+            status.Update(context)
+            lag = (time.monotonic() - wall0) - (context.get_time() - t0)
+            behind = max(behind, lag)
+            late += lag > STEP_S
+            steps += 1
     wall = time.monotonic() - wall0
     return {"rtf": (context.get_time() - t0) / wall, "behind_s": behind,
             "late": late / steps}
@@ -115,6 +121,16 @@ def BrowserOn(meshcat: Meshcat):
             browser.close()
 
 
+def RequestRealtimePriorityLine(priority: int) -> str:
+    """Whether this user may run the loop real-time (tried in a throwaway thread)."""
+    line = []
+    thread = threading.Thread(target=lambda: line.append(RequestRealtimePriority(
+        priority, who="real-time scheduling for the loop")[1].split(";")[0]))
+    thread.start()
+    thread.join()
+    return line[0]
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=60.0,
@@ -123,23 +139,27 @@ def main() -> None:
                         help="simulated seconds of each free-running run (default: 15)")
     args = parser.parse_args()
     scenario = LoadScenario()
+    priority = scenario.teleop.realtime_priority
+    print(RequestRealtimePriorityLine(priority))
     meshcat = Meshcat()
     rows = []
-    for name, drawn, browser in (("headless (no Meshcat)", None, False),
-                                 ("Meshcat, no browser", meshcat, False),
-                                 ("Meshcat, chromium on the page", meshcat, True)):
+    for name, drawn, browser, live_priority in (
+            ("headless (no Meshcat)", None, False, priority),
+            ("Meshcat, no browser", meshcat, False, priority),
+            ("chromium on the page, normal priority", meshcat, True, 0),
+            (f"chromium on the page, SCHED_FIFO {priority}", meshcat, True, priority)):
         with BrowserOn(meshcat) if browser else contextlib.nullcontext():
-            live = RunLive(scenario, drawn, args.seconds)
+            live = RunLive(scenario, drawn, args.seconds, live_priority)
             free = RunFree(scenario, drawn, args.free_seconds)
         rows.append((name, live, free))
         if drawn is not None:
             meshcat.Delete()
     print(f"live teleop loop (`mirage teleop`: 50 ms steps at real-time rate 1), scripted hand, "
           f"{args.seconds:g} s each; free-running: {args.free_seconds:g} s")
-    print(f"{'configuration':34s} {'RTF':>6s} {'behind':>9s} {'late steps':>11s} "
+    print(f"{'configuration':40s} {'RTF':>6s} {'behind':>9s} {'late steps':>11s} "
           f"{'free RTF':>9s}")
     for name, live, free in rows:
-        print(f"{name:34s} {live['rtf']:6.2f} {1000 * live['behind_s']:7.0f} ms "
+        print(f"{name:40s} {live['rtf']:6.2f} {1000 * live['behind_s']:7.0f} ms "
               f"{100 * live['late']:10.1f}% {free:9.2f}")
     print("compared: real time 1.00 (the loop cannot run ahead of it)")
 

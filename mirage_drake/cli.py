@@ -142,17 +142,22 @@ def _replay_to_html(meshcat, html: Path | None):
             _write_html(meshcat, html)
 
 
-def _run_in_real_time(simulator, duration, status=None) -> None:
+def _run_in_real_time(simulator, duration, status=None, realtime_priority: int = 0) -> None:
     """Advances in real time until ``duration`` simulated seconds (or forever) or Ctrl-C,
-    updating ``status`` (a TeleopStatusLine) as it goes."""
+    updating ``status`` (a TeleopStatusLine) as it goes; the loop's thread under SCHED_FIFO
+    ``realtime_priority`` where allowed (0: normal; ``mirage_drake/realtime.py``)."""
+    from mirage_drake.realtime import RealtimePriority
+
     simulator.set_target_realtime_rate(1.0)
     context = simulator.get_context()
     end = duration if duration is not None else float("inf")
     try:
-        while context.get_time() < end:
-            simulator.AdvanceTo(min(end, context.get_time() + 0.05))
-            if status is not None:
-                status.Update(context)
+        with RealtimePriority(realtime_priority, who="the live loop",
+                              say=lambda line: print(line, file=sys.stderr, flush=True)):
+            while context.get_time() < end:
+                simulator.AdvanceTo(min(end, context.get_time() + 0.05))
+                if status is not None:
+                    status.Update(context)
     except KeyboardInterrupt:
         IgnoreFurtherInterrupts()
     finally:
@@ -275,7 +280,8 @@ def _cmd_teleop(args) -> int:
         sys.stdout.flush()
         with _replay_to_html(meshcat, args.html):
             _run_in_real_time(simulator, args.duration,
-                              MakeOperatorStatus(diagram, meshcat, scenario, source))
+                              MakeOperatorStatus(diagram, meshcat, scenario, source),
+                              realtime_priority=scenario.teleop.realtime_priority)
     return 0
 
 

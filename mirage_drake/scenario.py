@@ -275,6 +275,13 @@ class TeleopConfig:
     guard: GuardConfig = field(default_factory=GuardConfig)
     grasp: SupervisedGraspConfig = field(default_factory=SupervisedGraspConfig)
     mmipn: MmipnConfig = field(default_factory=MmipnConfig)
+    # SCHED_FIFO priority (1-99; 0: normal priority) of the live loop's thread (`mirage teleop`,
+    # `mirage hardware`) and of ur-rtde's child process, where the system allows it (root,
+    # CAP_SYS_NICE or an rtprio limit; otherwise the command says how to allow it and runs on):
+    # a browser or other work on the same machine then cannot hold up the 500 Hz loop
+    # (mirage_drake/realtime.py). Simulations run ahead of real time (`mirage sim`, studies)
+    # do not use it.
+    realtime_priority: int = 80
 
 
 CONDITIONS = ("baseline", "va", "mmipn", "mirage")
@@ -304,11 +311,6 @@ class UrRtdeConfig:
     # Where ur-rtde runs: child (a child process: a crash of ur-rtde, seen when the link
     # drops, is a fault and this process goes on) or in_process (no pipe round trips).
     rtde_process: str = "child"
-    # SCHED_FIFO priority (1-99; 0: normal priority) of the session's 500 Hz loop and of
-    # ur-rtde's child process, where the system allows it (root, CAP_SYS_NICE or an rtprio
-    # limit; otherwise the session says how to allow it and runs on): a browser or other work
-    # on the same machine then cannot delay the servoJ stream (hardware/realtime.py).
-    realtime_priority: int = 80
 
 
 @dataclass(kw_only=True)
@@ -543,6 +545,9 @@ def ValidateScenario(scenario: Scenario) -> None:
     tele = scenario.teleop
     check(tele.condition in CONDITIONS, "teleop.condition", f"must be one of {CONDITIONS}",
           tele.condition)
+    check(0 <= tele.realtime_priority <= 99, "teleop.realtime_priority",
+          "must be 0 (normal priority) or a SCHED_FIFO priority in 1-99",
+          tele.realtime_priority)
     check(tele.headset_rate > 0, "teleop.headset_rate", "must be > 0 Hz", tele.headset_rate)
     check(tele.mapping.k_m > 0, "teleop.mapping.k_m", "must be > 0", tele.mapping.k_m)
     check(len(tele.mapping.headset_to_robot) == 9, "teleop.mapping.headset_to_robot",
@@ -574,9 +579,6 @@ def ValidateScenario(scenario: Scenario) -> None:
           "must be > 0 Hz", hw.ur5e.watchdog_min_frequency)
     check(hw.ur5e.max_state_age >= 0.01, "hardware.ur5e.max_state_age", "must be >= 0.01 s",
           hw.ur5e.max_state_age)
-    check(0 <= hw.ur5e.realtime_priority <= 99, "hardware.ur5e.realtime_priority",
-          "must be 0 (normal priority) or a SCHED_FIFO priority in 1-99",
-          hw.ur5e.realtime_priority)
     check(0.1 <= hw.ur5e.connect_timeout <= 60, "hardware.ur5e.connect_timeout",
           "must be in [0.1, 60] s", hw.ur5e.connect_timeout)
     check(hw.ur5e.rtde_process in ("child", "in_process"), "hardware.ur5e.rtde_process",

@@ -1,9 +1,12 @@
 """The ``mirage`` command line: the demo's JSON report, errors without tracebacks."""
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
+
+from test_realtime import CanRunRealtime
 
 from mirage_drake.cli import main
 
@@ -50,6 +53,11 @@ def test_teleop_command_starts_meshcat_and_lists_the_keys(capsys):
     # The status line (a line a second when stderr is not a terminal).
     status = [line for line in captured.err.splitlines() if line.startswith("t ")]
     assert status, captured.err
+    # The loop ran real-time where this user may (teleop.realtime_priority: 80), and this
+    # thread is back at normal priority after it.
+    assert ("the live loop: real-time priority SCHED_FIFO 80" if CanRunRealtime() else
+            "the live loop: normal priority: SCHED_FIFO 80 was refused") in captured.err
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
     assert all(field in status[0] for field in ("clutch on", "direct", "TCP (", "target -",
                                                 "IK ok", "input age", "RTF"))
 

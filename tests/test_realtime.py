@@ -1,5 +1,5 @@
-"""Real-time scheduling of the hardware loop (``hardware/realtime.py``): granted where the system
-allows it, restored after the loop, refused with a line that says how to allow it."""
+"""Real-time scheduling of the live loop (``mirage_drake/realtime.py``): granted where the
+system allows it, restored after the loop, refused with a line that says how to allow it."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import threading
 import pytest
 
 from mirage_drake.errors import ScenarioError
-from mirage_drake.hardware.realtime import (
+from mirage_drake.realtime import (
     DropRealtimePriority,
     RealtimePriority,
     RequestRealtimePriority,
@@ -68,7 +68,7 @@ def test_the_loop_s_block_runs_its_thread_fifo_and_restores_it_after():
 
 
 def test_a_refused_priority_says_how_to_allow_it_and_leaves_the_loop_running():
-    code = ("from mirage_drake.hardware.realtime import RequestRealtimePriority as R; "
+    code = ("from mirage_drake.realtime import RequestRealtimePriority as R; "
             "import os; ok, line = R(80); print(ok, os.sched_getscheduler(0)); print(line)")
     if os.geteuid() == 0 or CanRunRealtime():
         # Without the capability and with no rtprio limit, as an ordinary user would be.
@@ -84,14 +84,14 @@ def test_a_refused_priority_says_how_to_allow_it_and_leaves_the_loop_running():
     assert first == f"False {os.SCHED_OTHER}"
     assert "normal priority: SCHED_FIFO 80 was refused" in line
     assert "ulimit -r 99" in line and "cap_sys_nice" in line
-    assert "hardware.ur5e.realtime_priority: 0" in line
+    assert "teleop.realtime_priority: 0" in line
 
 
 def test_priority_zero_changes_nothing_and_out_of_range_is_refused():
     assert _InThread(lambda: (RequestRealtimePriority(0), os.sched_getscheduler(0))) == (
-        (False, "the control loop: normal priority (hardware.ur5e.realtime_priority: 0)"),
+        (False, "the control loop: normal priority (teleop.realtime_priority: 0)"),
         os.SCHED_OTHER)
     with pytest.raises(ValueError, match="0 \\(off\\) or 1-99"):
         RequestRealtimePriority(100)
     with pytest.raises(ScenarioError, match="realtime_priority"):
-        LoadScenario(data="hardware: {ur5e: {realtime_priority: 100}}")
+        LoadScenario(data="teleop: {realtime_priority: 100}")

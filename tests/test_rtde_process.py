@@ -141,11 +141,11 @@ def test_a_frozen_ur_rtde_process_is_given_up_on_within_the_reply_timeout(robot)
 
 @pytest.mark.skipif(not CanRunRealtime(), reason="this user may not set SCHED_FIFO")
 def test_the_child_runs_at_the_scenario_s_realtime_priority(robot):
-    """hardware.ur5e.realtime_priority: the child (and the threads ur-rtde starts in it) under
+    """teleop.realtime_priority: the child (and the threads ur-rtde starts in it) under
     SCHED_FIFO at that priority; 0: normal priority."""
     for priority, policy in ((80, os.SCHED_FIFO), (0, os.SCHED_OTHER)):
         scenario = _scenario(robot.host, gripper=False)
-        scenario.hardware.ur5e.realtime_priority = priority
+        scenario.teleop.realtime_priority = priority
         control, receive = ConnectUr5e(scenario)
         try:
             pid = control.process.pid

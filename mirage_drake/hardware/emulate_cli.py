@@ -12,10 +12,10 @@ import errno
 import sys
 import time
 
-from mirage_drake.hardware.realtime import MAX_PRIORITY, RequestRealtimePriority
 from mirage_drake.hardware.ur_emulator import UrEmulator
 from mirage_drake.interrupts import IgnoreFurtherInterrupts
 from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS
+from mirage_drake.realtime import MAX_PRIORITY, RequestRealtimePriority
 
 __all__ = ["add_arguments", "run"]
 

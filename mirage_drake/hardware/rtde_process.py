@@ -446,7 +446,7 @@ def _DieWithParent() -> None:
 def _ChildMain(fd: int, realtime_priority: int = 0) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # The parent decides when this ends.
     _DieWithParent()
-    from mirage_drake.hardware.realtime import RequestRealtimePriority
+    from mirage_drake.realtime import RequestRealtimePriority
 
     RequestRealtimePriority(realtime_priority)  # Refused: as the parent's loop, it says why.
     conn = Connection(fd)

@@ -17,10 +17,10 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
 from mirage_drake.errors import HardwareError
-from mirage_drake.hardware.realtime import RealtimePriority
 from mirage_drake.hardware.station import MakeHardwareStation
 from mirage_drake.interrupts import IgnoreFurtherInterrupts
 from mirage_drake.meshcat_status import MakeOperatorStatus
+from mirage_drake.realtime import RealtimePriority
 from mirage_drake.scenario import Scenario
 from mirage_drake.teleop import MakeTeleopDiagram
 
@@ -77,7 +77,7 @@ def RunHardwareSession(scenario: Scenario, meshcat: Meshcat | None,
         # The loop's thread real-time while it streams (restored after: the caller may be a
         # longer-lived process); Meshcat's and the other threads were started at normal
         # priority before, so drawing cannot delay a tick.
-        with RealtimePriority(scenario.hardware.ur5e.realtime_priority, say=say,
+        with RealtimePriority(scenario.teleop.realtime_priority, say=say,
                               who="the 500 Hz loop"):
             while root.get_time() < end:
                 simulator.AdvanceTo(min(end, root.get_time() + STEP))

@@ -73,7 +73,7 @@ def ConnectUr5e(scenario: Scenario):
     config = scenario.hardware.ur5e
     return ConnectUrRtde(config.robot_ip, RTDE_FREQUENCY, config.connect_timeout,
                          in_child=config.rtde_process == "child",
-                         realtime_priority=config.realtime_priority)
+                         realtime_priority=scenario.teleop.realtime_priority)
 
 
 def ConnectGripper(scenario: Scenario, *, activate_timeout: float = 10.0):

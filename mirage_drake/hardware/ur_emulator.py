@@ -1402,7 +1402,7 @@ def _modbus_reply(emulator: UrEmulator, pdu: bytes) -> bytes:
 
 def _emulator_process_main(conn, kwargs) -> None:
     """Child process of UrEmulatorProcess: runs a UrEmulator and answers calls over the pipe."""
-    from mirage_drake.hardware.realtime import RequestRealtimePriority
+    from mirage_drake.realtime import RequestRealtimePriority
 
     # Before the emulator's threads start: they inherit it (a real controller is a machine of
     # its own; on a shared one the emulated robot then keeps its 500 Hz beside a busy client).
@@ -1439,7 +1439,7 @@ class UrEmulatorProcess:
     """A UrEmulator in a child process, for ur-rtde clients in this process (see the docstring).
 
     Takes UrEmulator's arguments, and ``realtime_priority`` (the child's SCHED_FIFO priority,
-    0: normal; ``hardware/realtime.py``). ``call(name, *args)`` and ``get(name)`` reach the
+    0: normal; ``mirage_drake/realtime.py``). ``call(name, *args)`` and ``get(name)`` reach the
     emulator's methods and properties; the common ones have wrappers. ``start_timeout`` (s)
     only guards against a child that never comes up (a loaded machine takes seconds to import
     it).

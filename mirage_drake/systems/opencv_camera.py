@@ -16,7 +16,7 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgb8U
 
 from mirage_drake.errors import HardwareError
-from mirage_drake.hardware.realtime import DropRealtimePriority
+from mirage_drake.realtime import DropRealtimePriority
 
 __all__ = ["OpenCvCamera"]
 

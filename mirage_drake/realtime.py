@@ -7,7 +7,7 @@ whenever it is ready, ahead of every normal-priority process; it sleeps between 
 takes no more CPU than before. Linux keeps 5 % of each second for normal tasks
 (``sched_rt_runtime_us``) whatever a real-time thread does.
 
-``hardware.ur5e.realtime_priority`` (1-99, 0: off) sets it for the session's loop thread and
+``teleop.realtime_priority`` (1-99, 0: off) sets it for the session's loop thread and
 for ur-rtde's child process; ``mirage emulate-ur --realtime-priority`` for the emulator. Threads
 that a real-time thread starts inherit its policy: worker threads (the recorder's writer, the
 camera reader, the marker detection) call ``DropRealtimePriority`` first.
@@ -29,7 +29,7 @@ _HOW_TO_ALLOW = (
     "mirage; permanently, a line `@realtime - rtprio 99` in /etc/security/limits.conf and the "
     "user in group realtime), or give the interpreter the capability (`sudo setcap "
     "cap_sys_nice+ep $(readlink -f .venv/bin/python)`); or set "
-    "hardware.ur5e.realtime_priority: 0 to run at normal priority without this message")
+    "teleop.realtime_priority: 0 to run at normal priority without this message")
 
 
 def _Supported() -> bool:
@@ -57,7 +57,7 @@ def RequestRealtimePriority(priority: int, *, pid: int = 0,
     if not 0 <= priority <= MAX_PRIORITY:
         raise ValueError(f"a real-time priority is 0 (off) or 1-{MAX_PRIORITY}, got {priority}")
     if priority == 0:
-        return False, f"{who}: normal priority (hardware.ur5e.realtime_priority: 0)"
+        return False, f"{who}: normal priority (teleop.realtime_priority: 0)"
     if not _Supported():
         return False, f"{who}: normal priority (real-time scheduling is Linux-only here)"
     tried = [priority]
