@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from mirage_drake.errors import MirageError
+from mirage_drake.realtime import SchedulingPolicyKept
 
 CODEBASE_VERSION = "v3.0"  # LeRobotDataset layout version written into meta/info.json.
 DEFAULT_FPS = 30  # Frames per second (LeRobot's usual rate; the robot topics are 100 Hz).
@@ -251,7 +252,9 @@ def export_lerobot_dataset(
     staging = output.with_name(f".{output.name}.{os.getpid()}.partial")
     shutil.rmtree(staging, ignore_errors=True)
     try:
-        summary = _write_dataset(paths, staging, fps, video_codec, read_recording, say, output)
+        with SchedulingPolicyKept():  # The AV1 encoder, as root, would leave this thread RT.
+            summary = _write_dataset(paths, staging, fps, video_codec, read_recording, say,
+                                     output)
         if output.exists():
             shutil.rmtree(output)
         os.replace(staging, output)

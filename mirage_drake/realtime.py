@@ -20,7 +20,7 @@ import os
 import resource
 
 __all__ = ["RequestRealtimePriority", "RealtimePriority", "DropRealtimePriority",
-           "MAX_PRIORITY"]
+           "SchedulingPolicyKept", "MAX_PRIORITY"]
 
 MAX_PRIORITY = 99  # Linux's SCHED_FIFO range is 1-99.
 
@@ -79,19 +79,30 @@ def RequestRealtimePriority(priority: int, *, pid: int = 0,
 
 
 @contextlib.contextmanager
-def RealtimePriority(priority: int, *, who: str = "the control loop", say=None):
-    """The calling thread real-time (``RequestRealtimePriority``) inside the block, its former
-    policy restored after it; ``say`` gets the line saying what happened."""
+def SchedulingPolicyKept():
+    """The calling thread's scheduling policy after the block as it was before it, whatever
+    the block did: SVT-AV1 (PyAV's ``libsvtav1``, LeRobot's video codec) run as root leaves
+    the thread that used it under SCHED_FIFO 99, and every thread or process it starts after
+    inherits that."""
     previous = _Policy()
-    _, line = RequestRealtimePriority(priority, who=who)
-    if say is not None:
-        say(line)
     try:
         yield
     finally:
         if previous is not None and _Policy() != previous:
             with contextlib.suppress(OSError):
                 os.sched_setscheduler(0, previous[0], os.sched_param(previous[1]))
+
+
+@contextlib.contextmanager
+def RealtimePriority(priority: int, *, who: str = "the control loop", say=None):
+    """The calling thread real-time (``RequestRealtimePriority``) inside the block, its former
+    policy restored after it; ``say`` gets the line saying what happened (nothing for
+    ``priority`` 0: nothing was asked)."""
+    with SchedulingPolicyKept():
+        _, line = RequestRealtimePriority(priority, who=who)
+        if say is not None and priority:
+            say(line)
+        yield
 
 
 def DropRealtimePriority() -> None:

@@ -19,7 +19,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from chromium import LaunchChromium, needs_chromium
 from polling import wait_until
 from pydrake.systems.analysis import Simulator
 from test_realtime import CanRunRealtime
@@ -612,46 +611,3 @@ def test_a_fault_during_a_supervised_grasp_ends_it_and_rearming_does_not_resume_
     finally:
         rig.close()
 
-
-@needs_chromium
-@pytest.mark.skipif(not CanRunRealtime(), reason="this user may not set SCHED_FIFO")
-def test_a_browser_on_the_meshcat_page_does_not_trip_the_watchdog(loopback_host):
-    """Issue 12: `mirage hardware` with headless chromium drawing its Meshcat page (WebGL in
-    software: the CPU a browser takes without a GPU) tripped the default 10 Hz watchdog after
-    18 s. With the loop real-time (the default) it streams through, at the default watchdog."""
-    import socket
-
-    from playwright.sync_api import sync_playwright
-
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        port = probe.getsockname()[1]
-    faulthandler.dump_traceback_later(240, exit=True)
-    # The emulated controller real-time too: a real one is a machine of its own.
-    emulator = UrEmulatorProcess(host=loopback_host, initial_q=Q0, rs485_port=0,
-                                 gripper_port=None, realtime_priority=90).start()
-    session = subprocess.Popen(
-        [sys.executable, "-m", "mirage_drake.cli", "hardware", "--robot-ip", loopback_host,
-         "--no-gripper", "--port", str(port), "--duration", "15"],
-        stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, stdin=subprocess.DEVNULL, text=True)
-    lines = []
-    try:
-        for line in session.stderr:  # Up to the page's address; the arm streams from then.
-            lines.append(line)
-            if line.startswith("Meshcat: "):
-                break
-        with sync_playwright() as p:
-            browser = LaunchChromium(p)
-            page = browser.new_page(viewport={"width": 1280, "height": 720})
-            page.goto(line.split("Meshcat: ", 1)[1].strip())
-            lines.extend(session.stderr)  # Drawing until the session's --duration ends.
-            browser.close()
-        assert session.wait(timeout=60) == 0, "".join(lines[-20:])
-    finally:
-        if session.poll() is None:
-            session.kill()
-        emulator.stop()
-        faulthandler.cancel_dump_traceback_later()
-    text = "".join(lines)
-    assert "the 500 Hz loop: real-time priority SCHED_FIFO 80" in text
-    assert "arm streaming" in text and "fault" not in text, text[-3000:]

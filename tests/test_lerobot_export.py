@@ -40,7 +40,11 @@ def recording(tmp_path_factory):
 def dataset(recording, tmp_path_factory):
     """The recording exported twice over (two recordings, so two data and video files)."""
     out = tmp_path_factory.mktemp("export") / "dataset"
+    before = (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority)
     assert main(["export", "--lerobot", str(out), str(recording), str(recording)]) == 0
+    # The AV1 encoder run as root turned its caller to SCHED_FIFO 99 (and so every thread and
+    # process it started after, browsers in later tests included): the export restores it.
+    assert (os.sched_getscheduler(0), os.sched_getparam(0).sched_priority) == before
     return out
 
 

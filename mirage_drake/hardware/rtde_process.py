@@ -446,8 +446,10 @@ def _DieWithParent() -> None:
 def _ChildMain(fd: int, realtime_priority: int = 0) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # The parent decides when this ends.
     _DieWithParent()
-    from mirage_drake.realtime import RequestRealtimePriority
+    from mirage_drake.realtime import DropRealtimePriority, RequestRealtimePriority
 
+    # A child started from the real-time loop (a re-arm) inherits its policy: 0 means normal.
+    DropRealtimePriority()
     RequestRealtimePriority(realtime_priority)  # Refused: as the parent's loop, it says why.
     conn = Connection(fd)
     try:

@@ -1402,7 +1402,9 @@ def _modbus_reply(emulator: UrEmulator, pdu: bytes) -> bytes:
 
 def _emulator_process_main(conn, kwargs) -> None:
     """Child process of UrEmulatorProcess: runs a UrEmulator and answers calls over the pipe."""
-    from mirage_drake.realtime import RequestRealtimePriority
+    from mirage_drake.realtime import DropRealtimePriority, RequestRealtimePriority
+
+    DropRealtimePriority()  # Started from a real-time thread: 0 means normal here too.
 
     # Before the emulator's threads start: they inherit it (a real controller is a machine of
     # its own; on a shared one the emulated robot then keeps its 500 Hz beside a busy client).
