@@ -7,10 +7,12 @@ whenever it is ready, ahead of every normal-priority process; it sleeps between 
 takes no more CPU than before. Linux keeps 5 % of each second for normal tasks
 (``sched_rt_runtime_us``) whatever a real-time thread does.
 
-``teleop.realtime_priority`` (1-99, 0: off) sets it for the session's loop thread and
-for ur-rtde's child process; ``mirage emulate-ur --realtime-priority`` for the emulator. Threads
-that a real-time thread starts inherit its policy: worker threads (the recorder's writer, the
-camera reader, the marker detection) call ``DropRealtimePriority`` first.
+``teleop.realtime_priority`` (1-99, 0: off) sets it for the live loop's thread (``mirage
+hardware``, ``mirage teleop``) and for ur-rtde's child process; ``mirage emulate-ur
+--realtime-priority`` for the emulator. Threads and processes that a real-time thread starts
+inherit its policy: the worker threads that may start later (the camera reader, the marker
+detection) and ur-rtde's child call ``DropRealtimePriority`` first; Meshcat's server and the
+recorder's writer start before the loop.
 """
 
 from __future__ import annotations
