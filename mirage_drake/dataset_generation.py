@@ -67,6 +67,30 @@ def _CollectSubject(job: tuple[int, int, str, int, str]) -> list[dict]:
     return planner.samples[:samples_per_subject]
 
 
+# A dataset in the making keeps each finished subject here (beside the final files), so that a
+# killed run resumes with the subjects still missing; the folder goes once the dataset is written.
+PARTS_FOLDER = "subjects_in_progress"
+_SAMPLE_KEYS = ("image", "robot_positions", "objects_positions", "gaze", "target_position",
+                "target_index", "subject")
+
+
+def _SaveSubject(folder: Path, subject: int, samples: list[dict]) -> None:
+    arrays = {key: np.stack([np.asarray(sample[key]) for sample in samples])
+              for key in _SAMPLE_KEYS} if samples else {}
+    partial = folder / f"subject_{subject:04d}.tmp.npz"
+    np.savez_compressed(partial, **arrays)
+    partial.rename(folder / f"subject_{subject:04d}.npz")  # Atomic: whole or absent.
+
+
+def _LoadSubject(path: Path) -> list[dict]:
+    with np.load(path, allow_pickle=False) as data:
+        if not data.files:
+            return []
+        count = len(data["subject"])
+        return [{key: (int(data[key][i]) if key in ("target_index", "subject")
+                       else data[key][i]) for key in _SAMPLE_KEYS} for i in range(count)]
+
+
 def GenerateDataset(scenario: Scenario, out: str | Path, *, subjects: int,
                     samples_per_subject: int, seed: int, operator: str = "expert",
                     progress: Callable[[str], None] | None = None, workers: int = 1,
@@ -76,32 +100,62 @@ def GenerateDataset(scenario: Scenario, out: str | Path, *, subjects: int,
 
     The subjects are independent runs: ``workers`` and ``ray`` spread them as ``mirage study``
     does (``mirage_drake.study.execution.RunJobs``); the dataset is the same either way.
+
+    Each finished subject is kept in ``out/subjects_in_progress`` until the dataset is
+    written: the same call on the same ``out`` after a kill runs only the missing subjects
+    (other settings are refused).
+
+    Raises:
+        MirageError: ``out`` holds subjects of a dataset with other settings.
     """
+    import json
+
     from pydrake.common.yaml import yaml_dump_typed
 
+    from mirage_drake.errors import MirageError
     from mirage_drake.mmipn.dataset import DatasetWriter, DefaultMeta
     from mirage_drake.study.execution import RunJobs
 
     say = progress or (lambda line: None)
+    creator = (f"mirage dataset --subjects {subjects} --samples-per-subject "
+               f"{samples_per_subject} --seed {seed} --operator {operator}")
     meta = DefaultMeta(
-        creator=(f"mirage dataset --subjects {subjects} --samples-per-subject "
-                 f"{samples_per_subject} --seed {seed} --operator {operator}"),
-        seed=seed, profiles=[f"{operator}_subject{s}" for s in range(subjects)],
+        creator=creator, seed=seed, profiles=[f"{operator}_subject{s}" for s in range(subjects)],
         headset_to_robot_matrix=np.reshape(scenario.teleop.mapping.headset_to_robot, (3, 3)))
     subject_seeds = np.random.SeedSequence(seed).generate_state(subjects)
     scenario_text = yaml_dump_typed(scenario)
-    jobs = [(subject, int(subject_seeds[subject]), scenario_text, samples_per_subject, operator)
-            for subject in range(subjects)]
+    parts = Path(out) / PARTS_FOLDER
+    parts.mkdir(parents=True, exist_ok=True)
+    settings = {"creator": creator, "scenario": scenario_text}
+    settings_file = parts / "settings.json"
+    if settings_file.exists() and json.loads(settings_file.read_text()) != settings:
+        raise MirageError(
+            f"{out} holds part of a dataset made with other settings "
+            f"({json.loads(settings_file.read_text())['creator']!r} or another scenario): "
+            f"give another --out, or delete {parts} to start again.")
+    settings_file.write_text(json.dumps(settings))
     by_subject = {}
+    for subject in range(subjects):
+        done = parts / f"subject_{subject:04d}.npz"
+        if done.exists():
+            by_subject[subject] = _LoadSubject(done)
+    if by_subject:
+        say(f"resuming: {len(by_subject)} of {subjects} subjects already done")
+    jobs = [(subject, int(subject_seeds[subject]), scenario_text, samples_per_subject, operator)
+            for subject in range(subjects) if subject not in by_subject]
     for job, samples in RunJobs(_CollectSubject, jobs, workers=workers, ray=ray,
                                 description="dataset subjects", show_progress=False,
                                 label=lambda job: f"subject {job[0]}"):
+        _SaveSubject(parts, job[0], samples)
         by_subject[job[0]] = samples
         say(f"subject {job[0] + 1}/{subjects}: {len(samples)} samples")
     with DatasetWriter(out, meta=meta) as writer:
         for subject in range(subjects):  # In subject order, whichever finished first.
             for sample in by_subject[subject]:
                 writer.add(sample)
+    for path in parts.iterdir():
+        path.unlink()
+    parts.rmdir()
     print(f"wrote {out}", file=sys.stderr)
     return Path(out)
 

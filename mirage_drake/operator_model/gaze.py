@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from mirage_drake.operator_model.vector3 import Cross3
+
 
 def _unit(v: np.ndarray) -> np.ndarray:
     v = np.asarray(v, dtype=float)
@@ -23,8 +25,8 @@ def _unit(v: np.ndarray) -> np.ndarray:
 def LookAtRotation(forward: np.ndarray, up: np.ndarray) -> np.ndarray:
     """Columns [right, up, forward] of a head looking along ``forward`` with ``up`` upward."""
     f = _unit(forward)
-    right = _unit(np.cross(up, f))
-    return np.column_stack([right, np.cross(f, right), f])
+    right = _unit(Cross3(up, f))
+    return np.column_stack([right, Cross3(f, right), f])
 
 
 def QuaternionFromRotationMatrix(R: np.ndarray) -> np.ndarray:
@@ -51,11 +53,11 @@ def PerturbDirection(direction: np.ndarray, angles: np.ndarray, up: np.ndarray) 
     """``direction`` turned by small angles (rad): ``angles[0]`` sideways (toward up x
     direction) and ``angles[1]`` in the vertical plane through ``direction``."""
     d = _unit(direction)
-    horizontal = np.cross(up, d)
+    horizontal = Cross3(up, d)
     if np.linalg.norm(horizontal) < 1e-9:
-        horizontal = np.cross([1.0, 0.0, 0.0], d)
+        horizontal = Cross3([1.0, 0.0, 0.0], d)
     horizontal = _unit(horizontal)
-    vertical = np.cross(d, horizontal)
+    vertical = Cross3(d, horizontal)
     return _unit(d + np.tan(angles[0]) * horizontal + np.tan(angles[1]) * vertical)
 
 
@@ -99,7 +101,7 @@ def ClosestApproach(
     d, e = d1 @ w, d2 @ w
     denominator = a * c - b * b
     if denominator < 1e-14:
-        return 0.5 * (o1 + o2), float(np.linalg.norm(np.cross(w, d1)) / np.sqrt(a))
+        return 0.5 * (o1 + o2), float(np.linalg.norm(Cross3(w, d1)) / np.sqrt(a))
     s = (b * e - c * d) / denominator
     t = (a * e - b * d) / denominator
     p1, p2 = o1 + s * d1, o2 + t * d2

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mirage_drake.operator_model.vector3 import Cross3
+
 
 def ViewingRay(eye: np.ndarray, point: np.ndarray) -> tuple[np.ndarray, float]:
     """The unit direction from ``eye`` to ``point`` and the distance (m)."""
@@ -35,11 +37,11 @@ def ViewingRay(eye: np.ndarray, point: np.ndarray) -> tuple[np.ndarray, float]:
 def AcrossRayBasis(u: np.ndarray, up: np.ndarray | None = None) -> np.ndarray:
     """Two unit vectors across the ray ``u`` (rows): the one perpendicular to ``up`` (default
     z) first, then the other one."""
-    e1 = np.cross(u, [0.0, 0.0, 1.0] if up is None else up)
+    e1 = Cross3(u, [0.0, 0.0, 1.0] if up is None else up)
     if np.linalg.norm(e1) < 1e-9:  # Looking straight up or down.
-        e1 = np.cross(u, [1.0, 0.0, 0.0])
+        e1 = Cross3(u, [1.0, 0.0, 0.0])
     e1 /= np.linalg.norm(e1)
-    e2 = np.cross(e1, u)
+    e2 = Cross3(e1, u)
     return np.stack([e1, e2 / np.linalg.norm(e2)])
 
 

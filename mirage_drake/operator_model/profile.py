@@ -164,10 +164,20 @@ class GazeProfile:
     # s, >= 0: from a new target to the saccade onto it, 180-200 ms (Prablanc et al. 1979).
     saccade_latency: float = 0.19
     min_fixation: float = 0.1  # s, > 0: the shortest fixation between saccades (assumed).
-    # Probability (0-1) that a saccade goes to the gripper instead of the target. Experts look
-    # at targets and landmarks, almost never at the hand or tool (Johansson et al., J Neurosci
-    # 2001); learners pursue the cursor early on (Sailer et al., J Neurosci 2005).
+    # Probability (0-1) that a saccade during the transport (from the prompt until the hand
+    # first stops) goes to the gripper instead of the target. The eyes reach the target first
+    # and stay there while the hand travels: experts look at targets and landmarks, almost
+    # never at the hand or tool (Johansson et al., J Neurosci 2001); learners pursue the
+    # cursor early on (Sailer et al., J Neurosci 2005).
     gripper_glance_probability: float = 0.2
+    # Probability (0-1) that a saccade during the final alignment (the looks, corrections and
+    # the verification before the press) goes to the gripper: to check an alignment the eyes
+    # move between the tool and the target (the "reactive" gaze of Sailer et al. 2005, where
+    # gaze shifts to the cursor and back to the target; Land & Hayhoe, Vision Res 2001: the
+    # eyes monitor the approach of tool to target). The fractions are assumed. Unset (None):
+    # gripper_glance_probability all along, the model of the committed studies (the shipped
+    # novice and expert); the *_eyehand profiles set it.
+    alignment_glance_probability: float | None = None
     glance_duration: float = 0.3  # s, > 0: how long a glance at the gripper lasts (assumed).
 
 
@@ -313,11 +323,10 @@ def ValidateOperatorProfile(profile: OperatorProfile, *, source_name: str = "pro
         check(getattr(g, name) >= 0, f"gaze.{name}", "must be >= 0")
     for name in ("saccade_rate", "min_fixation", "glance_duration"):
         check(getattr(g, name) > 0, f"gaze.{name}", "must be > 0")
-    check(
-        0 <= g.gripper_glance_probability <= 1,
-        "gaze.gripper_glance_probability",
-        "must be in [0, 1]",
-    )
+    check(0 <= g.gripper_glance_probability <= 1, "gaze.gripper_glance_probability",
+          "must be in [0, 1]")
+    check(g.alignment_glance_probability is None or 0 <= g.alignment_glance_probability <= 1,
+          "gaze.alignment_glance_probability", "must be in [0, 1] (or unset)")
     check(head.eye_height > 0, "head.eye_height", "must be > 0 m")
     check(0.03 <= head.ipd <= 0.09, "head.ipd", "must be in [0.03, 0.09] m")
     check(head.sway_rms >= 0, "head.sway_rms", "must be >= 0 m")
@@ -339,6 +348,7 @@ _CLIPS = {
     "perception.depth_noise_persistence": (0.0, 1.0),
     "hand.reclutch_backoff": (0.0, 1.0),
     "gaze.gripper_glance_probability": (0.0, 1.0),
+    "gaze.alignment_glance_probability": (0.0, 1.0),
     "head.ipd": (0.03, 0.09),
 }
 
@@ -358,7 +368,8 @@ def ParticipantProfile(
         participant_seed: The participant; the same seed gives the same participant.
         spread: sigma of the log factor (0.15: about +-15%) for parameters not in ``spreads``.
         spreads: sigma by dotted field path (e.g. ``{"timing.reaction_time": 0.2}``), over
-            ``PARTICIPANT_SPREADS``. Integers, strings and booleans are never varied.
+            ``PARTICIPANT_SPREADS``. Integers, strings, booleans and unset (None) values are
+            never varied.
 
     Returns:
         A new profile named ``<name>_p<seed>``, valid (fractions and probabilities clipped).

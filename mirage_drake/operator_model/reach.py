@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from mirage_drake.operator_model.vector3 import Cross3
+
 MIN_JERK_PEAK_SPEED_FACTOR = 1.875  # v_peak = 1.875 D / T (Flash & Hogan, J Neurosci 1985).
 
 
@@ -77,9 +79,9 @@ def ScatterEndpoint(
         return d.copy()
     along = d / length
     helper = np.array([0.0, 1.0, 0.0]) if abs(along[1]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    across1 = np.cross(along, helper)
+    across1 = Cross3(along, helper)
     across1 /= np.linalg.norm(across1)
-    across2 = np.cross(along, across1)
+    across2 = Cross3(along, across1)
     z = rng.standard_normal(3)
     spread = np.tan(np.deg2rad(direction_error_deg)) * length
     return d + extent_error * length * z[0] * along + spread * (z[1] * across1 + z[2] * across2)

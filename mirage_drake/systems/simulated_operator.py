@@ -33,8 +33,11 @@ One attempt, as the phases of a small state machine (``Phase``):
                  whatever target_index shows (a task runner changes it; an unchanged index means
                  "try again"). A change of target_index before the press abandons the attempt.
 
-Gaze runs alongside: fixations on the target (the gripper when there is none), saccades at the
-profile's rate, glances at the gripper with the profile's probability; each eye has its own
+Gaze runs alongside: the eyes reach the prompted cube a saccade latency after the prompt,
+before the hand moves, and fixate it while the hand travels (the gripper when there is no
+target), saccades at the profile's rate, glances at the gripper with the profile's probability
+for the transport and, once the hand has first stopped (the looks, the corrections, the
+verification), with its alignment probability, as people check an alignment; each eye has its own
 fixation offset (redrawn at each saccade) and sample jitter, so the two rays verge near the
 fixation point. The head is at the scenario's eye position (frame H), swaying slightly, looking
 at the workspace. Everything the output carries is in the headset frame H (Unity, left-handed,
@@ -116,6 +119,8 @@ _APPROACH_PHASES = {
 }
 _GRIP_PHASES = {Phase.ENGAGE, Phase.STROKE, Phase.ASSESS, Phase.VERIFY, Phase.PRESS}
 _BUTTON_A_PHASES = {Phase.PRESS, Phase.RELEASE_PRESS}
+# Phases of the final alignment: the hand has stopped near the target and is checked.
+_ALIGNMENT_PHASES = {Phase.ASSESS, Phase.VERIFY, Phase.PRESS, Phase.AWAIT_GRASP}
 
 
 class GazeTarget(IntEnum):
@@ -193,7 +198,9 @@ class SimulatedOperator(LeafSystem):
         output ``operator_input`` (OperatorInput, frame H): from state only, sampled at the
             profile's headset rate.
         output ``phase`` (1): the ``Phase`` number; ``attempts`` (1); ``grasp_decisions`` (1):
-            A presses that asked for a grasp.
+            A presses that asked for a grasp; ``gaze_target`` (1): what the eyes fixate, the
+            ``GazeTarget`` number (the eye tracker's rays in ``operator_input`` miss it by the
+            fixation offset and jitter).
     """
 
     def __init__(
@@ -280,6 +287,12 @@ class SimulatedOperator(LeafSystem):
             "grasp_decisions",
             1,
             lambda c, o: o.SetAtIndex(0, self._get(c).grasp_decisions),
+            prerequisites_of_calc=ticket,
+        )
+        self.DeclareVectorOutputPort(
+            "gaze_target",
+            1,
+            lambda c, o: o.SetAtIndex(0, self._get(c).gaze_target),
             prerequisites_of_calc=ticket,
         )
 
@@ -564,8 +577,19 @@ class SimulatedOperator(LeafSystem):
             return self._Saccade(s, default, t, rng)
         if t < s.next_saccade:
             return s
-        glance = default == GazeTarget.TARGET and rng.random() < gaze.gripper_glance_probability
+        glance = default == GazeTarget.TARGET and rng.random() < self._GlanceProbability(s)
         return self._Saccade(s, GazeTarget.GLANCE if glance else default, t, rng)
+
+    def _GlanceProbability(self, s: _OperatorState) -> float:
+        """The chance that the next saccade goes to the gripper: the transport's, or once the
+        hand has first stopped near the target, the alignment's (when the profile sets it)."""
+        gaze = self._profile.gaze
+        aligning = s.phase in _ALIGNMENT_PHASES or (
+            s.phase in _APPROACH_PHASES and s.corrections > 0
+        )
+        if aligning and gaze.alignment_glance_probability is not None:
+            return gaze.alignment_glance_probability
+        return gaze.gripper_glance_probability
 
     # The message.
     def _Message(self, s: _OperatorState, seen: _Seen, rng) -> OperatorInput:

@@ -1,0 +1,73 @@
+"""`mirage dataset` resumes a killed run: finished subjects are kept, only missing ones run.
+
+The collector of one subject is the real simulated task elsewhere (tests/test_sim.py); here it
+is replaced by synthetic samples, since what is tested is the bookkeeping around it.
+"""
+
+import numpy as np
+import pytest
+
+from mirage_drake import dataset_generation
+from mirage_drake.errors import MirageError
+from mirage_drake.mmipn import dataset as ds
+from mirage_drake.scenario import LoadScenario
+
+
+class _Interrupted(Exception):
+    pass
+
+
+@pytest.fixture
+def collector(monkeypatch):
+    """Synthetic samples per subject (the subject's seed decides them); records the calls."""
+    calls = []
+
+    def collect(job):
+        subject, subject_seed, _, samples_per_subject, _ = job
+        calls.append(subject)
+        arrays = ds.MakeSyntheticDataset(samples_per_subject, seed=subject_seed % 1000,
+                                         image_size=16)
+        keys = [key for key in dataset_generation._SAMPLE_KEYS if key != "subject"]
+        return [{**{key: arrays[key][i] for key in keys}, "subject": subject}
+                for i in range(samples_per_subject)]
+
+    monkeypatch.setattr(dataset_generation, "_CollectSubject", collect)
+    return calls
+
+
+def _generate(out, **overrides):
+    settings = dict(subjects=3, samples_per_subject=4, seed=7, operator="novice")
+    settings.update(overrides)
+    return dataset_generation.GenerateDataset(LoadScenario(), out, **settings)
+
+
+def test_a_killed_dataset_resumes_with_the_missing_subjects_and_equals_a_whole_run(
+        tmp_path, collector):
+    def stop_after_first(line):
+        if line.startswith("subject"):
+            raise _Interrupted  # Killed once the first subject is kept.
+
+    with pytest.raises(_Interrupted):
+        _generate(tmp_path / "resumed", progress=stop_after_first)
+    parts = tmp_path / "resumed" / dataset_generation.PARTS_FOLDER
+    assert sorted(p.name for p in parts.glob("subject_*.npz")) == ["subject_0000.npz"]
+    assert collector == [0]
+    said = []
+    _generate(tmp_path / "resumed", progress=said.append)
+    assert collector == [0, 1, 2]  # Subject 0 was not run again.
+    assert said[0] == "resuming: 1 of 3 subjects already done"
+    assert not parts.exists()
+    _generate(tmp_path / "whole")
+    resumed, whole = ds.load_dataset(tmp_path / "resumed"), ds.load_dataset(tmp_path / "whole")
+    assert resumed.keys() == whole.keys()
+    for key in whole:
+        np.testing.assert_array_equal(resumed[key], whole[key], err_msg=key)
+    np.testing.assert_array_equal(whole["subject"], np.repeat([0, 1, 2], 4))
+
+
+def test_a_dataset_in_progress_refuses_other_settings(tmp_path, collector):
+    with pytest.raises(_Interrupted):
+        _generate(tmp_path / "d", progress=lambda line: (_ for _ in ()).throw(_Interrupted))
+    with pytest.raises(MirageError, match="other settings.*--samples-per-subject 4"):
+        _generate(tmp_path / "d", samples_per_subject=5)
+    assert collector == [0]
