@@ -23,3 +23,16 @@ needs_chromium = pytest.mark.skipif(
 def LaunchChromium(playwright):
     """A headless chromium from a ``sync_playwright()`` context."""
     return playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+
+
+# ms: the deadline of every page action (click, screenshot, wait) that names none. Playwright's
+# own 30 s is too short on a loaded 2-core machine that renders WebGL in software: a screenshot
+# of the 50 MB standalone scene or a click while a study runs beside it took longer.
+PAGE_TIMEOUT_MS = 120_000
+
+
+def NewPage(browser, **options):
+    """``browser.new_page(**options)`` with every action's deadline at ``PAGE_TIMEOUT_MS``."""
+    page = browser.new_page(**options)
+    page.set_default_timeout(PAGE_TIMEOUT_MS)
+    return page

@@ -9,7 +9,7 @@ Needs Debian's chromium (``.ci/run`` installs it); skipped with a reason when it
 import cv2
 import numpy as np
 import pytest
-from chromium import LaunchChromium, needs_chromium
+from chromium import LaunchChromium, NewPage, needs_chromium
 from image_colors import count_pixels_of_color, count_robot_blue_pixels
 
 from mirage_drake.cli import main
@@ -33,7 +33,7 @@ def screenshot_when(html_path, png_path, drawn, width=800, height=600, timeout_s
     with playwright.sync_playwright() as p:
         browser = LaunchChromium(p)
         try:
-            page = browser.new_page(viewport={"width": width, "height": height})
+            page = NewPage(browser, viewport={"width": width, "height": height})
             page.goto(html_path.as_uri(), timeout=timeout_s * 1000)
             deadline = time.monotonic() + timeout_s
             while True:
@@ -93,7 +93,7 @@ def test_keyboard_in_a_real_browser_drives_the_robot():
     with playwright.sync_playwright() as p:
         browser = LaunchChromium(p)
         try:
-            page = browser.new_page()
+            page = NewPage(browser)
             page.goto(meshcat.web_url())
             deadline = time.time() + 120
             while meshcat.GetNumActiveConnections() < 1 and time.time() < deadline:

@@ -16,7 +16,7 @@ from urllib.parse import parse_qs, urlparse
 
 import numpy as np
 import pytest
-from chromium import CHROMIUM, CHROMIUM_ARGS, LaunchChromium, needs_chromium
+from chromium import CHROMIUM, CHROMIUM_ARGS, LaunchChromium, NewPage, needs_chromium
 
 TIMEOUT_MS = 120_000  # A loaded 2-core machine renders the scene in software: be patient.
 
@@ -138,11 +138,12 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
     the robot's TCP forward in the diagram: the 5 cm stroke is 1.5 cm (k_m = 0.3) along +y (the
     default calibration).
 
-    The source's stale limit is 5 s here, not 0.25 s, and its control lease 60 s, not 3 s: on a
-    loaded 2-core machine Chromium's timers stall for a second or more, and a stall past the
-    stale limit lets the clutch go (the page then says so) and loses part of the stroke, one
-    past the lease ends control (the page says the stroke was cut). Both limits are tested in
-    test_network."""
+    The source's stale limit is 5 s here, not 0.25 s, its control lease 60 s, not 3 s, and its
+    hello timeout 60 s, not 2 s: on a loaded 2-core machine Chromium's timers stall for a second
+    or more, and a stall past the stale limit lets the clutch go (the page then says so) and
+    loses part of the stroke, one past the lease ends control (the page says the stroke was
+    cut), and a handshake and hello slower than the hello timeout are closed before the page is
+    welcomed (the page says it cannot connect). The limits are tested in test_network."""
     playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
     from pydrake.common.value import AbstractValue
     from pydrake.geometry import Meshcat
@@ -156,7 +157,8 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
 
     scenario = LoadScenario()
     meshcat = Meshcat()
-    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0, control_lease_s=60.0)
+    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0, control_lease_s=60.0,
+                                   hello_timeout_s=60.0)
     page_server = WebXRPageServer()
     try:
         diagram = MakeTeleopDiagram(scenario, meshcat, source)
@@ -181,7 +183,7 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
             with playwright.sync_playwright() as p:
                 browser = LaunchChromium(p)
                 try:
-                    page = browser.new_page(viewport={"width": 480, "height": 360})
+                    page = NewPage(browser, viewport={"width": 480, "height": 360})
                     page.goto(url)
                     # The scene: the robot's geometry and the board, from Drake's Meshcat.
                     page.wait_for_function("""() => {
@@ -259,7 +261,7 @@ def test_meshcat_page_board_counts_the_keys_that_arrive():
     with playwright.sync_playwright() as p:
         browser = LaunchChromium(p)
         try:
-            page = browser.new_page(viewport={"width": 480, "height": 360})
+            page = NewPage(browser, viewport={"width": 480, "height": 360})
             page.goto(meshcat.web_url())
             page.wait_for_function("""() => {
                 const n = viewer.scene_tree.find(["mirage", "status_board", "sign", "<object>"]);
@@ -300,7 +302,7 @@ def test_enter_vr_follows_what_the_browser_supports():
             browser = LaunchChromium(p)
             try:
                 for name, script in (("none", no_xr), ("supported", fake_xr)):
-                    page = browser.new_page(viewport={"width": 480, "height": 360})
+                    page = NewPage(browser, viewport={"width": 480, "height": 360})
                     page.add_init_script(script)
                     page.goto(server.page_url("ws://127.0.0.1:9", "t"))
                     page.wait_for_function(
@@ -351,7 +353,8 @@ def test_the_https_gateway_serves_the_page_and_relays_the_scene_and_the_stream(t
                     "-addext", "subjectAltName=IP:127.0.0.1"], check=True, capture_output=True)
     meshcat = Meshcat()
     meshcat.SetObject("/gateway_test/box", Box(0.1, 0.1, 0.1), Rgba(1, 0, 0, 1))
-    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0, control_lease_s=60.0)
+    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0, control_lease_s=60.0,
+                                   hello_timeout_s=60.0)
     gateway = HttpsHeadsetGateway(source.url, meshcat.web_url(), certfile=str(cert),
                                   keyfile=str(key), host="127.0.0.1")
     try:
@@ -363,7 +366,7 @@ def test_the_https_gateway_serves_the_page_and_relays_the_scene_and_the_stream(t
                 browser = p.chromium.launch(executable_path=CHROMIUM, args=[
                     *CHROMIUM_ARGS, "--ignore-certificate-errors"])
                 try:
-                    page = browser.new_page(viewport={"width": 320, "height": 240})
+                    page = NewPage(browser, viewport={"width": 320, "height": 240})
                     page.goto(url)
                     page.wait_for_function("""() => {
                         const v = window.mirageHeadset.viewer();
@@ -412,7 +415,7 @@ def test_in_an_emulated_quest_one_session_draws_the_scene_and_streams_the_contro
     scenario = LoadScenario()
     meshcat = Meshcat()
     source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0,  # See the test above.
-                                   control_lease_s=60.0)
+                                   control_lease_s=60.0, hello_timeout_s=60.0)
     page_server = WebXRPageServer()
     try:
         diagram = MakeTeleopDiagram(scenario, meshcat, source)
@@ -433,7 +436,7 @@ def test_in_an_emulated_quest_one_session_draws_the_scene_and_streams_the_contro
             with playwright.sync_playwright() as p:
                 browser = LaunchChromium(p)
                 try:
-                    page = browser.new_page(viewport={"width": 320, "height": 240})
+                    page = NewPage(browser, viewport={"width": 320, "height": 240})
                     page.add_init_script(path=str(IWER))
                     page.add_init_script(
                         "window.iwerDevice = new IWER.XRDevice(IWER.metaQuest3);"

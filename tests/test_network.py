@@ -17,7 +17,7 @@ from urllib.parse import urlparse
 import msgpack
 import numpy as np
 import pytest
-from chromium import LaunchChromium, needs_chromium
+from chromium import LaunchChromium, NewPage, needs_chromium
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from polling import wait_until
@@ -182,6 +182,31 @@ def test_second_controlling_client_is_refused_while_the_first_is_connected(sourc
 
 LEASE_S = 1.5  # A short lease keeps the tests quick; the bounds below leave room for load.
 MARGIN_S = 15.0  # A loaded machine may deliver late; waits end on the condition, not on this.
+
+
+def test_a_connection_without_a_hello_is_closed_after_the_hello_timeout():
+    """A client that opens the socket and sends nothing is closed once ``hello_timeout_s``
+    passes (the default 2 s), and a slow one within a longer timeout is welcomed."""
+    from websockets.exceptions import ConnectionClosed
+    from websockets.sync.client import connect
+
+    dut = NetworkOperatorSource(token=TOKEN, hello_timeout_s=0.5)
+    try:
+        with connect(dut.url, compression=None) as silent:
+            opened = time.monotonic()
+            with pytest.raises(ConnectionClosed):
+                silent.recv(timeout=30)
+            assert time.monotonic() - opened >= 0.45
+    finally:
+        dut.Close()
+    patient = NetworkOperatorSource(token=TOKEN, hello_timeout_s=30.0)
+    try:
+        with connect(patient.url, compression=None) as slow:
+            time.sleep(1.0)  # Longer than the first timeout: a slow client.
+            slow.send(protocol.encode_message(protocol.hello_message(TOKEN, "slow test")))
+            assert protocol.decode_message(slow.recv(timeout=30))["type"] == "welcome"
+    finally:
+        patient.Close()
 
 
 def test_silent_controller_loses_control_after_the_lease_and_another_may_connect():
@@ -569,7 +594,7 @@ def test_webxr_page_in_a_real_browser_says_hello_and_sends_a_frame(source):
         with playwright.sync_playwright() as p:
             browser = LaunchChromium(p)
             try:
-                page = browser.new_page()
+                page = NewPage(browser)
                 page.goto(pages.page_url(source.url, TOKEN))
                 page.click("#test")  # It connects first, then sends a 30-frame stroke.
                 assert wait_until(lambda: source.server.Latest() is not None, 10.0)

@@ -91,12 +91,18 @@ def test_a_killed_run_leaves_a_readable_recording(tmp_path):
                                 str(path)], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
                                text=True)
     try:
-        deadline = time.time() + 120
-        # Wait until the task has started (its first prompt is on stderr), then a bit more.
+        # Wait until the task has started (its first prompt is on stderr), then until the file
+        # holds more than 1.5 s of simulation (read while it is written, as after a crash).
         for line in process.stderr:
-            if "trial 1" in line or time.time() > deadline:
+            if "trial 1" in line:
                 break
-        time.sleep(4.0)
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:
+            so_far = read_recording(path)
+            if ("/robot/joint_positions" in so_far.topics
+                    and so_far.messages("/robot/joint_positions")[-1][0] > 1.5):
+                break
+            time.sleep(0.5)
     finally:
         os.kill(process.pid, signal.SIGKILL)
         process.wait(timeout=30)

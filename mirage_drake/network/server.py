@@ -125,6 +125,8 @@ class HeadsetServer:
         keepalive_interval_s: Seconds between WebSocket pings to every connection (> 0).
         keepalive_timeout_s: Seconds to wait for the pong (> 0); without it the connection is
             closed as a dead link.
+        hello_timeout_s: Seconds a new connection has for the WebSocket handshake and again
+            for its hello (> 0); a connection that takes longer is closed.
 
     Raises:
         NetworkError: Empty token, a bad limit, or the address cannot be bound.
@@ -135,17 +137,21 @@ class HeadsetServer:
                  stale_after_s: float = 0.25, state_rate_hz: float = 30.0,
                  control_lease_s: float = DEFAULT_CONTROL_LEASE_S,
                  keepalive_interval_s: float = DEFAULT_KEEPALIVE_INTERVAL_S,
-                 keepalive_timeout_s: float = DEFAULT_KEEPALIVE_TIMEOUT_S):
+                 keepalive_timeout_s: float = DEFAULT_KEEPALIVE_TIMEOUT_S,
+                 hello_timeout_s: float = HELLO_TIMEOUT_S):
         if not isinstance(token, str) or not token:
             raise NetworkError("HeadsetServer needs a non-empty shared token (token=...).")
         if max_message_bytes < 256 or max_rate_hz <= 0:
             raise NetworkError(
                 f"max_message_bytes must be >= 256 and max_rate_hz > 0; got "
                 f"{max_message_bytes}, {max_rate_hz}.")
-        if not (control_lease_s > 0 and keepalive_interval_s > 0 and keepalive_timeout_s > 0):
+        if not (control_lease_s > 0 and keepalive_interval_s > 0 and keepalive_timeout_s > 0
+                and hello_timeout_s > 0):
             raise NetworkError(
-                "control_lease_s, keepalive_interval_s and keepalive_timeout_s must be > 0 s; "
-                f"got {control_lease_s}, {keepalive_interval_s}, {keepalive_timeout_s}.")
+                "control_lease_s, keepalive_interval_s, keepalive_timeout_s and hello_timeout_s "
+                f"must be > 0 s; got {control_lease_s}, {keepalive_interval_s}, "
+                f"{keepalive_timeout_s}, {hello_timeout_s}.")
+        self._hello_timeout_s = float(hello_timeout_s)
         self._token = token.encode()
         self._max_message_bytes = int(max_message_bytes)
         self._max_rate_hz = float(max_rate_hz)
@@ -174,7 +180,7 @@ class HeadsetServer:
             self._server: Server = serve(
                 self._Handle, host, port, compression=None,
                 max_size=FRAME_LIMIT_FACTOR * self._max_message_bytes, max_queue=64,
-                open_timeout=HELLO_TIMEOUT_S, ping_interval=float(keepalive_interval_s),
+                open_timeout=self._hello_timeout_s, ping_interval=float(keepalive_interval_s),
                 ping_timeout=float(keepalive_timeout_s), close_timeout=CLOSE_TIMEOUT_S,
                 logger=logging.getLogger(f"{__name__}.websockets"))
         except OSError as e:
@@ -269,7 +275,7 @@ class HeadsetServer:
 
     def _Handle(self, connection: ServerConnection) -> None:
         try:
-            data = connection.recv(timeout=HELLO_TIMEOUT_S)
+            data = connection.recv(timeout=self._hello_timeout_s)
         except (TimeoutError, ConnectionClosed):
             return
         hello, error = safe_decode(data, self._max_message_bytes, allowed_types=CLIENT_TYPES)

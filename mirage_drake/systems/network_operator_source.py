@@ -17,6 +17,7 @@ from mirage_drake.network.server import (
     DEFAULT_CONTROL_LEASE_S,
     DEFAULT_KEEPALIVE_INTERVAL_S,
     DEFAULT_KEEPALIVE_TIMEOUT_S,
+    HELLO_TIMEOUT_S,
     HeadsetServer,
 )
 from mirage_drake.operator_input import OperatorInput
@@ -80,7 +81,8 @@ class NetworkOperatorSource(LeafSystem):
                  state_period: float = 1.0 / 30.0,
                  control_lease_s: float = DEFAULT_CONTROL_LEASE_S,
                  keepalive_interval_s: float = DEFAULT_KEEPALIVE_INTERVAL_S,
-                 keepalive_timeout_s: float = DEFAULT_KEEPALIVE_TIMEOUT_S):
+                 keepalive_timeout_s: float = DEFAULT_KEEPALIVE_TIMEOUT_S,
+                 hello_timeout_s: float = HELLO_TIMEOUT_S):
         """
         Args:
             host: Interface to bind (127.0.0.1: this machine only).
@@ -97,6 +99,8 @@ class NetworkOperatorSource(LeafSystem):
             keepalive_interval_s: Wall seconds between WebSocket keepalive pings (> 0).
             keepalive_timeout_s: Wall seconds to wait for a pong before the link is closed as
                 dead (> 0).
+            hello_timeout_s: Wall seconds a new connection has for its handshake and its
+                hello (> 0; default 2 s).
 
         Raises:
             NetworkError: Bad arguments, or the port cannot be bound.
@@ -113,7 +117,8 @@ class NetworkOperatorSource(LeafSystem):
                                      state_rate_hz=1.0 / state_period,
                                      control_lease_s=control_lease_s,
                                      keepalive_interval_s=keepalive_interval_s,
-                                     keepalive_timeout_s=keepalive_timeout_s)
+                                     keepalive_timeout_s=keepalive_timeout_s,
+                                     hello_timeout_s=hello_timeout_s)
         self._finalizer = weakref.finalize(self, self._server.Close)
         self.period = period  # s, how often the latest frame is sampled.
         # The last slot content sampled and whether it was stale: a tick that finds the same
