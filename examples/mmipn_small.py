@@ -8,14 +8,15 @@
 3. The held-out samples are scored with the package's metrics beside the baselines (vertical
    descent, the cube nearest the gripper, the cube nearest the gaze).
 4. ``MmipnGraspPlanner(checkpoint)`` plans the supervised grasp of a simulated operator's next
-   decision.
+   decision (``--grasp`` runs that grasp to its end).
 
 A handful of samples teaches the network little (the paper used 3 x 125): this shows the
 pipeline, not MMIPN's accuracy. Each sample costs a grasp decision of simulated task (about
 10 s of simulation), so the dataset dominates the run time.
 
-    .venv/bin/python examples/mmipn_small.py               # 3 samples, 20 epochs, about 35 s
+    .venv/bin/python examples/mmipn_small.py               # 2 samples, 20 epochs
     .venv/bin/python examples/mmipn_small.py --samples 8   # more data
+    .venv/bin/python examples/mmipn_small.py --grasp       # and run the planned grasp
     .venv/bin/python examples/mmipn_small.py --short       # 2 samples, 3 epochs (the test)
 """
 
@@ -49,12 +50,14 @@ def ParseArguments() -> argparse.Namespace:
     parser.add_argument("--out", type=Path, help="output folder (default: a temporary one)")
     parser.add_argument("--samples", type=int, help="samples (grasp decisions), >= 2")
     parser.add_argument("--epochs", type=int, help="training epochs")
+    parser.add_argument("--grasp", action="store_true",
+                        help="run the planned grasp to its end and say what it lifted")
     return parser.parse_args()
 
 
 def main() -> int:
     args = ParseArguments()
-    samples = args.samples or (2 if args.short else 3)
+    samples = args.samples or 2
     epochs = args.epochs or (3 if args.short else 20)
     out = args.out or Path(tempfile.mkdtemp(prefix="mirage_mmipn_small_"))
     out.mkdir(parents=True, exist_ok=True)
@@ -122,7 +125,7 @@ def main() -> int:
     if nearest != target:
         print(f"  (a network trained on {len(history['train_indices'])} sample(s) has learnt "
               "little: the packaged checkpoint came from 60, the paper's from 375)")
-    if not args.short:
+    if args.grasp:
         while Supervised() and context.get_time() < 40.0:
             simulator.AdvanceTo(context.get_time() + 0.1)
         lifted = diagram.GetOutputPort("objects.positions").Eval(context)[:, 2] - cubes[:, 2]
