@@ -84,11 +84,13 @@ def _SaveSubject(folder: Path, subject: int, samples: list[dict]) -> None:
 
 def _LoadSubject(path: Path) -> list[dict]:
     with np.load(path, allow_pickle=False) as data:
-        if not data.files:
-            return []
-        count = len(data["subject"])
-        return [{key: (int(data[key][i]) if key in ("target_index", "subject")
-                       else data[key][i]) for key in _SAMPLE_KEYS} for i in range(count)]
+        # Each data[key] decompresses the whole array: read each once.
+        arrays = {key: data[key] for key in data.files}
+    if not arrays:
+        return []
+    return [{key: (int(arrays[key][i]) if key in ("target_index", "subject")
+                   else arrays[key][i]) for key in _SAMPLE_KEYS}
+            for i in range(len(arrays["subject"]))]
 
 
 def GenerateDataset(scenario: Scenario, out: str | Path, *, subjects: int,

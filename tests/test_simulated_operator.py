@@ -238,6 +238,14 @@ def test_a_yaml_file_of_the_dataclass_loads(tmp_path):
     assert loaded.reach == OperatorProfile().reach
 
 
+def test_a_yaml_file_on_a_base_profile_changes_only_what_it_names(tmp_path):
+    path = tmp_path / "slow_novice.yaml"
+    path.write_text("base: novice\nname: slow_novice\ntiming: {reaction_time: 0.9}\n")
+    novice, slow = LoadOperatorProfile("novice"), LoadOperatorProfile(path)
+    assert slow.timing.reaction_time == 0.9 and slow.name == "slow_novice"
+    assert dataclasses.replace(slow, name="novice", timing=novice.timing) == novice
+
+
 def test_an_unknown_field_fails_naming_it(tmp_path):
     """An unknown key, a mistyped value and an out-of-range value each name their field."""
     path = tmp_path / "bad.yaml"

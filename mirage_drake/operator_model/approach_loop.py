@@ -40,7 +40,6 @@ class Approach:
     tcp: np.ndarray  # (n, 3) robot frame
     phase: np.ndarray  # (n,) Phase numbers
     gaze_target: np.ndarray  # (n,) GazeTarget numbers
-    cyclopean_gaze: np.ndarray  # (n, 2, 3) robot frame: [origin, unit direction], both eyes'
     objects: np.ndarray  # (m, 3) robot frame
     target: int
     pressed: bool
@@ -93,19 +92,15 @@ def RunApproach(scenario: Scenario, profile: OperatorProfile, objects: np.ndarra
         simulator.AdvanceTo(root.get_time() + period)
         message = operator.get_operator_input_output_port().Eval(context)
         tcp = mapping.GetOutputPort("X_RT_desired").Eval(mapping_context).translation()
-        origin = 0.5 * (message.gaze_left_origin + message.gaze_right_origin)
-        direction = message.gaze_left_direction + message.gaze_right_direction
         rows.append((root.get_time(), np.array(message.controller_position), tcp.copy(),
                      int(operator.GetOutputPort("phase").Eval(context)[0]),
-                     int(operator.GetOutputPort("gaze_target").Eval(context)[0]),
-                     np.array([calibration.position(origin),
-                               calibration.A @ direction / np.linalg.norm(direction)])))
+                     int(operator.GetOutputPort("gaze_target").Eval(context)[0])))
         if message.button_a:
             pressed = True
             break
-    times, hand, tcps, phases, gaze, rays = zip(*rows, strict=True)
+    times, hand, tcps, phases, gaze = zip(*rows, strict=True)
     return Approach(np.array(times), np.array(hand), np.array(tcps), np.array(phases),
-                    np.array(gaze), np.array(rays), np.asarray(objects, float), target, pressed)
+                    np.array(gaze), np.asarray(objects, float), target, pressed)
 
 
 def OnTarget(approach: Approach) -> np.ndarray:

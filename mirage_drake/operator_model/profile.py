@@ -248,20 +248,28 @@ def LoadOperatorProfile(name_or_path: str | Path) -> OperatorProfile:
 
 
 def LoadOperatorProfileFromText(text: str, *, source_name: str = "<data>") -> OperatorProfile:
-    """Loads a profile from YAML text over the defaults (see ``LoadOperatorProfile``)."""
+    """Loads a profile from YAML text over the defaults (see ``LoadOperatorProfile``).
+
+    A top-level ``base: NAME`` (a shipped profile or a YAML file) takes that profile as the
+    defaults instead, so a variant names only what it changes.
+    """
     try:
         document = yaml.safe_load(text)
     except yaml.YAMLError as e:
         raise ScenarioError(f"Operator profile {source_name} is not valid YAML: {e}") from e
-    if document is None:
-        profile = OperatorProfile()
+    defaults = OperatorProfile()
+    if isinstance(document, dict) and "base" in document:
+        defaults = LoadOperatorProfile(str(document.pop("base")))
+        text = yaml.safe_dump(document)
+    if document is None or document == {}:
+        profile = defaults
     else:
         # Drake's loader does not name the path of an unknown field: check the schema first.
         problem = SchemaProblem(document, OperatorProfile, "")
         if problem:
             raise ScenarioError(f"Invalid operator profile {source_name}: {problem}")
         try:
-            profile = yaml_load_typed(schema=OperatorProfile, data=text)
+            profile = yaml_load_typed(schema=OperatorProfile, data=text, defaults=defaults)
         except (RuntimeError, TypeError, ValueError) as e:
             raise ScenarioError(f"Invalid operator profile {source_name}: {e}") from e
     ValidateOperatorProfile(profile, source_name=source_name)
