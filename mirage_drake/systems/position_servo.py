@@ -8,19 +8,30 @@ plant's PD actuators a desired state.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 
-def LimitStep(current: np.ndarray, goal: np.ndarray, max_step: np.ndarray) -> np.ndarray:
+def LimitStep(current, goal, max_step) -> np.ndarray:
     """The point toward ``goal`` at most ``max_step`` (per joint) away from ``current``.
 
     The whole step is scaled (not each joint on its own), so a limited move keeps its
-    direction and the TCP stays on its path.
+    direction and the TCP stays on its path. Scalar Python on the 500 Hz path: for six
+    joints numpy's per-call cost is most of the time (the arithmetic is the same, element by
+    element, so the result is bit for bit what the array expression gives).
     """
-    step = goal - current
-    ratio = float((np.abs(step) / max_step).max())
-    return current + (step / ratio if ratio > 1.0 else step)
+    current, goal = _floats(current), _floats(goal)
+    step = [g - c for g, c in zip(goal, current, strict=True)]
+    ratio = max(abs(v) / m for v, m in zip(step, _floats(max_step), strict=True))
+    if ratio > 1.0:
+        return np.array([c + v / ratio for c, v in zip(current, step, strict=True)])
+    return np.array([c + v for c, v in zip(current, step, strict=True)])
+
+
+def _floats(values) -> list[float]:
+    return values.tolist() if isinstance(values, np.ndarray) else [float(v) for v in values]
 
 
 class PositionServo(LeafSystem):
@@ -44,8 +55,8 @@ class PositionServo(LeafSystem):
     Ports:
         input ``position_commanded`` (n): the command (rad or m).
         input ``position_measured`` (n): only with ``initial_position=None``.
-        output ``state_desired`` (2n): [position, velocity] for the PD actuators (from the
-            discrete state only, unless ``feedthrough``).
+        output ``state_desired`` (2n): [position, velocity] for the PD actuators (the
+            discrete state itself, unless ``feedthrough``).
         output ``commands_rejected`` (1): how many non-finite commands were ignored.
     """
 
@@ -63,6 +74,8 @@ class PositionServo(LeafSystem):
         self._lower = np.asarray(lower, dtype=float)
         self._upper = np.asarray(upper, dtype=float)
         self._max_step = np.asarray(max_speed, dtype=float) * period
+        self._limits = list(zip(self._lower.tolist(), self._upper.tolist(), strict=True))
+        self._max_step_list = self._max_step.tolist()
         self._period = period
         self._feedthrough = feedthrough
         n = self._lower.size
@@ -73,8 +86,11 @@ class PositionServo(LeafSystem):
             self._measured_port = self.DeclareVectorInputPort("position_measured", n)
             self.DeclareInitializationUnrestrictedUpdateEvent(self._Initialize)
         initial = np.clip(np.asarray(initial_position, dtype=float), self._lower, self._upper)
-        # State: [servo target (n), previous servo target (n), rejected count (1)].
-        self._state = self.DeclareDiscreteState(np.concatenate([initial, initial, [0.0]]))
+        # State: the desired state [servo target (n), its velocity (n)], and apart the count
+        # of rejected commands, so that a sampled servo's outputs are its state groups
+        # (computed by Drake, with no Python call each time the plant reads them).
+        self._state = self.DeclareDiscreteState(np.concatenate([initial, np.zeros(n)]))
+        self._rejected = self.DeclareDiscreteState(1)
         # An unrestricted update, as every System of the control chain: all of them then
         # update from the same context in one pass, so each output feeding through the chain
         # is computed once per tick (a discrete update would run after the unrestricted ones
@@ -83,60 +99,52 @@ class PositionServo(LeafSystem):
         if feedthrough:
             self._desired_port = self.DeclareVectorOutputPort(
                 "state_desired", 2 * n, self._CalcStepTowardCommand,
-                prerequisites_of_calc={self.xd_ticket(),
+                prerequisites_of_calc={self.discrete_state_ticket(self._state),
                                        self._command_port.ticket()})
         else:
-            self._desired_port = self.DeclareVectorOutputPort(
-                "state_desired", 2 * n, self._CalcStateDesired,
-                prerequisites_of_calc={self.xd_ticket()})
-        self.DeclareVectorOutputPort("commands_rejected", 1, self._CalcRejected,
-                                     prerequisites_of_calc={self.xd_ticket()})
+            self._desired_port = self.DeclareStateOutputPort("state_desired", self._state)
+        self.DeclareStateOutputPort("commands_rejected", self._rejected)
 
     def SetPosition(self, context, position: np.ndarray) -> None:
         """Sets the servo to hold ``position`` (e.g. the measured position at start)."""
         position = np.clip(np.asarray(position, dtype=float), self._lower, self._upper)
-        state = context.get_mutable_discrete_state(self._state)
-        values = state.get_value().copy()
-        values[: 2 * self._n] = np.concatenate([position, position])
-        state.set_value(values)
+        context.get_mutable_discrete_state(self._state).set_value(
+            np.concatenate([position, np.zeros(self._n)]))
 
     def _Initialize(self, context, state) -> None:
         q = self._measured_port.Eval(context)
         state.get_mutable_discrete_state(self._state).SetFromVector(
-            np.concatenate([q, q, [0.0]]))
+            np.concatenate([q, np.zeros(self._n)]))
 
     def _Update(self, context, state) -> None:
-        x = context.get_discrete_state(self._state).get_value()
-        n = self._n
-        new = x.copy()  # [new target, this target (the previous one next tick), rejected]
         if self._feedthrough:
             # What the output showed this tick becomes the last output (its cached value).
-            new[:n] = self._desired_port.Eval(context)[:n]
-            new[2 * n] += not np.isfinite(self._command_port.Eval(context)).all()
-        else:
-            new[:n], rejected = self._Step(x[:n], self._command_port.Eval(context))
-            new[2 * n] += rejected
-        new[n:2 * n] = x[:n]
-        state.get_mutable_discrete_state(self._state).set_value(new)
+            state.get_mutable_discrete_state(self._state).SetFromVector(
+                self._desired_port.Eval(context))
+            if not np.isfinite(self._command_port.Eval(context)).all():
+                self._CountRejected(context, state)
+            return
+        target = context.get_discrete_state(self._state).get_value()[:self._n]
+        new, rejected = self._Step(target, self._command_port.Eval(context))
+        if rejected:
+            self._CountRejected(context, state)
+        # A refused command holds the target (its velocity becomes zero).
+        state.get_mutable_discrete_state(self._state).SetFromVector(
+            np.concatenate([new, (new - target) / self._period]))
+
+    def _CountRejected(self, context, state) -> None:
+        count = context.get_discrete_state(self._rejected).GetAtIndex(0)
+        state.get_mutable_discrete_state(self._rejected).SetAtIndex(0, count + 1)
 
     def _Step(self, target: np.ndarray, command: np.ndarray) -> tuple[np.ndarray, bool]:
         """(the next servo target from ``target`` toward ``command``, whether it was refused)."""
-        if np.isfinite(command).all():
-            goal = np.minimum(np.maximum(command, self._lower), self._upper)
-            return LimitStep(target, goal, self._max_step), False
-        return target, True  # Ignored (and counted by the caller); the target holds.
+        values = command.tolist()
+        if not all(map(math.isfinite, values)):
+            return target, True  # Ignored (and counted by the caller); the target holds.
+        goal = [min(max(v, lo), hi) for v, (lo, hi) in zip(values, self._limits, strict=True)]
+        return LimitStep(target, goal, self._max_step_list), False
 
     def _CalcStepTowardCommand(self, context, output: BasicVector) -> None:
         last = context.get_discrete_state(self._state).get_value()[:self._n]
         new, _ = self._Step(last, self._command_port.Eval(context))
         output.SetFromVector(np.concatenate([new, (new - last) / self._period]))
-
-    def _CalcStateDesired(self, context, output: BasicVector) -> None:
-        x = context.get_discrete_state(self._state).get_value()
-        n = self._n
-        value = x[:2 * n].copy()
-        value[n:] = (value[:n] - value[n:]) / self._period
-        output.SetFromVector(value)
-
-    def _CalcRejected(self, context, output: BasicVector) -> None:
-        output.SetAtIndex(0, context.get_discrete_state(self._state).get_value()[2 * self._n])
