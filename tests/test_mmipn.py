@@ -383,3 +383,22 @@ def test_cli_train_draws_the_curves(five_subjects, tmp_path, capsys):
                               str(tmp_path / "m.pt"), "--plot", str(tmp_path / "c.svg")])
     with pytest.raises(MirageError, match="PNG"):
         args.run(args)
+
+
+@pytest.mark.parametrize("variant", ["mmipn", "select"])
+def test_the_label_is_never_an_input(tiny, variant):
+    """The estimate depends on the four modalities only: a dataset whose labels (the target's
+    position and index) are changed gives the same estimates, and the planner System has no
+    input through which a label could reach it."""
+    from mirage_drake.systems.grasp_planner_system import PLANNER_INPUTS
+    from mirage_drake.systems.mmipn_grasp_planner import MmipnGraspPlanner
+
+    model, _ = train(tiny, epochs=1, seed=0, progress=False, variant=variant)
+    relabelled = dict(tiny)
+    relabelled["target_position"] = tiny["target_position"] + 1.0
+    relabelled["target_index"] = (tiny["target_index"] + 1) % tiny["objects_positions"].shape[1]
+    np.testing.assert_array_equal(predict(model, tiny), predict(model, relabelled))
+    assert not any("target" in name and name != "grasp_target" for name in PLANNER_INPUTS)
+    planner = MmipnGraspPlanner()  # The packaged checkpoint.
+    inputs = {planner.get_input_port(i).get_name() for i in range(planner.num_input_ports())}
+    assert inputs <= set(PLANNER_INPUTS)
