@@ -402,3 +402,25 @@ def test_the_label_is_never_an_input(tiny, variant):
     planner = MmipnGraspPlanner()  # The packaged checkpoint.
     inputs = {planner.get_input_port(i).get_name() for i in range(planner.num_input_ports())}
     assert inputs <= set(PLANNER_INPUTS)
+
+
+def test_the_selection_loss_trains_the_select_variant_only(tiny, tmp_path):
+    """``mirage train --variant select --selection-loss-weight W`` adds the cross-entropy on
+    the target cube (the weights differ from L1 alone); with the regression variant the flag is
+    refused, saying what to do, rather than ignored."""
+    ds.WriteDataset(tmp_path / "data", tiny, ds.DefaultMeta(creator="test"))
+    parser = argparse.ArgumentParser(prog="mirage")
+    add_train_parser(parser.add_subparsers(dest="command", required=True))
+
+    def run(*flags):
+        args = parser.parse_args(["train", "--data", str(tmp_path / "data"), "--out",
+                                  str(tmp_path / "m.pt"), "--epochs", "2", "--quiet",
+                                  "--patience", "0", *flags])
+        args.run(args)
+        return load_checkpoint(tmp_path / "m.pt")[0]
+
+    l1 = predict(run("--variant", "select"), tiny)
+    with_selection = predict(run("--variant", "select", "--selection-loss-weight", "1"), tiny)
+    assert not np.allclose(l1, with_selection)
+    with pytest.raises(MirageError, match="--variant select"):
+        run("--selection-loss-weight", "1")

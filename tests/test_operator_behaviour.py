@@ -93,3 +93,29 @@ def test_the_eyehand_profiles_are_the_committed_ones_plus_the_alignment_glances(
         new, name=base.name,
         gaze=dataclasses.replace(new.gaze, alignment_glance_probability=None))
     assert reverted == base
+
+
+def test_a_population_with_poor_depth_judgement_stops_nearer_a_neighbour_even_among_four_cubes():
+    """``novice_poor_depth`` (distances judged at 60 %, the low end of what VR depth studies
+    report, Renner et al. 2013; one correction at most) stops further short along the viewing
+    ray than the novice, still within millimetres across it, and in the paper's four-cube
+    layout sometimes nearer another cube, where nearest-to-gripper then picks the wrong one."""
+    poor = _figures("novice_poor_depth", "default", 2 * ATTEMPTS)[1]
+    novice = _figures("novice_eyehand")[1]
+    assert poor["along_mean_mm"] < novice["along_mean_mm"] < 0
+    assert poor["across_sd_mm"] < 10
+    assert poor["nearer_neighbour"] > 0
+
+
+def test_the_poor_depth_population_is_the_eyehand_novice_with_four_fields_changed():
+    base = LoadOperatorProfile("novice_eyehand")
+    poor = LoadOperatorProfile("novice_poor_depth")
+    assert poor.perception.depth_bias < base.perception.depth_bias
+    assert poor.reach.max_corrections < base.reach.max_corrections
+    reverted = dataclasses.replace(
+        poor, name=base.name,
+        perception=dataclasses.replace(poor.perception, depth_bias=base.perception.depth_bias,
+                                       depth_noise=base.perception.depth_noise),
+        reach=dataclasses.replace(poor.reach, max_corrections=base.reach.max_corrections,
+                                  correction_threshold=base.reach.correction_threshold))
+    assert reverted == base

@@ -41,6 +41,10 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
     parser.add_argument("--drop", choices=MODALITIES, help="leave one modality out")
     parser.add_argument("--variant", choices=VARIANTS, default="mmipn",
                         help="the paper's regression, or attention over the objects")
+    parser.add_argument("--selection-loss-weight", type=float, default=0.0, metavar="W",
+                        help="select variant: weight of a cross-entropy term on the target "
+                        "cube beside the L1 loss (0: L1 only; 1 sharpens the choice among close "
+                        "cubes, see the README)")
     parser.add_argument("--epochs", type=int, default=100, help="passes over the training set")
     parser.add_argument("--batch", type=int, default=8, help="samples per gradient step")
     parser.add_argument("--lr", type=float, default=0.005, help="Adam's learning rate")

@@ -220,6 +220,11 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
         config = MmipnConfig(variant=variant, modalities=chosen,
                              image_size=int(arrays["image"].shape[1]),
                              time_window=int(arrays["robot_positions"].shape[1]))
+    if not selection_loss_weight >= 0.0 or (selection_loss_weight and config.variant != "select"):
+        raise MirageError(f"selection_loss_weight must be >= 0 and is for the select variant "
+                          f"(it weighs a cross-entropy on the chosen cube), got "
+                          f"{selection_loss_weight} with variant {config.variant!r}: use "
+                          "--variant select, or leave the weight at 0.")
     normalisation = ComputeNormalisation(SubsetArrays(arrays, train_idx))
     dataset = MmipnDataset(arrays, normalisation)
     start = time.perf_counter()
@@ -367,7 +372,8 @@ def run_train(args: argparse.Namespace) -> int:
                            lr=args.lr, seed=args.seed, split=args.split,
                            val_fraction=args.val_fraction, progress=not args.quiet,
                            variant=args.variant, patience=args.patience,
-                           validation_fraction=args.validation_fraction)
+                           validation_fraction=args.validation_fraction,
+                           selection_loss_weight=args.selection_loss_weight)
     save_checkpoint(args.out, model, model.config, history["normalisation"])
     best = history["best_epoch"]
     val = history["val_loss"][best - 1] * 1000 if history["val_loss"] else float("nan")

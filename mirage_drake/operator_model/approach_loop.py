@@ -40,9 +40,11 @@ class Approach:
     tcp: np.ndarray  # (n, 3) robot frame
     phase: np.ndarray  # (n,) Phase numbers
     gaze_target: np.ndarray  # (n,) GazeTarget numbers
+    gaze: np.ndarray  # (n, 12) the binocular gaze MMIPN takes (headset frame; NaN: lost)
     objects: np.ndarray  # (m, 3) robot frame
     target: int
     pressed: bool
+    participant: int = 0  # Which participant of the population made the attempt.
 
     @property
     def stop(self) -> np.ndarray:
@@ -94,13 +96,15 @@ def RunApproach(scenario: Scenario, profile: OperatorProfile, objects: np.ndarra
         tcp = mapping.GetOutputPort("X_RT_desired").Eval(mapping_context).translation()
         rows.append((root.get_time(), np.array(message.controller_position), tcp.copy(),
                      int(operator.GetOutputPort("phase").Eval(context)[0]),
-                     int(operator.GetOutputPort("gaze_target").Eval(context)[0])))
+                     int(operator.GetOutputPort("gaze_target").Eval(context)[0]),
+                     message.gaze_vector()))
         if message.button_a:
             pressed = True
             break
-    times, hand, tcps, phases, gaze = zip(*rows, strict=True)
+    times, hand, tcps, phases, gaze_targets, gaze = zip(*rows, strict=True)
     return Approach(np.array(times), np.array(hand), np.array(tcps), np.array(phases),
-                    np.array(gaze), np.asarray(objects, float), target, pressed)
+                    np.array(gaze_targets), np.array(gaze), np.asarray(objects, float), target,
+                    pressed)
 
 
 def OnTarget(approach: Approach) -> np.ndarray:
@@ -140,9 +144,11 @@ def StoppedNearerANeighbour(approach: Approach) -> bool:
 
 
 def RunApproaches(scenario: Scenario, population: str, attempts: int, *,
-                  layout_seed: int = 5) -> list[Approach]:
-    """``attempts`` attempts, each by its own participant of ``population`` (a profile name or
-    YAML file) on its own layout from the scenario's sampler, at a random cube."""
+                  layout_seed: int = 5, participants: int | None = None) -> list[Approach]:
+    """``attempts`` attempts on layouts from the scenario's sampler, each at a random cube, by
+    participants drawn from ``population`` (a profile name or YAML file): each attempt its
+    own participant, or with ``participants`` that many, each making an equal share of the
+    attempts in a row (as a dataset's subjects do)."""
     from mirage_drake.models.scene import sample_cube_poses
     from mirage_drake.operator_model.profile import LoadOperatorProfile, ParticipantProfile
 
@@ -151,9 +157,41 @@ def RunApproaches(scenario: Scenario, population: str, attempts: int, *,
     for i in range(attempts):
         objects = np.array([X.translation() for X in sample_cube_poses(scenario.cubes, rng)])
         target = int(rng.integers(len(objects)))
-        profile = ParticipantProfile(LoadOperatorProfile(population), 100 + i)
-        runs.append(RunApproach(scenario, profile, objects, target, seed=i))
+        participant = i if participants is None else i * participants // attempts
+        profile = ParticipantProfile(LoadOperatorProfile(population), 100 + participant)
+        run = RunApproach(scenario, profile, objects, target, seed=i)
+        run.participant = participant
+        runs.append(run)
     return runs
+
+
+def ApproachDataset(runs: list[Approach], scenario: Scenario, *, image_size: int = 8) -> dict:
+    """MMIPN samples (``mirage_drake.mmipn.dataset`` arrays) of the attempts that ended in a
+    press, one per attempt, its participant the subject: the TCP and the gaze of the last
+    ``TIME_WINDOW`` headset frames (a lost gaze frame repeats the one before, as the mode
+    switcher's history does), the cubes and the prompted one. The robot tracked exactly and
+    nothing was rendered: the image is blank, for models without the image modality (what
+    this leaves out of ``mirage dataset``: the arm's lag and the operator's view)."""
+    from mirage_drake.mmipn.dataset import TIME_WINDOW
+
+    pressed = [run for run in runs if run.pressed and len(run.times) >= TIME_WINDOW]
+    gaze = []
+    for run in pressed:
+        frames = [run.gaze[0]]
+        for frame in run.gaze[1:]:
+            frames.append(frame if np.isfinite(frame).all() else frames[-1])
+        gaze.append(np.array(frames[-TIME_WINDOW:]))
+    return {
+        "image": np.zeros((len(pressed), image_size, image_size, 3), np.uint8),
+        "robot_positions": np.array([run.tcp[-TIME_WINDOW:] for run in pressed], np.float32),
+        "objects_positions": np.array([run.objects for run in pressed], np.float32),
+        "gaze": np.array(gaze, np.float32),
+        "target_position": np.array([run.objects[run.target] for run in pressed], np.float32),
+        "target_index": np.array([run.target for run in pressed], np.int64),
+        "subject": np.array([run.participant for run in pressed], np.int64),
+        "headset_to_robot_matrix": np.reshape(scenario.teleop.mapping.headset_to_robot, (3, 3)),
+        "headset_to_robot_offset": np.zeros(3),
+    }
 
 
 def ApproachFigures(runs: list[Approach], scenario: Scenario) -> dict:
