@@ -109,7 +109,10 @@ def control_chain_ticks() -> tuple[list[float], list[float]]:
     context = simulator.get_context()
     ticks, cpu = [], []
     for _ in range(TICKS):
-        start, start_cpu = time.perf_counter(), time.thread_time()
+        # The wall clock inside the CPU clock: thread_time is a system call that stalls for
+        # milliseconds now and then on a virtual machine, and must not be timed as the tick.
+        start_cpu = time.thread_time()
+        start = time.perf_counter()
         simulator.AdvanceTo(context.get_time() + DT)
         ticks.append(time.perf_counter() - start)
         cpu.append(time.thread_time() - start_cpu)
