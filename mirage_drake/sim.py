@@ -47,7 +47,7 @@ class TaskRun:
         return self.hand.positions
 
 
-class _Plant:
+class _TaskCubes:
     """Reads and moves the cubes of the station's plant in the root context."""
 
     def __init__(self, teleop, root_context, scenario: Scenario):
@@ -174,7 +174,7 @@ def RunTask(
 
     target_port = _Prompt()
     target_port.FixValue(teleop_context, [-1.0])
-    cubes = _Plant(teleop, root, scenario)
+    cubes = _TaskCubes(teleop, root, scenario)
     station = teleop.GetSubsystemByName("station")
     station_context = station.GetMyContextFromRoot(root)
     say = progress or (lambda line: None)
@@ -298,7 +298,7 @@ def MetricsFromRecording(path: str) -> dict:
     return summary
 
 
-def _JudgeGrasp(cubes: _Plant, tcp, step, target: int) -> tuple[str, str | None]:
+def _JudgeGrasp(cubes: _TaskCubes, tcp, step, target: int) -> tuple[str, str | None]:
     """The outcome of a grasp that just returned control: held 0.5 s, wrong, miss, drop."""
     held = cubes.held_cube(tcp())
     if held is None:

@@ -153,12 +153,13 @@ def RunApproaches(scenario: Scenario, population: str, attempts: int, *,
     from mirage_drake.operator_model.profile import LoadOperatorProfile, ParticipantProfile
 
     rng = np.random.default_rng(layout_seed)
+    base = LoadOperatorProfile(population)
     runs = []
     for i in range(attempts):
         objects = np.array([X.translation() for X in sample_cube_poses(scenario.cubes, rng)])
         target = int(rng.integers(len(objects)))
         participant = i if participants is None else i * participants // attempts
-        profile = ParticipantProfile(LoadOperatorProfile(population), 100 + participant)
+        profile = ParticipantProfile(base, 100 + participant)
         run = RunApproach(scenario, profile, objects, target, seed=i)
         run.participant = participant
         runs.append(run)

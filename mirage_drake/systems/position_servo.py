@@ -34,6 +34,10 @@ def _floats(values) -> list[float]:
     return values.tolist() if isinstance(values, np.ndarray) else [float(v) for v in values]
 
 
+def _AllFinite(command: np.ndarray) -> bool:
+    return all(map(math.isfinite, command.tolist()))
+
+
 class PositionServo(LeafSystem):
     """Samples, validates and rate-limits a position command; outputs a desired state.
 
@@ -73,9 +77,8 @@ class PositionServo(LeafSystem):
         super().__init__()
         self._lower = np.asarray(lower, dtype=float)
         self._upper = np.asarray(upper, dtype=float)
-        self._max_step = np.asarray(max_speed, dtype=float) * period
+        self._max_step = (np.asarray(max_speed, dtype=float) * period).tolist()
         self._limits = list(zip(self._lower.tolist(), self._upper.tolist(), strict=True))
-        self._max_step_list = self._max_step.tolist()
         self._period = period
         self._feedthrough = feedthrough
         n = self._lower.size
@@ -121,7 +124,7 @@ class PositionServo(LeafSystem):
             # What the output showed this tick becomes the last output (its cached value).
             state.get_mutable_discrete_state(self._state).SetFromVector(
                 self._desired_port.Eval(context))
-            if not np.isfinite(self._command_port.Eval(context)).all():
+            if not _AllFinite(self._command_port.Eval(context)):
                 self._CountRejected(context, state)
             return
         target = context.get_discrete_state(self._state).get_value()[:self._n]
@@ -138,11 +141,11 @@ class PositionServo(LeafSystem):
 
     def _Step(self, target: np.ndarray, command: np.ndarray) -> tuple[np.ndarray, bool]:
         """(the next servo target from ``target`` toward ``command``, whether it was refused)."""
-        values = command.tolist()
-        if not all(map(math.isfinite, values)):
+        if not _AllFinite(command):
             return target, True  # Ignored (and counted by the caller); the target holds.
-        goal = [min(max(v, lo), hi) for v, (lo, hi) in zip(values, self._limits, strict=True)]
-        return LimitStep(target, goal, self._max_step_list), False
+        goal = [min(max(v, lo), hi)
+                for v, (lo, hi) in zip(command.tolist(), self._limits, strict=True)]
+        return LimitStep(target, goal, self._max_step), False
 
     def _CalcStepTowardCommand(self, context, output: BasicVector) -> None:
         last = context.get_discrete_state(self._state).get_value()[:self._n]
