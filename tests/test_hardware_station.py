@@ -30,6 +30,7 @@ from mirage_drake.kinematics import ur5e_forward_kinematics
 from mirage_drake.operator_input import OperatorInput
 from mirage_drake.scenario import LoadScenario
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
+from mirage_drake.systems.ur_rtde_driver import SCRIPT_SETTLE_S
 from mirage_drake.teleop import MakeTeleopDiagram
 
 pytest.importorskip("rtde_control", reason="needs ur-rtde (pip install ur-rtde==1.6.5)")
@@ -160,11 +161,16 @@ def test_hardware_station_exports_the_simulated_ports_and_streams_from_the_measu
         _assert_ports_as_the_readme_lists(rig.diagram, "teleop diagram", on_hardware=True)
         _assert_ports_as_the_readme_lists(station, "simulated station")
 
-        # Initialized, nothing sent yet; the first target is the measured pose.
+        # Initialized, nothing sent yet; the first tick sets the watchdog, and nothing moves
+        # until the control script is ready again (SCRIPT_SETTLE_S of wall time); the first
+        # target is the measured pose.
         assert rig.status().mode == "waiting" and rig.status().commands_sent == 0
         rig.advance_by(0.001)
         assert rig.status().mode == "streaming", rig.status().message
-        assert rig.status().commands_sent == 1
+        assert rig.status().commands_sent == 0
+        assert "watchdog set to 2 Hz" in robot.events
+        rig.advance_by(SCRIPT_SETTLE_S + 0.002)
+        assert rig.status().commands_sent >= 1
         # The emulator is another process: give it a moment to read the command off the socket.
         assert wait_until(lambda: robot.get("commands_received") >= 1)
         np.testing.assert_allclose(robot.get("target_q"), Q0, atol=1e-9)
@@ -225,14 +231,19 @@ def test_after_an_emergency_stop_nothing_moves_until_rearmed_and_then_no_jump(ro
         robot.call("release_emergency_stop")
         rig.driver.Rearm(rig.driver_context)
         before = robot.get("commands_received")
+        sent_before = rig.status().commands_sent
         rig.advance_by(0.004)
         assert rig.status().mode == "streaming", (rig.status().message, robot.events)
-        # Re-armed, streaming restarts at the measured pose, not at the hand's target: within
-        # 4 ms (two ticks) the target is at most two speed-limited steps from it.
-        # The driver sent them; the emulator (another process, on a loaded machine) may take a
-        # moment to read them off the socket.
-        assert wait_until(lambda: robot.get("commands_received") > before)
-        np.testing.assert_allclose(robot.get("target_q"), q_stopped, atol=2 * np.pi * 0.002)
+        rig.advance_by(SCRIPT_SETTLE_S + 0.002)  # The script settles after the watchdog's set.
+        sent = rig.status().commands_sent - sent_before
+        assert sent >= 1, rig.status().message
+        # Re-armed, streaming restarts at the measured pose, not at the hand's target: each
+        # target sent since is at most one speed-limited step (pi rad/s * 2 ms) further.
+        # The emulator (another process, on a loaded machine) may take a moment to read the
+        # targets off the socket.
+        assert wait_until(lambda: robot.get("commands_received") >= before + sent)
+        np.testing.assert_allclose(robot.get("target_q"), q_stopped,
+                                   atol=sent * np.pi * 0.002)
         rig.advance_by(1.0)
         assert rig.status().mode == "streaming", rig.status().message
         # The target was re-anchored while the arm stood still: no catch-up toward where the

@@ -187,6 +187,7 @@ def test_the_in_process_path_is_still_selectable(robot):
     from pydrake.systems.analysis import Simulator
 
     simulator = Simulator(station)
+    simulator.set_target_realtime_rate(1.0)  # As mirage hardware runs it (the driver's clock).
     context = simulator.get_mutable_context()
     station.GetInputPort("ur5e.position").FixValue(context, Q0)
     station.GetInputPort("gripper.command").FixValue(context, [0.085])

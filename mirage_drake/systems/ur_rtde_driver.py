@@ -12,6 +12,11 @@ Safety at this boundary, whatever the diagram upstream does:
   never gets a jump. A non-finite command is rejected (counted) and the last target held.
 - ``hold`` = 1 (a stale operator stream) sends servoStop and keeps holding the measured state;
   when it clears, streaming resumes from the measured state.
+- After a command that waits for the control script's "done" (setWatchdog, servoStop), nothing
+  is sent for ``SCRIPT_SETTLE_S``: ur-rtde's next realtime command (servoJ, kickWatchdog)
+  busy-waits until the script reports itself ready again, a wait that spins a core and, on a
+  loaded machine, was seen to last until the watchdog stopped the program (the command the
+  script answered "done" has fed the watchdog meanwhile).
 - A protective or emergency stop (safety status bits), a program that stopped (the watchdog,
   a servoJ refused), a lost connection, or a measured state that stops changing: servoStop if
   possible, then ``fault``. Nothing is sent until ``Rearm()``; re-armed, the driver starts
@@ -32,11 +37,17 @@ from mirage_drake.hardware.rtde_process import RtdeProcessError
 from mirage_drake.immutable import Immutable
 from mirage_drake.systems.position_servo import LimitStep
 
-__all__ = ["UrDriverStatus", "UrRtdeDriver", "PROTECTIVE_STOP_BIT", "EMERGENCY_STOP_BITS"]
+__all__ = ["UrDriverStatus", "UrRtdeDriver", "PROTECTIVE_STOP_BIT", "EMERGENCY_STOP_BITS",
+           "SCRIPT_SETTLE_S"]
 
 PROTECTIVE_STOP_BIT = 2  # safety_status_bits (UR RTDE guide).
 EMERGENCY_STOP_BITS = (7, 8, 9)  # Emergency stopped, robot e-stop, system e-stop.
 WAITING, STREAMING, HOLDING, FAULT = "waiting", "streaming", "holding", "fault"
+# s: how long the control script takes to be ready again after a command it answered "done"
+# (its 2 ms cycle sees ur-rtde's clear, then the next RTDE packet reports it: about 4 ms). Sent
+# earlier, ur-rtde's servoJ spun in its wait: against the emulator on a loaded 2-core machine
+# 2.9 ms at the median and up to 23 ms after 2 ms, 0.04 ms and up to 16 ms after 10 ms.
+SCRIPT_SETTLE_S = 0.010
 
 
 @dataclass(frozen=True)
@@ -53,6 +64,9 @@ class UrDriverStatus(Immutable):
     commands_sent: int = 0
     commands_rejected: int = 0
     faults: tuple[str, ...] = ()  # Every fault since start, in order.
+    # Wall clock (monotonic) before which nothing is sent: the control script is settling after
+    # a command it answered "done" (SCRIPT_SETTLE_S).
+    quiet_until: float = -1.0
 
     @property
     def armed(self) -> bool:
@@ -117,6 +131,8 @@ class UrRtdeDriver(LeafSystem):
         self._max_state_age = float(max_state_age)
         self._linked = True  # False once a lost link was closed here (Rearm reconnects).
         self._watchdog_min_frequency = float(watchdog_min_frequency)
+        # Never quiet for more than half the watchdog's period (the program would stop).
+        self._settle = min(SCRIPT_SETTLE_S, 0.5 / self._watchdog_min_frequency)
         self._clock = clock
         self.DeclareVectorInputPort("position", 6)
         self.DeclareVectorInputPort("hold", 1)
@@ -246,21 +262,28 @@ class UrRtdeDriver(LeafSystem):
         q = status.q_measured
         if status.mode == WAITING:
             _Call(self._control.setWatchdog, self._watchdog_min_frequency)
-            # The first target is the measured state: no jump at activation.
-            return self._Send(replace(status, mode=STREAMING, message="streaming"), q)
+            # The first target (after the script settles) steps from the measured state: no
+            # jump at activation.
+            return self._Settling(replace(status, mode=STREAMING, message="streaming"))
+        quiet = self._clock() < status.quiet_until
         hold = self.GetInputPort("hold")
         if hold.HasValue(context) and hold.Eval(context)[0] > 0.5:
             if status.mode != HOLDING:
                 _Call(self._control.servoStop)
-                status = replace(status, mode=HOLDING, message="holding: operator stream stale")
-            self._control_kick()
+                status = self._Settling(
+                    replace(status, mode=HOLDING, message="holding: operator stream stale"))
+            elif not quiet:
+                self._control_kick()
             return replace(status, target=q)  # Resumes from where the arm stopped.
         if status.mode == HOLDING:
             status = replace(status, mode=STREAMING, message="streaming")
         command = self.GetInputPort("position").Eval(context)
         if not np.all(np.isfinite(command)):
-            self._control_kick()
+            if not quiet:
+                self._control_kick()
             return replace(status, commands_rejected=status.commands_rejected + 1)
+        if quiet:
+            return status
         previous = status.target if status.target is not None else q
         goal = np.clip(command, self._lower, self._upper)
         return self._Send(status, LimitStep(previous, goal, self._max_step))
@@ -351,6 +374,10 @@ class UrRtdeDriver(LeafSystem):
             _Call(self._control.servoStop)
         message = f"fault: {reason}. The arm is stopped; clear the cause, then re-arm."
         return replace(status, mode=FAULT, message=message, faults=status.faults + (reason,))
+
+    def _Settling(self, status: UrDriverStatus) -> UrDriverStatus:
+        """After a command the script answered "done": quiet until it is ready again."""
+        return replace(status, quiet_until=self._clock() + self._settle)
 
     def _control_kick(self) -> None:
         # Keeps the watchdog fed while nothing is streamed (it stops the program otherwise).
