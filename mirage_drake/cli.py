@@ -419,6 +419,13 @@ def _cmd_export(args) -> int:
 def _cmd_dataset(args) -> int:
     from mirage_drake.dataset_generation import GenerateDataset
 
+    if args.merge:
+        from mirage_drake.mmipn.dataset import MergeDatasets
+
+        merged = MergeDatasets(args.merge, args.out)
+        print(f"wrote {args.out}: {merged['samples']} samples of {merged['subjects']} subjects "
+              f"from {len(args.merge)} datasets", file=sys.stderr)
+        return 0
     if args.from_recording:
         from mirage_drake.dataset_generation import ExtractSamplesFromRecording
         from mirage_drake.mmipn.dataset import DatasetWriter, DefaultMeta
@@ -666,6 +673,9 @@ def build_parser() -> argparse.ArgumentParser:
     dataset.add_argument("--from-recording", type=Path, nargs="+", metavar="FILE.mcap",
                          help="rebuild the samples from mirage sim recordings instead (one "
                          "subject per file)")
+    dataset.add_argument("--merge", type=Path, nargs="+", metavar="DIR",
+                         help="join these datasets into --out instead (subjects renumbered, so "
+                         "each stays one subject; e.g. populations or layouts mixed)")
     _add_execution_arguments(dataset)
     dataset.set_defaults(run=_cmd_dataset)
 

@@ -255,7 +255,9 @@ class SupervisedGraspConfig:
 class MmipnConfig:
     """The MMIPN grasp planner of conditions mmipn and mirage."""
 
-    checkpoint: str = ""  # A `mirage train` checkpoint (.pt); empty: the packaged one.
+    # A `mirage train` checkpoint (.pt), or a packaged one by name (default, clutter_select);
+    # empty: the default one.
+    checkpoint: str = ""
     # m: an estimate within this distance (x, y) of a known object's centre grasps that
     # object's centre instead (the network picks the object, the known position places the
     # grasp); 0: the grasp goes to the estimate as it is, as in the paper.

@@ -231,10 +231,71 @@ def test_evaluate_json_has_the_documented_keys(tiny, tmp_path):
 def test_evaluate_without_default_checkpoint_says_how_to_make_it(tiny, tmp_path, monkeypatch):
     """Without --model and no packaged checkpoint, evaluate explains how to train one."""
     import mirage_drake.mmipn.evaluate as evaluate_module
+    from mirage_drake.mmipn import names
 
-    monkeypatch.setattr(evaluate_module, "DEFAULT_CHECKPOINT", tmp_path / "default_mmipn.pt")
+    monkeypatch.setitem(names.PACKAGED_CHECKPOINTS, "default", tmp_path / "default_mmipn.pt")
     with pytest.raises(MirageError, match="mirage train"):
         evaluate_module.evaluate(tiny)
+
+
+def test_packaged_checkpoints_load_by_name_and_an_unknown_name_lists_them(tmp_path):
+    """Each packaged checkpoint ships and loads by its name (what `teleop.mmipn.checkpoint` and
+    `mirage evaluate --model` take); a path is itself; anything else names the packaged ones."""
+    from mirage_drake.mmipn.names import (
+        DEFAULT_CHECKPOINT,
+        PACKAGED_CHECKPOINTS,
+        ResolveCheckpoint,
+    )
+
+    assert ResolveCheckpoint(None) == ResolveCheckpoint("") == DEFAULT_CHECKPOINT
+    variants = {}
+    for name in PACKAGED_CHECKPOINTS:
+        path = ResolveCheckpoint(name)
+        assert path.is_file(), name
+        model, config, _ = load_checkpoint(path)
+        variants[name] = config.variant
+    assert variants == {"default": "mmipn", "clutter_select": "select"}
+    mine = tmp_path / "mine.pt"
+    mine.write_bytes(b"")
+    assert ResolveCheckpoint(str(mine)) == mine
+    with pytest.raises(FileNotFoundError, match="default, clutter_select"):
+        ResolveCheckpoint("clutter")
+    images = ds.MakeSyntheticDataset(6, seed=3, n_objects=8)  # The view at its real 160 px.
+    result = evaluate(images, "clutter_select")
+    assert np.isfinite(result["model"]["mae_mm"])
+
+
+def test_merged_datasets_keep_each_subject_whole(tmp_path):
+    """mirage dataset --merge: the samples in order, each source's subjects renumbered after
+    the previous ones'; what cannot be one dataset is refused, saying why."""
+    from mirage_drake.cli import main
+
+    a = ds.MakeSyntheticDataset(12, seed=4, image_size=SMALL_IMAGE, n_subjects=3)
+    b = ds.MakeSyntheticDataset(8, seed=5, image_size=SMALL_IMAGE, n_subjects=2)
+    for name, arrays in (("a", a), ("b", b)):
+        ds.WriteDataset(tmp_path / name, arrays, ds.DefaultMeta(creator=name, profiles=[name]))
+    assert main(["dataset", "--merge", str(tmp_path / "a"), str(tmp_path / "b"),
+                 "--out", str(tmp_path / "ab")]) == 0
+    merged = ds.load_dataset(tmp_path / "ab")
+    np.testing.assert_array_equal(merged["subject"],
+                                  np.concatenate([a["subject"], b["subject"] + 3]))
+    for name in ("image", "gaze", "target_position"):
+        np.testing.assert_array_equal(merged[name], np.concatenate([a[name], b[name]]))
+    meta = json.loads((tmp_path / "ab" / "meta.json").read_text())
+    assert meta["profiles"] == ["a", "b"] and meta["creator"].startswith("mirage dataset --merge")
+    with pytest.raises(ds.DatasetError, match="one of the datasets merged"):
+        ds.MergeDatasets([tmp_path / "a", tmp_path / "b"], tmp_path / "a")
+    with pytest.raises(ds.DatasetError, match="at least two"):
+        ds.MergeDatasets([tmp_path / "a"], tmp_path / "c")
+    ds.WriteDataset(tmp_path / "six", ds.MakeSyntheticDataset(4, seed=6, n_objects=6,
+                                                              image_size=SMALL_IMAGE),
+                    ds.DefaultMeta(creator="six"))
+    with pytest.raises(ds.DatasetError, match="object count"):
+        ds.MergeDatasets([tmp_path / "a", tmp_path / "six"], tmp_path / "c")
+    mirrored = ds.DefaultMeta(creator="m", headset_to_robot_matrix=-np.eye(3))
+    ds.WriteDataset(tmp_path / "m", b, mirrored)
+    with pytest.raises(ds.DatasetError, match="calibration"):
+        ds.MergeDatasets([tmp_path / "a", tmp_path / "m"], tmp_path / "c")
 
 
 def test_metrics_of_a_perfect_estimate(tiny):

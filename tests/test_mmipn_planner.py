@@ -67,6 +67,31 @@ def test_the_packaged_checkpoint_loads():
     assert DefaultCheckpoint().is_file()
 
 
+def test_a_packaged_checkpoint_by_name_plans_and_a_wrong_name_says_which_exist():
+    """teleop.mmipn.checkpoint: clutter_select (the select variant, which looks at the view)
+    plans a grasp at one of the cubes; a name that is neither packaged nor a file is refused."""
+    from pydrake.math import RigidTransform
+
+    from mirage_drake.errors import MirageError
+    from mirage_drake.grasp_planning import GraspRequest
+
+    planner = MmipnGraspPlanner("clutter_select")
+    assert planner.HasInputPort("camera_image")
+    cubes = np.array([[-0.06 + 0.06 * i, 0.5, 0.025] for i in range(3)])
+    renders = []
+    request = GraspRequest(time=0.0, X_RT=RigidTransform([0.0, 0.5, 0.12]),
+                           objects_positions=cubes, robot_positions=np.tile([0, 0.5, 0.12], (3, 1)),
+                           gaze=np.zeros((3, 12)),
+                           camera_image=lambda: renders.append(1) or np.zeros((160, 160, 3),
+                                                                               np.uint8))
+    target = planner.Plan(request)
+    assert renders == [1] and planner.fallbacks == 0
+    # The select variant answers with one of the objects: the grasp is at a cube's centre.
+    assert np.min(np.linalg.norm(cubes[:, :2] - target[:2], axis=1)) < 1e-6
+    with pytest.raises(MirageError, match="default, clutter_select"):
+        MmipnGraspPlanner("clutter")
+
+
 def test_supervised_grasp_goes_to_the_mmipn_estimate():
     """Condition mmipn: the A press plans with MMIPN once; the grasp target is its estimate and
     the TCP descends there."""

@@ -9,7 +9,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT, MODALITIES, SPLITS, VARIANTS
+from mirage_drake.mmipn.names import (
+    DEFAULT_CHECKPOINT,
+    MODALITIES,
+    PACKAGED_CHECKPOINTS,
+    SPLITS,
+    VARIANTS,
+)
 
 __all__ = ["add_ablation_parser", "add_evaluate_parser", "add_train_parser"]
 
@@ -84,7 +90,8 @@ def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
     """Adds ``mirage evaluate``."""
     parser = subparsers.add_parser("evaluate", help="an MMIPN checkpoint against the baselines")
     parser.add_argument("--data", type=Path, required=True, help="dataset directory")
-    parser.add_argument("--model", type=Path, help=f"checkpoint (default: {DEFAULT_CHECKPOINT})")
+    parser.add_argument("--model", help="checkpoint file, or a packaged one by name ("
+                        f"{', '.join(PACKAGED_CHECKPOINTS)}; default: {DEFAULT_CHECKPOINT.name})")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.set_defaults(run=_run("mirage_drake.mmipn.evaluate", "run_evaluate"))
     return parser

@@ -276,6 +276,50 @@ def load_dataset(directory: str | os.PathLike) -> dict:
     return arrays
 
 
+def MergeDatasets(directories: list[str | os.PathLike], out: str | os.PathLike) -> dict:
+    """Writes the samples of ``directories`` into one dataset ``out``, each source's subjects
+    renumbered after the previous ones' (so a by-subject split still holds whole people out).
+
+    Returns:
+        ``{"samples": N, "subjects": S}`` of the merged dataset.
+
+    Raises:
+        DatasetError: fewer than two sources, ``out`` among them, a source unreadable, or
+            sources that differ in headset-to-robot calibration, object count or image size.
+    """
+    sources = [Path(d) for d in directories]
+    out = Path(out)
+    if len(sources) < 2:
+        raise DatasetError(f"--merge needs at least two dataset directories, got {len(sources)}.")
+    if out.resolve() in [d.resolve() for d in sources]:
+        raise DatasetError(f"--out {out} is one of the datasets merged: give a new directory.")
+    parts, profiles, offset = [], [], 0
+    first = None
+    for directory in sources:
+        arrays = load_dataset(directory)
+        if first is None:
+            first = arrays
+        elif not (np.allclose(arrays["headset_to_robot_matrix"], first["headset_to_robot_matrix"])
+                  and np.allclose(arrays["headset_to_robot_offset"],
+                                  first["headset_to_robot_offset"])):
+            raise DatasetError(f"{directory}: its headset-to-robot calibration differs from "
+                               f"{sources[0]}'s: the gaze of the two is not in one frame.")
+        subjects = arrays["subject"]
+        renumbered = {s: offset + i for i, s in enumerate(np.unique(subjects))}
+        arrays["subject"] = np.array([renumbered[s] for s in subjects], dtype=np.int64)
+        offset += len(renumbered)
+        parts.append(arrays)
+        meta = json.loads((directory / "meta.json").read_text())
+        profiles += list(meta.get("profiles", []))
+    merged = {name: _concatenate(name, [p[name] for p in parts], "mirage dataset --merge")
+              for name in SAMPLE_ARRAYS}
+    meta = DefaultMeta(creator="mirage dataset --merge " + " ".join(map(str, sources)),
+                       profiles=profiles, headset_to_robot_matrix=first["headset_to_robot_matrix"],
+                       headset_to_robot_offset=first["headset_to_robot_offset"])
+    WriteDataset(out, merged, meta)
+    return {"samples": int(len(merged["subject"])), "subjects": offset}
+
+
 def SubsetArrays(arrays: dict, indices: np.ndarray) -> dict:
     """The samples at ``indices``; the calibration entries are kept whole."""
     return {name: (value[indices] if name in SAMPLE_ARRAYS else value)

@@ -26,14 +26,13 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
 
 import numpy as np
 
 from mirage_drake.errors import MirageError
 from mirage_drake.mmipn.dataset import GazeRaysInRobotFrame, SubsetArrays, load_dataset
 from mirage_drake.mmipn.model import MODALITIES
-from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT
+from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT, ResolveCheckpoint
 from mirage_drake.mmipn.train import load_checkpoint, predict, split_indices, train
 
 METRIC_KEYS = ("mae_mm", "mse_mm2", "mape_pct", "selection_accuracy")
@@ -119,20 +118,21 @@ def _arrays(data) -> dict:
 
 
 def evaluate(data, model_path=None) -> dict:
-    """A checkpoint and the baselines on every sample of ``data`` (a directory or arrays).
+    """A checkpoint (a path, or a packaged one's name: ``PACKAGED_CHECKPOINTS``; None: the
+    default) and the baselines on every sample of ``data`` (a directory or arrays).
 
     Returns:
         ``{"model": {mae_mm, mse_mm2, mape_pct, selection_accuracy}, "baselines":
         {"vertical": {...}, "nearest_gripper": {...}, "nearest_gaze": {...}}}``.
     """
-    model_path = Path(model_path) if model_path is not None else DEFAULT_CHECKPOINT
-    if not model_path.exists():
-        if model_path == DEFAULT_CHECKPOINT:
-            raise MirageError(
-                f"No packaged MMIPN checkpoint at {DEFAULT_CHECKPOINT}. Train one with "
-                f"`mirage train --data DIR --out {DEFAULT_CHECKPOINT}` or pass --model MODEL.pt.")
-        raise MirageError(f"MMIPN checkpoint {model_path} does not exist (make one with "
-                          "`mirage train --data DIR --out MODEL.pt`).")
+    try:
+        model_path = ResolveCheckpoint(model_path)
+    except FileNotFoundError as e:
+        raise MirageError(str(e)) from None
+    if not model_path.exists():  # A packaged one missing.
+        raise MirageError(
+            f"No packaged MMIPN checkpoint at {model_path}. Train one with "
+            f"`mirage train --data DIR --out {model_path}` or pass --model MODEL.pt.")
     arrays = _arrays(data)
     model, _, _ = load_checkpoint(model_path)
     return {"model": metrics(predict(model, arrays), arrays), "baselines": baselines(arrays)}

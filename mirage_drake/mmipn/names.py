@@ -6,3 +6,32 @@ MODALITIES = ("image", "robot", "objects", "gaze")
 VARIANTS = ("mmipn", "select")
 SPLITS = ("sample", "subject")
 DEFAULT_CHECKPOINT = Path(__file__).with_name("default_mmipn.pt")
+# Checkpoints shipped in the package, by the name a scenario or `--model` may give instead of a
+# path; how each was made is in the README ("The packaged checkpoints").
+PACKAGED_CHECKPOINTS = {
+    # 60 expert decisions, four cubes: the one the committed studies ran with.
+    "default": DEFAULT_CHECKPOINT,
+    # MMIPN-select with its selection loss, 8 novice_poor_depth participants in clutter8.
+    "clutter_select": Path(__file__).with_name("clutter_select_mmipn.pt"),
+}
+
+
+def ResolveCheckpoint(checkpoint: str | Path | None) -> Path:
+    """The file of ``checkpoint``: a packaged checkpoint's name (``PACKAGED_CHECKPOINTS``), a
+    path, or None / "" for the default one.
+
+    Raises:
+        FileNotFoundError: neither a packaged name nor an existing file (the message lists
+            the names).
+    """
+    if checkpoint is None or str(checkpoint) == "":
+        return PACKAGED_CHECKPOINTS["default"]
+    if str(checkpoint) in PACKAGED_CHECKPOINTS:
+        return PACKAGED_CHECKPOINTS[str(checkpoint)]
+    path = Path(checkpoint)
+    if not path.is_file():
+        raise FileNotFoundError(
+            f"No MMIPN checkpoint {str(checkpoint)!r}: not a file, and not one of the packaged "
+            f"ones ({', '.join(PACKAGED_CHECKPOINTS)}). Make one with `mirage dataset` and "
+            "`mirage train` (see the README), or give the path of yours.")
+    return path

@@ -52,9 +52,13 @@ class MmipnGraspPlanner(GraspPlannerSystem):
                  workspace: tuple[float, float, float, float] = (-0.55, 0.55, 0.15, 0.85),
                  snap_radius: float = 0.0):
         from mirage_drake.mmipn.estimator import MmipnEstimator
+        from mirage_drake.mmipn.names import ResolveCheckpoint
 
-        path = Path(checkpoint) if checkpoint is not None else DefaultCheckpoint()
-        if not path.is_file():
+        try:
+            path = ResolveCheckpoint(checkpoint)
+        except FileNotFoundError as e:
+            raise MirageError(str(e)) from None
+        if not path.is_file():  # A packaged one missing: a broken install.
             raise MirageError(
                 f"No MMIPN checkpoint at {path}. Make one with `mirage dataset` and "
                 "`mirage train` (see the README), or pass the path of yours.")
