@@ -255,8 +255,8 @@ class SupervisedGraspConfig:
 class MmipnConfig:
     """The MMIPN grasp planner of conditions mmipn and mirage."""
 
-    # A `mirage train` checkpoint (.pt), or a packaged one by name (default, clutter_select);
-    # empty: the default one.
+    # A `mirage train` checkpoint (.pt), or a packaged one by name (default, clutter_select,
+    # clutter_mmipn); empty: the default one.
     checkpoint: str = ""
     # m: an estimate within this distance (x, y) of a known object's centre grasps that
     # object's centre instead (the network picks the object, the known position places the

@@ -254,11 +254,11 @@ def test_packaged_checkpoints_load_by_name_and_an_unknown_name_lists_them(tmp_pa
         assert path.is_file(), name
         model, config, _ = load_checkpoint(path)
         variants[name] = config.variant
-    assert variants == {"default": "mmipn", "clutter_select": "select"}
+    assert variants == {"default": "mmipn", "clutter_select": "select", "clutter_mmipn": "mmipn"}
     mine = tmp_path / "mine.pt"
     mine.write_bytes(b"")
     assert ResolveCheckpoint(str(mine)) == mine
-    with pytest.raises(FileNotFoundError, match="default, clutter_select"):
+    with pytest.raises(FileNotFoundError, match="default, clutter_select, clutter_mmipn"):
         ResolveCheckpoint("clutter")
     images = ds.MakeSyntheticDataset(6, seed=3, n_objects=8)  # The view at its real 160 px.
     result = evaluate(images, "clutter_select")
@@ -384,6 +384,21 @@ def test_early_stopping_validates_on_training_subjects_only(five_subjects):
     expected = ds.ComputeNormalisation(ds.SubsetArrays(five_subjects, history["train_indices"]))
     for key, value in expected.items():
         np.testing.assert_allclose(history["normalisation"][key], value)
+
+
+def test_the_ablation_validates_on_whole_training_subjects_as_train_does(five_subjects):
+    """mirage ablation --split subject --patience N carves the same whole training subjects
+    for validation as mirage train (it once carved samples of them)."""
+    from mirage_drake.mmipn.evaluate import ablation
+
+    _, history = train(five_subjects, epochs=1, seed=0, split="subject", patience=1,
+                       progress=False)
+    result = ablation(five_subjects, epochs=1, seed=0, split="subject", patience=1,
+                      include_select=False)
+    assert result["n_validation"] == len(history["validation_indices"])
+    subjects = five_subjects["subject"]
+    validation = subjects[history["validation_indices"]]
+    assert len(validation) == np.isin(subjects, np.unique(validation)).sum()  # Whole subjects.
 
 
 def test_early_stopping_keeps_the_epoch_of_lowest_validation_mae(five_subjects):

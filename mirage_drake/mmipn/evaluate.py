@@ -164,8 +164,9 @@ def ablation(data, epochs: int = 100, seed: int = 0, *, split: str = "sample",
         name, modality = _PAPER_NAMES[drop]
         if variant == "select":
             name, modality = "MMIPN-select", "all modalities, attention over the objects"
+        # split: with "subject" the validation part is whole training subjects, as in train.
         model, history = train(arrays, drop=drop, epochs=epochs, batch=batch, lr=lr, seed=seed,
-                               variant=variant, indices=(train_idx, test_idx),
+                               variant=variant, indices=(train_idx, test_idx), split=split,
                                progress=progress, patience=patience,
                                validation_fraction=validation_fraction)
         rows.append({"model": name, "modality": modality, "kind": "model",

@@ -11,8 +11,11 @@ DEFAULT_CHECKPOINT = Path(__file__).with_name("default_mmipn.pt")
 PACKAGED_CHECKPOINTS = {
     # 60 expert decisions, four cubes: the one the committed studies ran with.
     "default": DEFAULT_CHECKPOINT,
-    # MMIPN-select with its selection loss, 8 novice_poor_depth participants in clutter8.
+    # Trained on 8 novice_poor_depth participants in clutter8 (the same data and split):
+    # MMIPN-select with its selection loss, sharper where the hand misleads, and
     "clutter_select": Path(__file__).with_name("clutter_select_mmipn.pt"),
+    # the regression MMIPN, nearest the right cube for every population tried.
+    "clutter_mmipn": Path(__file__).with_name("clutter_mmipn.pt"),
 }
 
 
