@@ -150,7 +150,10 @@ def GenerateDataset(scenario: Scenario, out: str | Path, *, subjects: int,
                                 label=lambda job: f"subject {job[0]}"):
         _SaveSubject(parts, job[0], samples)
         by_subject[job[0]] = samples
-        say(f"subject {job[0] + 1}/{subjects}: {len(samples)} samples")
+        # Fewer decisions than asked: the blocks budgeted for the subject ran out first.
+        short = (f" (of {samples_per_subject} asked: its budget of blocks ended first)"
+                 if len(samples) < samples_per_subject else "")
+        say(f"subject {job[0] + 1}/{subjects}: {len(samples)} samples{short}")
     with DatasetWriter(out, meta=meta) as writer:
         for subject in range(subjects):  # In subject order, whichever finished first.
             for sample in by_subject[subject]:

@@ -71,3 +71,20 @@ def test_a_dataset_in_progress_refuses_other_settings(tmp_path, collector):
     with pytest.raises(MirageError, match="other settings.*--samples-per-subject 4"):
         _generate(tmp_path / "d", samples_per_subject=5)
     assert collector == [0]
+
+
+def test_a_subject_short_of_the_decisions_asked_is_said(tmp_path, monkeypatch):
+    """A subject whose task ended before enough decisions is reported, with what was asked."""
+    def collect(job):
+        subject, subject_seed, _, samples_per_subject, _ = job
+        n = samples_per_subject - (2 if subject == 1 else 0)
+        arrays = ds.MakeSyntheticDataset(n, seed=subject_seed % 1000, image_size=16)
+        keys = [key for key in dataset_generation._SAMPLE_KEYS if key != "subject"]
+        return [{**{key: arrays[key][i] for key in keys}, "subject": subject} for i in range(n)]
+
+    monkeypatch.setattr(dataset_generation, "_CollectSubject", collect)
+    said = []
+    _generate(tmp_path / "d", progress=said.append)
+    assert said == ["subject 1/3: 4 samples",
+                    "subject 2/3: 2 samples (of 4 asked: its budget of blocks ended first)",
+                    "subject 3/3: 4 samples"]
