@@ -36,3 +36,7 @@ class HardwareError(MirageError, RuntimeError):
 class CalibrationError(MirageError, ValueError):
     """A calibration cannot be made from its inputs (board not found, too few or degenerate
     views or points)."""
+
+
+class CheckpointNotFoundError(MirageError, FileNotFoundError):
+    """An MMIPN checkpoint named or given that is not there."""

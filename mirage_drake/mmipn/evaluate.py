@@ -29,7 +29,6 @@ import math
 
 import numpy as np
 
-from mirage_drake.errors import MirageError
 from mirage_drake.mmipn.dataset import GazeRaysInRobotFrame, SubsetArrays, load_dataset
 from mirage_drake.mmipn.model import MODALITIES
 from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT, ResolveCheckpoint
@@ -125,16 +124,8 @@ def evaluate(data, model_path=None) -> dict:
         ``{"model": {mae_mm, mse_mm2, mape_pct, selection_accuracy}, "baselines":
         {"vertical": {...}, "nearest_gripper": {...}, "nearest_gaze": {...}}}``.
     """
-    try:
-        model_path = ResolveCheckpoint(model_path)
-    except FileNotFoundError as e:
-        raise MirageError(str(e)) from None
-    if not model_path.exists():  # A packaged one missing.
-        raise MirageError(
-            f"No packaged MMIPN checkpoint at {model_path}. Train one with "
-            f"`mirage train --data DIR --out {model_path}` or pass --model MODEL.pt.")
     arrays = _arrays(data)
-    model, _, _ = load_checkpoint(model_path)
+    model, _, _ = load_checkpoint(ResolveCheckpoint(model_path))
     return {"model": metrics(predict(model, arrays), arrays), "baselines": baselines(arrays)}
 
 

@@ -24,17 +24,23 @@ def ResolveCheckpoint(checkpoint: str | Path | None) -> Path:
     path, or None / "" for the default one.
 
     Raises:
-        FileNotFoundError: neither a packaged name nor an existing file (the message lists
-            the names).
+        CheckpointNotFoundError: neither a packaged name nor an existing file (the message
+            lists the names), or a packaged file missing (a broken install).
     """
-    if checkpoint is None or str(checkpoint) == "":
-        return PACKAGED_CHECKPOINTS["default"]
-    if str(checkpoint) in PACKAGED_CHECKPOINTS:
-        return PACKAGED_CHECKPOINTS[str(checkpoint)]
+    from mirage_drake.errors import CheckpointNotFoundError
+
+    name = "default" if checkpoint is None or str(checkpoint) == "" else str(checkpoint)
+    if name in PACKAGED_CHECKPOINTS:
+        path = PACKAGED_CHECKPOINTS[name]
+        if not path.is_file():
+            raise CheckpointNotFoundError(
+                f"No packaged MMIPN checkpoint at {path}. Train one with `mirage train --data "
+                f"DIR --out {path}` or give the path of yours (--model MODEL.pt).")
+        return path
     path = Path(checkpoint)
     if not path.is_file():
-        raise FileNotFoundError(
-            f"No MMIPN checkpoint {str(checkpoint)!r}: not a file, and not one of the packaged "
-            f"ones ({', '.join(PACKAGED_CHECKPOINTS)}). Make one with `mirage dataset` and "
+        raise CheckpointNotFoundError(
+            f"No MMIPN checkpoint {name!r}: not a file, and not one of the packaged ones "
+            f"({', '.join(PACKAGED_CHECKPOINTS)}). Make one with `mirage dataset` and "
             "`mirage train` (see the README), or give the path of yours.")
     return path

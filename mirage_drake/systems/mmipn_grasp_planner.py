@@ -11,7 +11,6 @@ from pathlib import Path
 
 import numpy as np
 
-from mirage_drake.errors import MirageError
 from mirage_drake.grasp_planning import GraspRequest, last_frames
 from mirage_drake.systems.grasp_planner_system import GraspPlannerSystem
 
@@ -54,15 +53,7 @@ class MmipnGraspPlanner(GraspPlannerSystem):
         from mirage_drake.mmipn.estimator import MmipnEstimator
         from mirage_drake.mmipn.names import ResolveCheckpoint
 
-        try:
-            path = ResolveCheckpoint(checkpoint)
-        except FileNotFoundError as e:
-            raise MirageError(str(e)) from None
-        if not path.is_file():  # A packaged one missing: a broken install.
-            raise MirageError(
-                f"No MMIPN checkpoint at {path}. Make one with `mirage dataset` and "
-                "`mirage train` (see the README), or pass the path of yours.")
-        estimator = MmipnEstimator(path)
+        estimator = MmipnEstimator(ResolveCheckpoint(checkpoint))
         inputs = ("X_RT_measured", "objects_positions", "tcp_history", "gaze_history")
         super().__init__(inputs=inputs + (("camera_image",) if "image" in
                                           estimator.config.modalities else ()))
