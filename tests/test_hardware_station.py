@@ -30,7 +30,6 @@ from mirage_drake.kinematics import ur5e_forward_kinematics
 from mirage_drake.operator_input import OperatorInput
 from mirage_drake.scenario import LoadScenario
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-from mirage_drake.systems.ur_rtde_driver import SCRIPT_SETTLE_S
 from mirage_drake.teleop import MakeTeleopDiagram
 
 pytest.importorskip("rtde_control", reason="needs ur-rtde (pip install ur-rtde==1.6.5)")
@@ -88,6 +87,18 @@ class HardwareRig:
 
     def advance_by(self, seconds):
         self.simulator.AdvanceTo(self.context.get_time() + seconds)
+
+    def advance_until(self, predicate, timeout: float = 2.0) -> bool:
+        """Advances one driver tick (2 ms) at a time until ``predicate()`` holds, for at most
+        ``timeout`` s of wall time. The driver's settling is wall time, and a simulator that fell
+        behind real time (a stalled process) catches up without sleeping: advancing sim time by
+        the settle period does not mean that much wall time passed."""
+        deadline = time.monotonic() + timeout
+        while not predicate():
+            if time.monotonic() > deadline:
+                return False
+            self.advance_by(0.002)
+        return True
 
     def close(self):
         self.driver.Stop()
@@ -169,8 +180,7 @@ def test_hardware_station_exports_the_simulated_ports_and_streams_from_the_measu
         assert rig.status().mode == "streaming", rig.status().message
         assert rig.status().commands_sent == 0
         assert "watchdog set to 2 Hz" in robot.events
-        rig.advance_by(SCRIPT_SETTLE_S + 0.002)
-        assert rig.status().commands_sent >= 1
+        assert rig.advance_until(lambda: rig.status().commands_sent >= 1), rig.status()
         # The emulator is another process: give it a moment to read the command off the socket.
         assert wait_until(lambda: robot.get("commands_received") >= 1)
         np.testing.assert_allclose(robot.get("target_q"), Q0, atol=1e-9)
@@ -234,9 +244,9 @@ def test_after_an_emergency_stop_nothing_moves_until_rearmed_and_then_no_jump(ro
         sent_before = rig.status().commands_sent
         rig.advance_by(0.004)
         assert rig.status().mode == "streaming", (rig.status().message, robot.events)
-        rig.advance_by(SCRIPT_SETTLE_S + 0.002)  # The script settles after the watchdog's set.
+        # The script settles after the watchdog's set (SCRIPT_SETTLE_S of wall time).
+        assert rig.advance_until(lambda: rig.status().commands_sent > sent_before), rig.status()
         sent = rig.status().commands_sent - sent_before
-        assert sent >= 1, rig.status().message
         # Re-armed, streaming restarts at the measured pose, not at the hand's target: each
         # target sent since is at most one speed-limited step (pi rad/s * 2 ms) further.
         # The emulator (another process, on a loaded machine) may take a moment to read the

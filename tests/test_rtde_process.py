@@ -193,8 +193,14 @@ def test_the_in_process_path_is_still_selectable(robot):
     station.GetInputPort("gripper.command").FixValue(context, [0.085])
     try:
         simulator.Initialize()
-        simulator.AdvanceTo(0.2)
-        status = driver.GetStatus(driver.GetMyContextFromRoot(context))
+        driver_context = driver.GetMyContextFromRoot(context)
+        # Streaming: 50 commands, at 500 Hz once the script has settled (wall time). A stalled
+        # process catches up in sim time without sleeping, so wait on the count, not on 0.1 s.
+        deadline = time.monotonic() + 5.0
+        while (driver.GetStatus(driver_context).commands_sent < 50
+               and time.monotonic() < deadline):
+            simulator.AdvanceTo(context.get_time() + 0.01)
+        status = driver.GetStatus(driver_context)
         assert status.mode == "streaming" and status.commands_sent >= 50, status.message
     finally:
         driver.Stop()
