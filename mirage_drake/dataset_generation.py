@@ -19,6 +19,7 @@ from mirage_drake.grasp_planning import TIME_WINDOW, GraspRequest, last_frames
 from mirage_drake.scenario import Scenario
 from mirage_drake.systems.grasp_planner_system import PLANNER_INPUTS
 from mirage_drake.systems.vertical_grasp_planner import VerticalGraspPlanner
+from mirage_drake.task import TRIALS_PER_BLOCK
 
 
 class CapturingGraspPlanner(VerticalGraspPlanner):
@@ -52,6 +53,17 @@ class CapturingGraspPlanner(VerticalGraspPlanner):
         return super().Plan(request)
 
 
+def BlockBudget(samples_per_subject: int, cubes: int) -> int:
+    """The most blocks a subject runs to make ``samples_per_subject`` grasp decisions.
+
+    A block has min(TRIALS_PER_BLOCK, cubes) trials, each one decision or more (a timeout: none);
+    the run stops as soon as it has enough, so the budget only bounds an operator who often
+    times out: two blocks more than one decision per trial needs.
+    """
+    trials = min(TRIALS_PER_BLOCK, cubes)
+    return math.ceil(samples_per_subject / trials) + 2
+
+
 def _CollectSubject(job: tuple[int, int, str, int, str]) -> list[dict]:
     """One subject's samples (a worker's job): runs the task until it has enough decisions."""
     from mirage_drake.scenario import LoadScenario
@@ -60,7 +72,7 @@ def _CollectSubject(job: tuple[int, int, str, int, str]) -> list[dict]:
     subject, subject_seed, scenario_text, samples_per_subject, operator = job
     scenario = LoadScenario(data=scenario_text)
     planner = CapturingGraspPlanner(scenario.teleop.grasp.grasp_height, subject)
-    blocks = math.ceil(samples_per_subject / len(scenario.cubes.cubes)) + 1
+    blocks = BlockBudget(samples_per_subject, len(scenario.cubes.cubes))
     RunTask(scenario, blocks=blocks, operator=operator, seed=subject_seed,
             grasp_planner=planner, on_target=planner.SetTarget,
             stop_when=lambda: len(planner.samples) >= samples_per_subject)

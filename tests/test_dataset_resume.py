@@ -88,3 +88,25 @@ def test_a_subject_short_of_the_decisions_asked_is_said(tmp_path, monkeypatch):
     assert said == ["subject 1/3: 4 samples",
                     "subject 2/3: 2 samples (of 4 asked: its budget of blocks ended first)",
                     "subject 3/3: 4 samples"]
+
+
+@pytest.mark.parametrize("scenario", ["default", "clutter6", "clutter8"])
+@pytest.mark.parametrize("samples_per_subject", [1, 4, 25, 40, 125])
+def test_a_subject_that_grasps_every_cube_at_once_fills_its_samples(scenario, samples_per_subject):
+    """The blocks budgeted for a subject (``BlockBudget``) hold the decisions asked with room
+    to spare, counted by the task's own rules: a block is four trials whatever the number of
+    cubes (an earlier budget divided by the cubes, and clutter datasets came out short)."""
+    from mirage_drake.task import TaskLogic
+
+    cubes = LoadScenario(filename=scenario).cubes.cubes
+    blocks = dataset_generation.BlockBudget(samples_per_subject, len(cubes))
+    task = TaskLogic([f"cube{i}" for i in range(len(cubes))], blocks, np.random.default_rng(0))
+    decisions, time = 0, 0.0
+    task.StartBlock(time)
+    while not task.done:
+        task.StartAttempt(time)
+        events = task.RecordAttempt(time + 1.0, "success")
+        decisions, time = decisions + 1, time + 1.0
+        if any(event["type"] == "block_end" for event in events) and not task.done:
+            task.StartBlock(time)
+    assert decisions >= samples_per_subject + 4  # A block to spare, at least.
