@@ -429,6 +429,20 @@ def test_the_held_out_samples_never_choose_the_epoch(five_subjects):
         torch.testing.assert_close(value, b.state_dict()[key])
 
 
+def test_the_progress_line_names_the_validation_and_the_held_out_mae_apart(five_subjects,
+                                                                          capsys):
+    """The epoch line shows the MAE that chooses the epoch as "validation" and the held-out
+    one as "held-out" (it once called the held-out MAE "val", which read as the chooser)."""
+    _, history = train(five_subjects, epochs=3, seed=0, patience=2, progress=True)
+    lines = capsys.readouterr().err.replace("\r", "\n").strip().splitlines()
+    assert len(lines) == history["epochs_run"]
+    for line, validation, held_out in zip(lines, history["validation_loss"],
+                                          history["val_loss"]):
+        assert f"validation MAE {validation * 1000:7.2f} mm" in line
+        assert f"held-out MAE {held_out * 1000:7.2f} mm" in line
+        assert " val MAE" not in line
+
+
 def test_early_stopping_without_enough_training_subjects_says_what_to_do(tiny):
     two = {k: v.copy() for k, v in tiny.items()}
     two["subject"] = np.arange(len(two["subject"])) % 2  # One trains, one is held out.

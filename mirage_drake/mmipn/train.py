@@ -131,13 +131,18 @@ def _Mae(model: torch.nn.Module, arrays: dict, indices: np.ndarray) -> float:
     return float(np.abs(estimate - arrays["target_position"][indices]).mean())
 
 
-def _progress(epoch: int, epochs: int, train_loss: float, val_loss: float | None,
-              start: float, stream, final: bool = False) -> None:
+def _progress(epoch: int, epochs: int, train_loss: float, validation_loss: float | None,
+              held_out_loss: float | None, start: float, stream, final: bool = False) -> None:
+    # Two names, two sets: the validation MAE (carved from the training subjects) chooses the
+    # epoch; the held-out MAE is shown to watch, and chooses nothing.
     width = 30
     done = int(width * epoch / epochs)
-    val = f" val MAE {val_loss * 1000:7.2f} mm" if val_loss is not None else ""
+    validation = ("" if validation_loss is None
+                  else f" validation MAE {validation_loss * 1000:7.2f} mm")
+    held_out = "" if held_out_loss is None else f" held-out MAE {held_out_loss * 1000:7.2f} mm"
     stream.write(f"\r[{'#' * done}{'.' * (width - done)}] epoch {epoch:3d}/{epochs} "
-                 f"train MAE {train_loss * 1000:7.2f} mm{val} {time.perf_counter() - start:5.1f} s")
+                 f"train MAE {train_loss * 1000:7.2f} mm{validation}{held_out} "
+                 f"{time.perf_counter() - start:5.1f} s")
     if epoch == epochs or final:
         stream.write("\n")
     stream.flush()
@@ -262,6 +267,7 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
                 val_loss = _Mae(model, arrays, val_idx)
                 history["val_loss"].append(val_loss)
             stop = False
+            validation_loss = None
             if patience:
                 validation_loss = _Mae(model, arrays, validation_idx)
                 history["validation_loss"].append(validation_loss)
@@ -270,8 +276,8 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
                     best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
                 stop = epoch - best_epoch >= patience
             if progress:
-                _progress(epoch, epochs, total / count, val_loss, start, sys.stderr,
-                          final=stop)
+                _progress(epoch, epochs, total / count, validation_loss, val_loss, start,
+                          sys.stderr, final=stop)
             if stop:
                 break
     if best_state is not None:
