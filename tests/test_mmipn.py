@@ -28,6 +28,7 @@ from mirage_drake.mmipn.train import (
     save_checkpoint,
     split_indices,
     train,
+    train_restarts,
 )
 
 SMALL_IMAGE = 32  # pixels; the real input is 160 x 160, the model takes any size
@@ -443,6 +444,36 @@ def test_the_progress_line_names_the_validation_and_the_held_out_mae_apart(five_
         assert " val MAE" not in line
 
 
+def test_restarts_keep_the_draw_of_lowest_validation_mae_and_the_held_out_chooses_nothing(
+        five_subjects):
+    """--restarts N: the same split and validation part N times, each its own weights; the
+    kept one has the lowest validation MAE; restart 0 is the plain run; held-out targets moved
+    by a metre keep the same restart and weights."""
+    kwargs = dict(epochs=8, seed=0, lr=0.02, patience=2, progress=False)
+    model, history = train_restarts(five_subjects, 3, **kwargs)
+    runs = [train(five_subjects, restart=r, **kwargs)[1] for r in range(3)]
+    for run in runs:
+        np.testing.assert_array_equal(run["validation_indices"], history["validation_indices"])
+        np.testing.assert_array_equal(run["val_indices"], history["val_indices"])
+    scores = [run["validation_loss"][run["best_epoch"] - 1] for run in runs]
+    assert history["restart_validation_mae"] == pytest.approx(scores)
+    assert len(set(scores)) == 3  # The draws differ, so the choice means something.
+    assert history["restart"] == int(np.argmin(scores))
+    plain, plain_history = train(five_subjects, **kwargs)
+    assert plain_history["validation_loss"] == runs[0]["validation_loss"]
+
+    corrupted = {k: v.copy() for k, v in five_subjects.items()}
+    corrupted["target_position"][history["val_indices"]] += 1.0
+    other, other_history = train_restarts(corrupted, 3, **kwargs)
+    assert other_history["restart"] == history["restart"]
+    for key, value in model.state_dict().items():
+        torch.testing.assert_close(value, other.state_dict()[key])
+    with pytest.raises(MirageError, match="--patience"):
+        train_restarts(five_subjects, 2, epochs=1, patience=0, progress=False)
+    with pytest.raises(MirageError, match="restarts must be >= 1"):
+        train_restarts(five_subjects, 0, epochs=1, patience=2, progress=False)
+
+
 def test_early_stopping_without_enough_training_subjects_says_what_to_do(tiny):
     two = {k: v.copy() for k, v in tiny.items()}
     two["subject"] = np.arange(len(two["subject"])) % 2  # One trains, one is held out.
@@ -466,6 +497,11 @@ def test_cli_train_draws_the_curves(five_subjects, tmp_path, capsys):
     assert args.run(args) == 0
     out = capsys.readouterr().out
     assert "samples carved from the training subjects" in out and "held-out MAE" in out
+    args = parser.parse_args(["train", "--data", str(tmp_path / "data"), "--out",
+                              str(tmp_path / "r.pt"), "--epochs", "3", "--patience", "2",
+                              "--split", "subject", "--restarts", "2", "--quiet"])
+    assert args.run(args) == 0
+    assert "of 2 (validation MAE of each: " in capsys.readouterr().out
     image = cv2.imread(str(tmp_path / "curves.png"))
     assert image is not None and image.shape[0] > 300 and image.shape[1] > 600
     assert len(np.unique(image.reshape(-1, 3), axis=0)) > 20  # Curves, not a blank canvas.

@@ -62,6 +62,10 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
                         help="the share of samples (or subjects) held out (tested, never used "
                         "to choose)")
     _add_early_stopping_arguments(parser)
+    parser.add_argument("--restarts", type=int, default=1, metavar="N",
+                        help="with --patience: train N times on the same split (each its own "
+                        "initial weights and batch order) and keep the lowest validation MAE "
+                        "(default 1)")
     parser.add_argument("--plot", type=Path, metavar="FILE.png",
                         help="draw the training, validation and held-out curves into FILE.png")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -175,7 +175,7 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
           progress: bool = True, variant: str = "mmipn", modalities=None,
           selection_loss_weight: float = 0.0, indices=None, config: MmipnConfig | None = None,
           threads: int | None = 1, patience: int = 0,
-          validation_fraction: float = 0.2) -> tuple[torch.nn.Module, dict]:
+          validation_fraction: float = 0.2, restart: int = 0) -> tuple[torch.nn.Module, dict]:
     """Trains one MMIPN model with the L1 (MAE) loss and Adam.
 
     Args:
@@ -183,6 +183,8 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
         drop: A modality to leave out (the ablation's pruned models), or None.
         epochs, batch, lr: The paper's 100, 8, 0.005 by default.
         seed: Seeds the split, the initial weights and the batch order.
+        restart: Another draw of the initial weights and the batch order on the same split
+            and validation part (0: the weights ``seed`` gives; see ``train_restarts``).
         split: Held-out part by "sample" or by "subject" (see ``split_indices``).
         val_fraction: Share of samples (or subjects) held out.
         progress: A plain-text progress bar on stderr.
@@ -205,9 +207,11 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
         held-out MAE; never used to choose) and ``validation_loss`` (empty without patience),
         m, per epoch run; ``train_indices`` (the samples fitted), ``val_indices`` (held out),
         ``validation_indices``, ``best_epoch`` (the epoch whose weights were kept, 1-based),
-        ``epochs_run``, ``config``, ``normalisation``, ``wall_s``.
+        ``epochs_run``, ``config``, ``normalisation``, ``wall_s``, ``restart``.
     """
     arrays = _arrays(data)
+    if restart < 0:
+        raise MirageError(f"restart must be >= 0, got {restart}.")
     if epochs < 1 or batch < 1 or lr <= 0:
         raise MirageError("epochs and batch must be >= 1 and lr > 0.")
     if indices is None:
@@ -238,9 +242,12 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
                "validation_indices": validation_idx, "config": config.to_dict(),
                "normalisation": normalisation}
     best_loss, best_state, best_epoch = float("inf"), None, 0
-    generator = torch.Generator().manual_seed(seed)
+    # Restart 0 is the seed itself, so a single run stays what it always was.
+    weights_seed = seed if restart == 0 else int(
+        np.random.SeedSequence([seed, restart]).generate_state(1)[0])
+    generator = torch.Generator().manual_seed(weights_seed)
     with _deterministic(threads):
-        torch.manual_seed(seed)
+        torch.manual_seed(weights_seed)
         model = BuildModel(config, normalisation)
         optimiser = torch.optim.Adam(model.parameters(), lr=lr)
         loss_fn = torch.nn.L1Loss()
@@ -286,6 +293,43 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
     history["epochs_run"] = len(history["train_loss"])
     history["best_epoch"] = best_epoch if patience else history["epochs_run"]
     history["wall_s"] = time.perf_counter() - start
+    history["restart"] = restart
+    return model, history
+
+
+def train_restarts(data, restarts: int, *, patience: int, progress: bool = True,
+                   **kwargs) -> tuple[torch.nn.Module, dict]:
+    """``train`` ``restarts`` times on the same split and validation part, each restart its
+    own draw of the initial weights and batch order, and keeps the restart whose kept epoch
+    has the lowest validation MAE (the held-out part chooses nothing here either).
+
+    On small datasets one run's outcome depends much on its draw (on the clutter recipe's
+    data, held-out MAE from 2 to 26 mm over seeds); choosing among draws by validation takes
+    that chance out of the packaged checkpoint without looking at the held-out subjects.
+
+    Returns:
+        The kept model and its history, with ``restart`` (which one, from 0) and
+        ``restart_validation_mae`` (m, each restart's at its kept epoch).
+    """
+    if restarts < 1:
+        raise MirageError(f"restarts must be >= 1, got {restarts}.")
+    if restarts > 1 and not patience:
+        raise MirageError("Choosing among restarts needs a validation part: give --patience "
+                          "N (early stopping), or train once (--restarts 1).")
+    arrays = _arrays(data)
+    best = None
+    scores = []
+    for restart in range(restarts):
+        if progress and restarts > 1:
+            sys.stderr.write(f"restart {restart + 1}/{restarts}\n")
+        model, history = train(arrays, patience=patience, progress=progress, restart=restart,
+                               **kwargs)
+        scores.append(history["validation_loss"][history["best_epoch"] - 1]
+                      if patience else float("nan"))
+        if best is None or scores[-1] < best[2]:
+            best = (model, history, scores[-1])
+    model, history, _ = best
+    history["restart_validation_mae"] = scores
     return model, history
 
 
@@ -374,12 +418,12 @@ def run_train(args: argparse.Namespace) -> int:
     """Trains, saves the checkpoint, prints the held-out MAE; returns the exit status."""
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise MirageError(f"--plot writes a PNG: give a FILE.png, got {args.plot}.")
-    model, history = train(args.data, drop=args.drop, epochs=args.epochs, batch=args.batch,
-                           lr=args.lr, seed=args.seed, split=args.split,
-                           val_fraction=args.val_fraction, progress=not args.quiet,
-                           variant=args.variant, patience=args.patience,
-                           validation_fraction=args.validation_fraction,
-                           selection_loss_weight=args.selection_loss_weight)
+    model, history = train_restarts(
+        args.data, args.restarts, drop=args.drop, epochs=args.epochs, batch=args.batch,
+        lr=args.lr, seed=args.seed, split=args.split, val_fraction=args.val_fraction,
+        progress=not args.quiet, variant=args.variant, patience=args.patience,
+        validation_fraction=args.validation_fraction,
+        selection_loss_weight=args.selection_loss_weight)
     save_checkpoint(args.out, model, model.config, history["normalisation"])
     best = history["best_epoch"]
     val = history["val_loss"][best - 1] * 1000 if history["val_loss"] else float("nan")
@@ -390,6 +434,10 @@ def run_train(args: argparse.Namespace) -> int:
                   f"{'subjects' if args.split == 'subject' else 'part'})")
     else:
         chosen = f"the last of {history['epochs_run']} epochs (no early stopping)"
+    if args.restarts > 1:
+        each = ", ".join(f"{1000 * v:.1f}" for v in history["restart_validation_mae"])
+        chosen += (f", restart {history['restart'] + 1} of {args.restarts} (validation MAE "
+                   f"of each: {each} mm)")
     print(f"wrote {args.out}: {chosen}; held-out MAE {val:.1f} mm "
           f"({len(history['val_indices'])} samples, split by {args.split}), trained in "
           f"{history['wall_s']:.1f} s")
