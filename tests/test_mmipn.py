@@ -402,6 +402,23 @@ def test_the_ablation_validates_on_whole_training_subjects_as_train_does(five_su
     assert len(validation) == np.isin(subjects, np.unique(validation)).sum()  # Whole subjects.
 
 
+def test_the_ablation_with_restarts_keeps_each_models_best_draw(five_subjects):
+    """mirage ablation --restarts N: each model is train_restarts' choice on the one split."""
+    from mirage_drake.mmipn.evaluate import ablation
+
+    kwargs = dict(epochs=4, seed=0, split="subject", patience=1)
+    result = ablation(five_subjects, include_select=False, restarts=3, **kwargs)
+    assert result["restarts"] == 3
+    full = next(row for row in result["rows"] if row["model"] == "MMIPN")
+    train_idx, test_idx = split_indices(five_subjects, "subject", 0.2, seed=0)
+    model, _ = train_restarts(five_subjects, 3, indices=(train_idx, test_idx), progress=False,
+                              **kwargs)
+    test = ds.SubsetArrays(five_subjects, test_idx)
+    assert full["mae_mm"] == pytest.approx(metrics(predict(model, test), test)["mae_mm"])
+    once = ablation(five_subjects, include_select=False, **kwargs)
+    assert once["restarts"] == 1
+
+
 def test_early_stopping_keeps_the_epoch_of_lowest_validation_mae(five_subjects):
     """The kept weights are those of the epoch with the lowest validation MAE; training stops
     `patience` epochs after it (or at the last epoch)."""
@@ -438,7 +455,7 @@ def test_the_progress_line_names_the_validation_and_the_held_out_mae_apart(five_
     lines = capsys.readouterr().err.replace("\r", "\n").strip().splitlines()
     assert len(lines) == history["epochs_run"]
     for line, validation, held_out in zip(lines, history["validation_loss"],
-                                          history["val_loss"]):
+                                          history["val_loss"], strict=True):
         assert f"validation MAE {validation * 1000:7.2f} mm" in line
         assert f"held-out MAE {held_out * 1000:7.2f} mm" in line
         assert " val MAE" not in line

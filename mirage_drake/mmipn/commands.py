@@ -37,6 +37,10 @@ def _add_early_stopping_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--validation-fraction", type=float, default=0.2,
                         help="with --patience: the share of the training samples (or "
                         "training subjects, with --split subject) carved out for validation")
+    parser.add_argument("--restarts", type=int, default=1, metavar="N",
+                        help="with --patience: train N times on the same split (each its own "
+                        "initial weights and batch order) and keep the lowest validation MAE "
+                        "(default 1)")
 
 
 def add_train_parser(subparsers) -> argparse.ArgumentParser:
@@ -62,10 +66,6 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
                         help="the share of samples (or subjects) held out (tested, never used "
                         "to choose)")
     _add_early_stopping_arguments(parser)
-    parser.add_argument("--restarts", type=int, default=1, metavar="N",
-                        help="with --patience: train N times on the same split (each its own "
-                        "initial weights and batch order) and keep the lowest validation MAE "
-                        "(default 1)")
     parser.add_argument("--plot", type=Path, metavar="FILE.png",
                         help="draw the training, validation and held-out curves into FILE.png")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")

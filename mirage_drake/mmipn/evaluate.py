@@ -32,7 +32,7 @@ import numpy as np
 from mirage_drake.mmipn.dataset import GazeRaysInRobotFrame, SubsetArrays, load_dataset
 from mirage_drake.mmipn.model import MODALITIES
 from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT, ResolveCheckpoint
-from mirage_drake.mmipn.train import load_checkpoint, predict, split_indices, train
+from mirage_drake.mmipn.train import load_checkpoint, predict, split_indices, train_restarts
 
 METRIC_KEYS = ("mae_mm", "mse_mm2", "mape_pct", "selection_accuracy")
 BASELINES = ("vertical", "nearest_gripper", "nearest_gaze")
@@ -132,11 +132,12 @@ def evaluate(data, model_path=None) -> dict:
 def ablation(data, epochs: int = 100, seed: int = 0, *, split: str = "sample",
              val_fraction: float = 0.2, batch: int = 8, lr: float = 0.005,
              include_select: bool = True, progress: bool = False, patience: int = 0,
-             validation_fraction: float = 0.2) -> dict:
+             validation_fraction: float = 0.2, restarts: int = 1) -> dict:
     """The paper's modality ablation: the full model and the four pruned ones (and the select
     variant) trained with the same settings on the same split, tested on the held-out part.
     With ``patience`` each model keeps its epoch of lowest MAE on the same validation part,
-    carved from the training part (see ``train``).
+    carved from the training part (see ``train``), and with ``restarts`` > 1 the draw of its
+    weights of lowest validation MAE (see ``train_restarts``).
 
     Returns:
         ``{"rows": [...], "split": ..., "n_train": ..., "n_test": ..., "epochs": ...,
@@ -156,10 +157,10 @@ def ablation(data, epochs: int = 100, seed: int = 0, *, split: str = "sample",
         if variant == "select":
             name, modality = "MMIPN-select", "all modalities, attention over the objects"
         # split: with "subject" the validation part is whole training subjects, as in train.
-        model, history = train(arrays, drop=drop, epochs=epochs, batch=batch, lr=lr, seed=seed,
-                               variant=variant, indices=(train_idx, test_idx), split=split,
-                               progress=progress, patience=patience,
-                               validation_fraction=validation_fraction)
+        model, history = train_restarts(
+            arrays, restarts, drop=drop, epochs=epochs, batch=batch, lr=lr, seed=seed,
+            variant=variant, indices=(train_idx, test_idx), split=split, progress=progress,
+            patience=patience, validation_fraction=validation_fraction)
         rows.append({"model": name, "modality": modality, "kind": "model",
                      "wall_s": history["wall_s"], "best_epoch": history["best_epoch"],
                      **metrics(predict(model, arrays, test_idx), test)})
@@ -168,7 +169,7 @@ def ablation(data, epochs: int = 100, seed: int = 0, *, split: str = "sample",
                      "wall_s": None, **values})
     return {"rows": rows, "split": split, "n_train": int(len(train_idx)),
             "n_test": int(len(test_idx)), "epochs": epochs, "seed": seed,
-            "patience": patience,
+            "patience": patience, "restarts": restarts,
             "n_validation": int(len(history["validation_indices"]))}
 
 
@@ -207,12 +208,15 @@ def _json_safe(value):
 def run_ablation(args: argparse.Namespace) -> int:
     result = ablation(args.data, epochs=args.epochs, seed=args.seed, split=args.split,
                       include_select=not args.no_select, progress=not args.json,
-                      patience=args.patience, validation_fraction=args.validation_fraction)
+                      patience=args.patience, validation_fraction=args.validation_fraction,
+                      restarts=args.restarts)
     if args.json:
         print(json.dumps(_json_safe(result)))
     else:
         stopping = (f"early stopping (patience {result['patience']}, {result['n_validation']} "
-                    "of the training samples for validation; epochs kept: "
+                    "of the training samples for validation"
+                    + (f", best of {result['restarts']} restarts" if result["restarts"] > 1
+                       else "") + "; epochs kept: "
                     + ", ".join(f"{row['model']} {row['best_epoch']}"
                                 for row in result["rows"] if row["kind"] == "model") + ")"
                     if result["patience"] else "every epoch, the last kept")
