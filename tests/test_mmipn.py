@@ -514,6 +514,14 @@ def test_cli_train_draws_the_curves(five_subjects, tmp_path, capsys):
     assert args.run(args) == 0
     out = capsys.readouterr().out
     assert "samples carved from the training subjects" in out and "held-out MAE" in out
+    # The held-out selection is the checkpoint's own on the held-out subjects.
+    import re
+
+    share = float(re.search(r"nearest the true cube in ([\d.]+) %", out).group(1))
+    _, held = split_indices(five_subjects, "subject", 0.2, seed=0)
+    held_out = ds.SubsetArrays(five_subjects, held)
+    expected = evaluate(held_out, str(tmp_path / "m.pt"))["model"]["selection_accuracy"]
+    assert share == pytest.approx(100 * expected, abs=0.05)
     args = parser.parse_args(["train", "--data", str(tmp_path / "data"), "--out",
                               str(tmp_path / "r.pt"), "--epochs", "3", "--patience", "2",
                               "--split", "subject", "--restarts", "2", "--quiet"])

@@ -438,7 +438,16 @@ def run_train(args: argparse.Namespace) -> int:
         each = ", ".join(f"{1000 * v:.1f}" for v in history["restart_validation_mae"])
         chosen += (f", restart {history['restart'] + 1} of {args.restarts} (validation MAE "
                    f"of each: {each} mm)")
-    print(f"wrote {args.out}: {chosen}; held-out MAE {val:.1f} mm "
+    held_out = ""
+    if len(history["val_indices"]):
+        from mirage_drake.mmipn.evaluate import selection_accuracy
+
+        arrays = _arrays(args.data)
+        held = history["val_indices"]
+        share = selection_accuracy(predict(model, arrays, held),
+                                   arrays["objects_positions"][held], arrays["target_index"][held])
+        held_out = f", nearest the true cube in {100 * share:.1f} %"
+    print(f"wrote {args.out}: {chosen}; held-out MAE {val:.1f} mm{held_out} "
           f"({len(history['val_indices'])} samples, split by {args.split}), trained in "
           f"{history['wall_s']:.1f} s")
     if args.plot is not None:
