@@ -14,7 +14,7 @@ PACKAGED_CHECKPOINTS = {
     # Trained on 8 novice_poor_depth participants in clutter8 (the same data and split):
     # MMIPN-select with its selection loss, sharper where the hand misleads, and
     "clutter_select": Path(__file__).with_name("clutter_select_mmipn.pt"),
-    # the regression MMIPN, nearest the right cube for every population tried.
+    # the regression MMIPN, nearest the right cube in 98-100 % for every population tried.
     "clutter_mmipn": Path(__file__).with_name("clutter_mmipn.pt"),
 }
 
