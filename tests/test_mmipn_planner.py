@@ -88,7 +88,8 @@ def test_a_packaged_checkpoint_by_name_plans_and_a_wrong_name_says_which_exist()
     assert renders == [1] and planner.fallbacks == 0
     # The select variant answers with one of the objects: the grasp is at a cube's centre.
     assert np.min(np.linalg.norm(cubes[:, :2] - target[:2], axis=1)) < 1e-6
-    with pytest.raises(MirageError, match="default, clutter_select, clutter_mmipn"):
+    with pytest.raises(MirageError, match="default, clutter_select, clutter_mmipn, "
+                                              "clutter_mix"):
         MmipnGraspPlanner("clutter")
 
 

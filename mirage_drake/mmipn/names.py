@@ -16,6 +16,9 @@ PACKAGED_CHECKPOINTS = {
     "clutter_select": Path(__file__).with_name("clutter_select_mmipn.pt"),
     # the regression MMIPN, nearest the right cube in 98-100 % for every population tried.
     "clutter_mmipn": Path(__file__).with_name("clutter_mmipn.pt"),
+    # MMIPN-select on 16 participants of three populations in clutter8 (the eight above, four
+    # novice_eyehand, four expert): as good as or better than every rule on each population.
+    "clutter_mix": Path(__file__).with_name("clutter_mix_select.pt"),
 }
 
 
