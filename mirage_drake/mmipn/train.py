@@ -304,8 +304,9 @@ def train_restarts(data, restarts: int, *, patience: int, progress: bool = True,
     has the lowest validation MAE (the held-out part chooses nothing here either).
 
     On small datasets one run's outcome depends much on its draw (on the clutter recipe's
-    data, held-out MAE from 2 to 26 mm over seeds); choosing among draws by validation takes
-    that chance out of the packaged checkpoint without looking at the held-out subjects.
+    data, held-out MAE from 5 to 31 mm over eight draws on one split); choosing among draws
+    by validation takes that chance out of the packaged checkpoint without looking at the
+    held-out subjects.
 
     Returns:
         The kept model and its history, with ``restart`` (which one, from 0) and
@@ -418,8 +419,9 @@ def run_train(args: argparse.Namespace) -> int:
     """Trains, saves the checkpoint, prints the held-out MAE; returns the exit status."""
     if args.plot is not None and args.plot.suffix.lower() != ".png":
         raise MirageError(f"--plot writes a PNG: give a FILE.png, got {args.plot}.")
+    arrays = _arrays(args.data)  # Loaded once: the training and the held-out selection below.
     model, history = train_restarts(
-        args.data, args.restarts, drop=args.drop, epochs=args.epochs, batch=args.batch,
+        arrays, args.restarts, drop=args.drop, epochs=args.epochs, batch=args.batch,
         lr=args.lr, seed=args.seed, split=args.split, val_fraction=args.val_fraction,
         progress=not args.quiet, variant=args.variant, patience=args.patience,
         validation_fraction=args.validation_fraction,
@@ -442,7 +444,6 @@ def run_train(args: argparse.Namespace) -> int:
     if len(history["val_indices"]):
         from mirage_drake.mmipn.evaluate import selection_accuracy
 
-        arrays = _arrays(args.data)
         held = history["val_indices"]
         share = selection_accuracy(predict(model, arrays, held),
                                    arrays["objects_positions"][held], arrays["target_index"][held])
