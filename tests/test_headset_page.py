@@ -284,6 +284,61 @@ def test_meshcat_page_board_counts_the_keys_that_arrive():
 
 @pytest.mark.browser
 @needs_chromium
+def test_the_page_tries_again_until_a_late_server_welcomes_it_and_a_refusal_is_final():
+    """Connect before the server is up: the page says it cannot connect and tries again, and is
+    welcomed once the server listens (a headset opened before `mirage teleop`, or a server too
+    slow to answer on a loaded machine). A wrong token is refused once, not retried."""
+    playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
+    import socket
+
+    from mirage_drake.network.server import HeadsetServer, WebXRPageServer
+
+    with socket.socket() as probe:  # A port nobody listens on (yet).
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    status = "() => document.getElementById('status').textContent"
+    page_server, server, seen = WebXRPageServer(), None, {}
+    try:
+        with playwright.sync_playwright() as p:
+            browser = LaunchChromium(p)
+            try:
+                page = NewPage(browser, viewport={"width": 480, "height": 360})
+                page.goto(page_server.page_url(f"ws://127.0.0.1:{port}", "s3cret"))
+                page.click("#connect")
+                page.wait_for_function(f"() => ({status})().includes('trying again')",
+                                       timeout=TIMEOUT_MS)
+                seen["retrying"] = page.evaluate(status)
+                server = HeadsetServer("127.0.0.1", port, token="s3cret", hello_timeout_s=60.0)
+                page.wait_for_function("() => window.mirageHeadset.connected()",
+                                       timeout=TIMEOUT_MS)
+                seen["connected"] = page.evaluate(status)
+                page.close()
+                page = NewPage(browser, viewport={"width": 480, "height": 360})
+                page.goto(page_server.page_url(f"ws://127.0.0.1:{port}", "wrong"))
+                page.click("#connect")
+                page.wait_for_function(f"() => ({status})().startsWith('Refused')",
+                                       timeout=TIMEOUT_MS)
+                # A retry would be scheduled when the refused socket closes.
+                page.wait_for_function("() => window.mirageHeadset.socketState() === 3",
+                                       timeout=TIMEOUT_MS)  # WebSocket.CLOSED
+                seen["refused"] = page.evaluate(status)
+                seen["retry_pending"] = page.evaluate("() => window.mirageHeadset.retrying()")
+                seen["refused_count"] = server.RefusedCount()
+            finally:
+                browser.close()
+    finally:
+        page_server.Close()
+        if server is not None:
+            server.Close()
+    assert seen["retrying"].startswith(f"Cannot connect to ws://127.0.0.1:{port}"), seen
+    assert "; trying again in " in seen["retrying"], seen["retrying"]
+    assert seen["connected"].startswith("Connected"), seen["connected"]
+    assert seen["refused"] == "Refused: wrong token", seen["refused"]
+    assert seen["retry_pending"] is False and seen["refused_count"] == 1, seen
+
+
+@pytest.mark.browser
+@needs_chromium
 def test_enter_vr_follows_what_the_browser_supports():
     """Enter VR is disabled with the reason when navigator.xr is missing, enabled when the
     browser reports immersive-vr support (a stand-in navigator.xr), and a refused session
