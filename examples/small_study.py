@@ -8,14 +8,15 @@ layouts and prompts in all four conditions. ``analyze_table`` then runs the pape
 (Shapiro-Wilk, a two-way repeated-measures ANOVA or the Aligned Rank Transform ANOVA, post-hoc
 tests), and ``write_report`` writes ``report.md``, ``statistics.csv`` and ``boxplots.png``.
 
-To stay short the task here has one cube (a block is then one trial, up to six attempts), the
-expert operator, and MMIPN's estimate snapped to the cube (``teleop.mmipn.snap_radius``); the
-paper's study is 16 participants x 10 blocks of four cubes (``mirage study``, hours). Two
-participants are too few for the ANOVA (the analysis needs three): the script says so and
-prints what it can, the per-condition means and each participant's differences.
+To stay short the task here has one cube (a block is then one trial, up to six attempts) placed
+near the point below the gripper's start, the expert operator, and MMIPN's estimate snapped to
+the cube (``teleop.mmipn.snap_radius``); the paper's study is 16 participants x 10 blocks of
+four cubes (``mirage study``, hours). Two participants are too few for the ANOVA (the analysis
+needs three): the script says so and prints what it can, the per-condition means and each
+participant's differences.
 ``--participants 3`` gives the full analysis.
 
-    .venv/bin/python examples/small_study.py                   # 2 participants, about 1-2 min
+    .venv/bin/python examples/small_study.py                   # 2 participants, 40 s on 2 cores
     .venv/bin/python examples/small_study.py --participants 3  # and the ANOVA, with a report
     .venv/bin/python examples/small_study.py --short           # the test's run (the same size)
 
@@ -32,15 +33,17 @@ from pathlib import Path
 
 from mirage_drake.errors import StudyError
 from mirage_drake.scenario import CONDITIONS, LoadScenario
-from mirage_drake.study.report import format_effect, stars, write_report
 from mirage_drake.study.runner import STUDY_TABLE, RunStudy
-from mirage_drake.study.statistics import analyze_table
 
-# One cube; the MMIPN planner snaps its estimate to a cube within 8 cm (the README's second
-# study): the packaged network was trained on scenes of four cubes, and its raw estimate
-# misses a lone cube six times in a row, which would make the study four times as long.
+# One cube, placed within 7 cm of the point below the gripper's start (a shorter reach: the
+# runs are shorter, the task is the same); the MMIPN planner snaps its estimate to a cube
+# within 8 cm (the README's second study): the packaged network was trained on scenes of four
+# cubes, and its raw estimate misses a lone cube six times in a row, which would make the
+# study four times as long.
 SCENARIO = """
-cubes: {cubes: [{name: red, rgba: [0.85, 0.10, 0.10, 1.0]}]}
+cubes:
+  cubes: [{name: red, rgba: [0.85, 0.10, 0.10, 1.0]}]
+  placement: {region: [-0.20, -0.06, 0.42, 0.56]}
 teleop: {mmipn: {snap_radius: 0.08}}
 """
 SHOWN = ["attempts", "successes", "success_rate", "mean_grasp_time_s", "hand_path_length_m"]
@@ -66,7 +69,7 @@ def main() -> int:
         print("--meshcat: nothing to draw, a study runs headless in worker processes")
     scenario = LoadScenario(data=SCENARIO)
     print(f"study: {args.participants} participants x {len(CONDITIONS)} conditions x 1 block "
-          f"(one cube, MMIPN snapped within 8 cm), operator {args.operator}, "
+          f"(one cube near the gripper, MMIPN snapped within 8 cm), operator {args.operator}, "
           f"{args.workers} worker(s) -> {out}")
     table = RunStudy(scenario, out, participants=args.participants, blocks=1, seed=0,
                      operator=args.operator, workers=args.workers, show_progress=False)
@@ -77,6 +80,11 @@ def main() -> int:
     means = table.groupby("condition")[SHOWN].mean().reindex(list(CONDITIONS))
     print("means per condition:")
     print(means.to_string(float_format=lambda x: f"{x:.2f}"))
+
+    # The analysis is imported here, not at the top: each of the study's worker processes
+    # imports this script again (they are spawned) and needs none of it (scipy, matplotlib).
+    from mirage_drake.study.report import format_effect, stars, write_report
+    from mirage_drake.study.statistics import analyze_table
 
     try:
         results = analyze_table(table)
