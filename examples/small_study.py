@@ -35,7 +35,7 @@ from mirage_drake.errors import StudyError
 from mirage_drake.scenario import CONDITIONS, LoadScenario
 from mirage_drake.study.runner import STUDY_TABLE, RunStudy
 
-# One cube, placed within 7 cm of the point below the gripper's start (a shorter reach: the
+# One cube, placed in a 14 cm square centred below the gripper's start (a shorter reach: the
 # runs are shorter, the task is the same); the MMIPN planner snaps its estimate to a cube
 # within 8 cm (the README's second study): the packaged network was trained on scenes of four
 # cubes, and its raw estimate misses a lone cube six times in a row, which would make the
