@@ -340,9 +340,12 @@ camera: {{width: 800, height: 800}}
 hardware:
   camera: '{video}'
   perception: {{source: aruco, camera_matrix: [{fx}, {fy}, {cx}, {cy}],
-                calibrated_size: [{size}, {size}], camera_pose: []}}
+                calibrated_size: [{size}, {size}], camera_pose: [], hold_s: 60}}
 """)
     # camera_pose empty: the look-at of camera.eye_position/target_position, as rendered.
+    # hold_s 60: the worker thread stamps a detection with its image's time, and a loaded
+    # machine can finish it more than the default 1 s (of simulated time) later; staleness has
+    # its own test (test_worker_thread_detects_off_the_update_and_stamps_the_image_time).
     builder = DiagramBuilder()
     camera = builder.AddNamedSystem("camera", OpenCvCamera(str(video), width=800, height=800))
     AddObjectPositions(builder, hardware, camera.GetOutputPort("rgb_image"))
@@ -350,14 +353,16 @@ hardware:
     try:
         simulator = Simulator(rig)
         deadline = time.monotonic() + 20
-        seen = np.zeros(4)
-        while not seen.all() and time.monotonic() < deadline:
+        simulator.set_target_realtime_rate(1.0)  # As the hardware loop runs.
+        seen, positions = np.zeros(4), np.full((4, 3), np.nan)
+        while not (seen.all() and np.isfinite(positions).all()) and time.monotonic() < deadline:
             simulator.AdvanceTo(simulator.get_context().get_time() + 0.1)
             seen = rig.GetOutputPort("objects.seen").Eval(simulator.get_context())
+            positions = rig.GetOutputPort("objects.positions").Eval(simulator.get_context())
         np.testing.assert_array_equal(seen, 1)
-        positions = rig.GetOutputPort("objects.positions").Eval(simulator.get_context())
         np.testing.assert_allclose(positions, truth, atol=0.005)
     finally:
+        rig.GetSubsystemByName("aruco_object_positions").Close()
         camera.Close()
 
 
