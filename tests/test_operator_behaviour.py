@@ -119,3 +119,31 @@ def test_the_poor_depth_population_is_the_eyehand_novice_with_four_fields_change
         reach=dataclasses.replace(poor.reach, max_corrections=base.reach.max_corrections,
                                   correction_threshold=base.reach.correction_threshold))
     assert reverted == base
+
+
+def test_the_poor_tracking_population_is_the_eyehand_novice_with_three_gaze_fields_changed():
+    base = LoadOperatorProfile("novice_eyehand")
+    poor = LoadOperatorProfile("novice_poor_tracking")
+    assert poor.gaze.fixation_offset_deg == pytest.approx(2 * base.gaze.fixation_offset_deg, 0.01)
+    reverted = dataclasses.replace(poor, name=base.name, gaze=base.gaze)
+    assert reverted == base
+
+
+def test_with_poor_eye_tracking_the_gaze_rule_names_the_wrong_cube_more_often():
+    """``novice_poor_tracking`` (twice the tracker's fixation offset, more looks at the gripper)
+    among eight close cubes: the cube nearest the gaze rays is wrong more often and further off
+    than for ``novice_eyehand``, over the same participants and layouts, while the hand is the
+    same (the gripper rule does exactly as well)."""
+    from mirage_drake.mmipn.evaluate import metrics, nearest_gaze_baseline, nearest_gripper_baseline
+    from mirage_drake.operator_model.approach_loop import ApproachDataset
+
+    scenario = LoadScenario(filename="clutter8")
+    figures = {}
+    for population in ("novice_eyehand", "novice_poor_tracking"):
+        data = ApproachDataset(RunApproaches(scenario, population, 2 * ATTEMPTS), scenario)
+        figures[population] = (metrics(nearest_gaze_baseline(data), data),
+                               metrics(nearest_gripper_baseline(data), data))
+    (gaze_good, hand_good), (gaze_poor, hand_poor) = figures.values()
+    assert gaze_poor["mae_mm"] > gaze_good["mae_mm"]
+    assert gaze_poor["selection_accuracy"] < gaze_good["selection_accuracy"]
+    assert hand_poor["selection_accuracy"] == hand_good["selection_accuracy"]
