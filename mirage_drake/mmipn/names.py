@@ -19,6 +19,9 @@ PACKAGED_CHECKPOINTS = {
     # MMIPN-select on 16 participants of three populations in clutter8 (the eight above, four
     # novice_eyehand, four expert): as good as or better than every rule on each population.
     "clutter_mix": Path(__file__).with_name("clutter_mix_select.pt"),
+    # The same recipe at the paper's 125 decisions per participant: 12 participants in clutter8
+    # (four novice_poor_depth, four novice_eyehand, four expert_eyehand), 1500 decisions.
+    "clutter_mix_12x125": Path(__file__).with_name("clutter_mix_12x125_select.pt"),
 }
 
 
