@@ -260,8 +260,8 @@ def test_packaged_checkpoints_load_by_name_and_an_unknown_name_lists_them(tmp_pa
     mine = tmp_path / "mine.pt"
     mine.write_bytes(b"")
     assert ResolveCheckpoint(str(mine)) == mine
-    with pytest.raises(FileNotFoundError,
-                       match="default, clutter_select, clutter_mmipn, clutter_mix, clutter_mix_12x125"):
+    names = "default, clutter_select, clutter_mmipn, clutter_mix, clutter_mix_12x125"
+    with pytest.raises(FileNotFoundError, match=names):
         ResolveCheckpoint("clutter")
     images = ds.MakeSyntheticDataset(6, seed=3, n_objects=8)  # The view at its real 160 px.
     result = evaluate(images, "clutter_select")
