@@ -140,7 +140,8 @@ def test_with_poor_eye_tracking_the_gaze_rule_names_the_wrong_cube_more_often():
     scenario = LoadScenario(filename="clutter8")
     figures = {}
     for population in ("novice_eyehand", "novice_poor_tracking"):
-        data = ApproachDataset(RunApproaches(scenario, population, 2 * ATTEMPTS), scenario)
+        runs = _figures(population, "clutter8", 2 * ATTEMPTS)[0]  # Every attempt decided.
+        data = ApproachDataset(runs, scenario)
         figures[population] = (metrics(nearest_gaze_baseline(data), data),
                                metrics(nearest_gripper_baseline(data), data))
     (gaze_good, hand_good), (gaze_poor, hand_poor) = figures.values()
