@@ -256,7 +256,7 @@ class MmipnConfig:
     """The MMIPN grasp planner of conditions mmipn and mirage."""
 
     # A `mirage train` checkpoint (.pt), or a packaged one by name (default, clutter_select,
-    # clutter_mmipn, clutter_mix, clutter_mix_12x125); empty: the default one.
+    # clutter_mmipn, clutter_mix, clutter_mix_12x125, clutter_cues); empty: the default one.
     checkpoint: str = ""
     # m: an estimate within this distance (x, y) of a known object's centre grasps that
     # object's centre instead (the network picks the object, the known position places the

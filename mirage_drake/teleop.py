@@ -84,6 +84,7 @@ def MakeTeleopDiagram(
             box = teleop.guard.workspace
             grasp_planner = MmipnGraspPlanner(teleop.mmipn.checkpoint or None,
                                               snap_radius=teleop.mmipn.snap_radius,
+                                              headset_to_robot=HeadsetCalibration(scenario).A,
                                               grasp_height=teleop.grasp.grasp_height,
                                               workspace=(box[0], box[1], box[2], box[3]))
         else:

@@ -14,7 +14,7 @@ import functools
 import numpy as np
 
 from mirage_drake.mmipn.dataset import SubsetArrays
-from mirage_drake.mmipn.evaluate import metrics, nearest_gripper_baseline
+from mirage_drake.mmipn.evaluate import metrics, nearest_gaze_baseline, nearest_gripper_baseline
 from mirage_drake.mmipn.train import predict, train
 from mirage_drake.operator_model.approach_loop import ApproachDataset, RunApproaches
 from mirage_drake.scenario import LoadScenario
@@ -47,6 +47,20 @@ def test_there_the_gripper_alone_often_names_the_wrong_cube():
     assert accuracy < 0.85
 
 
+def _held_out_estimates(data: dict, **options) -> np.ndarray:
+    """Each participant's decisions estimated by MMIPN-select (without the image, trained with
+    its selection loss and ``options``) trained on the other three."""
+    subjects = data["subject"]
+    estimates = np.zeros_like(data["target_position"])
+    for subject in np.unique(subjects):
+        train_idx = np.flatnonzero(subjects != subject)
+        test_idx = np.flatnonzero(subjects == subject)
+        model, _ = train(data, drop="image", epochs=60, seed=0, indices=(train_idx, test_idx),
+                         progress=False, variant="select", selection_loss_weight=1.0, **options)
+        estimates[test_idx] = predict(model, SubsetArrays(data, test_idx))
+    return estimates
+
+
 def test_a_trained_model_beats_nearest_to_gripper_on_held_out_participants():
     """Each participant held out in turn (trained on the other three): over the four held-out
     sets, MMIPN-select trained with its selection loss has a lower MAE than the cube nearest
@@ -54,15 +68,20 @@ def test_a_trained_model_beats_nearest_to_gripper_on_held_out_participants():
     four is better served by the gripper, with this and another layout seed; and the regression
     network does not beat the gripper here, see the README.)"""
     data = _data()
-    subjects = data["subject"]
-    estimates = np.zeros_like(data["target_position"])
-    for subject in np.unique(subjects):
-        train_idx = np.flatnonzero(subjects != subject)
-        test_idx = np.flatnonzero(subjects == subject)
-        model, _ = train(data, drop="image", epochs=60, seed=0, indices=(train_idx, test_idx),
-                         progress=False, variant="select", selection_loss_weight=1.0)
-        estimates[test_idx] = predict(model, SubsetArrays(data, test_idx))
-    model_metrics = metrics(estimates, data)
+    model_metrics = metrics(_held_out_estimates(data), data)
     gripper = metrics(nearest_gripper_baseline(data), data)
     assert model_metrics["mae_mm"] < gripper["mae_mm"]
     assert model_metrics["selection_accuracy"] > gripper["selection_accuracy"]
+
+
+def test_with_object_cues_a_trained_model_beats_both_rules_on_held_out_participants():
+    """MMIPN-select given each object's distances to the gripper and to the gaze rays (the
+    packaged ``clutter_cues`` design), each participant held out in turn: over the four
+    held-out sets it beats the cube nearest the gripper and the cube nearest the gaze, in MAE
+    and in selection."""
+    data = _data()
+    model_metrics = metrics(_held_out_estimates(data, object_cues=True), data)
+    for rule in (nearest_gripper_baseline, nearest_gaze_baseline):
+        figures = metrics(rule(data), data)
+        assert model_metrics["mae_mm"] < figures["mae_mm"], rule.__name__
+        assert model_metrics["selection_accuracy"] > figures["selection_accuracy"], rule.__name__

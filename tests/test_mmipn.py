@@ -256,11 +256,13 @@ def test_packaged_checkpoints_load_by_name_and_an_unknown_name_lists_them(tmp_pa
         model, config, _ = load_checkpoint(path)
         variants[name] = config.variant
     assert variants == {"default": "mmipn", "clutter_select": "select", "clutter_mmipn": "mmipn",
-                        "clutter_mix": "select", "clutter_mix_12x125": "select"}
+                        "clutter_mix": "select", "clutter_mix_12x125": "select",
+                        "clutter_cues": "select"}
     mine = tmp_path / "mine.pt"
     mine.write_bytes(b"")
     assert ResolveCheckpoint(str(mine)) == mine
-    names = "default, clutter_select, clutter_mmipn, clutter_mix, clutter_mix_12x125"
+    names = ("default, clutter_select, clutter_mmipn, clutter_mix, clutter_mix_12x125, "
+             "clutter_cues")
     with pytest.raises(FileNotFoundError, match=names):
         ResolveCheckpoint("clutter")
     images = ds.MakeSyntheticDataset(6, seed=3, n_objects=8)  # The view at its real 160 px.
@@ -577,3 +579,121 @@ def test_the_selection_loss_trains_the_select_variant_only(tiny, tmp_path):
     assert not np.allclose(l1, with_selection)
     with pytest.raises(MirageError, match="--variant select"):
         run("--selection-loss-weight", "1")
+
+
+def _cue_model(tiny, variant, modalities=MODALITIES):
+    from mirage_drake.mmipn.model import BuildModel, MmipnConfig
+
+    torch.manual_seed(0)
+    config = MmipnConfig(variant=variant, modalities=modalities, object_cues=True)
+    return BuildModel(config, ds.ComputeNormalisation(tiny))
+
+
+@pytest.mark.parametrize("variant", ["mmipn", "select"])
+@pytest.mark.parametrize("drop", ["image", "robot", "gaze"])
+def test_object_cues_leave_a_dropped_modality_out(tiny, variant, drop):
+    """With object cues (each object's distances to the gripper and the gaze rays), a dropped
+    modality still cannot reach the output: its cues are not computed either."""
+    model = _cue_model(tiny, variant, [m for m in MODALITIES if m != drop]).train()
+    inputs = _inputs(_batch(tiny))
+    with torch.no_grad():
+        out = model(*inputs)
+        for k, name in enumerate(("image", "robot", "objects", "gaze")):
+            changed = list(inputs)
+            changed[k] = inputs[k] + 0.3 * torch.randn_like(inputs[k])
+            if name == drop:
+                torch.testing.assert_close(model(*changed), out, rtol=0, atol=0)
+            else:
+                assert not torch.allclose(model(*changed), out), name
+    with pytest.raises(ModelConfigError, match="objects"):
+        _cue_model(tiny, "mmipn", ("image", "robot", "gaze"))
+
+
+def test_object_cues_measure_what_the_rules_measure(tiny):
+    """The cues are the rules' own quantities in the robot frame: the gaze cue is
+    ``nearest_gaze``'s mean ray distance (with a calibration other than the default, offset
+    included), the gripper cue the horizontal distance to the last TCP position; the margins
+    are 0 for the object each rule would pick."""
+    from mirage_drake.mmipn.evaluate import gaze_ray_distances
+    from mirage_drake.mmipn.model import ObjectCues
+
+    arrays = dict(tiny)
+    A = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]) @ np.diag([1, 1, -1.0])
+    offset = np.array([0.1, -0.2, 0.05])
+    # The same rays (robot frame) expressed in this headset frame: p_H = A^T (p_R - offset).
+    origins, directions = ds.GazeRaysInRobotFrame(tiny)
+    rays = np.concatenate([(origins - offset) @ A, directions @ A], axis=-1)
+    arrays["gaze"] = rays.reshape(tiny["gaze"].shape).astype(np.float32)
+    arrays["headset_to_robot_matrix"], arrays["headset_to_robot_offset"] = A, offset
+    np.testing.assert_allclose(gaze_ray_distances(arrays), gaze_ray_distances(tiny), atol=1e-5)
+    b = ds.MmipnDataset(arrays).batch(np.arange(len(arrays["subject"])))
+    cues = ObjectCues(MODALITIES, b["robot_positions"], b["objects_positions"], b["gaze"],
+                      torch.tensor(A, dtype=torch.float32),
+                      torch.tensor(offset, dtype=torch.float32)).numpy()
+    assert cues.shape == (len(arrays["subject"]), 7, arrays["objects_positions"].shape[1])
+    gaze_mean = cues[:, 4] * 0.02
+    expected = gaze_ray_distances(tiny)
+    unclipped = cues[:, 4] < 10.0
+    np.testing.assert_allclose(gaze_mean[unclipped], expected[unclipped], atol=1e-5)
+    horizontal = np.linalg.norm(arrays["robot_positions"][:, None, -1, :2]
+                                - arrays["objects_positions"][..., :2], axis=-1)
+    unclipped = cues[:, 0] < 10.0
+    np.testing.assert_allclose(cues[:, 0][unclipped] * 0.05, horizontal[unclipped], atol=1e-5)
+    n = np.arange(len(cues))
+    assert np.all(cues[n, 5, expected.argmin(axis=1)] == 0.0)
+    assert np.all(cues[n, 1, horizontal.argmin(axis=1)] == 0.0)
+
+
+def test_a_cue_model_keeps_its_training_calibration_and_takes_the_deployments(tiny, tmp_path):
+    """The calibration of the training data travels in the checkpoint; the estimator (and so
+    the planner) can give it the deployment's instead, which changes what the gaze cues
+    measure; a model without cues has none to set; a non-finite one is refused."""
+    from mirage_drake.mmipn.model import SetHeadsetToRobot
+
+    model, history = train(tiny, epochs=1, seed=0, progress=False, variant="select",
+                           object_cues=True)
+    path = save_checkpoint(tmp_path / "cues.pt", model, model.config, history["normalisation"])
+    loaded, config, _ = load_checkpoint(path)
+    assert config.object_cues
+    np.testing.assert_array_equal(loaded.branches.headset_to_robot_matrix.numpy(),
+                                  tiny["headset_to_robot_matrix"])
+    np.testing.assert_array_equal(predict(loaded, tiny), predict(model, tiny))
+    sample = (tiny["image"][0], tiny["robot_positions"][0], tiny["objects_positions"][0],
+              tiny["gaze"][0])
+    same = MmipnEstimator(path, headset_to_robot=tiny["headset_to_robot_matrix"])
+    np.testing.assert_allclose(same.estimate(*sample), predict(model, tiny, [0])[0], atol=1e-6)
+    turned = MmipnEstimator(path, headset_to_robot=np.diag([1.0, 1.0, -1.0]))
+    np.testing.assert_array_equal(turned.model.branches.headset_to_robot_matrix.numpy(),
+                                  np.diag([1.0, 1.0, -1.0]))
+    b = _batch(tiny)
+    with torch.no_grad():
+        assert not torch.allclose(turned.model.scores(*_inputs(b)), loaded.scores(*_inputs(b)))
+    plain, _ = train(tiny, epochs=1, seed=0, progress=False, variant="select")
+    assert not SetHeadsetToRobot(plain, np.eye(3))
+    with pytest.raises(ModelConfigError, match="finite"):
+        SetHeadsetToRobot(loaded, np.full((3, 3), np.nan))
+
+
+def test_the_ablation_with_object_cues_gives_them_to_every_model_that_keeps_the_objects(
+        tiny, tmp_path, capsys):
+    """mirage ablation --object-cues: the same split and seeds, every model that keeps the
+    objects trained with cues (its figures move), the one without the objects trained exactly
+    as without the flag; the JSON and the header say so."""
+    from mirage_drake.mmipn.evaluate import ablation
+
+    plain = ablation(tiny, epochs=1, seed=0)
+    cues = ablation(tiny, epochs=1, seed=0, object_cues=True)
+    assert cues["object_cues"] and not plain["object_cues"]
+    for a, b in zip(plain["rows"], cues["rows"], strict=True):
+        assert a["model"] == b["model"]
+        if a["kind"] == "baseline" or a["model"] == "MMIPN-3":
+            assert a["mae_mm"] == b["mae_mm"], a["model"]
+        else:
+            assert a["mae_mm"] != b["mae_mm"], a["model"]
+    ds.WriteDataset(tmp_path / "data", tiny, ds.DefaultMeta(creator="test"))
+    parser = argparse.ArgumentParser(prog="mirage")
+    add_ablation_parser(parser.add_subparsers(dest="command", required=True))
+    args = parser.parse_args(["ablation", "--data", str(tmp_path / "data"), "--epochs", "1",
+                              "--patience", "0", "--no-select", "--object-cues"])
+    assert args.run(args) == 0
+    assert "object cues (but MMIPN-3, without the objects)" in capsys.readouterr().out

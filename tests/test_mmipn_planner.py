@@ -128,3 +128,50 @@ def test_supervised_grasp_goes_to_the_mmipn_estimate():
     np.testing.assert_allclose(target[:2], estimate[:2])
     assert target[2] == pytest.approx(rig.scenario.teleop.grasp.grasp_height)
     np.testing.assert_allclose(lowest, [estimate[0], estimate[1], target[2]], atol=2e-3)
+
+
+def test_a_cue_checkpoint_measures_gaze_in_the_scenarios_calibration():
+    """teleop.mmipn.checkpoint: clutter_cues measures each cube against the gaze rays in the
+    robot frame: the teleop diagram gives its planner the scenario's headset_to_robot (here not
+    the default mirror), and with the gripper stopped between two cubes the planner picks the
+    one the eyes are on; measured with another mirror, the same rays do not."""
+    from mirage_drake.mmipn.model import SetHeadsetToRobot
+    from mirage_drake.scenario import LoadScenario
+    from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
+    from mirage_drake.teleop import HeadsetCalibration, MakeTeleopDiagram
+
+    mirror = [-1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0]  # det -1, not the default
+    scenario = LoadScenario(data="teleop: {condition: mmipn, mmipn: {checkpoint: clutter_cues}, "
+                            f"mapping: {{headset_to_robot: {mirror}}}}}")
+    teleop = MakeTeleopDiagram(scenario, source=ScriptedOperatorSource(
+        lambda t: OperatorInput(controller_position=HAND_START)))
+    planner = teleop.GetSubsystemByName("grasp_planner")
+    A = HeadsetCalibration(scenario).A
+    np.testing.assert_array_equal(planner._estimator.model.branches.headset_to_robot_matrix
+                                  .numpy(), A)
+    picks = [_PickBetweenTwoCubes(planner, A, looked_at) for looked_at in (0, 1)]
+    assert picks == [0, 1]
+    SetHeadsetToRobot(planner._estimator.model, HeadsetCalibration(LoadScenario()).A)
+    assert [_PickBetweenTwoCubes(planner, A, looked_at) for looked_at in (0, 1)] != [0, 1]
+
+
+def _PickBetweenTwoCubes(planner, A, looked_at) -> int:
+    """The cube (of three 6 cm apart) the planner grasps with the gripper stopped halfway
+    between cubes 0 and 1 and both eyes on cube ``looked_at`` (gaze in the headset frame of the
+    mirror ``A``)."""
+    from pydrake.math import RigidTransform
+
+    from mirage_drake.grasp_planning import GraspRequest
+
+    cubes = np.array([[-0.06, 0.5, 0.025], [0.0, 0.5, 0.025], [0.06, 0.5, 0.025]])
+    eye = np.array([0.0, -0.2, 0.6])
+    rays = []
+    for dx in (0.0315, -0.0315):
+        origin = eye + [dx, 0.0, 0.0]
+        direction = (cubes[looked_at] - origin) / np.linalg.norm(cubes[looked_at] - origin)
+        rays += [A.T @ origin, A.T @ direction]
+    tcp = np.array([[-0.03, 0.5, 0.1]] * 3)
+    request = GraspRequest(time=0.0, X_RT=RigidTransform(tcp[-1]), objects_positions=cubes,
+                           robot_positions=tcp, gaze=np.tile(np.concatenate(rays), (3, 1)),
+                           camera_image=lambda: np.zeros((160, 160, 3), np.uint8))
+    return int(np.argmin(np.linalg.norm(cubes[:, :2] - planner.Plan(request)[:2], axis=1)))

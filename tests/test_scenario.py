@@ -167,6 +167,8 @@ def test_clutter_scenarios_ship_close_cubes_that_never_touch(name, n, separation
     config = scenario.cubes
     assert len(config.cubes) == n == len({c.name for c in config.cubes})
     assert config.placement.min_separation == separation
+    # MMIPN among close cubes: the packaged network trained there, not the four-cube default.
+    assert scenario.teleop.mmipn.checkpoint == "clutter_cues"
     closest_gap = np.inf
     for seed in range(200):
         poses = sample_cube_poses(config, np.random.default_rng(seed))

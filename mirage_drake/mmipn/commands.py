@@ -55,6 +55,10 @@ def add_train_parser(subparsers) -> argparse.ArgumentParser:
                         help="select variant: weight of a cross-entropy term on the target "
                         "cube beside the L1 loss (0: L1 only; 1 sharpens the choice among close "
                         "cubes, see the README)")
+    parser.add_argument("--object-cues", action="store_true",
+                        help="give each object its distances to the gripper and to the gaze "
+                        "rays (robot frame) beside its position, so the network can learn when "
+                        "to trust which (see the README)")
     parser.add_argument("--epochs", type=int, default=100, help="passes over the training set")
     parser.add_argument("--batch", type=int, default=8, help="samples per gradient step")
     parser.add_argument("--lr", type=float, default=0.005, help="Adam's learning rate")
@@ -85,6 +89,9 @@ def add_ablation_parser(subparsers) -> argparse.ArgumentParser:
                         help="held-out part by sample or by subject")
     _add_early_stopping_arguments(parser)
     parser.add_argument("--no-select", action="store_true", help="skip the select variant")
+    parser.add_argument("--object-cues", action="store_true",
+                        help="every model that keeps the objects gets each object's distances "
+                        "to the gripper and to the gaze rays (as mirage train --object-cues)")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.set_defaults(run=_run("mirage_drake.mmipn.evaluate", "run_ablation"))
     return parser

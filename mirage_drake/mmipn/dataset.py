@@ -375,7 +375,8 @@ class MmipnDataset(torch.utils.data.Dataset):
 
 def ComputeNormalisation(arrays: dict, *, position_std_floor: float = 0.01,
                          direction_std_floor: float = 0.01) -> dict:
-    """Per-feature mean and standard deviation of the inputs and target (float32 tensors).
+    """Per-feature mean and standard deviation of the inputs and target (float32 tensors), and
+    the arrays' headset-to-robot calibration (``headset_to_robot_matrix``, ``_offset``).
 
     The standard deviations are floored (m, and unitless for gaze directions) so that a constant
     feature, such as the cubes' common height, is not divided by ~0.
@@ -393,6 +394,12 @@ def ComputeNormalisation(arrays: dict, *, position_std_floor: float = 0.01,
                         ("target_position", np.full(3, position_std_floor))):
         mean, std = stats(np.asarray(arrays[name]), floor)
         out[f"{name}_mean"], out[f"{name}_std"] = mean, std
+    # The gaze's calibration travels with the statistics, for models that measure the objects
+    # against the gaze rays in the robot frame (MmipnConfig.object_cues).
+    out["headset_to_robot_matrix"] = torch.tensor(np.asarray(arrays.get(
+        "headset_to_robot_matrix", DEFAULT_HEADSET_TO_ROBOT_MATRIX)), dtype=torch.float32)
+    out["headset_to_robot_offset"] = torch.tensor(np.asarray(arrays.get(
+        "headset_to_robot_offset", np.zeros(3))), dtype=torch.float32)
     return out
 
 

@@ -28,9 +28,10 @@ import json
 import math
 
 import numpy as np
+import torch
 
-from mirage_drake.mmipn.dataset import GazeRaysInRobotFrame, SubsetArrays, load_dataset
-from mirage_drake.mmipn.model import MODALITIES
+from mirage_drake.mmipn.dataset import DEFAULT_HEADSET_TO_ROBOT_MATRIX, SubsetArrays, load_dataset
+from mirage_drake.mmipn.model import MODALITIES, GazeRayDistances
 from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT, ResolveCheckpoint
 from mirage_drake.mmipn.train import load_checkpoint, predict, split_indices, train_restarts
 
@@ -87,16 +88,17 @@ def nearest_gripper_baseline(arrays: dict) -> np.ndarray:
 def gaze_ray_distances(arrays: dict) -> np.ndarray:
     """Mean distance (m) of each object to the gaze rays (both eyes, all frames): (N, n).
 
-    A point behind a ray's origin is measured to the origin.
+    A point behind a ray's origin is measured to the origin. The rays go to the robot frame
+    with the arrays' calibration; the same function gives MMIPN's object cues.
     """
-    origins, directions = GazeRaysInRobotFrame(arrays)  # (N, T, 2, 3)
-    N = origins.shape[0]
-    origins = origins.reshape(N, 1, -1, 3)
-    directions = directions.reshape(N, 1, -1, 3)
-    objects = np.asarray(arrays["objects_positions"], dtype=float)[:, :, None]  # (N, n, 1, 3)
-    offset = objects - origins
-    along = np.maximum((offset * directions).sum(axis=-1, keepdims=True), 0.0)
-    return np.linalg.norm(offset - along * directions, axis=-1).mean(axis=-1)
+    def tensor(x):
+        return torch.as_tensor(np.asarray(x, dtype=np.float64))
+
+    distances = GazeRayDistances(
+        tensor(arrays["objects_positions"]), tensor(arrays["gaze"]),
+        tensor(arrays.get("headset_to_robot_matrix", DEFAULT_HEADSET_TO_ROBOT_MATRIX)),
+        tensor(arrays.get("headset_to_robot_offset", np.zeros(3))))
+    return distances.mean(dim=(2, 3)).numpy()
 
 
 def nearest_gaze_baseline(arrays: dict) -> np.ndarray:
@@ -132,12 +134,16 @@ def evaluate(data, model_path=None) -> dict:
 def ablation(data, epochs: int = 100, seed: int = 0, *, split: str = "sample",
              val_fraction: float = 0.2, batch: int = 8, lr: float = 0.005,
              include_select: bool = True, progress: bool = False, patience: int = 0,
-             validation_fraction: float = 0.2, restarts: int = 1) -> dict:
+             validation_fraction: float = 0.2, restarts: int = 1,
+             object_cues: bool = False) -> dict:
     """The paper's modality ablation: the full model and the four pruned ones (and the select
     variant) trained with the same settings on the same split, tested on the held-out part.
     With ``patience`` each model keeps its epoch of lowest MAE on the same validation part,
     carved from the training part (see ``train``), and with ``restarts`` > 1 the draw of its
-    weights of lowest validation MAE (see ``train_restarts``).
+    weights of lowest validation MAE (see ``train_restarts``). With ``object_cues`` every model
+    that keeps the objects gets each object's distances to the gripper and the gaze rays
+    (``MmipnConfig.object_cues``), of the modalities it keeps; the model without the objects
+    has none to get.
 
     Returns:
         ``{"rows": [...], "split": ..., "n_train": ..., "n_test": ..., "epochs": ...,
@@ -160,7 +166,8 @@ def ablation(data, epochs: int = 100, seed: int = 0, *, split: str = "sample",
         model, history = train_restarts(
             arrays, restarts, drop=drop, epochs=epochs, batch=batch, lr=lr, seed=seed,
             variant=variant, indices=(train_idx, test_idx), split=split, progress=progress,
-            patience=patience, validation_fraction=validation_fraction)
+            patience=patience, validation_fraction=validation_fraction,
+            object_cues=object_cues and drop != "objects")
         rows.append({"model": name, "modality": modality, "kind": "model",
                      "wall_s": history["wall_s"], "best_epoch": history["best_epoch"],
                      **metrics(predict(model, arrays, test_idx), test)})
@@ -169,7 +176,7 @@ def ablation(data, epochs: int = 100, seed: int = 0, *, split: str = "sample",
                      "wall_s": None, **values})
     return {"rows": rows, "split": split, "n_train": int(len(train_idx)),
             "n_test": int(len(test_idx)), "epochs": epochs, "seed": seed,
-            "patience": patience, "restarts": restarts,
+            "patience": patience, "restarts": restarts, "object_cues": object_cues,
             "n_validation": int(len(history["validation_indices"]))}
 
 
@@ -209,7 +216,7 @@ def run_ablation(args: argparse.Namespace) -> int:
     result = ablation(args.data, epochs=args.epochs, seed=args.seed, split=args.split,
                       include_select=not args.no_select, progress=not args.json,
                       patience=args.patience, validation_fraction=args.validation_fraction,
-                      restarts=args.restarts)
+                      restarts=args.restarts, object_cues=args.object_cues)
     if args.json:
         print(json.dumps(_json_safe(result)))
     else:
@@ -222,7 +229,8 @@ def run_ablation(args: argparse.Namespace) -> int:
                     if result["patience"] else "every epoch, the last kept")
         print(f"held-out by {result['split']}: {result['n_train']} training, "
               f"{result['n_test']} test samples, {result['epochs']} epochs, seed {result['seed']}, "
-              f"{stopping}")
+              f"{stopping}" + (", object cues (but MMIPN-3, without the objects)"
+                               if result["object_cues"] else ""))
         print(format_table(result["rows"]))
     return 0
 

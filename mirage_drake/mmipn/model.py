@@ -15,6 +15,17 @@ training, and the highest-scoring object's position in eval mode (``hard_selecti
 trained with the same L1 loss on the soft-weighted position (``train.train`` can add a
 cross-entropy term on ``target_index``: ``selection_loss_weight``). It needs the objects.
 
+``object_cues`` (beyond the paper, off in older checkpoints) gives each object's embedding, beside
+its position, the cues the two rules use, measured in the robot frame: from the robot's motion,
+the gripper's horizontal distance to the object at the last frame, its margin over the nearest
+object's, the height above it, and how much nearer the last frame is than the first; from the
+gaze, the object's mean distance to the gaze rays (both eyes, all frames; what ``nearest_gaze``
+ranks by), its margin over the nearest object's, and the last frame's distance. The network then
+does not have to learn a norm from raw coordinates and can learn when to trust which cue (a
+gripper stopped on a cube, gaze that wanders to the gripper). The rays go to the robot frame
+with the headset-to-robot calibration the model stores (from its training data, or the
+deployment's: ``SetHeadsetToRobot``). A dropped modality gives no cues.
+
 Inputs are normalised inside the model from stored buffers (mean/std from the training set) and
 the output de-normalised, so callers pass raw units: images (B, 3, H, W) in [0, 1] (any H, W: the
 image branch ends in global average pooling), positions in m.
@@ -24,15 +35,25 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import torch
 from torch import nn
 
 from mirage_drake.errors import MirageError
+from mirage_drake.mmipn.dataset import DEFAULT_HEADSET_TO_ROBOT_MATRIX
 from mirage_drake.mmipn.names import MODALITIES, VARIANTS
 
 _NORMALISATION_NAMES = ("robot_positions", "objects_positions", "gaze", "target_position")
 _NORMALISATION_SIZES = {"robot_positions": 3, "objects_positions": 3, "gaze": 12,
                         "target_position": 3}
+# The headset-to-robot calibration the object cues take the gaze rays to the robot frame with.
+CALIBRATION_NAMES = ("headset_to_robot_matrix", "headset_to_robot_offset")
+# Object cues: each divided by its scale (m) and clipped at _CUE_CLIP, so the near objects the
+# choice is between are resolved and far ones do not dominate.
+_CUE_DISTANCE_SCALE = 0.05
+_CUE_MARGIN_SCALE = 0.02
+_CUE_APPROACH_SCALE = 0.01
+_CUE_CLIP = 10.0
 
 
 class ModelConfigError(MirageError, ValueError):
@@ -53,6 +74,7 @@ class MmipnConfig:
     time_window: int = 3  # T (frames)
     image_size: int = 160  # the H = W the model was trained on (inference resizes to it)
     hard_selection: bool = True  # select variant: argmax object in eval mode
+    object_cues: bool = False  # each object's distances to the gripper and the gaze rays
 
     def __post_init__(self):
         self.modalities = tuple(m for m in MODALITIES if m in set(self.modalities))
@@ -62,6 +84,9 @@ class MmipnConfig:
             raise ModelConfigError(f"variant must be one of {VARIANTS}, got {self.variant!r}.")
         if self.variant == "select" and "objects" not in self.modalities:
             raise ModelConfigError("The select variant chooses among the objects: it needs the "
+                                   "'objects' modality.")
+        if self.object_cues and "objects" not in self.modalities:
+            raise ModelConfigError("object_cues are features of each object: they need the "
                                    "'objects' modality.")
         self.image_channels = tuple(int(c) for c in self.image_channels)
 
@@ -100,7 +125,55 @@ def IdentityNormalisation() -> dict:
     for name in _NORMALISATION_NAMES:
         out[f"{name}_mean"] = torch.zeros(_NORMALISATION_SIZES[name])
         out[f"{name}_std"] = torch.ones(_NORMALISATION_SIZES[name])
+    out["headset_to_robot_matrix"] = torch.tensor(DEFAULT_HEADSET_TO_ROBOT_MATRIX,
+                                                  dtype=torch.float32)
+    out["headset_to_robot_offset"] = torch.zeros(3)
     return out
+
+
+def CueCount(modalities) -> int:
+    """How many cues each object gets (see the module docstring)."""
+    return 4 * ("robot" in modalities) + 3 * ("gaze" in modalities)
+
+
+def GazeRayDistances(objects: torch.Tensor, gaze: torch.Tensor, headset_to_robot_matrix,
+                     headset_to_robot_offset) -> torch.Tensor:
+    """Distance (m) of each object (B, n, 3; robot frame) to each gaze ray (B, T, 12; headset
+    frame, taken to the robot frame with the calibration): (B, n, T, 2). A point behind a ray's
+    origin is measured to the origin. The ``nearest_gaze`` rule ranks by the same distances."""
+    B, T = gaze.shape[:2]
+    rays = gaze.reshape(B, T * 2, 6)
+    origins = rays[..., :3] @ headset_to_robot_matrix.T + headset_to_robot_offset
+    directions = rays[..., 3:] @ headset_to_robot_matrix.T
+    directions = directions / torch.clamp(torch.linalg.norm(directions, dim=-1, keepdim=True),
+                                          min=1e-12)
+    offset = objects[:, :, None] - origins[:, None]
+    along = torch.clamp((offset * directions[:, None]).sum(dim=-1, keepdim=True), min=0.0)
+    distances = torch.linalg.norm(offset - along * directions[:, None], dim=-1)
+    return distances.reshape(B, -1, T, 2)
+
+
+def ObjectCues(modalities, robot_positions, objects_positions, gaze, headset_to_robot_matrix,
+               headset_to_robot_offset) -> torch.Tensor:
+    """The per-object cues (B, CueCount(modalities), n), scaled and clipped."""
+    cues = []
+    objects = objects_positions
+    if "robot" in modalities:
+        horizontal = torch.linalg.norm(robot_positions[:, None, :, :2] - objects[:, :, None, :2],
+                                       dim=-1)  # (B, n, T)
+        last = horizontal[:, :, -1]
+        cues += [last / _CUE_DISTANCE_SCALE,
+                 (last - last.amin(dim=1, keepdim=True)) / _CUE_MARGIN_SCALE,
+                 (robot_positions[:, None, -1, 2] - objects[:, :, 2]) / _CUE_DISTANCE_SCALE,
+                 (horizontal[:, :, 0] - last) / _CUE_APPROACH_SCALE]
+    if "gaze" in modalities:
+        distances = GazeRayDistances(objects, gaze, headset_to_robot_matrix,
+                                     headset_to_robot_offset)
+        mean = distances.mean(dim=(2, 3))
+        cues += [mean / _CUE_MARGIN_SCALE,
+                 (mean - mean.amin(dim=1, keepdim=True)) / _CUE_MARGIN_SCALE,
+                 distances[:, :, -1].mean(dim=2) / _CUE_MARGIN_SCALE]
+    return torch.clamp(torch.stack(cues, dim=1), -_CUE_CLIP, _CUE_CLIP)
 
 
 class _Branches(nn.Module):
@@ -115,6 +188,15 @@ class _Branches(nn.Module):
                 raise ModelConfigError(f"The normalisation lacks '{key}'.")
             self.register_buffer(key, torch.as_tensor(normalisation[key],
                                                       dtype=torch.float32).clone())
+        self._cues = CueCount(config.modalities) if config.object_cues else 0
+        if self._cues:
+            for key in CALIBRATION_NAMES:
+                if key not in normalisation:
+                    raise ModelConfigError(
+                        f"A model with object_cues needs '{key}' beside its normalisation "
+                        "(dataset.ComputeNormalisation takes it from the dataset's meta).")
+                self.register_buffer(key, torch.as_tensor(normalisation[key],
+                                                          dtype=torch.float32).clone())
         T = config.time_window
         width = 0
         if "image" in config.modalities:
@@ -137,8 +219,8 @@ class _Branches(nn.Module):
         if "objects" in config.modalities:
             c = config.object_channels
             self.object_embedding = nn.Sequential(
-                nn.Conv1d(3, c, kernel_size=1), nn.ReLU(), nn.Conv1d(c, c, kernel_size=1),
-                nn.ReLU())
+                nn.Conv1d(3 + self._cues, c, kernel_size=1), nn.ReLU(),
+                nn.Conv1d(c, c, kernel_size=1), nn.ReLU())
             width += 2 * c  # max and mean pooled
         self.fusion = nn.Sequential(nn.Linear(width, config.hidden), nn.ReLU())
 
@@ -158,8 +240,12 @@ class _Branches(nn.Module):
             x = self.normalised("gaze", gaze)
             features.append(self.gaze_branch(x.transpose(1, 2)))
         if "objects" in modalities:
-            x = self.normalised("objects_positions", objects_positions)
-            embedding = self.object_embedding(x.transpose(1, 2))
+            x = self.normalised("objects_positions", objects_positions).transpose(1, 2)
+            if self._cues:
+                x = torch.cat([x, ObjectCues(modalities, robot_positions, objects_positions, gaze,
+                                             self.headset_to_robot_matrix,
+                                             self.headset_to_robot_offset)], dim=1)
+            embedding = self.object_embedding(x)
             features += [embedding.amax(dim=2), embedding.mean(dim=2)]
         return self.fusion(torch.cat(features, dim=1)), embedding
 
@@ -225,6 +311,21 @@ class MMIPNSelect(nn.Module):
             return objects_positions[torch.arange(len(index)), index]
         weights = torch.softmax(logits, dim=1)
         return (weights[:, :, None] * objects_positions).sum(dim=1)
+
+
+def SetHeadsetToRobot(model: nn.Module, matrix, offset=(0.0, 0.0, 0.0)) -> bool:
+    """Gives a model with object cues the deployment's headset-to-robot calibration (the gaze
+    rays' frame); returns whether the model uses one (False: nothing to set)."""
+    branches = model.branches
+    if not branches._cues or "gaze" not in model.config.modalities:
+        return False
+    matrix = torch.as_tensor(np.asarray(matrix, dtype=np.float32).reshape(3, 3))
+    offset = torch.as_tensor(np.asarray(offset, dtype=np.float32).reshape(3))
+    if not (torch.isfinite(matrix).all() and torch.isfinite(offset).all()):
+        raise ModelConfigError("The headset-to-robot calibration must be finite.")
+    branches.headset_to_robot_matrix.copy_(matrix)
+    branches.headset_to_robot_offset.copy_(offset)
+    return True
 
 
 def BuildModel(config: MmipnConfig, normalisation: dict | None = None) -> nn.Module:

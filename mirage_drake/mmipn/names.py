@@ -22,6 +22,10 @@ PACKAGED_CHECKPOINTS = {
     # The same recipe at the paper's 125 decisions per participant: 12 participants in clutter8
     # (four novice_poor_depth, four novice_eyehand, four expert_eyehand), 1500 decisions.
     "clutter_mix_12x125": Path(__file__).with_name("clutter_mix_12x125_select.pt"),
+    # The same data and recipe with object cues (`mirage train --object-cues`): each cube also
+    # gets its distances to the gripper and to the gaze rays. The one that beats every rule on
+    # every population tried, in both layouts.
+    "clutter_cues": Path(__file__).with_name("clutter_cues_select.pt"),
 }
 
 

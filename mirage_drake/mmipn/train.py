@@ -175,7 +175,8 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
           progress: bool = True, variant: str = "mmipn", modalities=None,
           selection_loss_weight: float = 0.0, indices=None, config: MmipnConfig | None = None,
           threads: int | None = 1, patience: int = 0,
-          validation_fraction: float = 0.2, restart: int = 0) -> tuple[torch.nn.Module, dict]:
+          validation_fraction: float = 0.2, restart: int = 0,
+          object_cues: bool = False) -> tuple[torch.nn.Module, dict]:
     """Trains one MMIPN model with the L1 (MAE) loss and Adam.
 
     Args:
@@ -201,6 +202,8 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
             the lowest validation MAE and stops after N epochs without a lower one.
         validation_fraction: The share of the training part's samples (or subjects) carved
             out for validation, with ``patience``.
+        object_cues: Give each object its distances to the gripper and to the gaze rays
+            (``MmipnConfig.object_cues``; needs the objects).
 
     Returns:
         The trained model (eval mode) and the history: ``train_loss``, ``val_loss`` (the
@@ -228,7 +231,8 @@ def train(data, *, drop: str | None = None, epochs: int = 100, batch: int = 8,
         chosen = tuple(modalities) if modalities is not None else ModalitiesWithout(drop)
         config = MmipnConfig(variant=variant, modalities=chosen,
                              image_size=int(arrays["image"].shape[1]),
-                             time_window=int(arrays["robot_positions"].shape[1]))
+                             time_window=int(arrays["robot_positions"].shape[1]),
+                             object_cues=object_cues)
     if not selection_loss_weight >= 0.0 or (selection_loss_weight and config.variant != "select"):
         raise MirageError(f"selection_loss_weight must be >= 0 and is for the select variant "
                           f"(it weighs a cross-entropy on the chosen cube), got "
@@ -399,10 +403,9 @@ def PlotTrainingCurves(history: dict, path: str | os.PathLike, title: str = "") 
     if history["val_loss"]:
         axes.plot(epochs, 1000 * np.asarray(history["val_loss"]), "--",
                   label=f"held out ({len(history['val_indices'])} samples, reported only)")
-    axes.axvline(history["best_epoch"], color="grey", linewidth=1)
-    axes.annotate(f"kept: epoch {history['best_epoch']}", (history["best_epoch"], 1.0),
-                  xycoords=("data", "axes fraction"), xytext=(3, -12),
-                  textcoords="offset points", fontsize=8)
+    # The kept epoch in the legend, not as text by its line, which the legend could cover.
+    axes.axvline(history["best_epoch"], color="grey", linewidth=1,
+                 label=f"kept: epoch {history['best_epoch']}")
     axes.set_xlabel("epoch")
     axes.set_ylabel("MAE (mm)")
     axes.set_yscale("log")
@@ -425,7 +428,7 @@ def run_train(args: argparse.Namespace) -> int:
         lr=args.lr, seed=args.seed, split=args.split, val_fraction=args.val_fraction,
         progress=not args.quiet, variant=args.variant, patience=args.patience,
         validation_fraction=args.validation_fraction,
-        selection_loss_weight=args.selection_loss_weight)
+        selection_loss_weight=args.selection_loss_weight, object_cues=args.object_cues)
     save_checkpoint(args.out, model, model.config, history["normalisation"])
     best = history["best_epoch"]
     val = history["val_loss"][best - 1] * 1000 if history["val_loss"] else float("nan")

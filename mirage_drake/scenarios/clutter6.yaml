@@ -14,3 +14,7 @@ cubes:
     min_separation: 0.08    # m, between centres (the paper's four: 0.11)
 hardware:
   perception: {marker_ids: [0, 1, 2, 3, 4, 5]}
+teleop:
+  # The packaged network trained among close cubes (the main README, MMIPN): the default one
+  # was trained on 60 expert decisions among the paper's four cubes.
+  mmipn: {checkpoint: clutter_cues}

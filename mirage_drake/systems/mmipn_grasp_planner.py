@@ -37,6 +37,10 @@ class MmipnGraspPlanner(GraspPlannerSystem):
     object; where it is comes from ``objects.positions``, which the planner is given anyway.
     0 keeps the paper's behaviour: the grasp goes to the estimate.
 
+    ``headset_to_robot`` (3x3, the scenario's ``teleop.mapping.headset_to_robot``): the frame
+    the gaze history is in, for a checkpoint whose objects are measured against the gaze rays
+    (``object_cues``); None keeps the calibration of the checkpoint's training data.
+
     ``estimates``, ``fallbacks`` and ``snapped`` count each computation of ``grasp_target``
     (in the teleop diagram: each grasp request).
 
@@ -49,11 +53,12 @@ class MmipnGraspPlanner(GraspPlannerSystem):
 
     def __init__(self, checkpoint: str | Path | None = None, *, grasp_height: float = 0.013,
                  workspace: tuple[float, float, float, float] = (-0.55, 0.55, 0.15, 0.85),
-                 snap_radius: float = 0.0):
+                 snap_radius: float = 0.0, headset_to_robot: np.ndarray | None = None):
         from mirage_drake.mmipn.estimator import MmipnEstimator
         from mirage_drake.mmipn.names import ResolveCheckpoint
 
-        estimator = MmipnEstimator(ResolveCheckpoint(checkpoint))
+        estimator = MmipnEstimator(ResolveCheckpoint(checkpoint),
+                                   headset_to_robot=headset_to_robot)
         inputs = ("X_RT_measured", "objects_positions", "tcp_history", "gaze_history")
         super().__init__(inputs=inputs + (("camera_image",) if "image" in
                                           estimator.config.modalities else ()))
