@@ -697,3 +697,50 @@ def test_the_ablation_with_object_cues_gives_them_to_every_model_that_keeps_the_
                               "--patience", "0", "--no-select", "--object-cues"])
     assert args.run(args) == 0
     assert "object cues (but MMIPN-3, without the objects)" in capsys.readouterr().out
+
+
+def test_evaluate_on_several_sets_gives_each_set_the_pooled_figures_and_verdicts(tmp_path,
+                                                                                 capsys):
+    """`mirage evaluate --data A B --model M N`: each set's figures are what `evaluate` gives
+    it alone, the pooled ones are over all samples of both (four objects and six, as the two
+    layouts), and each model's verdict says on which sets it beats every rule."""
+    from mirage_drake.cli import main
+    from mirage_drake.mmipn.evaluate import _Verdict, evaluate_sets
+
+    a = tmp_path / "four"
+    b = tmp_path / "six"
+    ds.WriteSyntheticDataset(a, 24, seed=7, image_size=SMALL_IMAGE)
+    ds.WriteSyntheticDataset(b, 16, seed=8, n_objects=6, image_size=SMALL_IMAGE)
+    paths = []
+    for seed in (0, 1):
+        model, history = train(ds.load_dataset(a), epochs=1, seed=seed, progress=False)
+        paths.append(save_checkpoint(tmp_path / f"m{seed}.pt", model, model.config,
+                                     history["normalisation"]))
+    result = evaluate_sets([a, b], paths)
+    labels = [str(p) for p in paths]
+    assert result["estimators"] == labels + list(BASELINES)
+    for entry, data in zip(result["sets"], (a, b), strict=True):
+        alone = evaluate(data, paths[1])
+        assert entry["n"] == len(ds.load_dataset(data)["target_position"])
+        assert entry["metrics"][labels[1]] == alone["model"]
+        assert {k: entry["metrics"][k] for k in BASELINES} == alone["baselines"]
+    for estimator in result["estimators"]:
+        for key in METRIC_KEYS:
+            pooled = result["pooled"]["metrics"][estimator][key]
+            weighted = (24 * result["sets"][0]["metrics"][estimator][key]
+                        + 16 * result["sets"][1]["metrics"][estimator][key]) / 40
+            assert pooled == pytest.approx(weighted)
+    for label in labels:  # Every set, and pooled, in exactly one of the three lists.
+        verdict = result["verdicts"][label]
+        assert sorted(sum(verdict.values(), [])) == sorted([str(a), str(b), "pooled"])
+    rule = {"mae_mm": 2.0, "selection_accuracy": 0.9}
+    assert _Verdict({"mae_mm": 1.0, "selection_accuracy": 0.95}, [rule]) == "beats"
+    assert _Verdict({"mae_mm": 1.0, "selection_accuracy": 0.9}, [rule]) == "ties"
+    assert _Verdict({"mae_mm": 0.5, "selection_accuracy": 0.85}, [rule]) == "loses"
+    assert main(["evaluate", "--data", str(a), str(b), "--model", *map(str, paths)]) == 0
+    out = capsys.readouterr().out
+    assert "pooled" in out and f"{labels[0]}: beats every rule" in out
+    assert main(["evaluate", "--data", str(a), str(b), "--model", str(paths[0]), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["pooled"]["n"] == 40
+    with pytest.raises(ValueError, match="each checkpoint once"):
+        evaluate_sets([a], [paths[0], paths[0]])

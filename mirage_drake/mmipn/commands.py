@@ -100,9 +100,12 @@ def add_ablation_parser(subparsers) -> argparse.ArgumentParser:
 def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
     """Adds ``mirage evaluate``."""
     parser = subparsers.add_parser("evaluate", help="an MMIPN checkpoint against the baselines")
-    parser.add_argument("--data", type=Path, required=True, help="dataset directory")
-    parser.add_argument("--model", help="checkpoint file, or a packaged one by name ("
-                        f"{', '.join(PACKAGED_CHECKPOINTS)}; default: {DEFAULT_CHECKPOINT.name})")
+    parser.add_argument("--data", type=Path, nargs="+", required=True,
+                        help="dataset directory; several: a row each and the pooled figures")
+    parser.add_argument("--model", nargs="+",
+                        help="checkpoint file, or a packaged one by name ("
+                        f"{', '.join(PACKAGED_CHECKPOINTS)}; default: {DEFAULT_CHECKPOINT.name}); "
+                        "several: a column each, with whether each beats every rule per set")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.set_defaults(run=_run("mirage_drake.mmipn.evaluate", "run_evaluate"))
     return parser

@@ -131,6 +131,90 @@ def evaluate(data, model_path=None) -> dict:
     return {"model": metrics(predict(model, arrays), arrays), "baselines": baselines(arrays)}
 
 
+def evaluate_sets(data_dirs, models) -> dict:
+    """Several checkpoints and the baselines on several datasets, each set apart and pooled.
+
+    Args:
+        data_dirs: Dataset directories (or arrays), evaluated one by one.
+        models: Checkpoints (paths or packaged names; None: the default), each a column.
+
+    Returns:
+        ``{"estimators": [names], "sets": [{"data", "n", "metrics": {estimator: {...}}}],
+        "pooled": {"n", "metrics": {...}}, "verdicts": {model: {"beats": [...], "ties":
+        [...], "loses": [...]}}}``: every estimator has the four metrics (``METRIC_KEYS``);
+        the pooled figures are over all samples of all sets (each metric is a mean over
+        samples, so the sets weigh by their size); a verdict lists the sets (by ``data``,
+        then "pooled") where the model beats every baseline in both MAE and selection, where
+        no baseline is better in either but one equals it (a tie), and where one is better.
+    """
+    loaded = [(str(ResolveCheckpoint(m)), _ModelLabel(m), load_checkpoint(ResolveCheckpoint(m))[0])
+              for m in models]
+    labels = [label for _, label, _ in loaded]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"Give each checkpoint once; got {', '.join(labels)}.")
+    sets = []
+    for data in data_dirs:
+        arrays = _arrays(data)
+        figures = {label: metrics(predict(model, arrays), arrays) for _, label, model in loaded}
+        figures.update(baselines(arrays))
+        sets.append({"data": str(data), "n": int(len(arrays["target_position"])),
+                     "metrics": figures})
+    n = sum(s["n"] for s in sets)
+    estimators = labels + list(BASELINES)
+    pooled = {"n": n, "metrics": {e: {k: sum(s["n"] * s["metrics"][e][k] for s in sets) / n
+                                      for k in METRIC_KEYS} for e in estimators}}
+    verdicts = {}
+    for label in labels:
+        verdict = {"beats": [], "ties": [], "loses": []}
+        for name, figures in [(s["data"], s["metrics"]) for s in sets] + [
+                ("pooled", pooled["metrics"])]:
+            verdict[_Verdict(figures[label], [figures[b] for b in BASELINES])].append(name)
+        verdicts[label] = verdict
+    return {"estimators": estimators, "sets": sets, "pooled": pooled, "verdicts": verdicts}
+
+
+def _ModelLabel(model) -> str:
+    return "default" if model is None or str(model) == "" else str(model)
+
+
+def _Verdict(model: dict, rules: list[dict]) -> str:
+    """"beats" (lower MAE and higher selection than every rule), "loses" (a rule is better in
+    either), else "ties"."""
+    mae, selection = model["mae_mm"], model["selection_accuracy"]
+    if any(r["mae_mm"] < mae or r["selection_accuracy"] > selection for r in rules):
+        return "loses"
+    if all(r["mae_mm"] > mae and r["selection_accuracy"] < selection for r in rules):
+        return "beats"
+    return "ties"
+
+
+def _Cell(figures: dict) -> str:
+    return f"{figures['mae_mm']:5.1f} mm {100 * figures['selection_accuracy']:5.1f} %"
+
+
+def format_sets_table(result: dict) -> str:
+    """``evaluate_sets``'s result as a grid: a row per set (and pooled), "MAE mm  select %" per
+    estimator, then each model's verdict."""
+    estimators = result["estimators"]
+    width = max(len(e) for e in estimators + ["0.0 mm 100.0 %"]) + 2
+    name_width = max(len("pooled"), *(len(s["data"]) for s in result["sets"])) + 2
+    header = f"{'set':<{name_width}}{'n':>5}  " + "".join(f"{e:<{width}}" for e in estimators)
+    lines = [header]
+    for name, entry in [(s["data"], s) for s in result["sets"]] + [("pooled", result["pooled"])]:
+        cells = "".join(_Cell(entry["metrics"][e]).ljust(width) for e in estimators)
+        lines.append(f"{name:<{name_width}}{entry['n']:>5}  {cells}".rstrip())
+    total = len(result["sets"])
+    for label, verdict in result["verdicts"].items():
+        on_sets = [v for v in verdict["beats"] if v != "pooled"]
+        line = (f"{label}: beats every rule (lower MAE and higher selection) on {len(on_sets)} "
+                f"of {total} set(s)" + (", and pooled" if "pooled" in verdict["beats"] else ""))
+        for kind in ("ties", "loses"):
+            if verdict[kind]:
+                line += f"; {kind} on " + ", ".join(verdict[kind])
+        lines.append(line)
+    return "\n".join(lines)
+
+
 def ablation(data, epochs: int = 100, seed: int = 0, *, split: str = "sample",
              val_fraction: float = 0.2, batch: int = 8, lr: float = 0.005,
              include_select: bool = True, progress: bool = False, patience: int = 0,
@@ -236,6 +320,12 @@ def run_ablation(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
+    models = args.model or [None]
+    if len(args.data) > 1 or len(models) > 1:
+        result = evaluate_sets(args.data, models)
+        print(json.dumps(_json_safe(result)) if args.json else format_sets_table(result))
+        return 0
+    args.data, args.model = args.data[0], models[0]
     result = evaluate(args.data, args.model)
     if args.json:
         print(json.dumps(_json_safe(result)))
@@ -248,5 +338,6 @@ def run_evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["MODALITIES", "METRIC_KEYS", "BASELINES", "ablation", "evaluate", "format_table",
+__all__ = ["MODALITIES", "METRIC_KEYS", "BASELINES", "ablation", "evaluate", "evaluate_sets",
+           "format_sets_table", "format_table",
            "metrics", "selection_accuracy", "baselines"]
