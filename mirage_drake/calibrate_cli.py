@@ -374,7 +374,8 @@ def _RunHeadset(args) -> int:
           f"{np.round(A, 4).reshape(-1).tolist()}")
     print(f"the nearest axis-aligned mirror, {fit.axis_aligned_deg:.1f} deg away: "
           f"{fit.axis_aligned.astype(int).reshape(-1).tolist()}")
-    print(f"offset (the headset origin in the robot frame, not used by the mapping): "
+    print(f"offset (the headset origin in the robot frame; the mapping does not use it, "
+          f"MMIPN's gaze cues do): "
           f"{np.round(fit.translation, 4).tolist()} m")
     print(f"residual: RMS {1000 * fit.rms:.1f} mm, per point "
           f"{np.round(1000 * fit.residuals, 1).tolist()} mm")
@@ -385,7 +386,7 @@ def _RunHeadset(args) -> int:
         print(f"warning: a rotation fits the points better ({1000 * fit.rotation_rms:.1f} mm) "
               "than a mirror: are the headset positions in Unity's left-handed frame, and the "
               "pairs in order?", file=sys.stderr)
-    _Write(args, calibration.HeadsetFragment(A),
+    _Write(args, calibration.HeadsetFragment(A, fit.translation),
            [f"{len(p_H)} points, residual RMS {1000 * fit.rms:.1f} mm"
             + (" (axis-aligned)" if args.axis_aligned else "")])
     return 0

@@ -727,10 +727,14 @@ def CameraPoseFragment(X_RC: RigidTransform) -> dict:
         "camera_pose": [round(v, 5) for v in pose[:3]] + [round(v, 6) for v in pose[3:]]}}}
 
 
-def HeadsetFragment(A: np.ndarray) -> dict:
-    """The scenario keys of the headset-to-robot mapping."""
-    return {"teleop": {"mapping": {
-        "headset_to_robot": [round(float(v), 6) + 0.0 for v in np.asarray(A).reshape(-1)]}}}
+def HeadsetFragment(A: np.ndarray, offset: np.ndarray | None = None) -> dict:
+    """The scenario keys of the headset-to-robot calibration: the mirror and, when given, the
+    headset origin in the robot frame (m)."""
+    mapping = {"headset_to_robot": [round(float(v), 6) + 0.0 for v in np.asarray(A).reshape(-1)]}
+    if offset is not None:
+        mapping["headset_to_robot_offset"] = [round(float(v), 6) + 0.0
+                                              for v in np.asarray(offset).reshape(-1)]
+    return {"teleop": {"mapping": mapping}}
 
 
 def _Merge(base: dict, update: dict) -> dict:

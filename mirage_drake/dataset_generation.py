@@ -135,7 +135,8 @@ def GenerateDataset(scenario: Scenario, out: str | Path, *, subjects: int,
                f"{samples_per_subject} --seed {seed} --operator {operator}")
     meta = DefaultMeta(
         creator=creator, seed=seed, profiles=[f"{operator}_subject{s}" for s in range(subjects)],
-        headset_to_robot_matrix=np.reshape(scenario.teleop.mapping.headset_to_robot, (3, 3)))
+        headset_to_robot_matrix=np.reshape(scenario.teleop.mapping.headset_to_robot, (3, 3)),
+        headset_to_robot_offset=scenario.teleop.mapping.headset_to_robot_offset)
     subject_seeds = np.random.SeedSequence(seed).generate_state(subjects)
     scenario_text = yaml_dump_typed(scenario)
     parts = Path(out) / PARTS_FOLDER

@@ -7,6 +7,7 @@ default scenario shipped in the package (``mirage_drake/scenarios/default.yaml``
 
 # No "from __future__ import annotations": yaml_load_typed reads the real field types.
 
+import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -207,6 +208,11 @@ class MappingConfig:
     # (x, y, z) -> (z, -x, y) is [0, 0, 1, -1, 0, 0, 0, 1, 0].
     headset_to_robot: list[float] = field(
         default_factory=lambda: [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0])
+    # m, the headset origin in the robot base frame (p_R = A p_H + offset), as `mirage
+    # calibrate headset` measures it. The mapping moves by increments and does not use it; an
+    # MMIPN checkpoint with object cues does (it measures the cubes against the gaze rays in
+    # the robot frame). The simulated operator's headset is at the robot's origin: zero.
+    headset_to_robot_offset: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     # false (the paper's three degrees of freedom): the gripper keeps its starting, vertical
     # orientation and only moves; true: it also turns with the hand's rotation increments.
     follow_orientation: bool = False
@@ -554,6 +560,10 @@ def ValidateScenario(scenario: Scenario) -> None:
     check(tele.mapping.k_m > 0, "teleop.mapping.k_m", "must be > 0", tele.mapping.k_m)
     check(len(tele.mapping.headset_to_robot) == 9, "teleop.mapping.headset_to_robot",
           "needs 9 values (a row-major 3x3 mirror)", tele.mapping.headset_to_robot)
+    check(len(tele.mapping.headset_to_robot_offset) == 3
+          and all(math.isfinite(v) for v in tele.mapping.headset_to_robot_offset),
+          "teleop.mapping.headset_to_robot_offset", "needs 3 finite values (m)",
+          tele.mapping.headset_to_robot_offset)
     adm = tele.admittance
     check(adm.mass > 0 and adm.damping >= 0 and adm.stiffness > 0, "teleop.admittance",
           "needs mass > 0, damping >= 0, stiffness > 0", (adm.mass, adm.damping, adm.stiffness))

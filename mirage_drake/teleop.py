@@ -36,8 +36,11 @@ MMIPN_CONDITIONS = ("mmipn", "mirage")
 
 
 def HeadsetCalibration(scenario: Scenario) -> HeadsetToRobot:
-    """The scenario's headset-to-robot mirror (``teleop.mapping.headset_to_robot``)."""
-    return HeadsetToRobot(np.reshape(scenario.teleop.mapping.headset_to_robot, (3, 3)))
+    """The scenario's headset-to-robot calibration (``teleop.mapping.headset_to_robot`` and
+    ``headset_to_robot_offset``)."""
+    mapping = scenario.teleop.mapping
+    return HeadsetToRobot(np.reshape(mapping.headset_to_robot, (3, 3)),
+                          mapping.headset_to_robot_offset)
 
 
 def MakeTeleopDiagram(
@@ -84,7 +87,7 @@ def MakeTeleopDiagram(
             box = teleop.guard.workspace
             grasp_planner = MmipnGraspPlanner(teleop.mmipn.checkpoint or None,
                                               snap_radius=teleop.mmipn.snap_radius,
-                                              headset_to_robot=HeadsetCalibration(scenario).A,
+                                              headset_to_robot=HeadsetCalibration(scenario),
                                               grasp_height=teleop.grasp.grasp_height,
                                               workspace=(box[0], box[1], box[2], box[3]))
         else:

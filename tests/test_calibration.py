@@ -337,12 +337,13 @@ def test_fragments_load_as_scenarios_and_merge(tmp_path, intrinsics):
     """Each fragment is a valid scenario file; writing a second into it merges the keys; a
     file that mirage calibrate did not write is refused."""
     from mirage_drake.calibration import CameraPoseFragment, HeadsetFragment, IntrinsicsFragment
+    from mirage_drake.teleop import HeadsetCalibration
 
     path = tmp_path / "cell.yaml"
     WriteScenarioFragment(path, IntrinsicsFragment(intrinsics), ["camera: rms 0.1 px"])
     WriteScenarioFragment(path, CameraPoseFragment(CameraPoseFromLookAt([0.1, 0.2, 1.0],
                                                                         [0.0, 0.5, 0.0])))
-    WriteScenarioFragment(path, HeadsetFragment(A_TRUE))
+    WriteScenarioFragment(path, HeadsetFragment(A_TRUE, [0.25, 1.4, 0.1]))
     scenario = LoadScenario(filename=path)
     K, size, X_RC = PerceptionCamera(scenario)
     np.testing.assert_allclose(K, intrinsics.camera_matrix, atol=0.01)
@@ -350,6 +351,7 @@ def test_fragments_load_as_scenarios_and_merge(tmp_path, intrinsics):
     np.testing.assert_allclose(X_RC.translation(), [0.1, 0.2, 1.0], atol=1e-5)
     np.testing.assert_allclose(scenario.teleop.mapping.headset_to_robot, A_TRUE.reshape(-1),
                                atol=1e-6)
+    np.testing.assert_allclose(HeadsetCalibration(scenario).offset, [0.25, 1.4, 0.1])
     assert "# camera: rms 0.1 px" in path.read_text()
     other = tmp_path / "mine.yaml"
     other.write_text("seed: 3\n")

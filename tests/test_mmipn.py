@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from mirage_drake.errors import MirageError
+from mirage_drake.frames import HeadsetToRobot
 from mirage_drake.mmipn import dataset as ds
 from mirage_drake.mmipn.commands import add_ablation_parser, add_evaluate_parser, add_train_parser
 from mirage_drake.mmipn.estimator import MmipnEstimator
@@ -660,11 +661,14 @@ def test_a_cue_model_keeps_its_training_calibration_and_takes_the_deployments(ti
     np.testing.assert_array_equal(predict(loaded, tiny), predict(model, tiny))
     sample = (tiny["image"][0], tiny["robot_positions"][0], tiny["objects_positions"][0],
               tiny["gaze"][0])
-    same = MmipnEstimator(path, headset_to_robot=tiny["headset_to_robot_matrix"])
+    same = MmipnEstimator(path, headset_to_robot=HeadsetToRobot(tiny["headset_to_robot_matrix"]))
     np.testing.assert_allclose(same.estimate(*sample), predict(model, tiny, [0])[0], atol=1e-6)
-    turned = MmipnEstimator(path, headset_to_robot=np.diag([1.0, 1.0, -1.0]))
+    turned = MmipnEstimator(path, headset_to_robot=HeadsetToRobot(np.diag([1.0, 1.0, -1.0]),
+                                                                  [0.1, -0.2, 0.3]))
     np.testing.assert_array_equal(turned.model.branches.headset_to_robot_matrix.numpy(),
                                   np.diag([1.0, 1.0, -1.0]))
+    np.testing.assert_allclose(turned.model.branches.headset_to_robot_offset.numpy(),
+                               [0.1, -0.2, 0.3])
     b = _batch(tiny)
     with torch.no_grad():
         assert not torch.allclose(turned.model.scores(*_inputs(b)), loaded.scores(*_inputs(b)))

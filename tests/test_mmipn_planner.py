@@ -132,33 +132,40 @@ def test_supervised_grasp_goes_to_the_mmipn_estimate():
 
 def test_a_cue_checkpoint_measures_gaze_in_the_scenarios_calibration():
     """teleop.mmipn.checkpoint: clutter_cues measures each cube against the gaze rays in the
-    robot frame: the teleop diagram gives its planner the scenario's headset_to_robot (here not
-    the default mirror), and with the gripper stopped between two cubes the planner picks the
-    one the eyes are on; measured with another mirror, the same rays do not."""
+    robot frame: the teleop diagram gives its planner the scenario's headset_to_robot and
+    headset_to_robot_offset (here not the default mirror, and a headset 1.5 m from the robot's
+    origin), and with the gripper stopped between two cubes the planner picks the one the eyes
+    are on; measured with another mirror, or without the offset, the same rays do not."""
     from mirage_drake.mmipn.model import SetHeadsetToRobot
     from mirage_drake.scenario import LoadScenario
     from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
     from mirage_drake.teleop import HeadsetCalibration, MakeTeleopDiagram
 
     mirror = [-1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0]  # det -1, not the default
+    offset = [0.3, 1.5, -0.4]
     scenario = LoadScenario(data="teleop: {condition: mmipn, mmipn: {checkpoint: clutter_cues}, "
-                            f"mapping: {{headset_to_robot: {mirror}}}}}")
+                            f"mapping: {{headset_to_robot: {mirror}, "
+                            f"headset_to_robot_offset: {offset}}}}}")
     teleop = MakeTeleopDiagram(scenario, source=ScriptedOperatorSource(
         lambda t: OperatorInput(controller_position=HAND_START)))
     planner = teleop.GetSubsystemByName("grasp_planner")
-    A = HeadsetCalibration(scenario).A
-    np.testing.assert_array_equal(planner._estimator.model.branches.headset_to_robot_matrix
-                                  .numpy(), A)
-    picks = [_PickBetweenTwoCubes(planner, A, looked_at) for looked_at in (0, 1)]
+    calibration = HeadsetCalibration(scenario)
+    A = calibration.A
+    branches = planner._estimator.model.branches
+    np.testing.assert_array_equal(branches.headset_to_robot_matrix.numpy(), A)
+    np.testing.assert_allclose(branches.headset_to_robot_offset.numpy(), offset)
+    picks = [_PickBetweenTwoCubes(planner, calibration, looked_at) for looked_at in (0, 1)]
     assert picks == [0, 1]
-    SetHeadsetToRobot(planner._estimator.model, HeadsetCalibration(LoadScenario()).A)
-    assert [_PickBetweenTwoCubes(planner, A, looked_at) for looked_at in (0, 1)] != [0, 1]
+    SetHeadsetToRobot(planner._estimator.model, A)  # The offset forgotten.
+    assert [_PickBetweenTwoCubes(planner, calibration, i) for i in (0, 1)] != [0, 1]
+    SetHeadsetToRobot(planner._estimator.model, HeadsetCalibration(LoadScenario()).A, offset)
+    assert [_PickBetweenTwoCubes(planner, calibration, i) for i in (0, 1)] != [0, 1]
 
 
-def _PickBetweenTwoCubes(planner, A, looked_at) -> int:
+def _PickBetweenTwoCubes(planner, calibration, looked_at) -> int:
     """The cube (of three 6 cm apart) the planner grasps with the gripper stopped halfway
-    between cubes 0 and 1 and both eyes on cube ``looked_at`` (gaze in the headset frame of the
-    mirror ``A``)."""
+    between cubes 0 and 1 and both eyes on cube ``looked_at`` (gaze in the headset frame of
+    ``calibration``)."""
     from pydrake.math import RigidTransform
 
     from mirage_drake.grasp_planning import GraspRequest
@@ -169,7 +176,7 @@ def _PickBetweenTwoCubes(planner, A, looked_at) -> int:
     for dx in (0.0315, -0.0315):
         origin = eye + [dx, 0.0, 0.0]
         direction = (cubes[looked_at] - origin) / np.linalg.norm(cubes[looked_at] - origin)
-        rays += [A.T @ origin, A.T @ direction]
+        rays += [calibration.A.T @ (origin - calibration.offset), calibration.A.T @ direction]
     tcp = np.array([[-0.03, 0.5, 0.1]] * 3)
     request = GraspRequest(time=0.0, X_RT=RigidTransform(tcp[-1]), objects_positions=cubes,
                            robot_positions=tcp, gaze=np.tile(np.concatenate(rays), (3, 1)),

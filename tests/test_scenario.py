@@ -63,6 +63,10 @@ def test_badly_typed_field_is_named(data, named):
     "data, named",
     [
         ("time_step: -1", "time_step"),
+        ("teleop: {mapping: {headset_to_robot_offset: [0, 1]}}",
+         "teleop.mapping.headset_to_robot_offset"),
+        ("teleop: {mapping: {headset_to_robot_offset: [0, .nan, 0]}}",
+         "teleop.mapping.headset_to_robot_offset"),
         ("arm: {initial_positions: [0, 0]}", "arm.initial_positions"),
         ("cubes: {size: 0.2}", "cubes.size"),
         ("cubes: {placement: {min_separation: 0.01}}", "cubes.placement.min_separation"),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -11,6 +12,9 @@ import torch
 from mirage_drake.mmipn.dataset import DatasetError
 from mirage_drake.mmipn.model import ModelInputs, SetHeadsetToRobot
 from mirage_drake.mmipn.train import load_checkpoint
+
+if TYPE_CHECKING:
+    from mirage_drake.frames import HeadsetToRobot
 
 
 class MmipnEstimator:
@@ -22,16 +26,16 @@ class MmipnEstimator:
     sets no torch thread count itself, so it is safe under ``torch.set_num_threads(1)``.
     """
 
-    def __init__(self, checkpoint_path: str | os.PathLike, headset_to_robot=None):
-        """``headset_to_robot``: the deployment's calibration, a 3x3 matrix or (matrix,
-        offset), for a model that measures the objects against the gaze rays in the robot frame
-        (``object_cues``); None keeps the one of its training data. Other models ignore it."""
+    def __init__(self, checkpoint_path: str | os.PathLike,
+                 headset_to_robot: HeadsetToRobot | None = None):
+        """``headset_to_robot``: the deployment's calibration (its mirror ``A`` and
+        ``offset``), for a model that measures the objects against the gaze rays in the robot
+        frame (``object_cues``); None keeps the one of its training data. Other models ignore
+        it."""
         self.model, self.config, self.normalisation = load_checkpoint(checkpoint_path)
         self.model.eval()
         if headset_to_robot is not None:
-            matrix, offset = (headset_to_robot if isinstance(headset_to_robot, tuple)
-                              else (headset_to_robot, np.zeros(3)))
-            SetHeadsetToRobot(self.model, matrix, offset)
+            SetHeadsetToRobot(self.model, headset_to_robot.A, headset_to_robot.offset)
 
     def _image(self, image: np.ndarray) -> torch.Tensor:
         image = np.asarray(image)

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mirage_drake.frames import HeadsetToRobot
 from mirage_drake.grasp_planning import GraspRequest, last_frames
 from mirage_drake.systems.grasp_planner_system import GraspPlannerSystem
 
@@ -37,9 +38,9 @@ class MmipnGraspPlanner(GraspPlannerSystem):
     object; where it is comes from ``objects.positions``, which the planner is given anyway.
     0 keeps the paper's behaviour: the grasp goes to the estimate.
 
-    ``headset_to_robot`` (3x3, the scenario's ``teleop.mapping.headset_to_robot``): the frame
-    the gaze history is in, for a checkpoint whose objects are measured against the gaze rays
-    (``object_cues``); None keeps the calibration of the checkpoint's training data.
+    ``headset_to_robot`` (a ``HeadsetToRobot``, the scenario's ``HeadsetCalibration``): the
+    frame the gaze history is in, for a checkpoint whose objects are measured against the gaze
+    rays (``object_cues``); None keeps the calibration of the checkpoint's training data.
 
     ``estimates``, ``fallbacks`` and ``snapped`` count each computation of ``grasp_target``
     (in the teleop diagram: each grasp request).
@@ -53,7 +54,7 @@ class MmipnGraspPlanner(GraspPlannerSystem):
 
     def __init__(self, checkpoint: str | Path | None = None, *, grasp_height: float = 0.013,
                  workspace: tuple[float, float, float, float] = (-0.55, 0.55, 0.15, 0.85),
-                 snap_radius: float = 0.0, headset_to_robot: np.ndarray | None = None):
+                 snap_radius: float = 0.0, headset_to_robot: HeadsetToRobot | None = None):
         from mirage_drake.mmipn.estimator import MmipnEstimator
         from mirage_drake.mmipn.names import ResolveCheckpoint
 
