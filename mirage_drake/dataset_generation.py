@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -26,12 +27,15 @@ class CapturingGraspPlanner(VerticalGraspPlanner):
     """Stores an MMIPN sample at each grasp request, then grasps straight below the gripper.
 
     It takes every planner input (``PLANNER_INPUTS``), the operator's view included.
+    ``on_sample`` is called with the number of samples after each one (progress).
     """
 
-    def __init__(self, grasp_height: float, subject: int):
+    def __init__(self, grasp_height: float, subject: int,
+                 on_sample: Callable[[int], None] | None = None):
         super().__init__(grasp_height, inputs=tuple(PLANNER_INPUTS))
         self._subject = subject
         self._target = -1
+        self._on_sample = on_sample
         self.samples: list[dict] = []
 
     def SetTarget(self, index: int) -> None:
@@ -50,6 +54,8 @@ class CapturingGraspPlanner(VerticalGraspPlanner):
                 "target_index": self._target,
                 "subject": self._subject,
             })
+            if self._on_sample is not None:
+                self._on_sample(len(self.samples))
         return super().Plan(request)
 
 
@@ -64,14 +70,32 @@ def BlockBudget(samples_per_subject: int, cubes: int) -> int:
     return math.ceil(samples_per_subject / trials) + 2
 
 
-def _CollectSubject(job: tuple[int, int, str, int, str]) -> list[dict]:
+def SubjectProgress(subject: int, subjects: int, asked: int,
+                    stream=None) -> Callable[[int], None]:
+    """A subject's progress line, "subject 2/3: 36 of 125 decisions (12.5 min)", every
+    ``asked // 10`` decisions (about ten lines; the last decision the run reports itself): at
+    the paper's 125 a subject takes most of an hour of one worker, which prints these lines."""
+    start = time.monotonic()
+    step = max(1, asked // 10)
+
+    def report(count: int) -> None:
+        if count % step == 0 and count < asked:
+            print(f"subject {subject + 1}/{subjects}: {count} of {asked} decisions "
+                  f"({(time.monotonic() - start) / 60:.1f} min)", file=stream or sys.stderr,
+                  flush=True)
+
+    return report
+
+
+def _CollectSubject(job: tuple[int, int, str, int, str, int]) -> list[dict]:
     """One subject's samples (a worker's job): runs the task until it has enough decisions."""
     from mirage_drake.scenario import LoadScenario
     from mirage_drake.sim import RunTask
 
-    subject, subject_seed, scenario_text, samples_per_subject, operator = job
+    subject, subject_seed, scenario_text, samples_per_subject, operator, subjects = job
     scenario = LoadScenario(data=scenario_text)
-    planner = CapturingGraspPlanner(scenario.teleop.grasp.grasp_height, subject)
+    planner = CapturingGraspPlanner(scenario.teleop.grasp.grasp_height, subject,
+                                    SubjectProgress(subject, subjects, samples_per_subject))
     blocks = BlockBudget(samples_per_subject, len(scenario.cubes.cubes))
     RunTask(scenario, blocks=blocks, operator=operator, seed=subject_seed,
             grasp_planner=planner, on_target=planner.SetTarget,
@@ -156,8 +180,8 @@ def GenerateDataset(scenario: Scenario, out: str | Path, *, subjects: int,
             by_subject[subject] = _LoadSubject(done)
     if by_subject:
         say(f"resuming: {len(by_subject)} of {subjects} subjects already done")
-    jobs = [(subject, int(subject_seeds[subject]), scenario_text, samples_per_subject, operator)
-            for subject in range(subjects) if subject not in by_subject]
+    jobs = [(subject, int(subject_seeds[subject]), scenario_text, samples_per_subject, operator,
+             subjects) for subject in range(subjects) if subject not in by_subject]
     for job, samples in RunJobs(_CollectSubject, jobs, workers=workers, ray=ray,
                                 description="dataset subjects", show_progress=False,
                                 label=lambda job: f"subject {job[0]}"):

@@ -23,7 +23,7 @@ def collector(monkeypatch):
     calls = []
 
     def collect(job):
-        subject, subject_seed, _, samples_per_subject, _ = job
+        subject, subject_seed, _, samples_per_subject, _, _ = job
         calls.append(subject)
         arrays = ds.MakeSyntheticDataset(samples_per_subject, seed=subject_seed % 1000,
                                          image_size=16)
@@ -76,7 +76,7 @@ def test_a_dataset_in_progress_refuses_other_settings(tmp_path, collector):
 def test_a_subject_short_of_the_decisions_asked_is_said(tmp_path, monkeypatch):
     """A subject whose task ended before enough decisions is reported, with what was asked."""
     def collect(job):
-        subject, subject_seed, _, samples_per_subject, _ = job
+        subject, subject_seed, _, samples_per_subject, _, _ = job
         n = samples_per_subject - (2 if subject == 1 else 0)
         arrays = ds.MakeSyntheticDataset(n, seed=subject_seed % 1000, image_size=16)
         keys = [key for key in dataset_generation._SAMPLE_KEYS if key != "subject"]
@@ -110,3 +110,20 @@ def test_a_subject_that_grasps_every_cube_at_once_fills_its_samples(scenario, sa
         if any(event["type"] == "block_end" for event in events) and not task.done:
             task.StartBlock(time)
     assert decisions >= samples_per_subject + 4  # A block to spare, at least.
+
+
+def test_a_subject_reports_its_progress_about_ten_times(capsys):
+    """A worker says how far its subject is (a subject of 125 takes most of an hour): at each
+    ``asked // 10`` decisions, before the last (which the run reports)."""
+    report = dataset_generation.SubjectProgress(1, 3, 25)
+    for count in range(1, 26):
+        report(count)
+    lines = capsys.readouterr().err.splitlines()
+    assert [line.split(" (")[0] for line in lines] == [
+        f"subject 2/3: {n} of 25 decisions" for n in range(2, 25, 2)]
+    assert all(line.endswith(" min)") for line in lines)
+    few = dataset_generation.SubjectProgress(0, 1, 3)
+    for count in (1, 2, 3):
+        few(count)
+    assert [line.split(" (")[0] for line in capsys.readouterr().err.splitlines()] == [
+        "subject 1/1: 1 of 3 decisions", "subject 1/1: 2 of 3 decisions"]

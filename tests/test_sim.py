@@ -124,12 +124,14 @@ def test_mmipn_samples_rebuilt_from_a_recording_match_the_live_capture(tmp_path)
     from mirage_drake.sim import RunTask
 
     scenario = LoadScenario()
-    planner = CapturingGraspPlanner(0.013, subject=0)
+    counts = []
+    planner = CapturingGraspPlanner(0.013, subject=0, on_sample=counts.append)
     path = tmp_path / "two.mcap"
     RunTask(scenario, blocks=1, seed=3, record=str(path), grasp_planner=planner,
             on_target=planner.SetTarget, stop_when=lambda: len(planner.samples) >= 2)
     rebuilt = ExtractSamplesFromRecording(path)
     assert len(rebuilt) == len(planner.samples) == 2
+    assert counts == [1, 2]  # Progress after each sample.
     for live, log in zip(planner.samples, rebuilt, strict=True):
         assert live["target_index"] == log["target_index"]
         np.testing.assert_allclose(log["target_position"], live["target_position"], atol=1e-3)
