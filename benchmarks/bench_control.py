@@ -140,11 +140,19 @@ def ik_poses(n=1000, seed=0):
 
 
 def time_each(function, pairs) -> list[float]:
-    samples = []
-    for X, q in pairs:
-        start = time.perf_counter()
-        function(X, q)
-        samples.append(time.perf_counter() - start)
+    return time_interleaved([function], pairs)[0]
+
+
+def time_interleaved(functions, pairs, rounds: int = 5) -> list[list[float]]:
+    """Each function's time per pose, the functions taking turns on every pose, over
+    ``rounds`` passes: a machine whose speed drifts (a virtual one's does) slows them alike."""
+    samples = [[] for _ in functions]
+    for _ in range(rounds):
+        for X, q in pairs:
+            for function, times in zip(functions, samples, strict=True):
+                start = time.perf_counter()
+                function(X, q)
+                times.append(time.perf_counter() - start)
     return samples
 
 
@@ -171,11 +179,10 @@ def main() -> None:
     pairs = ik_poses()
     chain_wall, chain_cpu = control_chain_ticks()
     chain, chain_cpu = percentiles(chain_wall), percentiles(chain_cpu)
-    ours = percentiles(time_each(closest_ik_solution, pairs))
     limited = ClosestIkSolver(UR5E_POSITION_LOWER, UR5E_POSITION_UPPER)
-    ours_limited = percentiles(time_each(limited.Solve, pairs))
-    theirs = percentiles(time_each(
-        lambda X, q: ur_analytic_ik.ur5e.inverse_kinematics_closest(X, *q), pairs))
+    ours, ours_limited, theirs = (percentiles(times) for times in time_interleaved(
+        [closest_ik_solution, limited.Solve,
+         lambda X, q: ur_analytic_ik.ur5e.inverse_kinematics_closest(X, *q)], pairs))
     numerical_solve = drake_numerical_ik()
     numerical = percentiles(time_each(numerical_solve, pairs[:200]))
     print(f"control tick benchmark ({TICKS} ticks at 500 Hz; IK on {len(pairs)} poses)")
@@ -191,6 +198,9 @@ def main() -> None:
     ]
     for name, (p50, p99) in rows:
         print(f"{name:58s} {p50:9.1f} {p99:9.1f}")
+    print(f"IK with limits against ur-analytic-ik (the poses taken in turns, {len(pairs)} poses x "
+          f"5): {ours_limited[0] / theirs[0]:.2f}x at p50, {ours_limited[1] / theirs[1]:.2f}x at "
+          "p99 (issue 12: within 1.5x)")
 
 
 if __name__ == "__main__":
