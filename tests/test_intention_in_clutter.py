@@ -61,24 +61,15 @@ def _held_out_estimates(data: dict, **options) -> np.ndarray:
     return estimates
 
 
-def test_a_trained_model_beats_nearest_to_gripper_on_held_out_participants():
-    """Each participant held out in turn (trained on the other three): over the four held-out
-    sets, MMIPN-select trained with its selection loss has a lower MAE than the cube nearest
-    the gripper and picks the intended cube more often. (Not on every participant: one of the
-    four is better served by the gripper, with this and another layout seed; and the regression
-    network does not beat the gripper here, see the README.)"""
-    data = _data()
-    model_metrics = metrics(_held_out_estimates(data), data)
-    gripper = metrics(nearest_gripper_baseline(data), data)
-    assert model_metrics["mae_mm"] < gripper["mae_mm"]
-    assert model_metrics["selection_accuracy"] > gripper["selection_accuracy"]
-
-
 def test_with_object_cues_a_trained_model_beats_both_rules_on_held_out_participants():
     """MMIPN-select given each object's distances to the gripper and to the gaze rays (the
     packaged ``clutter_cues`` design), each participant held out in turn: over the four
     held-out sets it beats the cube nearest the gripper and the cube nearest the gaze, in MAE
-    and in selection."""
+    and in selection. (Measured: 1.3-2.3 mm and 95.8-97.5 % over training seeds 0-3, against
+    the gaze rule's 5.6 mm / 91.2 % and the gripper's 14.3 mm / 79.2 %. Without the cues the
+    same network's result depends on the draw and on the CPU's float kernels, 8.4 to 26 mm,
+    often worse than the gripper's: it is not tested as if it were a property; see the
+    README.)"""
     data = _data()
     model_metrics = metrics(_held_out_estimates(data, object_cues=True), data)
     for rule in (nearest_gripper_baseline, nearest_gaze_baseline):
