@@ -153,14 +153,15 @@ def GenerateDataset(scenario: Scenario, out: str | Path, *, subjects: int,
     from mirage_drake.errors import MirageError
     from mirage_drake.mmipn.dataset import DatasetWriter, DefaultMeta
     from mirage_drake.study.execution import RunJobs
+    from mirage_drake.teleop import HeadsetCalibration
 
     say = progress or (lambda line: None)
     creator = (f"mirage dataset --subjects {subjects} --samples-per-subject "
                f"{samples_per_subject} --seed {seed} --operator {operator}")
+    calibration = HeadsetCalibration(scenario)
     meta = DefaultMeta(
         creator=creator, seed=seed, profiles=[f"{operator}_subject{s}" for s in range(subjects)],
-        headset_to_robot_matrix=np.reshape(scenario.teleop.mapping.headset_to_robot, (3, 3)),
-        headset_to_robot_offset=scenario.teleop.mapping.headset_to_robot_offset)
+        headset_to_robot_matrix=calibration.A, headset_to_robot_offset=calibration.offset)
     subject_seeds = np.random.SeedSequence(seed).generate_state(subjects)
     scenario_text = yaml_dump_typed(scenario)
     parts = Path(out) / PARTS_FOLDER

@@ -147,15 +147,16 @@ def evaluate_sets(data_dirs, models) -> dict:
         then "pooled") where the model beats every baseline in both MAE and selection, where
         no baseline is better in either but one equals it (a tie), and where one is better.
     """
-    loaded = [(str(ResolveCheckpoint(m)), _ModelLabel(m), load_checkpoint(ResolveCheckpoint(m))[0])
-              for m in models]
-    labels = [label for _, label, _ in loaded]
+    labels = [_ModelLabel(m) for m in models]
     if len(set(labels)) != len(labels):
         raise ValueError(f"Give each checkpoint once; got {', '.join(labels)}.")
+    loaded = {label: load_checkpoint(ResolveCheckpoint(m))[0]
+              for label, m in zip(labels, models, strict=True)}
     sets = []
     for data in data_dirs:
         arrays = _arrays(data)
-        figures = {label: metrics(predict(model, arrays), arrays) for _, label, model in loaded}
+        figures = {label: metrics(predict(model, arrays), arrays)
+                   for label, model in loaded.items()}
         figures.update(baselines(arrays))
         sets.append({"data": str(data), "n": int(len(arrays["target_position"])),
                      "metrics": figures})

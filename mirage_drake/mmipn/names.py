@@ -23,8 +23,8 @@ PACKAGED_CHECKPOINTS = {
     # (four novice_poor_depth, four novice_eyehand, four expert_eyehand), 1500 decisions.
     "clutter_mix_12x125": Path(__file__).with_name("clutter_mix_12x125_select.pt"),
     # The same data and recipe with object cues (`mirage train --object-cues`): each cube also
-    # gets its distances to the gripper and to the gaze rays. The one that beats every rule on
-    # every population tried, in both layouts.
+    # gets its distances to the gripper and to the gaze rays (the README's evaluation: it beats
+    # every rule pooled over the eight sets of new participants, not on every one of them).
     "clutter_cues": Path(__file__).with_name("clutter_cues_select.pt"),
 }
 
