@@ -293,11 +293,11 @@ def test_merged_datasets_keep_each_subject_whole(tmp_path):
         ds.MergeDatasets([tmp_path / "a", tmp_path / "b"], tmp_path / "a")
     with pytest.raises(ds.DatasetError, match="at least two"):
         ds.MergeDatasets([tmp_path / "a"], tmp_path / "c")
-    ds.WriteDataset(tmp_path / "six", ds.MakeSyntheticDataset(4, seed=6, n_objects=6,
-                                                              image_size=SMALL_IMAGE),
-                    ds.DefaultMeta(creator="six"))
-    with pytest.raises(ds.DatasetError, match="object count"):
-        ds.MergeDatasets([tmp_path / "a", tmp_path / "six"], tmp_path / "c")
+    ds.WriteDataset(tmp_path / "big", ds.MakeSyntheticDataset(
+        4, seed=6, image_size=2 * SMALL_IMAGE), ds.DefaultMeta(creator="big"))
+    with pytest.raises(ds.DatasetError, match="image size"):
+        ds.MergeDatasets([tmp_path / "a", tmp_path / "big"], tmp_path / "c")
+    assert not (tmp_path / "c").exists()
     mirrored = ds.DefaultMeta(creator="m", headset_to_robot_matrix=-np.eye(3))
     ds.WriteDataset(tmp_path / "m", b, mirrored)
     with pytest.raises(ds.DatasetError, match="calibration"):
@@ -580,6 +580,70 @@ def test_the_selection_loss_trains_the_select_variant_only(tiny, tmp_path):
     assert not np.allclose(l1, with_selection)
     with pytest.raises(MirageError, match="--variant select"):
         run("--selection-loss-weight", "1")
+
+
+def test_layouts_of_four_and_six_cubes_merge_padded_and_the_padding_changes_no_answer(tmp_path):
+    """--merge of two layouts pads the fewer cubes with copies of the first, flagged in
+    objects_valid; the rules answer as before, the normalisation ignores the copies, and a
+    model gives a padded sample exactly what it gives the sample unpadded (the flags matter:
+    without them the pooling sees the copies)."""
+    from mirage_drake.mmipn.evaluate import baselines
+    from mirage_drake.mmipn.model import BuildModel, MmipnConfig
+
+    four = ds.MakeSyntheticDataset(12, seed=4, image_size=SMALL_IMAGE, n_subjects=3)
+    six = ds.MakeSyntheticDataset(8, seed=6, n_objects=6, image_size=SMALL_IMAGE, n_subjects=2)
+    ds.WriteDataset(tmp_path / "four", four, ds.DefaultMeta(creator="four"))
+    ds.WriteDataset(tmp_path / "six", six, ds.DefaultMeta(creator="six"))
+    assert ds.MergeDatasets([tmp_path / "four", tmp_path / "six"], tmp_path / "both") == {
+        "samples": 20, "subjects": 5}
+    both = ds.load_dataset(tmp_path / "both")
+    assert both["objects_positions"].shape == (20, 6, 3)
+    np.testing.assert_array_equal(both["objects_valid"][:12], np.tile([1, 1, 1, 1, 0, 0], (12, 1)))
+    assert both["objects_valid"][12:].all()
+    np.testing.assert_array_equal(both["objects_positions"][:12, 4:],
+                                  np.repeat(four["objects_positions"][:, :1], 2, axis=1))
+    padded = ds.SubsetArrays(both, np.arange(12))
+    assert baselines(padded) == baselines(four)
+    norm_padded, norm_four = ds.ComputeNormalisation(padded), ds.ComputeNormalisation(four)
+    for key in ("objects_positions_mean", "objects_positions_std"):
+        torch.testing.assert_close(norm_padded[key], norm_four[key])
+
+    for variant in ("mmipn", "select"):
+        torch.manual_seed(0)
+        model = BuildModel(MmipnConfig(variant=variant, object_cues=True), norm_four).eval()
+        plain, flagged = _batch(four, 12), ds.MmipnDataset(padded).batch(np.arange(12))
+        assert "objects_valid" not in plain and flagged["objects_valid"].shape == (12, 6)
+        with torch.no_grad():
+            unpadded = model(*_inputs(plain))
+            torch.testing.assert_close(model(*_inputs(flagged), flagged["objects_valid"]),
+                                       unpadded, rtol=1e-5, atol=1e-6)
+            h_unpadded, _ = model.branches(*_inputs(plain))
+            h_unflagged, _ = model.branches(*_inputs(flagged))
+            assert not torch.allclose(h_unflagged, h_unpadded, rtol=1e-5, atol=1e-6)
+            if variant == "select":
+                logits = model.scores(*_inputs(flagged), flagged["objects_valid"])
+                assert torch.isinf(logits[:, 4:]).all() and torch.isfinite(logits[:, :4]).all()
+
+    bad = {**padded, "target_index": np.full(12, 5)}
+    with pytest.raises(ds.DatasetError, match="padded object"):
+        ds.WriteDataset(tmp_path / "bad", bad, ds.DefaultMeta(creator="bad"))
+
+
+def test_a_model_trains_on_merged_layouts_and_chooses_only_real_cubes(tmp_path):
+    """Training and prediction carry the flags: on padded data the select variant never
+    answers with a copy's row, and its estimates are real cubes of each sample."""
+    four = ds.MakeSyntheticDataset(24, seed=4, image_size=SMALL_IMAGE, n_subjects=3)
+    six = ds.MakeSyntheticDataset(24, seed=6, n_objects=6, image_size=SMALL_IMAGE, n_subjects=3)
+    ds.WriteDataset(tmp_path / "four", four, ds.DefaultMeta(creator="four"))
+    ds.WriteDataset(tmp_path / "six", six, ds.DefaultMeta(creator="six"))
+    ds.MergeDatasets([tmp_path / "four", tmp_path / "six"], tmp_path / "both")
+    both = ds.load_dataset(tmp_path / "both")
+    model, history = train(both, epochs=3, variant="select", selection_loss_weight=1.0,
+                           object_cues=True, progress=False, seed=0)
+    estimate = predict(model, both)
+    d = np.linalg.norm(both["objects_positions"] - estimate[:, None], axis=-1)
+    assert (d.min(axis=1) < 1e-6).all()
+    assert both["objects_valid"][np.arange(len(d)), d.argmin(axis=1)].all()
 
 
 def _cue_model(tiny, variant, modalities=MODALITIES):

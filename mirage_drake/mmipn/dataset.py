@@ -21,7 +21,12 @@ On disk a dataset is a directory holding
   ``subject``           (N,) int64        who produced the sample (for the by-subject split)
   ====================  ================  ======================================================
 
-  n must be the same in every file of one dataset (no padding).
+  Optional: ``objects_valid`` (N, n) bool, which rows of ``objects_positions`` are real cubes.
+  ``mirage dataset --merge`` writes it when it joins layouts with different cube counts (the
+  paper's four and a cluttered eight): each sample is padded to the largest n with copies of
+  its first cube, marked invalid. A copy keeps every rule's answer (nearest, mean height) what it
+  was; the models leave the padded rows out of their pooling and choice. Without the array
+  every row is a cube, and n must be the same in every file.
 
 - ``meta.json``: ``{"format": "mirage_drake.mmipn.dataset", "format_version": 1,
   "creator": <command line or function that wrote it>, "seed": <int or null>,
@@ -63,13 +68,15 @@ DEFAULT_HEADSET_TO_ROBOT_MATRIX = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0
 
 SAMPLE_ARRAYS = ("image", "robot_positions", "objects_positions", "gaze", "target_position",
                  "target_index", "subject")
+# Arrays a dataset may hold beside SAMPLE_ARRAYS (see the module docstring).
+OPTIONAL_ARRAYS = ("objects_valid",)
 _DTYPES = {"image": np.uint8, "robot_positions": np.float32, "objects_positions": np.float32,
            "gaze": np.float32, "target_position": np.float32, "target_index": np.int64,
-           "subject": np.int64}
+           "subject": np.int64, "objects_valid": np.bool_}
 # Per-sample shapes; None: any size (H, W, n).
 _SHAPES = {"image": (None, None, 3), "robot_positions": (TIME_WINDOW, 3),
            "objects_positions": (None, 3), "gaze": (TIME_WINDOW, GAZE_SIZE),
-           "target_position": (3,), "target_index": (), "subject": ()}
+           "target_position": (3,), "target_index": (), "subject": (), "objects_valid": (None,)}
 
 
 class DatasetError(MirageError, ValueError):
@@ -187,7 +194,8 @@ def WriteDataset(directory: str | os.PathLike, arrays: dict, meta: dict) -> Path
     """Writes ``arrays`` (the ``SAMPLE_ARRAYS``) as ``directory/samples.npz`` plus ``meta.json``."""
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    data = {name: np.asarray(arrays[name]).astype(_DTYPES[name]) for name in SAMPLE_ARRAYS}
+    data = {name: np.asarray(arrays[name]).astype(_DTYPES[name])
+            for name in SAMPLE_ARRAYS + OPTIONAL_ARRAYS if name in arrays}
     _validate(data, directory)
     _atomic_write(directory / "samples.npz",
                   lambda tmp: _save_npz(tmp, data))
@@ -228,6 +236,14 @@ def _validate(arrays: dict, where) -> None:
     index = arrays["target_index"]
     if n_samples and (index.min() < 0 or index.max() >= n_objects):
         raise DatasetError(f"{where}: target_index outside [0, {n_objects}).")
+    if "objects_valid" in arrays:
+        valid = arrays["objects_valid"]
+        if valid.shape != (n_samples, n_objects):
+            raise DatasetError(f"{where}: 'objects_valid' has shape {valid.shape}, expected "
+                               f"({n_samples}, {n_objects}), one flag per object.")
+        if n_samples and not valid[np.arange(n_samples), index].all():
+            raise DatasetError(f"{where}: a sample's target_index names a padded object "
+                               "(objects_valid False there).")
 
 
 def load_dataset(directory: str | os.PathLike) -> dict:
@@ -262,6 +278,10 @@ def load_dataset(directory: str | os.PathLike) -> dict:
     parts = [_read_npz(f) for f in files]
     arrays = {name: _concatenate(name, [p[name] for p in parts], directory).astype(_DTYPES[name])
               for name in SAMPLE_ARRAYS}
+    if any("objects_valid" in p for p in parts):
+        arrays["objects_valid"] = np.concatenate([
+            p["objects_valid"] if "objects_valid" in p
+            else np.ones(p["objects_positions"].shape[:2], bool) for p in parts]).astype(bool)
     _validate(arrays, directory)
     calibration = meta.get("headset_to_robot", {})
     A = np.asarray(calibration.get("matrix", DEFAULT_HEADSET_TO_ROBOT_MATRIX), dtype=float)
@@ -285,7 +305,10 @@ def MergeDatasets(directories: list[str | os.PathLike], out: str | os.PathLike) 
 
     Raises:
         DatasetError: fewer than two sources, ``out`` among them, a source unreadable, or
-            sources that differ in headset-to-robot calibration, object count or image size.
+            sources that differ in headset-to-robot calibration or image size.
+
+    Sources with different object counts (layouts) are padded to the largest one with
+    ``objects_valid`` (see the module docstring).
     """
     sources = [Path(d) for d in directories]
     out = Path(out)
@@ -311,8 +334,11 @@ def MergeDatasets(directories: list[str | os.PathLike], out: str | os.PathLike) 
         parts.append(arrays)
         meta = json.loads((directory / "meta.json").read_text())
         profiles += list(meta.get("profiles", []))
+    n_objects = max(p["objects_positions"].shape[1] for p in parts)
+    if any("objects_valid" in p or p["objects_positions"].shape[1] != n_objects for p in parts):
+        parts = [PadObjects(p, n_objects) for p in parts]
     merged = {name: _concatenate(name, [p[name] for p in parts], "mirage dataset --merge")
-              for name in SAMPLE_ARRAYS}
+              for name in SAMPLE_ARRAYS + OPTIONAL_ARRAYS if name in parts[0]}
     meta = DefaultMeta(creator="mirage dataset --merge " + " ".join(map(str, sources)),
                        profiles=profiles, headset_to_robot_matrix=first["headset_to_robot_matrix"],
                        headset_to_robot_offset=first["headset_to_robot_offset"])
@@ -320,9 +346,23 @@ def MergeDatasets(directories: list[str | os.PathLike], out: str | os.PathLike) 
     return {"samples": int(len(merged["subject"])), "subjects": offset}
 
 
+def PadObjects(arrays: dict, n_objects: int) -> dict:
+    """``arrays`` with each sample's objects padded to ``n_objects`` by copies of its first
+    object, marked invalid in ``objects_valid`` (added if absent)."""
+    objects = np.asarray(arrays["objects_positions"])
+    valid = arrays.get("objects_valid", np.ones(objects.shape[:2], bool))
+    missing = n_objects - objects.shape[1]
+    if missing < 0:
+        raise DatasetError(f"Cannot pad {objects.shape[1]} objects down to {n_objects}.")
+    padding = np.repeat(objects[:, :1], missing, axis=1)
+    return {**arrays, "objects_positions": np.concatenate([objects, padding], axis=1),
+            "objects_valid": np.concatenate([valid, np.zeros((len(objects), missing), bool)],
+                                            axis=1)}
+
+
 def SubsetArrays(arrays: dict, indices: np.ndarray) -> dict:
     """The samples at ``indices``; the calibration entries are kept whole."""
-    return {name: (value[indices] if name in SAMPLE_ARRAYS else value)
+    return {name: (value[indices] if name in SAMPLE_ARRAYS + OPTIONAL_ARRAYS else value)
             for name, value in arrays.items()}
 
 
@@ -342,7 +382,8 @@ class MmipnDataset(torch.utils.data.Dataset):
 
     Items: ``image`` (3, H, W) float in [0, 1], ``robot_positions`` (T, 3),
     ``objects_positions`` (n, 3), ``gaze`` (T, 12), ``target_position`` (3,) (all float32, raw
-    units; the model normalises its inputs with its stored normalisation), ``target_index`` int64.
+    units; the model normalises its inputs with its stored normalisation), ``target_index`` int64,
+    and for padded data ``objects_valid`` (n,) bool.
     ``normalisation`` is kept for reference (``dataset.normalisation``); it is the dict that
     ``ComputeNormalisation`` returns.
     """
@@ -354,6 +395,10 @@ class MmipnDataset(torch.utils.data.Dataset):
                          for name in ("robot_positions", "objects_positions", "gaze",
                                       "target_position")}
         self._target_index = torch.from_numpy(np.asarray(arrays["target_index"], np.int64))
+        # Only padded data carries the flags, so unpadded data takes the models' plain path.
+        valid = arrays.get("objects_valid")
+        self._objects_valid = None if valid is None or np.all(valid) else torch.from_numpy(
+            np.asarray(valid, bool))
 
     def __len__(self) -> int:
         return len(self._target_index)
@@ -362,6 +407,8 @@ class MmipnDataset(torch.utils.data.Dataset):
         item = {name: t[i] for name, t in self._tensors.items()}
         item["image"] = self._image[i].permute(2, 0, 1).float() / 255.0
         item["target_index"] = self._target_index[i]
+        if self._objects_valid is not None:
+            item["objects_valid"] = self._objects_valid[i]
         return item
 
     def batch(self, indices) -> dict:
@@ -370,6 +417,8 @@ class MmipnDataset(torch.utils.data.Dataset):
         item = {name: t[indices] for name, t in self._tensors.items()}
         item["image"] = self._image[indices].permute(0, 3, 1, 2).float() / 255.0
         item["target_index"] = self._target_index[indices]
+        if self._objects_valid is not None:
+            item["objects_valid"] = self._objects_valid[indices]
         return item
 
 
@@ -388,11 +437,15 @@ def ComputeNormalisation(arrays: dict, *, position_std_floor: float = 0.01,
 
     gaze_floor = np.array(([position_std_floor] * 3 + [direction_std_floor] * 3) * 2)
     out = {}
+    objects = np.asarray(arrays["objects_positions"])
+    if "objects_valid" in arrays:  # Padded rows are copies: they would weigh a cube twice.
+        objects = objects[np.asarray(arrays["objects_valid"], bool)]
     for name, floor in (("robot_positions", np.full(3, position_std_floor)),
                         ("objects_positions", np.full(3, position_std_floor)),
                         ("gaze", gaze_floor),
                         ("target_position", np.full(3, position_std_floor))):
-        mean, std = stats(np.asarray(arrays[name]), floor)
+        mean, std = stats(objects if name == "objects_positions" else np.asarray(arrays[name]),
+                          floor)
         out[f"{name}_mean"], out[f"{name}_std"] = mean, std
     # The gaze's calibration travels with the statistics, for models that measure the objects
     # against the gaze rays in the robot frame (MmipnConfig.object_cues).

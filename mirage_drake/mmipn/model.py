@@ -26,6 +26,12 @@ gripper stopped on a cube, gaze that wanders to the gripper). The rays go to the
 with the headset-to-robot calibration the model stores (from its training data, or the
 deployment's: ``SetHeadsetToRobot``). A dropped modality gives no cues.
 
+``objects_valid`` (B, n) bool, optional: which objects are real in data padded to one object
+count (``mirage dataset --merge`` of layouts with four and eight cubes). Padded objects are left
+out of the pooling, the cues' nearest-object margins and the choice, so a padded sample gives
+what the same sample unpadded gives. Without it (None) every object is real, on the same code as
+before it existed.
+
 Inputs are normalised inside the model from stored buffers (mean/std from the training set) and
 the output de-normalised, so callers pass raw units: images (B, 3, H, W) in [0, 1] (any H, W: the
 image branch ends in global average pooling), positions in m.
@@ -153,9 +159,17 @@ def GazeRayDistances(objects: torch.Tensor, gaze: torch.Tensor, headset_to_robot
     return distances.reshape(B, -1, T, 2)
 
 
+def _NearestAmong(distances: torch.Tensor, objects_valid: torch.Tensor | None) -> torch.Tensor:
+    """The smallest of ``distances`` (B, n) over the real objects, (B, 1)."""
+    if objects_valid is not None:
+        distances = distances.masked_fill(~objects_valid, float("inf"))
+    return distances.amin(dim=1, keepdim=True)
+
+
 def ObjectCues(modalities, robot_positions, objects_positions, gaze, headset_to_robot_matrix,
-               headset_to_robot_offset) -> torch.Tensor:
-    """The per-object cues (B, CueCount(modalities), n), scaled and clipped."""
+               headset_to_robot_offset, objects_valid=None) -> torch.Tensor:
+    """The per-object cues (B, CueCount(modalities), n), scaled and clipped; the margins are
+    over the nearest real object (``objects_valid``, None: all are)."""
     cues = []
     objects = objects_positions
     if "robot" in modalities:
@@ -163,7 +177,7 @@ def ObjectCues(modalities, robot_positions, objects_positions, gaze, headset_to_
                                        dim=-1)  # (B, n, T)
         last = horizontal[:, :, -1]
         cues += [last / _CUE_DISTANCE_SCALE,
-                 (last - last.amin(dim=1, keepdim=True)) / _CUE_MARGIN_SCALE,
+                 (last - _NearestAmong(last, objects_valid)) / _CUE_MARGIN_SCALE,
                  (robot_positions[:, None, -1, 2] - objects[:, :, 2]) / _CUE_DISTANCE_SCALE,
                  (horizontal[:, :, 0] - last) / _CUE_APPROACH_SCALE]
     if "gaze" in modalities:
@@ -171,7 +185,7 @@ def ObjectCues(modalities, robot_positions, objects_positions, gaze, headset_to_
                                      headset_to_robot_offset)
         mean = distances.mean(dim=(2, 3))
         cues += [mean / _CUE_MARGIN_SCALE,
-                 (mean - mean.amin(dim=1, keepdim=True)) / _CUE_MARGIN_SCALE,
+                 (mean - _NearestAmong(mean, objects_valid)) / _CUE_MARGIN_SCALE,
                  distances[:, :, -1].mean(dim=2) / _CUE_MARGIN_SCALE]
     return torch.clamp(torch.stack(cues, dim=1), -_CUE_CLIP, _CUE_CLIP)
 
@@ -227,7 +241,7 @@ class _Branches(nn.Module):
     def normalised(self, name: str, x: torch.Tensor) -> torch.Tensor:
         return (x - getattr(self, f"{name}_mean")) / getattr(self, f"{name}_std")
 
-    def forward(self, image, robot_positions, objects_positions, gaze):
+    def forward(self, image, robot_positions, objects_positions, gaze, objects_valid=None):
         """Returns h (B, hidden) and the per-object embeddings (B, c, n) or None."""
         features, embedding = [], None
         modalities = self.config.modalities
@@ -244,17 +258,24 @@ class _Branches(nn.Module):
             if self._cues:
                 x = torch.cat([x, ObjectCues(modalities, robot_positions, objects_positions, gaze,
                                              self.headset_to_robot_matrix,
-                                             self.headset_to_robot_offset)], dim=1)
+                                             self.headset_to_robot_offset, objects_valid)],
+                              dim=1)
             embedding = self.object_embedding(x)
-            features += [embedding.amax(dim=2), embedding.mean(dim=2)]
+            if objects_valid is None:
+                features += [embedding.amax(dim=2), embedding.mean(dim=2)]
+            else:  # Pool over the real objects only.
+                valid = objects_valid[:, None, :]
+                features += [embedding.masked_fill(~valid, float("-inf")).amax(dim=2),
+                             (embedding * valid).sum(dim=2) / valid.sum(dim=2)]
         return self.fusion(torch.cat(features, dim=1)), embedding
 
 
 class MMIPN(nn.Module):
     """The paper's MMIPN: branches, concatenation, FC + ReLU, linear output (m, robot frame).
 
-    ``forward(image, robot_positions, objects_positions, gaze)`` takes (B, 3, H, W) in [0, 1],
-    (B, T, 3), (B, n, 3), (B, T, 12); inputs of dropped modalities may be None.
+    ``forward(image, robot_positions, objects_positions, gaze, objects_valid=None)`` takes
+    (B, 3, H, W) in [0, 1], (B, T, 3), (B, n, 3), (B, T, 12) and optionally (B, n) bool; inputs
+    of dropped modalities may be None.
     """
 
     def __init__(self, modalities=MODALITIES, normalisation: dict | None = None, *,
@@ -270,8 +291,9 @@ class MMIPN(nn.Module):
     def modalities(self) -> tuple[str, ...]:
         return self.config.modalities
 
-    def forward(self, image, robot_positions, objects_positions, gaze) -> torch.Tensor:
-        h, _ = self.branches(image, robot_positions, objects_positions, gaze)
+    def forward(self, image, robot_positions, objects_positions, gaze,
+                objects_valid=None) -> torch.Tensor:
+        h, _ = self.branches(image, robot_positions, objects_positions, gaze, objects_valid)
         b = self.branches
         return self.output(h) * b.target_position_std + b.target_position_mean
 
@@ -298,14 +320,20 @@ class MMIPNSelect(nn.Module):
     def modalities(self) -> tuple[str, ...]:
         return self.config.modalities
 
-    def scores(self, image, robot_positions, objects_positions, gaze) -> torch.Tensor:
-        h, embedding = self.branches(image, robot_positions, objects_positions, gaze)
+    def scores(self, image, robot_positions, objects_positions, gaze,
+               objects_valid=None) -> torch.Tensor:
+        """Each object's logit (B, n); a padded object's is -inf (never chosen, weight 0)."""
+        h, embedding = self.branches(image, robot_positions, objects_positions, gaze,
+                                     objects_valid)
         n = embedding.shape[2]
         joint = torch.cat([h[:, :, None].expand(-1, -1, n), embedding], dim=1)
-        return self.score(joint)[:, 0, :]
+        logits = self.score(joint)[:, 0, :]
+        return logits if objects_valid is None else logits.masked_fill(~objects_valid,
+                                                                      float("-inf"))
 
-    def forward(self, image, robot_positions, objects_positions, gaze) -> torch.Tensor:
-        logits = self.scores(image, robot_positions, objects_positions, gaze)
+    def forward(self, image, robot_positions, objects_positions, gaze,
+                objects_valid=None) -> torch.Tensor:
+        logits = self.scores(image, robot_positions, objects_positions, gaze, objects_valid)
         if not self.training and self.config.hard_selection:
             index = logits.argmax(dim=1)
             return objects_positions[torch.arange(len(index)), index]
@@ -335,11 +363,13 @@ def BuildModel(config: MmipnConfig, normalisation: dict | None = None) -> nn.Mod
 
 
 def ModelInputs(model: nn.Module, batch: dict) -> tuple:
-    """The forward arguments from a batch dict, None for modalities the model dropped."""
+    """The forward arguments from a batch dict, None for modalities the model dropped (and for
+    ``objects_valid`` where the batch has no padding)."""
     modalities = model.config.modalities
     objects = batch["objects_positions"] if (
         "objects" in modalities or model.config.variant == "select") else None
     return (batch["image"] if "image" in modalities else None,
             batch["robot_positions"] if "robot" in modalities else None,
             objects,
-            batch["gaze"] if "gaze" in modalities else None)
+            batch["gaze"] if "gaze" in modalities else None,
+            batch.get("objects_valid") if objects is not None else None)
