@@ -459,7 +459,7 @@ def _cmd_study(args) -> int:
     try:
         table = RunStudy(scenario, args.out, participants=args.participants,
                          blocks=args.blocks, seed=args.seed, operator=args.operator,
-                         **_execution(args))
+                         reuse_runs_from=args.reuse_runs_from, **_execution(args))
     except KeyboardInterrupt:
         IgnoreFurtherInterrupts()
         print(f"\nmirage study: interrupted; the finished runs are kept in {args.out / 'runs'}: "
@@ -691,6 +691,10 @@ def build_parser() -> argparse.ArgumentParser:
     study.add_argument("--out", type=Path, required=True,
                        help="study folder; an existing one is resumed")
     study.add_argument("--scenario", type=Path, help="scenario YAML file (default: packaged)")
+    study.add_argument("--reuse-runs-from", type=Path, metavar="DIR",
+                       help="another study folder: take its finished runs that are this study's "
+                            "(the same runs and scenario, or baseline and va with only "
+                            "teleop.mmipn changed) instead of running them")
     _add_execution_arguments(study)
     study.set_defaults(run=_cmd_study)
 

@@ -23,7 +23,7 @@ from mirage_drake.errors import StudyError
 from mirage_drake.scenario import CONDITIONS, LoadScenario
 from mirage_drake.study.execution import RunJobs
 from mirage_drake.study.latin_square import BalancedLatinSquare, ConditionOrder
-from mirage_drake.study.runner import STUDY_TABLE, PlanStudy, RunStudy
+from mirage_drake.study.runner import STUDY_TABLE, TABLE_METRICS, PlanStudy, RunStudy
 
 ONE_CUBE = """
 cubes:
@@ -149,3 +149,69 @@ def test_a_killed_study_resumes_to_the_same_table_as_one_run_straight_through(tm
     for recording in table["recording"]:
         assert (straight / recording).stat().st_size > 0
     assert not list((straight / "runs").glob(".*"))  # No partial files left behind.
+
+
+def _FakeFinishedStudy(folder: Path, scenario_text: str, **settings) -> None:
+    """A study folder as `mirage study` leaves it, with made-up rows (attempts 99) that no
+    simulation gives, so a reused row is told from a run one."""
+    import json
+
+    from mirage_drake.study.runner import _Settings
+    from mirage_drake.teleop import MMIPN_CONDITIONS, VA_CONDITIONS
+
+    (folder / "runs").mkdir(parents=True)
+    (folder / "study.json").write_text(json.dumps(_Settings(
+        settings["participants"], settings["blocks"], settings["seed"], settings["operator"],
+        scenario_text)))
+    for run in PlanStudy(**settings):
+        row = {"participant": run.participant, "order": "-".join(run.order),
+               "position": run.position, "condition": run.condition,
+               "va": int(run.condition in VA_CONDITIONS),
+               "mmipn": int(run.condition in MMIPN_CONDITIONS), "operator": run.operator,
+               "blocks": run.blocks, **{key: 99 for key in TABLE_METRICS},
+               "recording": f"runs/{run.name}.mcap"}
+        (folder / "runs" / f"{run.name}.json").write_text(json.dumps({"row": row,
+                                                                      "wall_time_s": 1.0}))
+
+
+def test_a_study_with_another_checkpoint_reuses_the_runs_without_mmipn(tmp_path):
+    """--reuse-runs-from: with only teleop.mmipn changed, baseline and va are taken from the
+    other folder (saying where from) and only mmipn and mirage run; with nothing changed every
+    run is taken; a folder of another scenario or seed gives nothing and says why."""
+    import json
+
+    from pydrake.common.yaml import yaml_dump_typed
+
+    settings = {"participants": 1, "blocks": 1, "seed": 3, "operator": "expert"}
+    scenario = LoadScenario(data=ONE_CUBE)
+    source = tmp_path / "source"
+    _FakeFinishedStudy(source, yaml_dump_typed(scenario), **settings)
+
+    same = RunStudy(scenario, tmp_path / "same", reuse_runs_from=source, show_progress=False,
+                    **settings)
+    assert list(same["attempts"]) == [99] * 4
+    assert list(same["recording"]) == [f"../source/runs/{name}.mcap" for name in (
+        run.name for run in PlanStudy(**settings))]
+
+    other_checkpoint = LoadScenario(data=ONE_CUBE + "teleop:\n  mmipn: {snap_radius: 0.02}\n")
+    table = RunStudy(other_checkpoint, tmp_path / "snap", reuse_runs_from=source,
+                     show_progress=False, **settings)
+    reused = table["condition"].isin(["baseline", "va"])
+    assert (table.loc[reused, "attempts"] == 99).all()
+    ran = table.loc[~reused, "attempts"]
+    assert ((ran >= 1) & (ran < 99)).all()
+    for run in PlanStudy(**settings):
+        content = json.loads((tmp_path / "snap" / "runs" / f"{run.name}.json").read_text())
+        assert ("reused_from" in content) == (run.condition in ("baseline", "va"))
+
+    other_physics = LoadScenario(data=ONE_CUBE + "table: {friction: 0.4}\n")
+    with pytest.raises(StudyError, match="more than teleop.mmipn"):
+        RunStudy(other_physics, tmp_path / "physics", reuse_runs_from=source,
+                 show_progress=False, **settings)
+    with pytest.raises(StudyError, match="none of its runs"):
+        RunStudy(scenario, tmp_path / "seed", reuse_runs_from=source, show_progress=False,
+                 **{**settings, "seed": 4})
+    with pytest.raises(StudyError, match="no study.json"):
+        RunStudy(scenario, tmp_path / "nowhere", reuse_runs_from=tmp_path / "empty",
+                 show_progress=False, **settings)
+    assert not any((tmp_path / name).exists() for name in ("physics", "seed", "nowhere"))

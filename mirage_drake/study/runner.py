@@ -11,6 +11,7 @@ Layout of ``--out``::
     study.json            the settings (a resumed study must use the same)
     runs/<run>.mcap       every modality of one participant x condition
     runs/<run>.json       its row of the table, written atomically when the run has finished
+                          (or taken from another folder: ``reuse_runs_from``, ``study.reuse``)
     study.csv             the tidy table: one row per participant x condition
 
 A run is the unit of work: a killed study loses only the runs in flight, and the same command
@@ -149,7 +150,8 @@ def _FinishedRow(out: Path, run: StudyRun) -> dict | None:
 
 def RunStudy(scenario: Scenario, out: str | os.PathLike, *, participants: int = 16,
              blocks: int = 10, seed: int = 0, operator: str = "novice", workers: int = 1,
-             ray: str | None = None, show_progress: bool = True):
+             ray: str | None = None, show_progress: bool = True,
+             reuse_runs_from: str | os.PathLike | None = None):
     """Runs (or resumes) the study into ``out`` and returns its table (a pandas DataFrame).
 
     Args:
@@ -161,6 +163,10 @@ def RunStudy(scenario: Scenario, out: str | os.PathLike, *, participants: int = 
         operator: An operator profile name or a YAML file.
         workers, ray: Where the runs go (see ``RunJobs``).
         show_progress: A progress bar with an ETA on stderr.
+        reuse_runs_from: Another study folder whose finished runs that are the same
+            computation are taken instead of run (``study.reuse``: the same runs and scenario,
+            or for ``baseline`` and ``va`` the same but for ``teleop.mmipn``); each such
+            ``runs/<run>.json`` names where it came from (``reused_from``).
 
     Raises:
         StudyError: bad settings, a folder holding another study, or failed runs (the others
@@ -176,9 +182,19 @@ def RunStudy(scenario: Scenario, out: str | os.PathLike, *, participants: int = 
         operator = str(Path(operator).resolve())
     out = Path(out)
     plan = PlanStudy(participants=participants, blocks=blocks, seed=seed, operator=operator)
-    (out / RUNS_FOLDER).mkdir(parents=True, exist_ok=True)
     scenario_text = yaml_dump_typed(scenario)
+    reusable = {}
+    if reuse_runs_from is not None:  # Refused before anything is written.
+        from mirage_drake.study.reuse import ReusableRows
+        from mirage_drake.teleop import MMIPN_CONDITIONS
+
+        reusable = ReusableRows(reuse_runs_from, plan, scenario_text, out, MMIPN_CONDITIONS)
+    (out / RUNS_FOLDER).mkdir(parents=True, exist_ok=True)
     _CheckOrWriteSettings(out, _Settings(participants, blocks, seed, operator, scenario_text))
+    for run in plan:
+        if run.name in reusable and _FinishedRow(out, run) is None:
+            _WriteAtomically(out / RUNS_FOLDER / f"{run.name}.json",
+                             json.dumps(reusable[run.name], indent=1))
     rows = {run.name: _FinishedRow(out, run) for run in plan}
     todo = [run for run in plan if rows[run.name] is None]
     jobs = [(asdict(run), scenario_text, str(out)) for run in todo]
