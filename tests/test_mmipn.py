@@ -773,7 +773,7 @@ def test_evaluate_on_several_sets_gives_each_set_the_pooled_figures_and_verdicts
     it alone, the pooled ones are over all samples of both (four objects and six, as the two
     layouts), and each model's verdict says on which sets it beats every rule."""
     from mirage_drake.cli import main
-    from mirage_drake.mmipn.evaluate import _Verdict, evaluate_sets
+    from mirage_drake.mmipn.evaluate import _Verdict, evaluate_sets, mcnemar_exact_p
 
     a = tmp_path / "four"
     b = tmp_path / "six"
@@ -801,6 +801,20 @@ def test_evaluate_on_several_sets_gives_each_set_the_pooled_figures_and_verdicts
     for label in labels:  # Every set, and pooled, in exactly one of the three lists.
         verdict = result["verdicts"][label]
         assert sorted(sum(verdict.values(), [])) == sorted([str(a), str(b), "pooled"])
+    for label in labels:  # The paired counts are the selections' differences.
+        for rule in BASELINES:
+            for entry in result["sets"]:
+                v = result["paired"][label][rule][entry["data"]]
+                n, figures = entry["n"], entry["metrics"]
+                assert v["only_model"] - v["only_rule"] == round(n * (
+                    figures[label]["selection_accuracy"] - figures[rule]["selection_accuracy"]))
+            pooled = result["paired"][label][rule]["pooled"]
+            assert pooled["only_model"] == sum(result["paired"][label][rule][str(d)]["only_model"]
+                                               for d in (a, b))
+    assert mcnemar_exact_p(0, 0) == 1.0 and mcnemar_exact_p(1, 0) == 1.0
+    assert mcnemar_exact_p(6, 0) == pytest.approx(2 / 64)  # all six discordant one way
+    assert mcnemar_exact_p(10, 5) == pytest.approx(mcnemar_exact_p(5, 10))
+    assert mcnemar_exact_p(10, 5) == pytest.approx(0.30175781)  # binomial(15, 1/2) tail x 2
     rule = {"mae_mm": 2.0, "selection_accuracy": 0.9}
     assert _Verdict({"mae_mm": 1.0, "selection_accuracy": 0.95}, [rule]) == "beats"
     assert _Verdict({"mae_mm": 1.0, "selection_accuracy": 0.9}, [rule]) == "ties"
@@ -808,6 +822,7 @@ def test_evaluate_on_several_sets_gives_each_set_the_pooled_figures_and_verdicts
     assert main(["evaluate", "--data", str(a), str(b), "--model", *map(str, paths)]) == 0
     out = capsys.readouterr().out
     assert "pooled" in out and f"{labels[0]}: beats every rule" in out
+    assert f"{labels[0]}, decision by decision" in out and "McNemar" in out
     assert main(["evaluate", "--data", str(a), str(b), "--model", str(paths[0]), "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["pooled"]["n"] == 40
     with pytest.raises(ValueError, match="each checkpoint once"):

@@ -50,11 +50,35 @@ def per_coordinate_mape_pct(estimate: np.ndarray, true: np.ndarray) -> float:
                                / np.maximum(np.abs(true), 1e-7)))
 
 
+def selection_correct(estimate: np.ndarray, objects_positions: np.ndarray,
+                      target_index: np.ndarray) -> np.ndarray:
+    """Per sample, whether its estimate is nearest the target among the objects (N,) bool."""
+    d = np.linalg.norm(np.asarray(objects_positions) - np.asarray(estimate)[:, None], axis=-1)
+    return d.argmin(axis=1) == np.asarray(target_index)
+
+
 def selection_accuracy(estimate: np.ndarray, objects_positions: np.ndarray,
                        target_index: np.ndarray) -> float:
     """Share of samples whose estimate is nearest the target among the objects (0..1)."""
-    d = np.linalg.norm(np.asarray(objects_positions) - np.asarray(estimate)[:, None], axis=-1)
-    return float(np.mean(d.argmin(axis=1) == np.asarray(target_index)))
+    return float(np.mean(selection_correct(estimate, objects_positions, target_index)))
+
+
+def mcnemar_exact_p(only_first: int, only_second: int) -> float:
+    """Two-sided exact McNemar test: the chance, if both pick right equally often, of
+    discordant decisions split at least this unevenly (a binomial test at 1/2 on them)."""
+    n = only_first + only_second
+    if n == 0:
+        return 1.0
+    tail = sum(math.comb(n, k) for k in range(min(only_first, only_second) + 1)) / 2 ** n
+    return min(1.0, 2 * tail)
+
+
+def _Paired(model_correct: np.ndarray, rule_correct: np.ndarray) -> dict:
+    """The decisions only the model or only the rule picks right, and McNemar's p."""
+    only_model = int(np.sum(model_correct & ~rule_correct))
+    only_rule = int(np.sum(rule_correct & ~model_correct))
+    return {"only_model": only_model, "only_rule": only_rule,
+            "p": mcnemar_exact_p(only_model, only_rule)}
 
 
 def metrics(estimate: np.ndarray, arrays: dict) -> dict:
@@ -107,11 +131,17 @@ def nearest_gaze_baseline(arrays: dict) -> np.ndarray:
     return objects[np.arange(len(objects)), gaze_ray_distances(arrays).argmin(axis=1)]
 
 
+def BaselineEstimates(arrays: dict) -> dict:
+    """The three baselines' estimates (N, 3) on ``arrays``, by name (``BASELINES``)."""
+    return {"vertical": vertical_baseline(arrays),
+            "nearest_gripper": nearest_gripper_baseline(arrays),
+            "nearest_gaze": nearest_gaze_baseline(arrays)}
+
+
 def baselines(arrays: dict) -> dict:
     """The metrics of the three baselines on ``arrays``."""
-    return {"vertical": metrics(vertical_baseline(arrays), arrays),
-            "nearest_gripper": metrics(nearest_gripper_baseline(arrays), arrays),
-            "nearest_gaze": metrics(nearest_gaze_baseline(arrays), arrays)}
+    return {name: metrics(estimate, arrays)
+            for name, estimate in BaselineEstimates(arrays).items()}
 
 
 def _arrays(data) -> dict:
@@ -141,23 +171,31 @@ def evaluate_sets(data_dirs, models) -> dict:
     Returns:
         ``{"estimators": [names], "sets": [{"data", "n", "metrics": {estimator: {...}}}],
         "pooled": {"n", "metrics": {...}}, "verdicts": {model: {"beats": [...], "ties":
-        [...], "loses": [...]}}}``: every estimator has the four metrics (``METRIC_KEYS``);
+        [...], "loses": [...]}}, "paired": {model: {baseline: {data or "pooled":
+        {"only_model", "only_rule", "p"}}}}}``: every estimator has the four metrics
+        (``METRIC_KEYS``);
         the pooled figures are over all samples of all sets (each metric is a mean over
         samples, so the sets weigh by their size); a verdict lists the sets (by ``data``,
         then "pooled") where the model beats every baseline in both MAE and selection, where
         no baseline is better in either but one equals it (a tie), and where one is better.
+        ``paired`` compares the selections decision by decision: how many only the model
+        picks right, how many only the rule, and the exact McNemar p of that split (pooled:
+        the counts of all sets summed), so a verdict decided by one decision reads as such.
     """
     labels = [_ModelLabel(m) for m in models]
     if len(set(labels)) != len(labels):
         raise ValueError(f"Give each checkpoint once; got {', '.join(labels)}.")
     loaded = {label: load_checkpoint(ResolveCheckpoint(m))[0]
               for label, m in zip(labels, models, strict=True)}
-    sets = []
+    sets, correct = [], []
     for data in data_dirs:
         arrays = _arrays(data)
-        figures = {label: metrics(predict(model, arrays), arrays)
-                   for label, model in loaded.items()}
-        figures.update(baselines(arrays))
+        estimates = {label: predict(model, arrays) for label, model in loaded.items()}
+        estimates.update(BaselineEstimates(arrays))
+        figures = {name: metrics(estimate, arrays) for name, estimate in estimates.items()}
+        correct.append({name: selection_correct(estimate, arrays["objects_positions"],
+                                                arrays["target_index"])
+                        for name, estimate in estimates.items()})
         sets.append({"data": str(data), "n": int(len(arrays["target_position"])),
                      "metrics": figures})
     n = sum(s["n"] for s in sets)
@@ -171,7 +209,19 @@ def evaluate_sets(data_dirs, models) -> dict:
                 ("pooled", pooled["metrics"])]:
             verdict[_Verdict(figures[label], [figures[b] for b in BASELINES])].append(name)
         verdicts[label] = verdict
-    return {"estimators": estimators, "sets": sets, "pooled": pooled, "verdicts": verdicts}
+    paired = {}
+    for label in labels:
+        paired[label] = {}
+        for rule in BASELINES:
+            per_set = {s["data"]: _Paired(c[label], c[rule]) for s, c in zip(sets, correct,
+                                                                           strict=True)}
+            only_model = sum(v["only_model"] for v in per_set.values())
+            only_rule = sum(v["only_rule"] for v in per_set.values())
+            per_set["pooled"] = {"only_model": only_model, "only_rule": only_rule,
+                                 "p": mcnemar_exact_p(only_model, only_rule)}
+            paired[label][rule] = per_set
+    return {"estimators": estimators, "sets": sets, "pooled": pooled, "verdicts": verdicts,
+            "paired": paired}
 
 
 def _ModelLabel(model) -> str:
@@ -187,6 +237,10 @@ def _Verdict(model: dict, rules: list[dict]) -> str:
     if all(r["mae_mm"] > mae and r["selection_accuracy"] < selection for r in rules):
         return "beats"
     return "ties"
+
+
+def _P(p: float) -> str:
+    return "p<0.001" if p < 0.001 else f"p={p:.3f}"
 
 
 def _Cell(figures: dict) -> str:
@@ -213,6 +267,16 @@ def format_sets_table(result: dict) -> str:
             if verdict[kind]:
                 line += f"; {kind} on " + ", ".join(verdict[kind])
         lines.append(line)
+    for label, rules in result.get("paired", {}).items():
+        lines += ["", f"{label}, decision by decision: +right only with {label} / -right only "
+                  "with the rule (exact McNemar p)"]
+        lines.append(f"{'set':<{name_width}}{'':>5}  " + "".join(
+            f"{rule:<{width}}" for rule in rules))
+        for name in [s["data"] for s in result["sets"]] + ["pooled"]:
+            cells = "".join(
+                f"+{v['only_model']} -{v['only_rule']} {_P(v['p'])}".ljust(width)
+                for v in (rules[rule][name] for rule in rules))
+            lines.append(f"{name:<{name_width}}{'':>5}  {cells}".rstrip())
     return "\n".join(lines)
 
 
@@ -341,4 +405,4 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
 __all__ = ["MODALITIES", "METRIC_KEYS", "BASELINES", "ablation", "evaluate", "evaluate_sets",
            "format_sets_table", "format_table",
-           "metrics", "selection_accuracy", "baselines"]
+           "metrics", "selection_accuracy", "selection_correct", "mcnemar_exact_p", "baselines"]
