@@ -261,9 +261,11 @@ class SupervisedGraspConfig:
 class MmipnConfig:
     """The MMIPN grasp planner of conditions mmipn and mirage."""
 
-    # A `mirage train` checkpoint (.pt), or a packaged one by name (default, clutter_select,
-    # clutter_mmipn, clutter_mix, clutter_mix_12x125, clutter_cues); empty: the default one.
-    checkpoint: str = ""
+    # A `mirage train` checkpoint (.pt), or a packaged one by name (clutter_cues, default,
+    # clutter_select, clutter_mmipn, clutter_mix, clutter_mix_12x125; empty: `default`, the
+    # 60-decision network the first committed studies name so). clutter_cues is the one that
+    # beats every rule pooled in both layouts (the README's evaluation and four-cube study).
+    checkpoint: str = "clutter_cues"
     # m: an estimate within this distance (x, y) of a known object's centre grasps that
     # object's centre instead (the network picks the object, the known position places the
     # grasp); 0: the grasp goes to the estimate as it is, as in the paper.
