@@ -124,7 +124,8 @@ def main() -> int:
           + (" (fallback: straight below the gripper)" if planner.fallbacks else ""))
     if nearest != target:
         print(f"  (a network trained on {len(history['train_indices'])} sample(s) has learnt "
-              "little: the packaged checkpoint came from 60, the paper's from 375)")
+              "little: the scenarios' packaged one, clutter_cues, came from 1500, the paper's "
+              "from 375)")
     if args.grasp:
         while Supervised() and context.get_time() < 40.0:
             simulator.AdvanceTo(context.get_time() + 0.1)
