@@ -26,10 +26,10 @@ from mirage_drake.errors import StudyError
 from mirage_drake.study.runner import RUNS_FOLDER, SETTINGS_FILE, STUDY_TABLE, PlanStudy
 
 
-def _ScenarioWithout(scenario_text: str, *, mmipn: bool) -> dict:
+def _ScenarioWithout(scenario_text: str, *, keep_mmipn: bool) -> dict:
     """The scenario as today's code reads it (keys added since a folder was written take their
     defaults, as ``study.reproduce`` reruns it), without the condition (each run sets it) and,
-    with ``mmipn`` False, without ``teleop.mmipn``."""
+    unless ``keep_mmipn``, without ``teleop.mmipn``."""
     from pydrake.common.yaml import yaml_dump_typed
 
     from mirage_drake.scenario import LoadScenario
@@ -37,14 +37,15 @@ def _ScenarioWithout(scenario_text: str, *, mmipn: bool) -> dict:
     scenario = yaml.safe_load(yaml_dump_typed(LoadScenario(data=scenario_text))) or {}
     teleop = dict(scenario.get("teleop") or {})
     teleop.pop("condition", None)
-    if not mmipn:
+    if not keep_mmipn:
         teleop.pop("mmipn", None)
     return {**scenario, "teleop": teleop}
 
 
-def _SourceRows(source: Path) -> dict[str, dict]:
+def _SourceRows(source: Path, source_plan) -> dict[str, dict]:
     """The finished runs of ``source`` by run name: ``runs/<run>.json`` where it is kept, else
-    the row of ``study.csv`` (committed folders keep only the table)."""
+    the row of ``study.csv`` (committed folders keep only the table), named by its plan."""
+    names = {(run.participant, run.condition): run.name for run in source_plan}
     rows = {}
     table = source / STUDY_TABLE
     if table.exists():
@@ -54,9 +55,9 @@ def _SourceRows(source: Path) -> dict[str, dict]:
         frame = pd.read_csv(table, float_precision="round_trip")
         for record in frame.to_dict(orient="records"):
             record = {k: (v.item() if hasattr(v, "item") else v) for k, v in record.items()}
-            name = f"p{int(record['participant']):02d}_{int(record['position'])}_" \
-                   f"{record['condition']}"
-            rows[name] = {"row": record, "wall_time_s": None}
+            name = names.get((record["participant"], record["condition"]))
+            if name is not None:
+                rows[name] = {"row": record, "wall_time_s": None}
     runs = source / RUNS_FOLDER
     if runs.is_dir():
         for path in runs.glob("*.json"):
@@ -88,16 +89,16 @@ def ReusableRows(source: str | os.PathLike, plan, scenario_text: str, out: str |
     except (json.JSONDecodeError, KeyError, TypeError) as e:
         raise StudyError(f"--reuse-runs-from {source}: {settings_file} is not a study's "
                          f"settings ({e}).") from e
-    same_scenario = (_ScenarioWithout(scenario_text, mmipn=True)
-                     == _ScenarioWithout(source_scenario, mmipn=True))
-    same_but_mmipn = (_ScenarioWithout(scenario_text, mmipn=False)
-                      == _ScenarioWithout(source_scenario, mmipn=False))
+    same_scenario = (_ScenarioWithout(scenario_text, keep_mmipn=True)
+                     == _ScenarioWithout(source_scenario, keep_mmipn=True))
+    same_but_mmipn = (_ScenarioWithout(scenario_text, keep_mmipn=False)
+                      == _ScenarioWithout(source_scenario, keep_mmipn=False))
     if not same_but_mmipn:
         raise StudyError(f"--reuse-runs-from {source}: its scenario differs from this study's "
                          "in more than teleop.mmipn (and the condition), so none of its runs is "
                          "this study's: run without --reuse-runs-from.")
     source_runs = {run.name: run for run in source_plan}
-    finished = _SourceRows(source)
+    finished = _SourceRows(source, source_plan)
     reused = {}
     for run in plan:
         theirs = source_runs.get(run.name)
