@@ -632,8 +632,14 @@ class ClosestIkSolver:
     def Solve(self, X_BE: np.ndarray | RigidTransform,
               q_reference: ArrayLike) -> np.ndarray | None:
         """The solution nearest ``q_reference`` (see ``closest_ik_solution``), or None."""
-        q_ref = _as_joint_list(q_reference, "q_reference")
-        if not math.isfinite(sum(q_ref)):  # No NaN here, so only an infinite joint does this.
+        best = self.SolveList(X_BE, _as_joint_list(q_reference, "q_reference"))
+        return None if best is None else np.array(best)
+
+    def SolveList(self, X_BE: np.ndarray | RigidTransform,
+                  q_ref: list[float]) -> list[float] | None:
+        """``Solve`` with the reference and the solution as lists of six floats (the 500 Hz
+        path, which keeps its joints as floats)."""
+        if not math.isfinite(sum(q_ref)):  # NaN or an infinite joint.
             raise ValueError(f"q_reference must be finite, got {np.array(q_ref)}")
         R, p = _pose_entries(X_BE)
         lower, upper = self._lower, self._upper
@@ -690,7 +696,7 @@ class ClosestIkSolver:
                     cost = cost156 + j2[1] + j3[1] + j4[1]
                     if cost < best_squared:
                         best, best_squared = [s1, j2[0], j3[0], j4[0], s5, s6], cost
-        return None if best is None else np.array(best)
+        return best
 
 
 _UNLIMITED_SOLVER = ClosestIkSolver()  # closest_ik_solution without limits checks nothing twice.

@@ -59,7 +59,8 @@ class TcpWorkspace:
         self._X_TF = X_FT.inverse()
         # The wrist centre (d6 behind the flange along its z) in the TCP frame: p5 = p + R c.
         X_TF = self._X_TF
-        self._wrist_in_tcp = X_TF.translation() - UR5E_DH.d6 * X_TF.rotation().matrix()[:, 2]
+        self._wrist_in_tcp = (
+            X_TF.translation() - UR5E_DH.d6 * X_TF.rotation().matrix()[:, 2]).tolist()
         self._R_TF = X_TF.rotation().matrix()  # The flange's orientation in the TCP frame.
         self._elbow_margin = elbow_margin
         self._min_wrist_radius = UR5E_DH.d4 + shoulder_margin
@@ -86,8 +87,13 @@ class TcpWorkspace:
     def IsReachable(self, X_RT: RigidTransform) -> bool:
         """Whether the arm reaches the TCP pose X_RT with the margins (the box is not checked)."""
         dh = UR5E_DH
-        p5x, p5y, p5z = (X_RT.translation()
-                         + X_RT.rotation().matrix() @ self._wrist_in_tcp).tolist()
+        # Scalar Python from the pose's entries (numpy's per-call cost would be most of it).
+        (r00, r01, r02, px), (r10, r11, r12, py), (r20, r21, r22, pz) = (
+            X_RT.GetAsMatrix34().tolist())
+        cx, cy, cz = self._wrist_in_tcp
+        p5x = px + (r00 * cx + r01 * cy + r02 * cz)
+        p5y = py + (r10 * cx + r11 * cy + r12 * cz)
+        p5z = pz + (r20 * cx + r21 * cy + r22 * cz)
         if not math.hypot(p5x, p5y) >= self._min_wrist_radius:  # NaN fails too.
             return False
         # Sufficient and cheap: frame 4 lies within d5 of the wrist centre and d4 off the
@@ -125,7 +131,7 @@ class TcpWorkspace:
         p_in = X_to.translation().tolist()
         p_to = self.ClipToBox(p_in)
         clipped = p_to != p_in  # NaN is never equal: a non-finite target counts as clipped.
-        X_goal = RigidTransform(X_to.rotation(), p_to) if clipped else X_to
+        X_goal = RigidTransform(X_to.rotation(), np.array(p_to)) if clipped else X_to
         if self.IsReachable(X_goal):
             return X_goal, clipped
         if not self.IsReachable(X_from):

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.eigen_geometry import AngleAxis
@@ -94,9 +94,9 @@ class CommandGuard(LeafSystem):
         current = self._get(context)
         X_in = self._desired_port.Eval(context)
         if not is_rigid_pose(X_in):
-            return replace(current, rejected=current.rejected + 1)
+            return current.evolve(rejected=current.rejected + 1)
         X_out, limited = self.Limit(current.X_RT, X_in)
-        return replace(current, X_RT=X_out, limited=current.limited + int(limited))
+        return current.evolve(X_RT=X_out, limited=current.limited + int(limited))
 
     def Limit(self, X_last: RigidTransform, X_in: RigidTransform) -> tuple[RigidTransform, bool]:
         """The guarded target one tick after ``X_last`` toward ``X_in``, and whether a limit
@@ -113,7 +113,7 @@ class CommandGuard(LeafSystem):
             step = [v * scale for v in step]
             limited = True
         R_last, R_in = X_last.rotation(), X_in.rotation()
-        if np.array_equal(R_last.matrix(), R_in.matrix()):
+        if R_last.matrix().tolist() == R_in.matrix().tolist():  # NaN was refused before.
             R = R_last  # No turn (always so with three degrees of freedom).
         else:
             turn = AngleAxis((R_last.inverse() @ R_in).ToQuaternion())
@@ -122,5 +122,6 @@ class CommandGuard(LeafSystem):
                 limited = True
             R = R_last @ RotationMatrix(turn.rotation())
         p_next = [last + v for last, v in zip(p_last, step, strict=True)]
-        X_out, clamped = self._workspace.Clamp(X_last, RigidTransform(R, p_next))
+        # An array, not a list: pydrake converts a list to a vector at several times the cost.
+        X_out, clamped = self._workspace.Clamp(X_last, RigidTransform(R, np.array(p_next)))
         return X_out, limited or clamped

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.eigen_geometry import Quaternion
@@ -137,18 +137,17 @@ class IncrementalMapping(LeafSystem):
         message: OperatorInput = self._operator_port.Eval(context)
         if message is current.last_input:
             return current  # Nothing new: the state stays as it is.
-        current = replace(current, last_input=message)
+        current = current.evolve(last_input=message)
         if not (message.tracking_valid and message.is_finite()):
             # Hold; engaging again afterwards starts from the held target.
-            return replace(current, clutched=False, ignored_frames=current.ignored_frames + 1)
+            return current.evolve(clutched=False, ignored_frames=current.ignored_frames + 1)
         if not message.grip:
-            return replace(current, clutched=False)
+            return current.evolve(clutched=False)
         # The hand's orientation matters only when the gripper follows it.
         R_hand = (self._calibration.rotation_matrix(message.controller_orientation)
                   if self._follow_orientation else current.R_hand_anchor)
         if not current.clutched:
-            return replace(
-                current, clutched=True, X_RT_anchor=current.X_RT_desired,
+            return current.evolve(clutched=True, X_RT_anchor=current.X_RT_desired,
                 p_hand_anchor=np.asarray(message.controller_position, dtype=float).copy(),
                 R_hand_anchor=R_hand)
         displacement = self._calibration.vector(
@@ -163,8 +162,7 @@ class IncrementalMapping(LeafSystem):
         if self._workspace is not None:
             X, clamped = self._workspace.Clamp(current.X_RT_desired, X)
             if clamped:  # Re-anchor at the edge: the hand's way back moves the robot at once.
-                return replace(
-                    current, X_RT_desired=X, X_RT_anchor=X,
+                return current.evolve(X_RT_desired=X, X_RT_anchor=X,
                     p_hand_anchor=np.asarray(message.controller_position, dtype=float).copy(),
                     R_hand_anchor=R_hand)
-        return replace(current, X_RT_desired=X)
+        return current.evolve(X_RT_desired=X)

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.framework import LeafSystem
+from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from mirage_drake.errors import MirageError
 from mirage_drake.grasp_planning import TIME_WINDOW
@@ -55,7 +55,7 @@ def interpolate(X_a: RigidTransform, X_b: RigidTransform, s: float) -> RigidTran
     """Straight line in position and slerp in orientation, at fraction ``s``."""
     p = (1 - s) * X_a.translation() + s * X_b.translation()
     R_a, R_b = X_a.rotation(), X_b.rotation()
-    if np.array_equal(R_a.matrix(), R_b.matrix()):
+    if R_a.matrix().tolist() == R_b.matrix().tolist():
         return RigidTransform(R_a, p)  # Exactly the segment's orientation (no turn to limit).
     q = R_a.ToQuaternion().slerp(s, R_b.ToQuaternion())
     return RigidTransform(RotationMatrix(q), p)
@@ -114,6 +114,13 @@ class ModeSwitcher(LeafSystem):
                   self.input_port_ticket(self._commanded_port.get_index()),
                   self.input_port_ticket(self._measured_port.get_index()),
                   self.input_port_ticket(self._abort_port.get_index())}
+        # The target while the operator is not in control, computed once per tick for the
+        # two outputs that show it (the supervised path is interpolated once).
+        self._override = self.DeclareCacheEntry(
+            "the target while the operator is not in control", ValueProducer(
+                allocate=lambda: AbstractValue.Make(RigidTransform()),
+                calc=lambda c, value: value.set_value(self._OverrideTarget(c))),
+            ticket - {self.input_port_ticket(self._commanded_port.get_index())})
         self.DeclareAbstractOutputPort(
             "X_RT_desired", lambda: AbstractValue.Make(RigidTransform()), self._CalcTarget,
             prerequisites_of_calc=ticket)
@@ -121,9 +128,8 @@ class ModeSwitcher(LeafSystem):
                                      prerequisites_of_calc=ticket)
         self.DeclareAbstractOutputPort(
             "X_RT_reanchor", lambda: AbstractValue.Make(RigidTransform()),
-            lambda c, o: o.set_value(self._OverrideTarget(c)),
-            prerequisites_of_calc=ticket - {
-                self.input_port_ticket(self._commanded_port.get_index())})
+            lambda c, o: o.set_value(self._override.Eval(c)),
+            prerequisites_of_calc={self._override.ticket()})
         self.DeclareVectorOutputPort(
             "supervised", 1, lambda c, o: o.SetAtIndex(0, float(self._get(c).mode == SUPERVISED)),
             prerequisites_of_calc={self.abstract_state_ticket(self._state)})
@@ -145,9 +151,8 @@ class ModeSwitcher(LeafSystem):
     def _get(self, context) -> _ModeState:
         return context.get_abstract_state(int(self._state)).get_value()
 
-    def _active_segment(self, context) -> tuple[Segment, float] | None:
+    def _active_segment(self, context, state: _ModeState) -> tuple[Segment, float] | None:
         """The segment running now and its progress in [0, 1], or None when it is done."""
-        state = self._get(context)
         t = context.get_time() - state.start_time
         for segment in state.segments:
             if t < segment.duration:
@@ -155,15 +160,14 @@ class ModeSwitcher(LeafSystem):
             t -= segment.duration
         return None
 
-    def _HistoryDue(self, context) -> bool:
-        return context.get_time() - self._get(context).last_history_time >= (
-            self._history_period - 1e-9)
+    def _HistoryDue(self, context, state: _ModeState) -> bool:
+        return context.get_time() - state.last_history_time >= self._history_period - 1e-9
 
     def _History(self, context) -> tuple[tuple, tuple]:
         """The TCP and gaze histories up to now: the stored ones, with this tick's sample when
         one is due (the update stores the same)."""
         state = self._get(context)
-        if not self._HistoryDue(context):
+        if not self._HistoryDue(context, state):
             return state.robot_history, state.gaze_history
         message: OperatorInput = self._operator_port.Eval(context)
         gaze = message.gaze_vector() if message.is_finite() else None
@@ -177,26 +181,26 @@ class ModeSwitcher(LeafSystem):
         message: OperatorInput = self._operator_port.Eval(context)
         now = context.get_time()
         new = state  # Written back only when something changed (most ticks nothing does).
-        if self._HistoryDue(context):
+        if self._HistoryDue(context, state):
             robot_history, gaze_history = self._History(context)
-            new = replace(new, last_history_time=now, robot_history=robot_history,
+            new = new.evolve(last_history_time=now, robot_history=robot_history,
                           gaze_history=gaze_history)
         pressed = bool(message.button_a) and message.is_finite()
         rising = pressed and not state.button_a_was_down
         if pressed != state.button_a_was_down:
-            new = replace(new, button_a_was_down=pressed)
+            new = new.evolve(button_a_was_down=pressed)
         if self._Aborted(context):
             if state.mode == SUPERVISED:
-                active = self._active_segment(context)
+                active = self._active_segment(context, state)
                 gripper = (active[0] if active is not None else state.segments[-1]).gripper
-                new = replace(new, mode=DIRECT, segments=(), gripper=gripper)
+                new = new.evolve(mode=DIRECT, segments=(), gripper=gripper)
         elif state.mode == SUPERVISED:
-            if self._active_segment(context) is None:
+            if self._active_segment(context, state) is None:
                 last = state.segments[-1]
-                new = replace(new, mode=DIRECT, segments=(), gripper=last.gripper)
+                new = new.evolve(mode=DIRECT, segments=(), gripper=last.gripper)
         elif rising:
             if state.gripper < GRIPPER_MAX_OPENING - 1e-6:
-                new = replace(new, gripper=GRIPPER_MAX_OPENING)  # Release what it holds.
+                new = new.evolve(gripper=GRIPPER_MAX_OPENING)  # Release what it holds.
             else:
                 new = self._StartGrasp(context, new)
         if new is not state:
@@ -227,7 +231,7 @@ class ModeSwitcher(LeafSystem):
             Segment("close", self._close_seconds, X_grasp, X_grasp, closed),
             Segment("lift", self._travel_time(X_grasp, X_lifted), X_grasp, X_lifted, closed),
         )
-        return replace(state, mode=SUPERVISED, start_time=context.get_time(), segments=segments,
+        return state.evolve(mode=SUPERVISED, start_time=context.get_time(), segments=segments,
                        grasp_target=target, grasps_started=state.grasps_started + 1)
 
     def _travel_time(self, X_a: RigidTransform, X_b: RigidTransform) -> float:
@@ -237,7 +241,7 @@ class ModeSwitcher(LeafSystem):
 
     def _CalcTarget(self, context, output) -> None:
         if self._get(context).mode == SUPERVISED or self._Aborted(context):
-            output.set_value(self._OverrideTarget(context))
+            output.set_value(self._override.Eval(context))
         else:
             output.set_value(self._commanded_port.Eval(context))
 
@@ -247,7 +251,7 @@ class ModeSwitcher(LeafSystem):
         state = self._get(context)
         if self._Aborted(context) or state.mode != SUPERVISED:
             return self._measured_port.Eval(context)
-        active = self._active_segment(context)
+        active = self._active_segment(context, state)
         if active is None:  # Finished, not yet switched back: hold the end.
             return state.segments[-1].X_end
         segment, s = active
@@ -255,7 +259,7 @@ class ModeSwitcher(LeafSystem):
 
     def _CalcGripper(self, context, output) -> None:
         state = self._get(context)
-        active = self._active_segment(context) if state.mode == SUPERVISED else None
+        active = self._active_segment(context, state) if state.mode == SUPERVISED else None
         if active is not None:
             output.SetAtIndex(0, active[0].gripper)
         elif state.mode == SUPERVISED:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 import weakref
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -185,9 +185,9 @@ class NetworkOperatorSource(LeafSystem):
         else:
             stale = (not connected or received.connection_id != self._server.ControllerId()
                      or now - received.arrival_s > self._stale_after_s)
-            frame = replace(received.frame, time=t)
+            frame = received.frame.evolve(time=t)
             if stale:
-                frame = replace(frame, grip=False, button_a=False)
+                frame = frame.evolve(grip=False, button_a=False)
         last = context.get_abstract_state(int(self._received_state)).get_value()
         if received is not None and received is last.received and stale == last.stale:
             frame = context.get_abstract_state(int(self._frame_state)).get_value()  # Same frame.

@@ -22,20 +22,24 @@ def LimitStep(current, goal, max_step) -> np.ndarray:
     joints numpy's per-call cost is most of the time (the arithmetic is the same, element by
     element, so the result is bit for bit what the array expression gives).
     """
-    current, goal = _floats(current), _floats(goal)
+    return np.array(_LimitStepList(_floats(current), _floats(goal), _floats(max_step)))
+
+
+def _LimitStepList(current: list[float], goal: list[float], max_step: list[float]) -> list[float]:
+    """``LimitStep`` on lists of floats, returning one (what the servo's tick works with)."""
     step = [g - c for g, c in zip(goal, current, strict=True)]
-    ratio = max(abs(v) / m for v, m in zip(step, _floats(max_step), strict=True))
+    ratio = max([abs(v) / m for v, m in zip(step, max_step, strict=True)])
     if ratio > 1.0:
-        return np.array([c + v / ratio for c, v in zip(current, step, strict=True)])
-    return np.array([c + v for c, v in zip(current, step, strict=True)])
+        return [c + v / ratio for c, v in zip(current, step, strict=True)]
+    return [c + v for c, v in zip(current, step, strict=True)]
 
 
 def _floats(values) -> list[float]:
     return values.tolist() if isinstance(values, np.ndarray) else [float(v) for v in values]
 
 
-def _AllFinite(command: np.ndarray) -> bool:
-    return all(map(math.isfinite, command.tolist()))
+def _AllFinite(command: list[float]) -> bool:
+    return all(map(math.isfinite, command))
 
 
 class PositionServo(LeafSystem):
@@ -124,30 +128,34 @@ class PositionServo(LeafSystem):
             # What the output showed this tick becomes the last output (its cached value).
             state.get_mutable_discrete_state(self._state).SetFromVector(
                 self._desired_port.Eval(context))
-            if not _AllFinite(self._command_port.Eval(context)):
+            if not _AllFinite(self._command_port.Eval(context).tolist()):
                 self._CountRejected(context, state)
             return
-        target = context.get_discrete_state(self._state).get_value()[:self._n]
-        new, rejected = self._Step(target, self._command_port.Eval(context))
+        target = context.get_discrete_state(self._state).get_value()[:self._n].tolist()
+        new, rejected = self._Step(target, self._command_port.Eval(context).tolist())
         if rejected:
             self._CountRejected(context, state)
         # A refused command holds the target (its velocity becomes zero).
         state.get_mutable_discrete_state(self._state).SetFromVector(
-            np.concatenate([new, (new - target) / self._period]))
+            self._DesiredState(target, new))
 
     def _CountRejected(self, context, state) -> None:
         count = context.get_discrete_state(self._rejected).GetAtIndex(0)
         state.get_mutable_discrete_state(self._rejected).SetAtIndex(0, count + 1)
 
-    def _Step(self, target: np.ndarray, command: np.ndarray) -> tuple[np.ndarray, bool]:
+    def _Step(self, target: list[float], command: list[float]) -> tuple[list[float], bool]:
         """(the next servo target from ``target`` toward ``command``, whether it was refused)."""
         if not _AllFinite(command):
             return target, True  # Ignored (and counted by the caller); the target holds.
-        goal = [min(max(v, lo), hi)
-                for v, (lo, hi) in zip(command.tolist(), self._limits, strict=True)]
-        return LimitStep(target, goal, self._max_step), False
+        goal = [min(max(v, lo), hi) for v, (lo, hi) in zip(command, self._limits, strict=True)]
+        return _LimitStepList(target, goal, self._max_step), False
+
+    def _DesiredState(self, last: list[float], new: list[float]) -> np.ndarray:
+        """[new, its rate of change from ``last``]: what the PD actuators track."""
+        period = self._period
+        return np.array(new + [(n - o) / period for n, o in zip(new, last, strict=True)])
 
     def _CalcStepTowardCommand(self, context, output: BasicVector) -> None:
-        last = context.get_discrete_state(self._state).get_value()[:self._n]
-        new, _ = self._Step(last, self._command_port.Eval(context))
-        output.SetFromVector(np.concatenate([new, (new - last) / self._period]))
+        last = context.get_discrete_state(self._state).get_value()[:self._n].tolist()
+        new, _ = self._Step(last, self._command_port.Eval(context).tolist())
+        output.SetFromVector(self._DesiredState(last, new))

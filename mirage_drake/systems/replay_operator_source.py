@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import bisect
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -137,7 +136,7 @@ class ReplayOperatorSource(LeafSystem):
 
 
 def _Released(frame: OperatorInput, time_s: float) -> OperatorInput:
-    return replace(frame, time=float(time_s), grip=False, button_a=False)
+    return frame.evolve(time=float(time_s), grip=False, button_a=False)
 
 
 def _FrameRate(times: list[float]) -> float:

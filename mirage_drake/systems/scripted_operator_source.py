@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import replace
 
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
@@ -30,5 +29,5 @@ class ScriptedOperatorSource(LeafSystem):
         self.DeclareStateOutputPort("operator_input", self._state)
 
     def _Sample(self, context, state) -> None:
-        message = replace(self._script(context.get_time()), time=context.get_time())
+        message = self._script(context.get_time()).evolve(time=context.get_time())
         state.get_mutable_abstract_state(int(self._state)).set_value(message)

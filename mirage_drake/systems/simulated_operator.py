@@ -50,7 +50,7 @@ seed at construction, so a run is reproducible from the seed and the state holds
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from enum import IntEnum
 
 import numpy as np
@@ -377,11 +377,10 @@ class SimulatedOperator(LeafSystem):
     def _Hold(self, s: _OperatorState, t: float) -> _OperatorState:
         """Stops the hand where it is now."""
         here = self._Hand(s, t)
-        return replace(s, hand_from=here, hand_to=here, move_start=t, move_duration=1.0)
+        return s.evolve(hand_from=here, hand_to=here, move_start=t, move_duration=1.0)
 
     def _Move(self, s: _OperatorState, t: float, end: np.ndarray, duration: float):
-        return replace(
-            s,
+        return s.evolve(
             hand_from=s.hand_to.copy(),
             hand_to=np.asarray(end, dtype=float),
             move_start=t,
@@ -390,7 +389,7 @@ class SimulatedOperator(LeafSystem):
 
     @staticmethod
     def _Enter(s: _OperatorState, phase: Phase, t: float) -> _OperatorState:
-        return replace(s, phase=int(phase), phase_start=t)
+        return s.evolve(phase=int(phase), phase_start=t)
 
     # The mind.
     def _PerceivedError_H(
@@ -431,7 +430,7 @@ class SimulatedOperator(LeafSystem):
         reach, hand = self._profile.reach, self._profile.hand
         wanted = s.remaining
         if np.linalg.norm(wanted) < 1e-4:
-            return self._Enter(replace(s, remaining=np.zeros(3)), Phase.ASSESS, t)
+            return self._Enter(s.evolve(remaining=np.zeros(3)), Phase.ASSESS, t)
         fraction = FractionWithinRange(s.hand_to, wanted, self._rest_H, hand.comfortable_range)
         planned = fraction * wanted
         if fraction < 1 and np.linalg.norm(planned) < MIN_STROKE:
@@ -450,11 +449,10 @@ class SimulatedOperator(LeafSystem):
             min_duration=reach.min_duration,
         )
         s = self._Move(s, t, s.hand_to + actual, duration)
-        return self._Enter(replace(s, remaining=wanted - planned), Phase.STROKE, t)
+        return self._Enter(s.evolve(remaining=wanted - planned), Phase.STROKE, t)
 
     def _StartAttempt(self, s: _OperatorState, index: int, t: float, rng) -> _OperatorState:
-        s = replace(
-            s,
+        s = s.evolve(
             target_index=index,
             target_onset=t,
             attempts=s.attempts + 1,
@@ -472,7 +470,7 @@ class SimulatedOperator(LeafSystem):
         if phase in _APPROACH_PHASES and seen.target_index != s.target_index:
             s = self._Hold(s, t)  # A new prompt, or none: abandon this approach.
             if seen.target_index < 0:
-                return self._Enter(replace(s, target_index=-1), Phase.WAIT_TARGET, t)
+                return self._Enter(s.evolve(target_index=-1), Phase.WAIT_TARGET, t)
             return self._StartAttempt(s, seen.target_index, t, rng)
         if phase == Phase.WAIT_TARGET:
             if seen.supervised:
@@ -486,7 +484,7 @@ class SimulatedOperator(LeafSystem):
             if elapsed < timing.reaction_time:
                 return s
             remaining, _, _ = self._PerceivedError_H(s, seen, rng)
-            return self._Enter(replace(s, remaining=remaining, corrections=0), Phase.ENGAGE, t)
+            return self._Enter(s.evolve(remaining=remaining, corrections=0), Phase.ENGAGE, t)
         if phase == Phase.ENGAGE:
             return self._StartStroke(s, t, rng) if elapsed >= hand.clutch_toggle_time else s
         if phase == Phase.STROKE:
@@ -516,26 +514,26 @@ class SimulatedOperator(LeafSystem):
             remaining, horizontal, vertical = self._PerceivedError_H(s, seen, rng, correction=True)
             off = horizontal > reach.correction_threshold or vertical > reach.height_tolerance
             if off and s.corrections < reach.max_corrections:
-                s = replace(s, remaining=remaining, corrections=s.corrections + 1)
+                s = s.evolve(remaining=remaining, corrections=s.corrections + 1)
                 return self._StartStroke(s, t, rng)
             return self._Enter(s, Phase.VERIFY, t)
         if phase == Phase.VERIFY:
             if elapsed < timing.verification_time:
                 return s
-            return self._Enter(replace(s, grasp_decisions=s.grasp_decisions + 1), Phase.PRESS, t)
+            return self._Enter(s.evolve(grasp_decisions=s.grasp_decisions + 1), Phase.PRESS, t)
         if phase == Phase.PRESS:
             if elapsed < timing.press_duration:
                 return s
-            return self._Enter(replace(s, supervised_seen=False), Phase.AWAIT_GRASP, t)
+            return self._Enter(s.evolve(supervised_seen=False), Phase.AWAIT_GRASP, t)
         if phase == Phase.AWAIT_GRASP:
             if seen.supervised:
-                return s if s.supervised_seen else replace(s, supervised_seen=True)
+                return s if s.supervised_seen else s.evolve(supervised_seen=True)
             if s.supervised_seen:
                 done = Phase.RELEASE_WAIT if seen.gripper_closed else Phase.WAIT_TARGET
                 return self._Enter(s, done, t)
             if elapsed >= timing.grasp_start_timeout:
                 # No grasp started: look again (engaging the clutch first).
-                return self._Enter(replace(s, remaining=np.zeros(3)), Phase.ENGAGE, t)
+                return self._Enter(s.evolve(remaining=np.zeros(3)), Phase.ENGAGE, t)
             return s
         if phase == Phase.RELEASE_WAIT:
             return self._Enter(s, Phase.RELEASE_PRESS, t) if elapsed >= timing.release_delay else s
@@ -552,8 +550,7 @@ class SimulatedOperator(LeafSystem):
         gaze = self._profile.gaze
         offsets = np.deg2rad(gaze.fixation_offset_deg) * rng.standard_normal((2, 2))
         fixation = max(gaze.min_fixation, rng.exponential(1.0 / gaze.saccade_rate))
-        return replace(
-            s,
+        return s.evolve(
             gaze_target=int(target),
             gaze_offsets=offsets,
             next_saccade=t + fixation,
@@ -571,7 +568,7 @@ class SimulatedOperator(LeafSystem):
         current = GazeTarget(s.gaze_target)
         if current == GazeTarget.GLANCE:
             if default == GazeTarget.GRIPPER:
-                return replace(s, gaze_target=int(GazeTarget.GRIPPER))  # Already looking.
+                return s.evolve(gaze_target=int(GazeTarget.GRIPPER))  # Already looking.
             return self._Saccade(s, default, t, rng) if t >= s.glance_end else s
         if current != default:
             return self._Saccade(s, default, t, rng)

@@ -75,21 +75,25 @@ class UrAnalyticIK(LeafSystem):
 
     def _Next(self, context) -> np.ndarray:
         """[q, status, failures] after this tick (a pure function of the state and input)."""
-        x = context.get_discrete_state(self._state).get_value()
+        x = context.get_discrete_state(self._state).get_value().tolist()
         q_last, failures = x[:6], x[7]
-        q, status = self.Solve(self._desired_port.Eval(context), q_last)
+        q, status = self._SolveList(self._desired_port.Eval(context), q_last)
         if status != IK_OK:
             q, failures = q_last, failures + 1
-        return np.concatenate([q, [status, failures]])
+        return np.array(q + [status, failures])
 
     def Solve(self, X_RT: RigidTransform, q_reference: np.ndarray) -> tuple[np.ndarray, int]:
         """The closest solution for a TCP pose and its status (q_reference if it failed)."""
+        q, status = self._SolveList(X_RT, np.asarray(q_reference, dtype=float).tolist())
+        return (np.asarray(q_reference) if status != IK_OK else np.array(q)), status
+
+    def _SolveList(self, X_RT: RigidTransform, q_reference: list[float]) -> tuple[list, int]:
         try:
-            q = self._solver.Solve(X_RT @ self._X_TF, q_reference)
+            q = self._solver.SolveList(X_RT @ self._X_TF, q_reference)
         except ValueError:  # A malformed (e.g. non-finite) pose: treat as unreachable, hold.
             return q_reference, IK_UNREACHABLE
         if q is None:
             return q_reference, IK_UNREACHABLE
-        if np.max(np.abs(q - q_reference)) > self._max_joint_step:
+        if max([abs(a - b) for a, b in zip(q, q_reference, strict=True)]) > self._max_joint_step:
             return q_reference, IK_BRANCH_JUMP
         return q, IK_OK

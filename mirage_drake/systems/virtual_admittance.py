@@ -23,15 +23,22 @@ def attraction_force(p_robot: np.ndarray, p_objects: np.ndarray, gain: float,
     """
     # Scalar Python, not numpy: with a handful of objects, numpy's per-call cost is most of it.
     px, py, pz = (float(v) for v in np.ravel(p_robot))
+    rows = np.asarray(p_objects, dtype=float).reshape(-1, 3).tolist()
+    return np.array(_AttractionForce(px, py, pz, rows, gain, min_distance))
+
+
+def _AttractionForce(px: float, py: float, pz: float, objects: list[list[float]], gain: float,
+                     min_distance: float) -> list[float]:
+    """``attraction_force`` on floats (the admittance's tick works with them)."""
     fx = fy = fz = 0.0
-    for ox, oy, oz in np.asarray(p_objects, dtype=float).reshape(-1, 3).tolist():
+    for ox, oy, oz in objects:
         dx, dy, dz = ox - px, oy - py, oz - pz
         r = max(math.sqrt(dx * dx + dy * dy + dz * dz), min_distance)
         scale = gain / (r * r)
         fx += scale * dx
         fy += scale * dy
         fz += scale * dz
-    return np.array([fx, fy, fz])
+    return [fx, fy, fz]
 
 
 def backward_euler_matrices(mass: float, damping: float, stiffness: float, dt: float):
@@ -95,13 +102,16 @@ class VirtualAdmittance(LeafSystem):
                                                       .get_value()[:3]),
             prerequisites_of_calc={self.xd_ticket()})
 
-    def _force(self, context, e: np.ndarray) -> np.ndarray:
-        p_d = self._desired_port.Eval(context).translation()
+    def _force(self, context, e: list[float]) -> list[float]:
+        """The APF force at x_r = x_d + e (zero if it is not finite)."""
+        x, y, z = self._desired_port.Eval(context).translation().tolist()
         objects = self._objects_port.Eval(context)
-        if not np.isfinite(objects).all():  # A lost object pulls nothing.
-            objects = np.asarray(objects, dtype=float).reshape(-1, 3)
-            objects = objects[np.isfinite(objects).all(axis=1)]
-        return attraction_force(p_d + e, objects, self._gain, self._min_distance)
+        objects = (objects if objects.ndim == 2 else np.reshape(objects, (-1, 3))).tolist()
+        if not math.isfinite(sum(map(sum, objects))):  # A lost object pulls nothing.
+            objects = [row for row in objects if all(map(math.isfinite, row))]
+        F = _AttractionForce(x + e[0], y + e[1], z + e[2], objects, self._gain,
+                             self._min_distance)
+        return F if all(map(math.isfinite, F)) else [0.0, 0.0, 0.0]
 
     def _Update(self, context, state) -> None:
         x = context.get_discrete_state(self._state).get_value()
@@ -115,9 +125,7 @@ class VirtualAdmittance(LeafSystem):
             state.get_mutable_discrete_state(self._state).SetFromVector(
                 np.concatenate([e, np.zeros(3)]))
             return
-        F = self._force(context, e)
-        if not np.isfinite(F).all():
-            F = np.zeros(3)
+        F = np.array(self._force(context, e.tolist()))
         x_next = self._A @ x + self._B @ F
         e_next, e_dot_next = x_next[:3], x_next[3:]
         norm = math.sqrt(float(e_next @ e_next))
@@ -133,5 +141,5 @@ class VirtualAdmittance(LeafSystem):
         output.set_value(RigidTransform(X_d.rotation(), X_d.translation() + e))
 
     def _CalcForce(self, context, output: BasicVector) -> None:
-        e = context.get_discrete_state(self._state).get_value()[:3]
-        output.SetFromVector(self._force(context, e))
+        e = context.get_discrete_state(self._state).get_value()[:3].tolist()
+        output.SetFromVector(np.array(self._force(context, e)))
