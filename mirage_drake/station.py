@@ -164,7 +164,7 @@ def MakeStation(scenario: Scenario, meshcat: Meshcat | None = None, *,
 
     objects = builder.AddNamedSystem("object_positions",
                                      ObjectPositions(plant, [c.body for c in cubes]))
-    builder.Connect(plant.get_body_poses_output_port(), objects.get_input_port())
+    builder.Connect(plant.get_state_output_port(), objects.get_input_port())
 
     builder.ExportInput(arm_servo.GetInputPort("position_commanded"), "ur5e.position")
     builder.ExportInput(gripper_servo.GetInputPort("position_commanded"), "gripper.command")

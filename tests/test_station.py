@@ -3,15 +3,17 @@
 import numpy as np
 import pytest
 from image_colors import count_pixels_of_color, count_robot_blue_pixels
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgb8U
 
+from mirage_drake.errors import MirageError
 from mirage_drake.grasp_demo import RunGraspDemo
 from mirage_drake.kinematics import ur5e_forward_kinematics
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.scenario import LoadScenario
 from mirage_drake.station import MakeStation, SetArmPositions
+from mirage_drake.systems.object_positions import ObjectPositions
 
 
 def _fix_inputs(station, context, q, opening=0.085):
@@ -150,6 +152,34 @@ def test_object_positions_are_the_cube_centres_in_the_base_frame(station, scenar
         np.testing.assert_allclose(row, plant.EvalBodyPoseInWorld(plant_context, body)
                                    .translation())
     np.testing.assert_allclose(positions[:, 2], scenario.cubes.size / 2)
+
+
+def test_object_positions_are_the_body_poses_bit_for_bit_while_the_cubes_tumble(station):
+    """Read from the floating joints' coordinates, not the body poses: exactly the body poses'
+    translations, also for a cube dropped turned and tumbling (what the admittance reads)."""
+    simulator = Simulator(station)
+    context = simulator.get_mutable_context()
+    plant = station.GetSubsystemByName("plant")
+    plant_context = plant.GetMyMutableContextFromRoot(context)
+    _fix_inputs(station, context, station.GetOutputPort("ur5e.position_measured").Eval(context))
+    red = plant.GetBodyByName("cube_red")
+    plant.SetFreeBodyPose(plant_context, red, RigidTransform(RollPitchYaw(0.4, 0.3, 0.2),
+                                                             [0.1, 0.45, 0.09]))
+    bodies = [plant.GetBodyByName(f"cube_{name}") for name in ("red", "green", "blue", "yellow")]
+    for _ in range(5):
+        simulator.AdvanceTo(context.get_time() + 0.05)
+        positions = station.GetOutputPort("objects.positions").Eval(context)
+        poses = np.array([plant.EvalBodyPoseInWorld(plant_context, b).translation()
+                          for b in bodies])
+        assert positions.tobytes() == poses.tobytes()
+    assert positions[0, 2] < 0.08  # It fell.
+
+
+def test_object_positions_refuse_a_body_that_is_not_free(station):
+    plant = station.GetSubsystemByName("plant")
+    with pytest.raises(MirageError, match="wrist_3_link is welded or jointed"):
+        ObjectPositions(plant, [plant.GetBodyByName("cube_red"),
+                                plant.GetBodyByName("wrist_3_link")])
 
 
 def test_same_seed_same_station_placement_other_seed_differs():
