@@ -147,7 +147,8 @@ class IncrementalMapping(LeafSystem):
         R_hand = (self._calibration.rotation_matrix(message.controller_orientation)
                   if self._follow_orientation else current.R_hand_anchor)
         if not current.clutched:
-            return current.evolve(clutched=True, X_RT_anchor=current.X_RT_desired,
+            return current.evolve(
+                clutched=True, X_RT_anchor=current.X_RT_desired,
                 p_hand_anchor=np.asarray(message.controller_position, dtype=float).copy(),
                 R_hand_anchor=R_hand)
         displacement = self._calibration.vector(
@@ -162,7 +163,8 @@ class IncrementalMapping(LeafSystem):
         if self._workspace is not None:
             X, clamped = self._workspace.Clamp(current.X_RT_desired, X)
             if clamped:  # Re-anchor at the edge: the hand's way back moves the robot at once.
-                return current.evolve(X_RT_desired=X, X_RT_anchor=X,
+                return current.evolve(
+                    X_RT_desired=X, X_RT_anchor=X,
                     p_hand_anchor=np.asarray(message.controller_position, dtype=float).copy(),
                     R_hand_anchor=R_hand)
         return current.evolve(X_RT_desired=X)

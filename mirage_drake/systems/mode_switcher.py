@@ -184,7 +184,7 @@ class ModeSwitcher(LeafSystem):
         if self._HistoryDue(context, state):
             robot_history, gaze_history = self._History(context)
             new = new.evolve(last_history_time=now, robot_history=robot_history,
-                          gaze_history=gaze_history)
+                             gaze_history=gaze_history)
         pressed = bool(message.button_a) and message.is_finite()
         rising = pressed and not state.button_a_was_down
         if pressed != state.button_a_was_down:
@@ -232,7 +232,7 @@ class ModeSwitcher(LeafSystem):
             Segment("lift", self._travel_time(X_grasp, X_lifted), X_grasp, X_lifted, closed),
         )
         return state.evolve(mode=SUPERVISED, start_time=context.get_time(), segments=segments,
-                       grasp_target=target, grasps_started=state.grasps_started + 1)
+                            grasp_target=target, grasps_started=state.grasps_started + 1)
 
     def _travel_time(self, X_a: RigidTransform, X_b: RigidTransform) -> float:
         # A minimum-jerk move peaks at 1.875 times its mean speed: keep the peak at `speed`.
