@@ -42,7 +42,7 @@ class OperatorInput(Immutable):
         gaze_left_direction / gaze_right_direction: Unit gaze directions, shape (3,).
         tracking_valid: False when the headset lost tracking; systems then hold.
 
-    Frozen: a new frame is a new object (``dataclasses.replace``), so Drake can share it
+    Frozen: a new frame is a new object (``evolve``), so Drake can share it
     between state copies instead of deep-copying it every tick.
     """
 

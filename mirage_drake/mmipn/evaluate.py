@@ -75,8 +75,11 @@ def mcnemar_exact_p(only_first: int, only_second: int) -> float:
 
 def _Paired(model_correct: np.ndarray, rule_correct: np.ndarray) -> dict:
     """The decisions only the model or only the rule picks right, and McNemar's p."""
-    only_model = int(np.sum(model_correct & ~rule_correct))
-    only_rule = int(np.sum(rule_correct & ~model_correct))
+    return _PairedCounts(int(np.sum(model_correct & ~rule_correct)),
+                         int(np.sum(rule_correct & ~model_correct)))
+
+
+def _PairedCounts(only_model: int, only_rule: int) -> dict:
     return {"only_model": only_model, "only_rule": only_rule,
             "p": mcnemar_exact_p(only_model, only_rule)}
 
@@ -215,10 +218,9 @@ def evaluate_sets(data_dirs, models) -> dict:
         for rule in BASELINES:
             per_set = {s["data"]: _Paired(c[label], c[rule]) for s, c in zip(sets, correct,
                                                                            strict=True)}
-            only_model = sum(v["only_model"] for v in per_set.values())
-            only_rule = sum(v["only_rule"] for v in per_set.values())
-            per_set["pooled"] = {"only_model": only_model, "only_rule": only_rule,
-                                 "p": mcnemar_exact_p(only_model, only_rule)}
+            per_set["pooled"] = _PairedCounts(
+                sum(v["only_model"] for v in per_set.values()),
+                sum(v["only_rule"] for v in per_set.values()))
             paired[label][rule] = per_set
     return {"estimators": estimators, "sets": sets, "pooled": pooled, "verdicts": verdicts,
             "paired": paired}

@@ -141,11 +141,11 @@ class ModeSwitcher(LeafSystem):
                           self.input_port_ticket(self._measured_port.get_index())}
         self.DeclareAbstractOutputPort(
             "tcp_history", lambda: AbstractValue.Make(np.zeros((0, 3))),
-            lambda c, o: o.set_value(np.array(self._History(c)[0]).reshape(-1, 3)),
+            lambda c, o: o.set_value(np.array(self._History(c, self._get(c))[0]).reshape(-1, 3)),
             prerequisites_of_calc=history_ticket)
         self.DeclareAbstractOutputPort(
             "gaze_history", lambda: AbstractValue.Make(np.zeros((0, 12))),
-            lambda c, o: o.set_value(np.array(self._History(c)[1]).reshape(-1, 12)),
+            lambda c, o: o.set_value(np.array(self._History(c, self._get(c))[1]).reshape(-1, 12)),
             prerequisites_of_calc=history_ticket)
 
     def _get(self, context) -> _ModeState:
@@ -163,10 +163,9 @@ class ModeSwitcher(LeafSystem):
     def _HistoryDue(self, context, state: _ModeState) -> bool:
         return context.get_time() - state.last_history_time >= self._history_period - 1e-9
 
-    def _History(self, context) -> tuple[tuple, tuple]:
+    def _History(self, context, state: _ModeState) -> tuple[tuple, tuple]:
         """The TCP and gaze histories up to now: the stored ones, with this tick's sample when
         one is due (the update stores the same)."""
-        state = self._get(context)
         if not self._HistoryDue(context, state):
             return state.robot_history, state.gaze_history
         message: OperatorInput = self._operator_port.Eval(context)
@@ -182,7 +181,7 @@ class ModeSwitcher(LeafSystem):
         now = context.get_time()
         new = state  # Written back only when something changed (most ticks nothing does).
         if self._HistoryDue(context, state):
-            robot_history, gaze_history = self._History(context)
+            robot_history, gaze_history = self._History(context, state)
             new = new.evolve(last_history_time=now, robot_history=robot_history,
                              gaze_history=gaze_history)
         pressed = bool(message.button_a) and message.is_finite()
