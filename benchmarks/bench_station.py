@@ -9,8 +9,10 @@ Prints, side by side in one process:
     machine disturbs less);
   - the default with Meshcat drawing (with and without its contact arrows), and with the
     operator camera rendered on a 10 Hz timer, the design we avoid;
-  - grasp reliability: the same seeded vertical grasps for the old and the new configuration
-    (seed -> cube placement, which cube, and an offset of the grasp from the cube's centre);
+  - grasp reliability: the same seeded vertical grasps for the old configuration, the new one
+    with the plant stepping at the control period (the default until the plant's step was
+    split from it), and the new one (seed -> cube placement, which cube, and an offset of the
+    grasp from the cube's centre);
   - the camera render time (first image and warm), against the 2 ms control period and the
     paper's MMIPN inference time (249.3 ms), the budget a grasp decision has.
 
@@ -47,7 +49,8 @@ WINDOW = 0.05  # s of simulated time each run advances in its turn.
 OLD_SETTINGS = {
     "physics": {"contact_model": "hydroelastic_with_fallback", "collision_filter": "none",
                 "pad_geometry": "box", "cube_geometry": "box", "sampled_output_ports": True,
-                "hydroelastic": ["pads", "housing", "table", "floor", "cubes"]},
+                "hydroelastic": ["pads", "housing", "table", "floor", "cubes"],
+                "plant_time_step": 0.002, "sap_near_rigid_threshold": 1.0},
     "gripper": {"command_period": 0.002},
     "camera": {"own_scene_graph": False},
 }
@@ -63,6 +66,9 @@ def scenario_text(base: dict, **changes: dict) -> str:
 
 OLD = scenario_text(OLD_SETTINGS)
 NEW = ""  # The defaults.
+# The default before the plant's step was split from the control period (2026-12-24): what the
+# studies committed before then ran.
+NEW_2MS = scenario_text({}, physics={"plant_time_step": 0.002, "sap_near_rigid_threshold": 1.0})
 
 
 def new_with(**changes: dict) -> str:
@@ -88,7 +94,12 @@ SWEEP = [
                                "cube_geometry": "corners"})),
     ("  old + hydroelastic only pads and cubes, corners", scenario_text(
         OLD_SETTINGS, physics={"hydroelastic": ["pads", "cubes"], "cube_geometry": "corners"})),
-    ("new (default): all of the above but point contact", NEW),
+    ("new (default): all of the above, plant step 4 ms", NEW),
+    ("  new, plant step 2 ms, threshold 1.0 (before)", NEW_2MS),
+    ("  new, plant step 4 ms, near-rigid threshold 1.0", new_with(physics={
+        "sap_near_rigid_threshold": 1.0})),
+    ("  new, plant step 6 ms, near-rigid threshold 0.33", new_with(physics={
+        "plant_time_step": 0.006, "sap_near_rigid_threshold": 0.33})),
     ("  new, every part hydroelastic as before (boxes)", new_with(physics={
         "hydroelastic": ["pads", "housing", "table", "floor", "cubes"],
         "cube_geometry": "box"})),
@@ -104,7 +115,6 @@ SWEEP = [
     ("  new, lagged", new_with(physics={"discrete_contact_approximation": "lagged"})),
     ("  new, tamsi (ignores the PD gains)", new_with(
         physics={"discrete_contact_approximation": "tamsi"})),
-    ("  new, 4 ms step (control at 250 Hz: not allowed)", "time_step: 0.004"),
 ]
 NEW_ROW = 8
 
@@ -287,13 +297,13 @@ def main() -> None:
     args = parser.parse_args()
 
     GraspDemo(LoadScenario(), hold_seconds=0.5).Run()  # Warm-up (caches, first meshes): not timed.
-    sweep = SWEEP if not args.no_sweep else [SWEEP[0], SWEEP[NEW_ROW]]
+    sweep = SWEEP if not args.no_sweep else [SWEEP[0], SWEEP[NEW_ROW], SWEEP[NEW_ROW + 1]]
     runs = [Run(label, GraspDemo(LoadScenario(data=text), hold_seconds=HOLD_SECONDS))
             for label, text in sweep]
     run_side_by_side(runs)
     end = runs[0].demo.end_time
-    print_runs(f"station benchmark: {end:.1f} s simulated hold-and-grasp, headless, time "
-               f"step {LoadScenario().time_step * 1000:.0f} ms, runs side by side (speed-up: "
+    print_runs(f"station benchmark: {end:.1f} s simulated hold-and-grasp, headless, control "
+               f"period {LoadScenario().time_step * 1000:.0f} ms, runs side by side (speed-up: "
                "against the old configuration, in CPU time)", runs)
 
     meshcat = Meshcat()
@@ -317,22 +327,24 @@ def main() -> None:
     print(f"grasp reliability: {args.seeds} seeded vertical grasps (cube = seed mod 4, offset "
           f"<= {1000 * GRASP_OFFSET:.0f} mm, gripper yaw fixed), lift 10 cm, hold 1.5 s; "
           "success: >= 5 cm up and between the pads")
-    print(f"{'seed':>4s} {'cube':>7s}   {'old lift mm':>11s} {'creep':>6s} {'ok':>3s}   "
-          f"{'new lift mm':>11s} {'creep':>6s} {'ok':>3s}")
+    columns = (("old", OLD), ("new, plant 2 ms", NEW_2MS), ("new", NEW))
+    print(f"{'seed':>4s} {'cube':>7s}" + "".join(
+        f"   {label + ' lift mm':>19s} {'creep':>6s} {'ok':>3s}" for label, _ in columns))
     names = [c.name for c in new.cubes.cubes]
-    counts, firm = [0, 0], [0, 0]
+    counts, firm = [0] * len(columns), [0] * len(columns)
     for seed in range(args.seeds):
-        outcomes = [seeded_grasp(text, seed) for text in (OLD, NEW)]
+        outcomes = [seeded_grasp(text, seed) for _, text in columns]
         cells = []
         for i, o in enumerate(outcomes):
             counts[i] += o.success
             firm[i] += o.firm
             ok = "yes" if o.success else "NO"
-            cells.append(f"{1000 * o.lift_m:11.1f} {o.creep_mm:6.2f} {ok:>3s}")
-        print(f"{seed:4d} {names[seed % len(names)]:>7s}   {cells[0]}   {cells[1]}")
-    print(f"grasp success: old {counts[0]}/{args.seeds}, new {counts[1]}/{args.seeds}; firm "
-          f"(lift >= 9.5 cm, creep < 0.5 mm): old {firm[0]}/{args.seeds}, "
-          f"new {firm[1]}/{args.seeds}")
+            cells.append(f"   {1000 * o.lift_m:19.1f} {o.creep_mm:6.2f} {ok:>3s}")
+        print(f"{seed:4d} {names[seed % len(names)]:>7s}" + "".join(cells))
+    print("grasp success: " + ", ".join(
+        f"{label} {n}/{args.seeds}" for (label, _), n in zip(columns, counts, strict=True))
+        + "; firm (lift >= 9.5 cm, creep < 0.5 mm): " + ", ".join(
+        f"{label} {n}/{args.seeds}" for (label, _), n in zip(columns, firm, strict=True)))
 
     print()
     renders = render_times([NEW, new_with(camera={"own_scene_graph": False})])

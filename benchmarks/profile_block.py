@@ -183,7 +183,7 @@ def main() -> None:
     sim_module.Simulator = original
     stats = pstats.Stats(profiler)
     python = AttributePython(stats, systems)
-    steps = int(round(run.summary["sim_time_s"] / scenario.time_step))
+    steps = int(round(run.summary["sim_time_s"] / scenario.physics.plant_time_step))
     step_s, query_s = MeasureDrakeParts(simulators[0], samples[:12])
     cpp = wall - sum(python.values())
     # The same block without the profiler: cProfile's per-call cost inflates the Python

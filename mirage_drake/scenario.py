@@ -135,9 +135,12 @@ class PhysicsConfig:
     # servo, fingers) need sap, similar or lagged; TAMSI ignores their gains.
     discrete_contact_approximation: str = "sap"
     # SAP's near-rigid threshold (Drake's sap_near_rigid_threshold), >= 0: above it SAP softens
-    # stiff contact so that it stays well conditioned; 1.0 (Drake's default) lets a 0.1 kg cube
-    # sink 3 mm into the table under point contact at a 2 ms step, lower values are stiffer.
-    sap_near_rigid_threshold: float = 1.0
+    # stiff contact so that it stays well conditioned, to a time scale proportional to the
+    # threshold times the plant's step. 0.5 at the 4 ms step allows the stiffness that Drake's
+    # default 1.0 allowed at 2 ms (there a 0.1 kg cube sank 3 mm into the table under point
+    # contact; at 4 ms with 1.0 the fingers, driven down, sank 14 mm into the table top, with
+    # 0.5 they stop on it); lower values are stiffer.
+    sap_near_rigid_threshold: float = 0.5
     # Drake's use_sampled_output_ports: true stores the plant's outputs (contact results,
     # poses) after every step, false computes them from the state when asked (about 10%
     # faster here: nothing in the station reads contact results but Meshcat's contact arrows,
@@ -164,6 +167,13 @@ class PhysicsConfig:
     # The parts with hydroelastic properties (cubes compliant, the rest rigid), among pads,
     # housing, table, floor, cubes; used only by hydroelastic_with_fallback.
     hydroelastic: list[str] = field(default_factory=lambda: ["pads", "cubes"])
+    # s, the simulated plant's discrete step: 1 to 5 times the control period `time_step`, so
+    # that every plant step starts on a control tick. The control chain and the servos still
+    # run at `time_step` (500 Hz); the plant applies the servos' latest desired state through
+    # its step (its PD actuators are implicit in SAP) and its measured state holds between
+    # steps, as a 250 Hz sensor's would. 4 ms halves the contact solves of a block (issue 12,
+    # `benchmarks/bench_station.py`); the studies before 2026-12-24 ran at 2 ms.
+    plant_time_step: float = 0.004
 
 
 @dataclass(kw_only=True)
@@ -506,6 +516,10 @@ def ValidateScenario(scenario: Scenario) -> None:
           f"must be one of {CUBE_GEOMETRIES}", phys.cube_geometry)
     check(phys.sap_near_rigid_threshold >= 0, "physics.sap_near_rigid_threshold", "must be >= 0",
           phys.sap_near_rigid_threshold)
+    ratio = phys.plant_time_step / scenario.time_step
+    check(round(ratio) in range(1, 6) and abs(ratio - round(ratio)) < 1e-6,
+          "physics.plant_time_step", f"must be 1 to 5 times time_step = {scenario.time_step} s "
+          "(so that each plant step starts on a control tick)", phys.plant_time_step)
     check(set(phys.hydroelastic) <= set(HYDROELASTIC_PARTS)
           and len(set(phys.hydroelastic)) == len(phys.hydroelastic), "physics.hydroelastic",
           f"must list distinct parts among {HYDROELASTIC_PARTS}", phys.hydroelastic)

@@ -20,7 +20,8 @@ from mirage_drake.station import MakeStation
 # The configuration before issue 12 (as in benchmarks/bench_station.py).
 OLD = ("physics: {contact_model: hydroelastic_with_fallback, collision_filter: none, "
        "pad_geometry: box, cube_geometry: box, sampled_output_ports: true, "
-       "hydroelastic: [pads, housing, table, floor, cubes]}\n"
+       "hydroelastic: [pads, housing, table, floor, cubes], plant_time_step: 0.002, "
+       "sap_near_rigid_threshold: 1.0}\n"
        "gripper: {command_period: 0.002}\ncamera: {own_scene_graph: false}")
 ARM_LINKS = ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link",
              "wrist_3_link")
@@ -88,11 +89,54 @@ def test_old_configuration_is_still_expressible():
     inspector = station.GetSubsystemByName("scene_graph").model_inspector()
     assert plant.get_contact_model().name == "kHydroelasticWithFallback"
     assert plant.get_discrete_contact_approximation().name == "kSap"
+    assert plant.time_step() == 0.002
     cube = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("cube_red"))
     assert len(cube) == 1 and inspector.GetProximityProperties(cube[0]).HasGroup("hydroelastic")
     assert len(plant.GetCollisionGeometriesForBody(plant.GetBodyByName("right_finger"))) == 1
     assert not station.HasSubsystemNamed("camera_scene_graph")
     assert len(_candidate_pairs(station)) == 133  # Every pair Drake does not filter itself.
+
+
+def test_the_plant_steps_every_4_ms_under_the_500_hz_servo():
+    """The plant advances every second control tick; the arm's servo still every tick, and a
+    command it sends between two plant steps reaches the plant at the next one."""
+    scenario = LoadScenario()
+    assert (scenario.time_step, scenario.physics.plant_time_step) == (0.002, 0.004)
+    builder = DiagramBuilder()
+    station = builder.AddNamedSystem("station", MakeStation(scenario))
+    plant = station.GetSubsystemByName("plant")
+    assert plant.time_step() == 0.004
+    q0 = np.asarray(scenario.arm.initial_positions)
+    # From t = 0.101 s (between ticks) the shoulder is commanded 0.2 rad away.
+    turn = np.array([0.2, 0, 0, 0, 0, 0])
+    command = builder.AddNamedSystem("command", TrajectorySource(
+        PiecewisePolynomial.ZeroOrderHold([0.0, 0.101, 1.0],
+                                          np.stack([q0, q0 + turn, q0 + turn]).T)))
+    builder.Connect(command.get_output_port(), station.GetInputPort("ur5e.position"))
+    builder.Connect(builder.AddSystem(TrajectorySource(PiecewisePolynomial(
+        np.array([[scenario.gripper.initial_opening]])))).get_output_port(),
+        station.GetInputPort("gripper.command"))
+    diagram = builder.Build()
+    simulator = Simulator(diagram)
+    context = simulator.get_mutable_context()
+    servo = station.GetSubsystemByName("ur5e_servo")
+    servo_context = servo.GetMyContextFromRoot(context)
+    measured = station.GetOutputPort("ur5e.position_measured")
+    station_context = station.GetMyContextFromRoot(context)
+    changes, servo_moves, last, last_servo = [], [], None, None
+    for tick in range(1, 76):  # 0.15 s in 2 ms ticks.
+        simulator.AdvanceTo(tick * 0.002)
+        q = measured.Eval(station_context).copy()
+        q_servo = servo_context.get_discrete_state(0).get_value().copy()
+        if last is not None and not np.array_equal(q, last):
+            changes.append(tick)
+        if last_servo is not None and not np.array_equal(q_servo, last_servo):
+            servo_moves.append(tick)
+        last, last_servo = q, q_servo
+    # The measured state changes every second tick only (every 4 ms step), the servo's on both.
+    assert len({tick % 2 for tick in changes}) == 1 and len(changes) >= 30
+    assert {tick % 2 for tick in servo_moves} == {0, 1}
+    assert last[0] - q0[0] > 0.02  # The command reached the plant and the shoulder turned.
 
 
 def test_new_default_grips_with_a_hydroelastic_patch_and_rests_cubes_on_corner_points():
@@ -315,6 +359,9 @@ def test_the_arm_cannot_pass_through_the_table(dq, what):
     ("physics: {sap_near_rigid_threshold: -0.5}", "physics.sap_near_rigid_threshold"),
     ("physics: {sampled_output_ports: 1}", "physics.sampled_output_ports"),
     ("physics: {bogus: 1}", "physics.bogus"),
+    ("physics: {plant_time_step: 0.003}", "physics.plant_time_step"),
+    ("physics: {plant_time_step: 0.012}", "physics.plant_time_step"),
+    ("time_step: 0.004\nphysics: {plant_time_step: 0.002}", "physics.plant_time_step"),
     ("gripper: {command_period: 0.001}", "gripper.command_period"),
     ("camera: {own_scene_graph: yes please}", "camera.own_scene_graph"),
 ])

@@ -7,6 +7,8 @@ physics:                    # see PhysicsConfig and the README's "Models"
   contact_model: hydroelastic_with_fallback   # a pressure patch where pads grip cubes
   hydroelastic: [pads, cubes]                 # ... and one point for every other pair
   discrete_contact_approximation: sap
+  plant_time_step: 0.004    # s, two control ticks (the chain and the servos run at 500 Hz)
+  sap_near_rigid_threshold: 0.5   # the stiffness Drake's 1.0 allows at a 2 ms step
   collision_filter: task    # no arm self-collision; shoulder and upper arm touch nothing
   pad_geometry: box         # one box per pad: its whole face grips
   cube_geometry: corners    # a 1 mm sphere in each corner meets the table and the floor

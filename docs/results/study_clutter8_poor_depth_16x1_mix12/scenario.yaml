@@ -16,3 +16,7 @@ hardware:
   perception: {marker_ids: [0, 1, 2, 3, 4, 5, 6, 7]}
 teleop:
   mmipn: {checkpoint: clutter_mix_12x125, snap_radius: 0.0}
+# Made before the plant's step was split from the control period (2026-12-24): its plant
+# stepped at the 2 ms control period with SAP's near-rigid threshold at 1.0, as this line
+# keeps it.
+physics: {plant_time_step: 0.002, sap_near_rigid_threshold: 1.0}
