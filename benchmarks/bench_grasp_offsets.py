@@ -9,23 +9,26 @@ cube, its placement and yaw from the seed, the gripper's yaw fixed) are run, and
 that held are counted.
 
 Run: python benchmarks/bench_grasp_offsets.py [--seeds 8] [--offsets 0 10 20 25 30 34]
+                                             [--only old new new_2ms ...]
 """
 
 from __future__ import annotations
 
 import argparse
 
-from bench_station import NEW, OLD, new_with, seeded_grasp
+from bench_station import NEW, NEW_2MS, OLD, new_with, seeded_grasp
 
-CONFIGURATIONS = [
-    ("old: every part hydroelastic, box pads", OLD),
-    ("new (default): hydroelastic pads and cubes", NEW),
-    ("  new, point contact, sphere pads (last default)",
-     new_with(physics={"contact_model": "point", "pad_geometry": "spheres"})),
-    ("  new, point contact, box pads", new_with(physics={"contact_model": "point"})),
-    ("  new, point contact, full-face sphere grid",
-     new_with(physics={"contact_model": "point", "pad_geometry": "sphere_grid"})),
-]
+# key: (label, scenario text)
+CONFIGURATIONS = {
+    "old": ("old: every part hydroelastic, box pads", OLD),
+    "new": ("new (default): hydroelastic pads and cubes", NEW),
+    "new_2ms": ("  new, plant step 2 ms (before 2026-12-24)", NEW_2MS),
+    "point_spheres": ("  new, point contact, sphere pads",
+                      new_with(physics={"contact_model": "point", "pad_geometry": "spheres"})),
+    "point_box": ("  new, point contact, box pads", new_with(physics={"contact_model": "point"})),
+    "point_grid": ("  new, point contact, full-face sphere grid",
+                   new_with(physics={"contact_model": "point", "pad_geometry": "sphere_grid"})),
+}
 
 
 def main() -> None:
@@ -33,11 +36,13 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=8, help="grasps per offset and configuration")
     parser.add_argument("--offsets", type=float, nargs="+", default=[0, 10, 20, 25, 30, 34],
                         help="offsets across the pads, mm (the pad is 22 mm wide, the cube 50)")
+    parser.add_argument("--only", nargs="+", choices=list(CONFIGURATIONS),
+                        default=list(CONFIGURATIONS), help="which configurations (default: all)")
     args = parser.parse_args()
     print(f"grasp success over {args.seeds} seeded vertical grasps per cell, offset across the "
           "pads (mm); the pads overlap a 50 mm cube while the offset < 25 + 11 = 36 mm")
     print(f"{'configuration':44s}" + "".join(f"{o:>7.0f}" for o in args.offsets))
-    for label, text in CONFIGURATIONS:
+    for label, text in (CONFIGURATIONS[key] for key in args.only):
         cells = []
         for offset in args.offsets:
             held = sum(seeded_grasp(text, seed, offset=(offset / 1000, 0.0)).success

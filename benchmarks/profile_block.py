@@ -14,6 +14,9 @@ study run is) under cProfile and prints a table:
 Profiling slows Python down; the shares, not the seconds, are the result.
 
 Run: python benchmarks/profile_block.py [--condition C] [--operator expert] [--meshcat]
+                                       [--scenario-text YAML]
+(``--scenario-text 'physics: {plant_time_step: 0.002, sap_near_rigid_threshold: 1.0}'``: the
+physics before the plant's step was split from the control period, for a before-and-after.)
 """
 
 from __future__ import annotations
@@ -158,10 +161,15 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--meshcat", action="store_true",
                         help="also run the block drawing into Meshcat and report the extra time")
+    parser.add_argument("--scenario-text", default="",
+                        help="YAML applied over the default scenario in every run")
     args = parser.parse_args()
 
+    def block_scenario():
+        return LoadScenario(data=f"teleop: {{condition: {args.condition}}}\n{args.scenario_text}")
+
     systems = _system_files()
-    scenario = LoadScenario(data=f"teleop: {{condition: {args.condition}}}")
+    scenario = block_scenario()
     samples, simulators = [], []
 
     def on_target(_index):  # Sample the state at each prompt: the block's typical states.
@@ -188,7 +196,7 @@ def main() -> None:
     cpp = wall - sum(python.values())
     # The same block without the profiler: cProfile's per-call cost inflates the Python
     # rows, not the C++ ones, so the Python rows are scaled to the unprofiled wall time.
-    plain = RunTask(LoadScenario(data=f"teleop: {{condition: {args.condition}}}"),
+    plain = RunTask(block_scenario(),
                     operator=args.operator, seed=args.seed,
                     record=str(Path(tempfile.mkdtemp()) / "block.mcap")).summary["wall_time_s"]
     scale = max(plain - cpp, 0.0) / max(sum(python.values()), 1e-9)
@@ -215,9 +223,9 @@ def main() -> None:
     if args.meshcat:
         from pydrake.geometry import Meshcat
 
-        headless = RunTask(LoadScenario(data=f"teleop: {{condition: {args.condition}}}"),
+        headless = RunTask(block_scenario(),
                            operator=args.operator, seed=args.seed).summary["wall_time_s"]
-        drawn = RunTask(LoadScenario(data=f"teleop: {{condition: {args.condition}}}"),
+        drawn = RunTask(block_scenario(),
                         operator=args.operator, seed=args.seed,
                         meshcat=Meshcat()).summary["wall_time_s"]
         print(f"without the profiler: headless {headless:.1f} s, with Meshcat (no browser) "

@@ -2,7 +2,9 @@
 
 ``MakeStation(scenario)`` builds the simulated station: a MultibodyPlant with the UR5e, the
 Robotiq 2F-85, the table and the cubes, a SceneGraph with a VTK renderer for the operator's
-camera, and the servo loops a real controller would run. The hardware station (RTDE,
+camera, and the servo loops a real controller would run (every 2 ms, ``time_step``; the
+plant itself steps every ``physics.plant_time_step``, 4 ms by default, and applies the servos'
+latest targets at each step). The hardware station (RTDE,
 ``MakeStation(scenario, hardware=True)``) exports the same ports (less the camera unless
 ``hardware.camera`` is set; plus ``ur5e.hold``, ``ur5e.status``, ``ur5e.halted``), so nothing
 upstream knows which one it drives. The README's port table lists them all.
@@ -14,7 +16,8 @@ Exported ports:
             the joint limits and rate-limited to 180 deg/s).
         ``gripper.command`` (1, m): opening between the pads, 0 (closed) to 0.085.
     outputs:
-        ``ur5e.position_measured`` (6, rad), ``ur5e.velocity_estimated`` (6, rad/s).
+        ``ur5e.position_measured`` (6, rad), ``ur5e.velocity_estimated`` (6, rad/s): the
+            plant's state, new at each plant step.
         ``gripper.position_measured`` (1, m): the opening between the pads.
         ``camera.rgb_image`` (ImageRgb8U, 160x160 by default): the operator's perspective view
             from beside the table; rendered only when evaluated.

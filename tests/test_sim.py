@@ -142,3 +142,22 @@ def test_mmipn_samples_rebuilt_from_a_recording_match_the_live_capture(tmp_path)
                                    live["gaze"][:, [0, 1, 2, 6, 7, 8]], atol=1e-2)
         difference = np.abs(log["image"].astype(int) - live["image"].astype(int)).mean()
         assert difference < 3.0  # The robot holds still while the gripper opens.
+
+
+def test_attempt_offsets_reads_a_study_folders_recordings(recorded_run, tmp_path):
+    """scripts/attempt_offsets.py finds each attempt of a run in its recording (one row per
+    outcome, the attempts adding up to the run's), and names what is missing without runs/."""
+    path, summary = recorded_run
+    script = os.path.join(os.path.dirname(__file__), "..", "scripts", "attempt_offsets.py")
+    (tmp_path / "runs").mkdir()
+    (tmp_path / "runs" / "p01_1_baseline.mcap").symlink_to(path)
+    result = subprocess.run([sys.executable, script, str(tmp_path)], capture_output=True,
+                            text=True, check=True)
+    rows = [line.split() for line in result.stdout.splitlines()[2:]]
+    assert sum(int(row[1]) for row in rows) == summary["attempts"]
+    success = next(row for row in rows if row[0] == "success")
+    assert int(success[1]) == summary["successes"]
+    assert all(0 <= float(value) < 300 for row in rows for value in row[2:5])
+    empty = subprocess.run([sys.executable, script, str(tmp_path / "runs")], capture_output=True,
+                           text=True)
+    assert empty.returncode != 0 and "has no recordings of baseline, va" in empty.stderr

@@ -3,12 +3,13 @@ time_step: 0.002
 physics:
   contact_model: hydroelastic_with_fallback
   discrete_contact_approximation: sap
-  sap_near_rigid_threshold: 1.0
+  sap_near_rigid_threshold: 0.5
   sampled_output_ports: false
   collision_filter: task
   pad_geometry: box
   cube_geometry: corners
   hydroelastic: [pads, cubes]
+  plant_time_step: 0.004
 arm:
   initial_positions: [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
   kp: [4000.0, 4000.0, 4000.0, 1000.0, 1000.0, 1000.0]
