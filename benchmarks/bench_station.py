@@ -329,7 +329,7 @@ def main() -> None:
           "success: >= 5 cm up and between the pads")
     columns = (("old", OLD), ("new, plant 2 ms", NEW_2MS), ("new", NEW))
     print(f"{'seed':>4s} {'cube':>7s}" + "".join(
-        f"   {label + ' lift mm':>19s} {'creep':>6s} {'ok':>3s}" for label, _ in columns))
+        f"   {label + ' lift mm':>23s} {'creep':>6s} {'ok':>3s}" for label, _ in columns))
     names = [c.name for c in new.cubes.cubes]
     counts, firm = [0] * len(columns), [0] * len(columns)
     for seed in range(args.seeds):
@@ -339,7 +339,7 @@ def main() -> None:
             counts[i] += o.success
             firm[i] += o.firm
             ok = "yes" if o.success else "NO"
-            cells.append(f"   {1000 * o.lift_m:19.1f} {o.creep_mm:6.2f} {ok:>3s}")
+            cells.append(f"   {1000 * o.lift_m:23.1f} {o.creep_mm:6.2f} {ok:>3s}")
         print(f"{seed:4d} {names[seed % len(names)]:>7s}" + "".join(cells))
     print("grasp success: " + ", ".join(
         f"{label} {n}/{args.seeds}" for (label, _), n in zip(columns, counts, strict=True))

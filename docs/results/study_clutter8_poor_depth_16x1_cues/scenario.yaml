@@ -1,5 +1,6 @@
 # This study's scenario (issue 13, item 5): the packaged clutter8 (eight cubes 6 cm apart), the
-# clutter_mix_12x125 checkpoint (a mix of populations, 12 x 125 decisions), the paper's method (snap_radius 0: the grasp goes to the estimate).
+# clutter_cues checkpoint (a mix of populations, 12 x 125 decisions, with object cues), the
+# paper's method (snap_radius 0: the grasp goes to the estimate).
 cubes:
   cubes:
     - {name: red,    rgba: [0.85, 0.10, 0.10, 1.0]}
