@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from mirage_drake.grasp_demo import GraspDemo
 from mirage_drake.scenario import CONDITIONS, LoadScenario
 from mirage_drake.sim import RunTask
 
@@ -35,6 +36,8 @@ def main() -> None:
                         help="leave out the runs with the plant stepping at 2 ms")
     args = parser.parse_args()
     physics = [("", "")] if args.no_compare else [("", ""), (", 2 ms", PLANT_AT_CONTROL_PERIOD)]
+    # Warm-up, not timed: the first station of a process parses and caches the models.
+    GraspDemo(LoadScenario(), hold_seconds=0.5).Run()
     rows = []
     for condition in args.conditions:
         for suffix, extra in physics:
