@@ -517,7 +517,7 @@ def ValidateScenario(scenario: Scenario) -> None:
     check(phys.sap_near_rigid_threshold >= 0, "physics.sap_near_rigid_threshold", "must be >= 0",
           phys.sap_near_rigid_threshold)
     ratio = phys.plant_time_step / scenario.time_step
-    check(round(ratio) in range(1, 6) and abs(ratio - round(ratio)) < 1e-6,
+    check(math.isfinite(ratio) and round(ratio) in range(1, 6) and abs(ratio - round(ratio)) < 1e-6,
           "physics.plant_time_step", f"must be 1 to 5 times time_step = {scenario.time_step} s "
           "(so that each plant step starts on a control tick)", phys.plant_time_step)
     check(set(phys.hydroelastic) <= set(HYDROELASTIC_PARTS)

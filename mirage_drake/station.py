@@ -97,7 +97,7 @@ def MakeStation(scenario: Scenario, meshcat: Meshcat | None = None, *,
     physics = scenario.physics
     plant, scene_graph = AddMultibodyPlant(
         MultibodyPlantConfig(
-            time_step=scenario.physics.plant_time_step,
+            time_step=physics.plant_time_step,
             discrete_contact_approximation=physics.discrete_contact_approximation,
             contact_model=physics.contact_model,
             sap_near_rigid_threshold=physics.sap_near_rigid_threshold,

@@ -361,6 +361,8 @@ def test_the_arm_cannot_pass_through_the_table(dq, what):
     ("physics: {bogus: 1}", "physics.bogus"),
     ("physics: {plant_time_step: 0.003}", "physics.plant_time_step"),
     ("physics: {plant_time_step: 0.012}", "physics.plant_time_step"),
+    ("physics: {plant_time_step: .nan}", "physics.plant_time_step"),
+    ("physics: {plant_time_step: .inf}", "physics.plant_time_step"),
     ("time_step: 0.004\nphysics: {plant_time_step: 0.002}", "physics.plant_time_step"),
     ("gripper: {command_period: 0.001}", "gripper.command_period"),
     ("camera: {own_scene_graph: yes please}", "camera.own_scene_graph"),
