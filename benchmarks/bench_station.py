@@ -45,12 +45,16 @@ from mirage_drake.station import MakeStation
 HOLD_SECONDS = 10.0 - sum(GraspDemo.SEGMENT_SECONDS)  # So the whole run is 10 s simulated.
 WINDOW = 0.05  # s of simulated time each run advances in its turn.
 
+# The plant stepping at the 2 ms control period, as it did until 2026-12-24 (with the SAP
+# near-rigid threshold that keeps its contact stiffness there).
+PLANT_AT_CONTROL_PERIOD = {"plant_time_step": 0.002, "sap_near_rigid_threshold": 1.0}
+
 # The configuration before issue 12, in today's scenario fields.
 OLD_SETTINGS = {
     "physics": {"contact_model": "hydroelastic_with_fallback", "collision_filter": "none",
                 "pad_geometry": "box", "cube_geometry": "box", "sampled_output_ports": True,
                 "hydroelastic": ["pads", "housing", "table", "floor", "cubes"],
-                "plant_time_step": 0.002, "sap_near_rigid_threshold": 1.0},
+                **PLANT_AT_CONTROL_PERIOD},
     "gripper": {"command_period": 0.002},
     "camera": {"own_scene_graph": False},
 }
@@ -68,7 +72,7 @@ OLD = scenario_text(OLD_SETTINGS)
 NEW = ""  # The defaults.
 # The default before the plant's step was split from the control period (2026-12-24): what the
 # studies committed before then ran.
-NEW_2MS = scenario_text({}, physics={"plant_time_step": 0.002, "sap_near_rigid_threshold": 1.0})
+NEW_2MS = scenario_text({}, physics=PLANT_AT_CONTROL_PERIOD)
 
 
 def new_with(**changes: dict) -> str:

@@ -17,12 +17,11 @@ from __future__ import annotations
 import argparse
 import time
 
+from bench_station import NEW_2MS  # The plant at the 2 ms control period, as before issue 12.
+
 from mirage_drake.grasp_demo import GraspDemo
 from mirage_drake.scenario import CONDITIONS, LoadScenario
 from mirage_drake.sim import RunTask
-
-# The physics before the plant's step was split from the control period (issue 12).
-PLANT_AT_CONTROL_PERIOD = "physics: {plant_time_step: 0.002, sap_near_rigid_threshold: 1.0}"
 
 
 def main() -> None:
@@ -35,7 +34,7 @@ def main() -> None:
     parser.add_argument("--no-compare", action="store_true",
                         help="leave out the runs with the plant stepping at 2 ms")
     args = parser.parse_args()
-    physics = [("", "")] if args.no_compare else [("", ""), (", 2 ms", PLANT_AT_CONTROL_PERIOD)]
+    physics = [("", "")] if args.no_compare else [("", ""), (", 2 ms", NEW_2MS)]
     # Warm-up, not timed: the first station of a process parses and caches the models.
     GraspDemo(LoadScenario(), hold_seconds=0.5).Run()
     rows = []
