@@ -99,7 +99,7 @@ def test_keyboard_in_a_real_browser_drives_the_robot():
             while meshcat.GetNumActiveConnections() < 1 and time.time() < deadline:
                 time.sleep(0.1)
             # The buttons (and their key handlers) exist once the control panel shows them.
-            page.get_by_text(source.button_names[0]).wait_for(timeout=60000)
+            page.get_by_text(source.button_names[0]).wait_for()  # The page's PAGE_TIMEOUT_MS.
             page.mouse.click(400, 300)
             for _ in range(10):
                 page.keyboard.press("KeyW")
