@@ -9,6 +9,9 @@ Prints p50 and p99 (microseconds), all in one process on the same poses:
   - our closed-form IK alone (`closest_ik_solution`), against `ur-analytic-ik` (C++, the
     independent implementation) and Drake's numerical `InverseKinematics` (SNOPT/IPOPT, warm
     started) on the same poses;
+  - the framework's floor: seven Python Systems of the chain's shape (an abstract input, a
+    periodic unrestricted update, a cache entry and a feedthrough output) that compute
+    nothing, advanced the same way: what the tick costs before any System does its work;
   - the budget: the 2000 us control period.
 
 Run: python benchmarks/bench_control.py
@@ -20,12 +23,13 @@ import time
 
 import numpy as np
 import ur_analytic_ik
+from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.solvers import Solve
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
 from mirage_drake.kinematics import (
@@ -121,9 +125,49 @@ def control_chain_ticks() -> tuple[list[float], list[float]]:
 
 
 def _value(x):
-    from pydrake.common.value import AbstractValue
-
     return AbstractValue.Make(x)
+
+
+class _EmptyStage(LeafSystem):
+    """A System shaped like the chain's (input, periodic unrestricted update, cache entry for
+    the next state, feedthrough output) that does no work: the framework's share of a tick."""
+
+    def __init__(self):
+        super().__init__()
+        self._input = self.DeclareAbstractInputPort("X_in", _value(RigidTransform()))
+        self._state = self.DeclareDiscreteState(8)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(DT, 0.0, self._Update)
+        self._next = self.DeclareCacheEntry("next", ValueProducer(
+            allocate=lambda: _value(RigidTransform()),
+            calc=lambda c, value: value.set_value(self._input.Eval(c))),
+            {self.all_input_ports_ticket(), self.xd_ticket()})
+        self.DeclareAbstractOutputPort("X_out", lambda: _value(RigidTransform()),
+                                       lambda c, o: o.set_value(self._next.Eval(c)),
+                                       prerequisites_of_calc={self._next.ticket()})
+
+    def _Update(self, context, state) -> None:
+        self._next.Eval(context)
+        state.get_mutable_discrete_state(self._state).SetFromVector(np.zeros(8))
+
+
+def framework_floor_ticks(stages: int = 7) -> list[float]:
+    """Wall time of each tick of ``stages`` empty Systems in a chain (the chain has six plus
+    its operator source)."""
+    builder = DiagramBuilder()
+    previous = builder.AddSystem(ConstantValueSource(_value(RigidTransform()))).get_output_port()
+    for _ in range(stages):
+        stage = builder.AddSystem(_EmptyStage())
+        builder.Connect(previous, stage.get_input_port())
+        previous = stage.get_output_port()
+    simulator = Simulator(builder.Build())
+    simulator.Initialize()
+    context = simulator.get_context()
+    ticks = []
+    for _ in range(TICKS):
+        start = time.perf_counter()
+        simulator.AdvanceTo(context.get_time() + DT)
+        ticks.append(time.perf_counter() - start)
+    return ticks
 
 
 def ik_poses(n=1000, seed=0):
@@ -179,6 +223,7 @@ def main() -> None:
     pairs = ik_poses()
     chain_wall, chain_cpu = control_chain_ticks()
     chain, chain_cpu = percentiles(chain_wall), percentiles(chain_cpu)
+    floor = percentiles(framework_floor_ticks())
     limited = ClosestIkSolver(UR5E_POSITION_LOWER, UR5E_POSITION_UPPER)
     ours, ours_limited, theirs = (percentiles(times) for times in time_interleaved(
         [closest_ik_solution, limited.Solve,
@@ -190,6 +235,7 @@ def main() -> None:
     rows = [
         ("one control tick: mapping, VA, modes, guard, IK, limiter", chain),
         ("  the same ticks, CPU time of this thread", chain_cpu),
+        ("  floor: 7 empty Systems of the same shape (framework)", floor),
         ("IK alone: mirage_drake closest_ik_solution (Python)", ours),
         ("  with the UR5e's joint limits, as UrAnalyticIK runs it", ours_limited),
         ("compared: ur-analytic-ik inverse_kinematics_closest (C++)", theirs),
