@@ -43,6 +43,9 @@ def FullStudyHours(wall_s: float, workers: int, out: Path, blocks: int) -> tuple
     besides, spread over the runs, is the per-run start-up."""
     simulated = [json.loads(path.read_text())["wall_time_s"]
                  for path in sorted((out / "runs").glob("*.json"))]
+    if not simulated:
+        raise SystemExit(f"No run records (runs/*.json) in {out}: the study ran nothing to "
+                         "time; see its errors above.")
     per_block = sum(simulated) / (len(simulated) * blocks)
     startup = max(0.0, (wall_s * workers - sum(simulated)) / len(simulated))
     full = FULL_STUDY_RUNS * (startup + FULL_STUDY_BLOCKS_PER_RUN * per_block) / workers
