@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 
 from mirage_drake.errors import MirageError
-from mirage_drake.interrupts import IgnoreFurtherInterrupts
+from mirage_drake.interrupts import InstallCtrlC
 from mirage_drake.scenario import CONDITIONS
 
 
@@ -158,8 +158,8 @@ def _run_in_real_time(simulator, duration, status=None, realtime_priority: int =
                 simulator.AdvanceTo(min(end, context.get_time() + 0.05))
                 if status is not None:
                     status.Update(context)
-    except KeyboardInterrupt:
-        IgnoreFurtherInterrupts()
+    except KeyboardInterrupt:  # The first Ctrl-C ends the loop; a second exits at once.
+        pass
     finally:
         if status is not None:
             status.Finish()
@@ -373,7 +373,7 @@ def _cmd_sim(args) -> int:
             while True:
                 time.sleep(0.5)
         except KeyboardInterrupt:
-            IgnoreFurtherInterrupts()
+            pass
     return 0
 
 
@@ -461,7 +461,6 @@ def _cmd_study(args) -> int:
                          blocks=args.blocks, seed=args.seed, operator=args.operator,
                          reuse_runs_from=args.reuse_runs_from, **_execution(args))
     except KeyboardInterrupt:
-        IgnoreFurtherInterrupts()
         print(f"\nmirage study: interrupted; the finished runs are kept in {args.out / 'runs'}: "
               "the same command resumes the study.", file=sys.stderr)
         return 130
@@ -720,6 +719,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
+    if argv is None:  # Run as the program (not called by a test or a script with its argv).
+        InstallCtrlC()  # Once: stop at the next safe point; twice: exit at once.
     args = build_parser().parse_args(argv)
     try:
         return args.run(args)
@@ -727,7 +728,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"mirage: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:  # Ctrl-C: the command stopped where it was, no traceback.
-        IgnoreFurtherInterrupts()
         print("mirage: interrupted", file=sys.stderr)
         return 130
 

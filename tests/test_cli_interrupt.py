@@ -1,8 +1,13 @@
-"""Repeated Ctrl-C ends each long-running command cleanly: status 0 or 130, no traceback.
+"""Ctrl-C ends each long-running command cleanly: once, at its next safe point (status 0 or
+130, what it kept said); twice, at once (status 130). Never a traceback.
 
 Each command runs in a process group of its own; the test waits for the text that says it is
-running, then sends SIGINT to the group twice in quick succession, as a terminal does when a user
-presses Ctrl-C and again while it stops (workers of a pool get it too).
+running, then sends SIGINT to the group, as a terminal does when a user presses Ctrl-C (twice:
+50 ms apart, a user pressing again while it stops). Workers of a pool get it too.
+
+The limits are what a clean stop meets with a wide margin on a loaded machine (a few seconds
+of work). A command still running past its limit is asked where its threads are (SIGUSR1,
+``faulthandler``) and the answer is in the failure's message.
 """
 
 import os
@@ -15,50 +20,180 @@ import time
 import pytest
 
 RUNNING_LINE_TIMEOUT_S = 240  # Starting Drake on a loaded machine takes long.
+STOP_AFTER_ONE_PRESS_S = 45  # The clean stop: a few seconds of work, on a loaded machine.
+STOP_AFTER_TWO_PRESSES_S = 15  # Exiting at once: the interpreter's own exit.
 
 
-def _interrupt_twice(arguments, running_text):
-    process = subprocess.Popen([sys.executable, "-m", "mirage_drake", *arguments],
-                               stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                               start_new_session=True)
-    lines, running = [], threading.Event()
+class Command:
+    """``mirage ARGUMENTS`` in a process group of its own, its output collected as it comes."""
 
-    def read():  # In chunks: a progress bar ends its updates with \r, not a new line.
-        while chunk := process.stdout.read1(4096):
-            lines.append(chunk.decode(errors="replace"))
-            if running_text in "".join(lines):
-                running.set()
+    def __init__(self, arguments):
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "mirage_drake", *arguments], stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+        self.chunks = []
+        self.reader = threading.Thread(target=self._read, daemon=True)
+        self.reader.start()
 
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
+    def _read(self):  # In chunks: a progress bar ends its updates with \r, not a new line.
+        while chunk := self.process.stdout.read1(4096):
+            self.chunks.append(chunk.decode(errors="replace"))
+
+    @property
+    def output(self) -> str:
+        return "".join(self.chunks)
+
+    def wait_for_text(self, text, timeout_s=RUNNING_LINE_TIMEOUT_S):
+        assert wait_for(lambda: text in self.output or self.process.poll() is not None,
+                        timeout_s), self.output
+        assert text in self.output, self.output
+
+    def interrupt(self, presses: int):
+        for press in range(presses):
+            if press:
+                time.sleep(0.05)
+            os.killpg(self.process.pid, signal.SIGINT)
+
+    def wait(self, timeout_s) -> int:
+        """The exit status; a process still running after ``timeout_s`` fails the test with
+        where its threads wait."""
+        try:
+            return self.process.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            os.kill(self.process.pid, signal.SIGUSR1)  # faulthandler: every thread's stack.
+            time.sleep(2)
+            pytest.fail(f"still running {timeout_s} s after Ctrl-C:\n{self.output[-12000:]}")
+
+    def close(self):
+        if self.process.poll() is None:
+            os.killpg(self.process.pid, signal.SIGKILL)
+            self.process.wait()
+        self.reader.join(timeout=10)
+
+
+def _interrupt(arguments, running_text, presses) -> tuple[int, str]:
+    command = Command(arguments)
     try:
-        assert running.wait(RUNNING_LINE_TIMEOUT_S), "".join(lines)
-        os.killpg(process.pid, signal.SIGINT)
-        time.sleep(0.05)
-        os.killpg(process.pid, signal.SIGINT)
-        returncode = process.wait(timeout=120)
+        command.wait_for_text(running_text)
+        command.interrupt(presses)
+        returncode = command.wait(STOP_AFTER_ONE_PRESS_S if presses == 1
+                                  else STOP_AFTER_TWO_PRESSES_S)
     finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-    reader.join(timeout=10)
-    output = "".join(lines)
-    assert returncode in (0, 130), output
+        command.close()
+    output = command.output
     assert "Traceback" not in output, output
+    if presses == 1:
+        assert returncode in (0, 130), output
+    else:  # At once: 130, or the default SIGINT death if the interpreter was already
+        # finishing (it restores the default handler last; a shell shows both as 130); or
+        # the first press's clean stop had ended before the second came.
+        assert (returncode in (130, -signal.SIGINT)
+                or returncode in (0, 130) and "exiting now" not in output), output
+    return returncode, output
 
 
-@pytest.mark.parametrize("arguments, running_text", [
+COMMANDS = [
     (["view"], "Meshcat:"),
     (["teleop", "--duration", "600"], "Meshcat:"),
     (["sim", "--blocks", "3"], "trial 1"),
     (["study", "--participants", "3", "--blocks", "1", "--workers", "2", "--out", "{tmp}"],
      "study runs"),
-], ids=["view", "teleop", "sim", "study"])
-def test_repeated_ctrl_c_stops_a_command_cleanly(arguments, running_text, tmp_path):
-    _interrupt_twice([a.format(tmp=tmp_path) for a in arguments], running_text)
+]
 
 
-def test_repeated_ctrl_c_stops_the_emulator_cleanly(loopback_host):
-    _interrupt_twice(["emulate-ur", "--host", loopback_host], "Ctrl-C to stop")
+@pytest.mark.parametrize("presses", [1, 2], ids=["once", "twice"])
+@pytest.mark.parametrize("arguments, running_text", COMMANDS,
+                         ids=["view", "teleop", "sim", "study"])
+def test_ctrl_c_stops_a_command_cleanly(arguments, running_text, presses, tmp_path):
+    returncode, output = _interrupt([a.format(tmp=tmp_path) for a in arguments], running_text,
+                                    presses)
+    if arguments[0] == "study" and presses == 1:  # Says what it kept and how to go on.
+        assert returncode == 130 and "the finished runs are kept" in output, output
+
+
+@pytest.mark.parametrize("presses", [1, 2], ids=["once", "twice"])
+def test_ctrl_c_stops_the_emulator_cleanly(loopback_host, presses):
+    _interrupt(["emulate-ur", "--host", loopback_host], "Ctrl-C to stop", presses)
+
+
+def test_ctrl_c_while_a_study_starts_its_workers(tmp_path):
+    """A Ctrl-C in the first moments of a study, while its workers are still importing
+    Python: it reaches the parent alone (the workers start with SIGINT ignored), which says
+    the finished runs are kept and exits 130; no worker prints a traceback."""
+    command = Command(["study", "--participants", "1", "--blocks", "1", "--workers", "2",
+                       "--out", str(tmp_path / "study")])
+    try:
+        command.wait_for_text("mirage study:")  # Printed just before the pool starts.
+        workers: set[int] = set()
+
+        def two_workers_spawned() -> bool:
+            workers.update(_pool_workers(command.process.pid))
+            return len(workers) >= 2 or command.process.poll() is not None
+
+        assert wait_for(two_workers_spawned, RUNNING_LINE_TIMEOUT_S) and len(workers) == 2
+        command.interrupt(1)  # The workers are seconds from their first instruction of a run.
+        returncode = command.wait(STOP_AFTER_ONE_PRESS_S)
+    finally:
+        command.close()
+    assert returncode == 130, command.output
+    assert "the finished runs are kept" in command.output, command.output
+    assert "Traceback" not in command.output and "BrokenProcessPool" not in command.output
+    assert wait_for(lambda: not any(_alive(pid) for pid in workers), 60), "workers outlived it"
+
+
+@pytest.fixture
+def ur5e(loopback_host):
+    """An emulated UR5e on the standard ports of a loopback address of its own (no gripper),
+    in a process of its own, to be asked afterwards what it saw."""
+    from mirage_drake.hardware.ur_emulator import UrEmulatorProcess
+    from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS
+
+    emulator = UrEmulatorProcess(host=loopback_host, initial_q=UR5E_HOME_POSITIONS,
+                                 protective_stop_unlock_delay=0.0, gripper_port=None,
+                                 rs485_port=None).start()
+    try:
+        yield emulator
+    finally:
+        emulator.stop()
+
+
+def test_two_ctrl_c_on_hardware_stop_the_arm_before_the_exit(ur5e, tmp_path):
+    """mirage hardware against the UR emulator: the second Ctrl-C exits at once, but only
+    after the controller was told to stop its program (the dashboard's stop, on a connection
+    of its own, whatever the main thread is doing)."""
+    command, returncode = _hardware_interrupted(ur5e, tmp_path, presses=2)
+    assert returncode in (130, -signal.SIGINT), command.output
+    assert "stop" in [line.lower() for line in ur5e.get("dashboard_commands")], ur5e.events
+    assert "the arm's program stopped" in command.output, command.output
+    assert ur5e.get("program_running") is False
+
+
+def test_one_ctrl_c_on_hardware_stops_the_arm_and_its_program(ur5e, tmp_path):
+    """One Ctrl-C: the session's own stop (servoStop, then stopScript) before it exits 0,
+    not the RTDE watchdog noticing that the stream ended."""
+    command, returncode = _hardware_interrupted(ur5e, tmp_path, presses=1)
+    assert returncode == 0, command.output
+    stops = [e for e in ur5e.events if e.startswith("program stopped")]
+    assert stops == ["program stopped by stopScript"], (ur5e.events, command.output)
+
+
+def _hardware_interrupted(ur5e, tmp_path, presses):
+    """``mirage hardware`` streaming to ``ur5e``, then ``presses`` Ctrl-C: the command and
+    its exit status."""
+    # A watchdog that a loaded machine cannot trip between the last target and the stop.
+    relaxed = tmp_path / "relaxed_watchdog.yaml"
+    relaxed.write_text("hardware: {ur5e: {watchdog_min_frequency: 2.0, max_state_age: 0.5}}\n")
+    command = Command(["hardware", "--robot-ip", ur5e.host, "--no-gripper", "--scenario",
+                       str(relaxed)])
+    try:
+        command.wait_for_text("arm streaming")
+        command.interrupt(presses)
+        returncode = command.wait(STOP_AFTER_ONE_PRESS_S if presses == 1
+                                  else STOP_AFTER_TWO_PRESSES_S)
+    finally:
+        command.close()
+    assert "Traceback" not in command.output, command.output
+    return command, returncode
 
 
 def test_sim_waits_for_a_browser_and_keeps_the_final_scene(tmp_path):
@@ -68,35 +203,20 @@ def test_sim_waits_for_a_browser_and_keeps_the_final_scene(tmp_path):
 
     from websockets.sync.client import connect
 
-    process = subprocess.Popen(
-        [sys.executable, "-m", "mirage_drake", "sim", "--meshcat", "--wait", "--scenario",
-         str(_one_cube_scenario(tmp_path))],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, start_new_session=True)
-    chunks = []
-
-    def text():
-        return "".join(chunks)
-
-    def read():
-        while chunk := process.stdout.read1(4096):
-            chunks.append(chunk.decode(errors="replace"))
-
-    reader = threading.Thread(target=read, daemon=True)
-    reader.start()
+    command = Command(["sim", "--meshcat", "--wait", "--scenario",
+                       str(_one_cube_scenario(tmp_path))])
     try:
-        assert wait_for(lambda: "waiting for a browser" in text()), text()
-        assert "trial 1" not in text()  # Nothing ran before a browser came.
-        url = re.search(r"Meshcat: (http://\S+)", text()).group(1)
+        command.wait_for_text("waiting for a browser")
+        assert "trial 1" not in command.output  # Nothing ran before a browser came.
+        url = re.search(r"Meshcat: (http://\S+)", command.output).group(1)
         with connect(url.replace("http://", "ws://"), open_timeout=60):
-            assert wait_for(lambda: "stays in Meshcat" in text()), text()
-        assert "trial 1" in text() and process.poll() is None  # Still there, holding the scene.
-        os.killpg(process.pid, signal.SIGINT)
-        assert process.wait(timeout=120) == 0, text()
+            command.wait_for_text("stays in Meshcat")
+        assert "trial 1" in command.output and command.process.poll() is None  # Still there.
+        command.interrupt(1)
+        assert command.wait(STOP_AFTER_ONE_PRESS_S) == 0, command.output
     finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-    reader.join(timeout=10)
-    assert "Traceback" not in text()
+        command.close()
+    assert "Traceback" not in command.output
 
 
 def wait_for(condition, timeout_s=RUNNING_LINE_TIMEOUT_S):
@@ -138,6 +258,12 @@ def _cmdline(pid: int) -> bytes:
         return b""
 
 
+def _pool_workers(pid: int) -> set[int]:
+    """The process pool workers of ``pid`` (not multiprocessing's resource tracker)."""
+    return {child for child in _children(pid) if b"spawn_main" in _cmdline(child)
+            and b"resource_tracker" not in _cmdline(child)}
+
+
 def _alive(pid: int) -> bool:
     try:
         with open(f"/proc/{pid}/stat") as stat:
@@ -157,9 +283,7 @@ def test_a_killed_study_leaves_no_workers_behind(tmp_path):
     try:
         deadline = time.monotonic() + RUNNING_LINE_TIMEOUT_S
         while len(workers) < 2 and time.monotonic() < deadline and process.poll() is None:
-            workers = {pid for pid in _children(process.pid)
-                       if b"spawn_main" in _cmdline(pid) and b"resource_tracker" not in
-                       _cmdline(pid)}
+            workers = _pool_workers(process.pid)
             time.sleep(0.2)
         assert len(workers) == 2, "the study did not start two workers"
         process.kill()

@@ -13,7 +13,7 @@ import sys
 import time
 
 from mirage_drake.hardware.ur_emulator import UrEmulator
-from mirage_drake.interrupts import IgnoreFurtherInterrupts
+from mirage_drake.interrupts import InstallCtrlC
 from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS
 from mirage_drake.realtime import MAX_PRIORITY, RequestRealtimePriority
 
@@ -91,13 +91,13 @@ def run(args: argparse.Namespace) -> int:
     except KeyboardInterrupt:
         print("stopping", flush=True)
     finally:
-        IgnoreFurtherInterrupts()  # The servers close whatever is pressed now.
-        emulator.stop()
+        emulator.stop()  # Within its timeout; a second Ctrl-C exits at once meanwhile.
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     """Standalone entry point: ``python -m mirage_drake.hardware.emulate_cli``."""
+    InstallCtrlC()
     parser = argparse.ArgumentParser(prog="mirage emulate-ur", description=__doc__.split("\n")[0])
     add_arguments(parser)
     return run(parser.parse_args(argv))

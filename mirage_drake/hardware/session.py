@@ -18,7 +18,8 @@ from pydrake.systems.analysis import Simulator
 
 from mirage_drake.errors import HardwareError
 from mirage_drake.hardware.station import MakeHardwareStation
-from mirage_drake.interrupts import IgnoreFurtherInterrupts
+from mirage_drake.hardware.ur_connection import DashboardStop
+from mirage_drake.interrupts import OnImmediateExit
 from mirage_drake.meshcat_status import MakeOperatorStatus
 from mirage_drake.realtime import RealtimePriority
 from mirage_drake.scenario import Scenario
@@ -53,55 +54,62 @@ def RunHardwareSession(scenario: Scenario, meshcat: Meshcat | None,
     try:
         station = MakeHardwareStation(scenario, meshcat)
     except KeyboardInterrupt:  # Whatever was connected has been closed.
-        IgnoreFurtherInterrupts()
         say(f"stopped (Ctrl-C) while connecting to the UR5e at {scenario.hardware.ur5e.robot_ip}:"
             " nothing was commanded")
         return 130
     driver = station.GetSubsystemByName("ur5e_driver")
     driver_context = None
-    try:
-        source = make_source()
-        diagram = MakeTeleopDiagram(scenario, meshcat, source, station=station)
-        simulator = Simulator(diagram)
-        simulator.set_target_realtime_rate(1.0)
-        root = simulator.get_mutable_context()
-        driver_context = driver.GetMyMutableContextFromRoot(root)
-        simulator.Initialize()
-        if meshcat is not None:
-            say(f"Meshcat: {meshcat.web_url()}")
-        end = float("inf") if duration is None else duration
-        last = None
-        line = MakeOperatorStatus(diagram, meshcat, scenario, source,
-                                  extra=lambda context: "arm " + driver.GetStatus(
-                                      driver.GetMyContextFromRoot(context)).mode)
-        # The loop's thread real-time while it streams (restored after: the caller may be a
-        # longer-lived process); Meshcat's and the other threads were started at normal
-        # priority before, so drawing cannot delay a tick.
-        with RealtimePriority(scenario.teleop.realtime_priority, say=say,
-                              who="the 500 Hz loop"):
-            while root.get_time() < end:
-                simulator.AdvanceTo(min(end, root.get_time() + STEP))
-                status = driver.GetStatus(driver_context)
-                if (status.mode, status.message) != last:
-                    last = (status.mode, status.message)
-                    line.Finish()
-                    say(f"[{root.get_time():8.2f} s] arm {status.mode}: {status.message}")
-                    if status.mode == "fault":
-                        say("clear the cause (pendant), then type r + Enter to re-arm")
-                if status.mode == "fault" and _RearmRequested():
-                    try:
-                        driver.Rearm(driver_context)
-                    except HardwareError as e:
-                        say(f"re-arm refused: {e}")
-                line.Update(root)
-        line.Finish()
-    except KeyboardInterrupt:
-        IgnoreFurtherInterrupts()  # The arm is stopped below, whatever is pressed now.
-        say("\nstopping (Ctrl-C)")
-    finally:
-        driver.Stop()
-        if station.HasSubsystemNamed("gripper_driver"):
-            station.GetSubsystemByName("gripper_driver").Close()
+    robot_ip = scenario.hardware.ur5e.robot_ip
+
+    def stop_now() -> str:
+        # A second Ctrl-C: the main thread may be inside an RTDE call, so the stop goes over a
+        # dashboard connection of its own; ur-rtde's child process ends with this one.
+        return f"the arm's program stopped (dashboard at {robot_ip}: {DashboardStop(robot_ip)})"
+
+    # From the first command the arm may get until it is stopped.
+    with OnImmediateExit(stop_now):
+        try:
+            source = make_source()
+            diagram = MakeTeleopDiagram(scenario, meshcat, source, station=station)
+            simulator = Simulator(diagram)
+            simulator.set_target_realtime_rate(1.0)
+            root = simulator.get_mutable_context()
+            driver_context = driver.GetMyMutableContextFromRoot(root)
+            simulator.Initialize()
+            if meshcat is not None:
+                say(f"Meshcat: {meshcat.web_url()}")
+            end = float("inf") if duration is None else duration
+            last = None
+            line = MakeOperatorStatus(diagram, meshcat, scenario, source,
+                                      extra=lambda context: "arm " + driver.GetStatus(
+                                          driver.GetMyContextFromRoot(context)).mode)
+            # The loop's thread real-time while it streams (restored after: the caller may be a
+            # longer-lived process); Meshcat's and the other threads were started at normal
+            # priority before, so drawing cannot delay a tick.
+            with RealtimePriority(scenario.teleop.realtime_priority, say=say,
+                                  who="the 500 Hz loop"):
+                while root.get_time() < end:
+                    simulator.AdvanceTo(min(end, root.get_time() + STEP))
+                    status = driver.GetStatus(driver_context)
+                    if (status.mode, status.message) != last:
+                        last = (status.mode, status.message)
+                        line.Finish()
+                        say(f"[{root.get_time():8.2f} s] arm {status.mode}: {status.message}")
+                        if status.mode == "fault":
+                            say("clear the cause (pendant), then type r + Enter to re-arm")
+                    if status.mode == "fault" and _RearmRequested():
+                        try:
+                            driver.Rearm(driver_context)
+                        except HardwareError as e:
+                            say(f"re-arm refused: {e}")
+                    line.Update(root)
+            line.Finish()
+        except KeyboardInterrupt:
+            say("\nstopping (Ctrl-C; again: stop the program and exit at once)")
+        finally:
+            driver.Stop()
+            if station.HasSubsystemNamed("gripper_driver"):
+                station.GetSubsystemByName("gripper_driver").Close()
     if driver_context is None:
         return 1
     return 1 if driver.GetStatus(driver_context).mode == "fault" else 0

@@ -44,6 +44,7 @@ __all__ = [
     "ConnectUrRtde",
     "ConnectUrRtdeReceive",
     "ConnectionStepError",
+    "DashboardStop",
     "DisconnectUrRtde",
     "InterruptAfter",
 ]
@@ -163,37 +164,82 @@ def CheckRtdeHandshake(host: str, port: int = RTDE_PORT,
                                       RTDE_HINT) from e
 
 
+def _ReadLine(sock: socket.socket, deadline: float, data: bytes = b"") -> tuple[bytes, bytes]:
+    """One line of the dashboard server's and what came after it; TimeoutError past
+    ``deadline`` (monotonic s), EOFError on a close."""
+    while b"\n" not in data and len(data) < 4096:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError(data)
+        sock.settimeout(left)
+        chunk = sock.recv(4096)
+        if not chunk:
+            raise EOFError
+        data += chunk
+    line, _, rest = data.partition(b"\n")
+    return line, rest
+
+
+def _OpenDashboard(host: str, port: int,
+                   timeout: float) -> tuple[socket.socket, str, bytes]:
+    """A dashboard connection past its greeting, the greeting, and what came after it.
+
+    Raises:
+        ConnectionStepError: unreachable, silent, or something else answering.
+    """
+    step, address = "UR5e dashboard server", f"{host}:{port}"
+    sock = _Open(step, host, port, timeout)
+    try:
+        try:
+            line, rest = _ReadLine(sock, time.monotonic() + timeout)
+        except TimeoutError as e:
+            got = f" (got {e.args[0][:80]!r})" if e.args and e.args[0] else ""
+            raise ConnectionStepError(step, address, f"no greeting within {timeout:g} s{got}",
+                                      DASHBOARD_HINT) from e
+        except (EOFError, OSError) as e:
+            raise ConnectionStepError(step, address, "the controller closed the connection "
+                                      "before its greeting", DASHBOARD_HINT) from e
+        greeting = line.decode("utf-8", "replace").strip()
+        if not greeting.startswith(_DASHBOARD_GREETING):
+            raise ConnectionStepError(step, address, f"it greeted {greeting[:80]!r}, not the UR "
+                                      "dashboard server", DASHBOARD_HINT)
+    except BaseException:
+        sock.close()
+        raise
+    return sock, greeting, rest
+
+
 def CheckDashboard(host: str, port: int = DASHBOARD_PORT, timeout: float = 3.0) -> str:
     """Waits ``timeout`` s for the dashboard server's greeting; returns it.
 
     Raises:
         ConnectionStepError: unreachable, silent, or something else answering.
     """
-    step, address = "UR5e dashboard server", f"{host}:{port}"
-    with _Open(step, host, port, timeout) as sock:
-        data, deadline = b"", time.monotonic() + timeout
-        try:
-            while b"\n" not in data and len(data) < 4096:
-                left = deadline - time.monotonic()
-                if left <= 0:
-                    raise TimeoutError
-                sock.settimeout(left)
-                chunk = sock.recv(4096)
-                if not chunk:
-                    raise EOFError
-                data += chunk
-        except TimeoutError as e:
-            got = f" (got {data[:80]!r})" if data else ""
-            raise ConnectionStepError(step, address, f"no greeting within {timeout:g} s{got}",
-                                      DASHBOARD_HINT) from e
-        except (EOFError, OSError) as e:
-            raise ConnectionStepError(step, address, "the controller closed the connection "
-                                      "before its greeting", DASHBOARD_HINT) from e
-    greeting = data.split(b"\n", 1)[0].decode("utf-8", "replace").strip()
-    if not greeting.startswith(_DASHBOARD_GREETING):
-        raise ConnectionStepError(step, address, f"it greeted {greeting[:80]!r}, not the UR "
-                                  "dashboard server", DASHBOARD_HINT)
+    sock, greeting, _ = _OpenDashboard(host, port, timeout)
+    sock.close()
     return greeting
+
+
+def DashboardStop(host: str, port: int = DASHBOARD_PORT, timeout: float = 1.0) -> str:
+    """Tells the controller to stop its running program, on a dashboard connection of its own
+    (safe beside a session that uses RTDE from another thread); returns the reply ("Stopped").
+    The arm decelerates to a halt as the program ends.
+
+    Raises:
+        ConnectionStepError: the dashboard server did not answer within ``timeout`` s.
+    """
+    step, address = "UR5e dashboard stop", f"{host}:{port}"
+    deadline = time.monotonic() + timeout
+    sock, _, rest = _OpenDashboard(host, port, timeout)
+    with sock:
+        try:
+            sock.settimeout(max(1e-3, deadline - time.monotonic()))
+            sock.sendall(b"stop\n")
+            reply, _ = _ReadLine(sock, deadline, rest)
+        except (TimeoutError, EOFError, OSError) as e:
+            raise ConnectionStepError(step, address, f"no reply to stop ({e!r})",
+                                      DASHBOARD_HINT) from e
+    return reply.decode("utf-8", "replace").strip()
 
 
 def CheckScriptPort(host: str, port: int = SCRIPT_PORT, timeout: float = 3.0) -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import multiprocessing
 import multiprocessing.connection
+import multiprocessing.context
 import os
 import signal
 import sys
@@ -17,10 +18,11 @@ import threading
 import traceback
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from mirage_drake.errors import StudyError
-from mirage_drake.interrupts import InterruptsDeferred
+from mirage_drake.interrupts import InterruptsDeferred, WorkersIgnoreCtrlC
 
 __all__ = ["RunJobs"]
 
@@ -28,7 +30,8 @@ __all__ = ["RunJobs"]
 def _OneThreadPerWorker() -> None:
     """Each worker is one run: numerical libraries must not spawn a thread per core each.
     Ctrl-C is the main process's to handle (it stops the workers): a terminal sends it to the
-    whole process group, and a worker would only print a traceback."""
+    whole process group, and a worker would only print a traceback. A pool's workers start
+    with it ignored (``WorkersIgnoreCtrlC``); a Ray worker ignores it from here."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     _EndWithTheStudy()
     for name in ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
@@ -106,19 +109,27 @@ def RunJobs(
         raise StudyError(f"--workers must be at least 1, got {workers}.")
     jobs = list(jobs)
     failures: list[str] = []
-    with _Progress(len(jobs) + already_done, already_done, description, show_progress) as bar:
-        if ray is not None:
-            outcomes = _RunOnRay(function, jobs, ray, workers)
-        elif workers == 1:
-            outcomes = _RunHere(function, jobs)
-        else:
-            outcomes = _RunOnPool(function, jobs, workers)
-        for job, (ok, value) in outcomes:
-            bar.update(1)
-            if ok:
-                yield job, value
-            else:
-                failures.append(f"{label(job)} failed:\n{value}")
+    pool = None
+    if ray is not None:
+        outcomes = _RunOnRay(function, jobs, ray, workers)
+    elif workers == 1:
+        outcomes = _RunHere(function, jobs)
+    else:  # The workers start before the bar shows.
+        pool = _Pool(function, jobs, workers)
+        outcomes = pool.Outcomes()
+    try:
+        with _Progress(len(jobs) + already_done, already_done, description,
+                       show_progress) as bar:
+            for job, (ok, value) in outcomes:
+                bar.update(1)
+                if ok:
+                    yield job, value
+                else:
+                    failures.append(f"{label(job)} failed:\n{value}")
+    except BaseException:
+        if pool is not None:
+            pool.End()
+        raise
     if failures:
         raise StudyError(f"{len(failures)} of {len(jobs)} {description} failed; the others are "
                          "kept (run the same command again to retry these).\n\n"
@@ -138,34 +149,90 @@ def _RunHere(function, jobs) -> Iterator[tuple[Any, tuple[bool, Any]]]:
         torch.set_num_threads(threads)
 
 
-def _RunOnPool(function, jobs, workers) -> Iterator[tuple[Any, tuple[bool, Any]]]:
+class _WorkerProcess(multiprocessing.context.SpawnProcess):
+    """A spawned worker that starts with SIGINT ignored (``WorkersIgnoreCtrlC`` around its
+    launch only): a Ctrl-C while it is still importing Python reaches the parent alone."""
+
+    @staticmethod
+    def _Popen(process_obj):
+        with WorkersIgnoreCtrlC():
+            return multiprocessing.context.SpawnProcess._Popen(process_obj)
+
+
+class _WorkerContext(multiprocessing.context.SpawnContext):
     # spawn, not fork: forking a process that holds Drake's and torch's threads is unsafe.
-    context = multiprocessing.get_context("spawn")
-    # Submitting spawns the workers: a Ctrl-C inside multiprocessing's bookkeeping left
-    # half-made objects that printed tracebacks at exit, so it waits until they are started.
-    with InterruptsDeferred():
-        pool = ProcessPoolExecutor(max_workers=min(workers, max(len(jobs), 1)),
-                                   mp_context=context, initializer=_OneThreadPerWorker)
-    try:
+    Process = _WorkerProcess
+
+
+class _Pool:
+    """A local process pool whose workers start as soon as it is made (submitting spawns them
+    in Python 3.11), each with Ctrl-C ignored. A Ctrl-C inside multiprocessing's bookkeeping
+    left half-made objects that printed tracebacks at exit, so this process takes it after
+    they are started."""
+
+    def __init__(self, function, jobs, workers: int):
+        self.jobs = jobs
         with InterruptsDeferred():
-            pending = {pool.submit(_Call, function, job): job for job in jobs}
-        while pending:
-            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-            for future in finished:
-                yield pending.pop(future), future.result()
-    except BaseException:
-        # Ctrl-C (or the caller stopped): do not wait for the runs in progress, end them; what
-        # finished is kept by the caller (a study resumes from it). A second Ctrl-C waits
-        # until the workers are ended.
+            self.executor = ProcessPoolExecutor(
+                max_workers=min(workers, max(len(jobs), 1)), mp_context=_WorkerContext(),
+                initializer=_OneThreadPerWorker)
+            try:
+                self.pending = {self.executor.submit(_Call, function, job): index
+                                for index, job in enumerate(jobs)}
+            except BaseException:
+                self.End()
+                raise
+
+    def Outcomes(self) -> Iterator[tuple[Any, tuple[bool, Any]]]:
+        unfinished = dict(enumerate(self.jobs))
+        try:
+            while self.pending:
+                finished, _ = wait(self.pending, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    outcome = future.result()  # BrokenProcessPool when a worker died.
+                    job = unfinished.pop(self.pending.pop(future))
+                    yield job, outcome
+        except BrokenProcessPool:
+            # A worker died (killed, out of memory, a crash in native code): the pool cannot
+            # go on. Every finished run is kept by the caller; the others are named.
+            died = ", ".join(f"{p.pid} ({_ExitDescription(p.exitcode)})"
+                             for p in self._Processes() if p.exitcode not in (None, 0))
+            self.End()
+            for job in unfinished.values():
+                yield job, (False, f"not finished: worker process {died or '(unknown)'} died "
+                                   "while the pool was running it or before it started; the "
+                                   "same command runs it again")
+            return
+        self.executor.shutdown(wait=True)
+
+    def _Processes(self) -> list:
+        return list((self.executor._processes or {}).values())
+
+    def End(self) -> None:
+        """Ctrl-C (or the caller stopped): cancels what has not started and ends the runs in
+        progress instead of waiting for them (10 s each at most); what finished is kept by the
+        caller (a study resumes from it). A second Ctrl-C exits at once; the workers then end
+        with this process (``_EndWithTheStudy``)."""
         with InterruptsDeferred():
-            processes = list((pool._processes or {}).values())
-            pool.shutdown(wait=False, cancel_futures=True)
+            processes = self._Processes()
+            self.executor.shutdown(wait=False, cancel_futures=True)
             for process in processes:
                 process.terminate()
             for process in processes:
                 process.join(timeout=10)
-        raise
-    pool.shutdown(wait=True)
+
+
+def _ExitDescription(exitcode: int | None) -> str:
+    if exitcode is None:
+        return "still running"
+    if exitcode < 0:
+        try:
+            name = signal.Signals(-exitcode).name
+        except ValueError:
+            name = f"signal {-exitcode}"
+        hint = ": the out-of-memory killer, or a kill -9" if name == "SIGKILL" else ""
+        return f"killed by {name}{hint}"
+    return f"exit status {exitcode}"
 
 
 def _RunOnRay(function, jobs, address, workers) -> Iterator[tuple[Any, tuple[bool, Any]]]:
@@ -177,11 +244,13 @@ def _RunOnRay(function, jobs, address, workers) -> Iterator[tuple[Any, tuple[boo
     started_here = not ray.is_initialized()
     if started_here:
         try:
-            if address == "auto":
-                # "auto" here means a fresh local cluster (Ray's own "auto" would only connect).
-                ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
-            else:
-                ray.init(address=address, log_to_driver=False)
+            # Ray's processes start with Ctrl-C ignored: this process decides (as for a pool).
+            with WorkersIgnoreCtrlC():
+                if address == "auto":
+                    # "auto": a fresh local cluster (Ray's own "auto" would only connect).
+                    ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+                else:
+                    ray.init(address=address, log_to_driver=False)
         except Exception as e:  # noqa: BLE001 - Ray raises many types for a bad address.
             raise StudyError(f"Could not start or reach the Ray cluster {address!r}: {e}. "
                              "Check the address (ray status on the head node) or use --ray "
