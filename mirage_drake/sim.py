@@ -357,9 +357,12 @@ def _Metadata(scenario: Scenario, operator: str, seed: int, blocks: int) -> dict
     from pydrake.common.yaml import yaml_dump_typed
 
     import mirage_drake
+    from mirage_drake.provenance import CodeVersion
 
+    code = CodeVersion()
     return {"condition": scenario.teleop.condition, "operator": str(operator),
             "seed": str(seed), "blocks": str(blocks), "version": mirage_drake.__version__,
+            "commit": code["commit"] + ("+modified" if code["modified"] else ""),
             "scenario": yaml_dump_typed(scenario)}
 
 

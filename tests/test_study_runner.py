@@ -215,3 +215,39 @@ def test_a_study_with_another_checkpoint_reuses_the_runs_without_mmipn(tmp_path)
         RunStudy(scenario, tmp_path / "nowhere", reuse_runs_from=tmp_path / "empty",
                  show_progress=False, **settings)
     assert not any((tmp_path / name).exists() for name in ("physics", "seed", "nowhere"))
+
+
+def test_a_study_names_its_checkpoint_by_name_and_content_and_refuses_another(tmp_path):
+    """study.json records the MMIPN checkpoint by packaged name and sha256 (an empty name is
+    the packaged `default`, never ''), and the code that made it; resuming the folder, or
+    re-checking it, with a checkpoint of other content is refused, naming both."""
+    import hashlib
+    import json
+
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from mirage_drake.mmipn.names import PACKAGED_CHECKPOINTS
+    from mirage_drake.study.reproduce import CheckStudyFolder
+
+    settings = {"participants": 1, "blocks": 1, "seed": 3, "operator": "expert"}
+    scenario = LoadScenario(data=ONE_CUBE + "teleop: {mmipn: {checkpoint: ''}}\n")
+    folder = tmp_path / "study"
+    _FakeFinishedStudy(folder, yaml_dump_typed(scenario), **settings)
+    stored = json.loads((folder / "study.json").read_text())
+    default_bytes = PACKAGED_CHECKPOINTS["default"].read_bytes()
+    assert stored["checkpoint"] == {"name": "default",
+                                    "sha256": hashlib.sha256(default_bytes).hexdigest()}
+    assert set(stored["made_by"]) == {"version", "commit", "modified"}
+    assert len(RunStudy(scenario, folder, show_progress=False, **settings)) == 4  # Resumes.
+
+    # The same name, other content (a retrained packaged checkpoint): refused, both named.
+    stored["checkpoint"]["sha256"] = "0" * 64
+    (folder / "study.json").write_text(json.dumps(stored))
+    (folder / "study.csv").write_text("participant\n")
+    for attempt in (lambda: RunStudy(scenario, folder, show_progress=False, **settings),
+                    lambda: CheckStudyFolder(folder)):
+        with pytest.raises(StudyError) as refused:
+            attempt()
+        message = str(refused.value)
+        assert "default (sha256 000000000000" in message, message
+        assert f"default (sha256 {hashlib.sha256(default_bytes).hexdigest()[:12]}" in message

@@ -31,7 +31,9 @@ On disk a dataset is a directory holding
 - ``meta.json``: ``{"format": "mirage_drake.mmipn.dataset", "format_version": 1,
   "creator": <command line or function that wrote it>, "seed": <int or null>,
   "profiles": [<operator profile names>], "synthetic": <bool>,
-  "headset_to_robot": {"matrix": 3x3, "offset": 3}}``.
+  "headset_to_robot": {"matrix": 3x3, "offset": 3},
+  "made_by": {"version": <package version>, "commit": <git commit or "unknown">,
+  "modified": <bool>}}`` (``made_by``: the code that wrote it, ``provenance.CodeVersion``).
 
 Frame convention: gaze stays in the headset frame (Unity: left-handed, y up), as the headset
 gives it; ``headset_to_robot`` converts it, p_R = A p_H + offset and d_R = A d_H, with A a mirror
@@ -99,9 +101,12 @@ def DefaultMeta(*, creator: str, seed: int | None = None, profiles: list[str] | 
         else np.asarray(headset_to_robot_matrix, dtype=float)
     offset = np.zeros(3) if headset_to_robot_offset is None \
         else np.asarray(headset_to_robot_offset, dtype=float)
+    from mirage_drake.provenance import CodeVersion
+
     return {"format": FORMAT, "format_version": FORMAT_VERSION, "creator": creator,
             "seed": seed, "profiles": list(profiles or []), "synthetic": bool(synthetic),
-            "headset_to_robot": {"matrix": A.tolist(), "offset": offset.tolist()}}
+            "headset_to_robot": {"matrix": A.tolist(), "offset": offset.tolist()},
+            "made_by": CodeVersion()}
 
 
 def _atomic_write(path: Path, write) -> None:

@@ -21,12 +21,15 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from mirage_drake.errors import StudyError
+from mirage_drake.provenance import CheckpointRecord
+from mirage_drake.scenario import LoadScenario
 from mirage_drake.study.execution import RunJobs
 from mirage_drake.study.runner import (
     RUNS_FOLDER,
     SETTINGS_FILE,
     STUDY_TABLE,
     TABLE_METRICS,
+    CheckCheckpoint,
     PlanStudy,
     StudyRun,
     _ExecuteRun,
@@ -95,6 +98,8 @@ def CheckStudyFolder(folder: str | Path, *, participant: int = 1, workers: int =
         raise StudyError(f"{folder} is not a study folder: it needs {SETTINGS_FILE} and "
                          f"{STUDY_TABLE} (as `mirage study --out DIR` writes them).")
     settings = json.loads(settings_path.read_text())
+    CheckCheckpoint(folder, settings, CheckpointRecord(
+        LoadScenario(data=settings["scenario"]).teleop.mmipn.checkpoint))
     if not 1 <= participant <= settings["participants"]:
         raise StudyError(f"{folder} has participants 1 to {settings['participants']}; "
                          f"--participant {participant} is not one of them.")

@@ -28,11 +28,12 @@ from pathlib import Path
 import numpy as np
 
 from mirage_drake.errors import StudyError
+from mirage_drake.provenance import CheckpointRecord, CodeVersion, DescribeCheckpoint
 from mirage_drake.scenario import CONDITIONS, LoadScenario, Scenario
 from mirage_drake.study.execution import RunJobs
 from mirage_drake.study.latin_square import ConditionOrder
 
-__all__ = ["StudyRun", "PlanStudy", "RunStudy", "STUDY_TABLE", "TABLE_METRICS"]
+__all__ = ["StudyRun", "PlanStudy", "RunStudy", "CheckCheckpoint", "STUDY_TABLE", "TABLE_METRICS"]
 
 STUDY_TABLE = "study.csv"
 SETTINGS_FILE = "study.json"
@@ -121,8 +122,33 @@ def _ExecuteRun(job: tuple[dict, str, str]) -> dict:
 
 
 def _Settings(participants, blocks, seed, operator, scenario_text) -> dict:
+    """``study.json``: what the runs are (compared on resume), the checkpoint the MMIPN
+    conditions run by name and content hash, and the code that made the folder."""
+    scenario = LoadScenario(data=scenario_text)
     return {"participants": participants, "blocks": blocks, "seed": seed,
-            "operator": operator, "conditions": list(CONDITIONS), "scenario": scenario_text}
+            "operator": operator, "conditions": list(CONDITIONS), "scenario": scenario_text,
+            "checkpoint": CheckpointRecord(scenario.teleop.mmipn.checkpoint),
+            "made_by": CodeVersion()}
+
+
+# Not compared on resume: a study may be resumed by a later commit (its rows say nothing of it).
+_UNCOMPARED_SETTINGS = ("made_by",)
+
+
+def CheckCheckpoint(folder: Path, stored: dict, today: dict) -> None:
+    """Refuses a study folder whose stored checkpoint is not the one its scenario names
+    today (a packaged checkpoint retrained, or the name pointing elsewhere).
+
+    Raises:
+        StudyError: naming both.
+    """
+    recorded = stored.get("checkpoint")
+    if recorded is not None and recorded != today:
+        raise StudyError(
+            f"{folder} was made with the MMIPN checkpoint {DescribeCheckpoint(recorded)}, but "
+            f"its scenario names {DescribeCheckpoint(today)} today: its mmipn and mirage runs "
+            "would come from another network. Restore that checkpoint file (git keeps the "
+            "packaged ones), or start a new --out.")
 
 
 def _CheckOrWriteSettings(out: Path, settings: dict) -> None:
@@ -133,7 +159,9 @@ def _CheckOrWriteSettings(out: Path, settings: dict) -> None:
         except json.JSONDecodeError as e:
             raise StudyError(f"{path} is not valid JSON ({e}); it is not a mirage study folder, "
                              "or it was edited: use a new --out.") from e
-        changed = [key for key in settings if stored.get(key) != settings[key]]
+        CheckCheckpoint(out, stored, settings["checkpoint"])
+        changed = [key for key in settings if key not in _UNCOMPARED_SETTINGS + ("checkpoint",)
+                   and stored.get(key) != settings[key]]
         if changed:
             raise StudyError(f"{out} holds a study with other settings ({', '.join(changed)} "
                              "differ). Resume it with the same settings, or use a new --out.")

@@ -1,5 +1,7 @@
-# The novice study with MMIPN's estimates snapped to the nearest cube within 8 cm.
-teleop: {mmipn: {snap_radius: 0.08}}
+# The novice study with MMIPN's estimates snapped to the nearest cube within 8 cm, with the
+# first packaged checkpoint, `default` (60 expert decisions): named here, as the packaged
+# default has since changed.
+teleop: {mmipn: {checkpoint: default, snap_radius: 0.08}}
 # Made before the plant's step was split from the control period (2026-12-24): its plant
 # stepped at the 2 ms control period with SAP's near-rigid threshold at 1.0, as this line
 # keeps it.
