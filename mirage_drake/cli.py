@@ -127,9 +127,12 @@ def _cmd_view(args) -> int:
 
 
 @contextlib.contextmanager
-def _replay_to_html(meshcat, html: Path | None):
-    """Records what Meshcat shows inside the block and, if asked, writes it as HTML."""
-    if meshcat is None:
+def _replay_to_html(meshcat, html: Path | None, replay_in_browser: bool = False):
+    """Records what Meshcat shows inside the block and, if asked, writes it as HTML;
+    ``replay_in_browser`` also records without ``html``, for the page's animation controls (a
+    task run: bounded). A live session records only for ``html``: its recording grows with
+    every frame and is sent whole at the end, so an hour of it would hold up the stop."""
+    if meshcat is None or not (html or replay_in_browser):
         yield
         return
     meshcat.StartRecording()
@@ -360,10 +363,16 @@ def _cmd_sim(args) -> int:
     print(f"mirage sim: condition {args.condition}, {args.blocks} block(s), operator "
           f"{args.operator}, seed {args.seed if args.seed is not None else scenario.seed}",
           file=sys.stderr)
-    with _replay_to_html(meshcat, args.html):
-        run = RunTask(scenario, blocks=args.blocks, operator=args.operator, seed=args.seed,
-                      record=str(args.record) if args.record else None, meshcat=meshcat,
-                      progress=lambda line: print(line, file=sys.stderr, flush=True))
+    try:
+        with _replay_to_html(meshcat, args.html, replay_in_browser=True):
+            run = RunTask(scenario, blocks=args.blocks, operator=args.operator, seed=args.seed,
+                          record=str(args.record) if args.record else None, meshcat=meshcat,
+                          progress=lambda line: print(line, file=sys.stderr, flush=True))
+    except KeyboardInterrupt:
+        kept = (f"; the recording up to here is complete in {args.record} (mirage metrics "
+                "reads it)" if args.record else "")
+        print(f"\nmirage sim: interrupted{kept}", file=sys.stderr)
+        return 130
     if args.record:
         print(f"recorded {args.record}", file=sys.stderr)
     _print_summary(run.summary, args.json)
@@ -442,11 +451,16 @@ def _cmd_dataset(args) -> int:
     if args.subjects < 1 or args.samples_per_subject < 1:
         raise MirageError("--subjects and --samples-per-subject must be at least 1.")
     scenario = _load_scenario(args)
-    GenerateDataset(scenario, args.out, subjects=args.subjects,
-                    samples_per_subject=args.samples_per_subject, seed=args.seed,
-                    operator=args.operator,
-                    progress=lambda line: print(line, file=sys.stderr, flush=True),
-                    **_execution(args))
+    try:
+        GenerateDataset(scenario, args.out, subjects=args.subjects,
+                        samples_per_subject=args.samples_per_subject, seed=args.seed,
+                        operator=args.operator,
+                        progress=lambda line: print(line, file=sys.stderr, flush=True),
+                        **_execution(args))
+    except KeyboardInterrupt:
+        print(f"\nmirage dataset: interrupted; the finished subjects are kept in {args.out}: "
+              "the same command resumes the dataset.", file=sys.stderr)
+        return 130
     return 0
 
 

@@ -220,36 +220,42 @@ def RunTask(
     def tcp() -> np.ndarray:
         return teleop.GetOutputPort("X_RT_measured").Eval(teleop_context).translation().copy()
 
-    simulator.Initialize()
-    while not task.done and not (stop_when and stop_when()):
-        cubes.place(sample_cube_poses(scenario.cubes, placement_rng))
-        log(task.StartBlock(root.get_time()))
-        while task.target is not None and not (stop_when and stop_when()):
-            target = cubes.names.index(task.target)
-            target_port.FixValue(teleop_context, [float(target)])
-            log(task.StartAttempt(root.get_time()))
-            trial_clock = root.get_time()
-            while not supervised() and root.get_time() - trial_clock < max_trial_seconds:
-                step()
-            if not supervised():
-                log(task.RecordAttempt(root.get_time(), "timeout"))
-                _Pause(target_port, teleop_context, step)
-                continue
-            decision_time = root.get_time()
-            poses_before = cubes.poses()
-            if writer is not None:
-                _WriteCameraImage(writer, station, station_context, decision_time)
-            while supervised():
-                step()
-            outcome, grasped = _JudgeGrasp(cubes, tcp, step, target)
-            log(task.RecordAttempt(root.get_time(), outcome, grasped, decision_time))
-            if grasped is not None:
-                # The lifted cube goes back to where it lay: all four stay on the table for
-                # the block, as candidates (for the admittance and for MMIPN).
-                index = cubes.names.index(grasped)
-                cubes.place_one(index, poses_before[index])
-            if not task.done:
-                _Pause(target_port, teleop_context, step)
+    try:
+        simulator.Initialize()
+        while not task.done and not (stop_when and stop_when()):
+            cubes.place(sample_cube_poses(scenario.cubes, placement_rng))
+            log(task.StartBlock(root.get_time()))
+            while task.target is not None and not (stop_when and stop_when()):
+                target = cubes.names.index(task.target)
+                target_port.FixValue(teleop_context, [float(target)])
+                log(task.StartAttempt(root.get_time()))
+                trial_clock = root.get_time()
+                while not supervised() and root.get_time() - trial_clock < max_trial_seconds:
+                    step()
+                if not supervised():
+                    log(task.RecordAttempt(root.get_time(), "timeout"))
+                    _Pause(target_port, teleop_context, step)
+                    continue
+                decision_time = root.get_time()
+                poses_before = cubes.poses()
+                if writer is not None:
+                    _WriteCameraImage(writer, station, station_context, decision_time)
+                while supervised():
+                    step()
+                outcome, grasped = _JudgeGrasp(cubes, tcp, step, target)
+                log(task.RecordAttempt(root.get_time(), outcome, grasped, decision_time))
+                if grasped is not None:
+                    # The lifted cube goes back to where it lay: all four stay on the table for
+                    # the block, as candidates (for the admittance and for MMIPN).
+                    index = cubes.names.index(grasped)
+                    cubes.place_one(index, poses_before[index])
+                if not task.done:
+                    _Pause(target_port, teleop_context, step)
+    except BaseException:
+        # Ctrl-C (or an error): the recording so far is closed, complete and readable.
+        if writer is not None:
+            writer.close()
+        raise
     sim_time = root.get_time()
     samples = HandSamples(np.array(hand_times), np.array(hand).reshape(-1, 3),
                           np.array(hand_supervised, dtype=bool))

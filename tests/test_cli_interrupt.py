@@ -95,7 +95,7 @@ def _interrupt(arguments, running_text, presses) -> tuple[int, str]:
 COMMANDS = [
     (["view"], "Meshcat:"),
     (["teleop", "--duration", "600"], "Meshcat:"),
-    (["sim", "--blocks", "3"], "trial 1"),
+    (["sim", "--blocks", "3", "--record", "{tmp}/run.mcap"], "trial 1"),
     (["study", "--participants", "3", "--blocks", "1", "--workers", "2", "--out", "{tmp}"],
      "study runs"),
 ]
@@ -109,6 +109,11 @@ def test_ctrl_c_stops_a_command_cleanly(arguments, running_text, presses, tmp_pa
                                     presses)
     if arguments[0] == "study" and presses == 1:  # Says what it kept and how to go on.
         assert returncode == 130 and "the finished runs are kept" in output, output
+    if arguments[0] == "sim" and presses == 1:  # The recording so far, closed and whole.
+        from mirage_drake.recording import read_recording
+
+        assert returncode == 130 and "complete in" in output, output
+        assert not read_recording(tmp_path / "run.mcap").truncated
 
 
 @pytest.mark.parametrize("presses", [1, 2], ids=["once", "twice"])
