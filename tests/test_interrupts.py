@@ -18,8 +18,8 @@ HANGING_CLEANUP = textwrap.dedent("""
     from mirage_drake.interrupts import InstallCtrlC, OnImmediateExit
     InstallCtrlC()
     with OnImmediateExit(lambda: "the emergency action ran"):
-        print("running", flush=True)
         try:
+            print("running", flush=True)  # Inside: a Ctrl-C right after it is caught.
             time.sleep(600)
         except KeyboardInterrupt:
             print("stopping", flush=True)

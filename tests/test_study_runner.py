@@ -251,3 +251,30 @@ def test_a_study_names_its_checkpoint_by_name_and_content_and_refuses_another(tm
         message = str(refused.value)
         assert "default (sha256 000000000000" in message, message
         assert f"default (sha256 {hashlib.sha256(default_bytes).hexdigest()[:12]}" in message
+
+
+def test_a_run_gives_the_same_row_whatever_worker_or_order_it_runs_in(tmp_path):
+    """A run's row depends on its seed and settings only: a short VA study run in this
+    process in plan order (each run after the others in one process), and in a pool of two
+    workers in reverse order (each run first in a fresh worker), gives the same rows."""
+    from dataclasses import asdict
+
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from mirage_drake.study.runner import StudyRun, _ExecuteRun
+
+    plan = PlanStudy(participants=1, blocks=2, seed=11, operator="novice",
+                     conditions=("baseline", "va"))
+    scenario_text = yaml_dump_typed(LoadScenario(data=ONE_CUBE))
+
+    def rows(folder, order, workers):
+        (folder / "runs").mkdir(parents=True)
+        jobs = [(asdict(run), scenario_text, str(folder)) for run in order]
+        return {StudyRun(**{**job[0], "order": tuple(job[0]["order"])}).name: row
+                for job, row in RunJobs(_ExecuteRun, jobs, workers=workers,
+                                        show_progress=False)}
+
+    in_process = rows(tmp_path / "here", plan, workers=1)
+    in_pool = rows(tmp_path / "pool", list(reversed(plan)), workers=2)
+    assert in_process == in_pool
+    assert all(row["attempts"] >= 1 for row in in_process.values())

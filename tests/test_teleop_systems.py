@@ -604,3 +604,61 @@ def test_scripted_source_samples_at_the_headset_rate():
     message = dut.GetOutputPort("operator_input").Eval(simulator.get_context())
     assert message.time == pytest.approx(0.2)
     assert message.controller_position[0] == pytest.approx(0.2)
+
+
+def test_admittance_step_is_the_backward_euler_update_with_its_cap():
+    """admittance_step, in plain floats, is Phi [e, e'] + Gamma F per axis, then the cap."""
+    from mirage_drake.systems.virtual_admittance import admittance_step
+
+    Phi, Gamma = backward_euler_matrices(1.0, 16.0, 60.0, 0.002)
+    e, e_dot, F = [0.01, -0.02, 0.005], [0.1, 0.0, -0.3], [0.4, -1.0, 2.0]
+    e_next, e_dot_next = admittance_step(e, e_dot, F, Phi, Gamma, max_offset=1.0)
+    stacked = np.kron(Phi, np.eye(3)) @ np.r_[e, e_dot] + np.kron(Gamma.reshape(2, 1),
+                                                                    np.eye(3)) @ F
+    np.testing.assert_allclose(e_next + e_dot_next, stacked, rtol=1e-14, atol=1e-17)
+    capped, capped_dot = admittance_step([0.3, 0.4, 0.0], [1.0, 0.0, 0.0], [0.0] * 3, Phi,
+                                         Gamma, max_offset=0.05)
+    assert np.isclose(np.linalg.norm(capped), 0.05)
+    assert np.dot(capped_dot, capped) <= 1e-12  # No motion outward at the cap.
+
+
+# The admittance in closed loop for 0.8 s among three cubes, printing its states' digest.
+ADMITTANCE_RUN = """
+import hashlib, numpy as np
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from mirage_drake.systems.virtual_admittance import VirtualAdmittance
+dut = VirtualAdmittance(attraction_gain=2.0)
+simulator = Simulator(dut)
+context = simulator.get_mutable_context()
+dut.GetInputPort("objects_positions").FixValue(
+    context, np.array([[0.05, 0.45, 0.025], [-0.07, 0.5, 0.025], [0.1, 0.6, 0.025]]))
+dut.GetInputPort("suspended").FixValue(context, [0.0])
+dut.GetInputPort("clutch_engaged").FixValue(context, [1.0])
+states = []
+for k in range(1, 401):
+    dut.GetInputPort("X_RT_desired").FixValue(context, RigidTransform(
+        [0.01 * np.sin(k / 20), 0.45 + 1e-4 * k, 0.1 - 5e-5 * k]))
+    simulator.AdvanceTo(0.002 * k)
+    states.append(context.get_discrete_state_vector().CopyToVector())
+print(hashlib.sha256(np.array(states).tobytes()).hexdigest())
+"""
+
+
+def test_the_admittance_gives_the_same_bits_under_every_blas_kernel():
+    """The admittance's closed-loop state does not depend on which BLAS kernel the CPU picks:
+    OpenBLAS's generic SSE kernel (Prescott) and its AVX2/FMA one (Haswell) give the same
+    bytes. (Its update was a numpy matrix product, through BLAS: on another machine the same
+    seed gave other grasps.)"""
+    import os
+    import subprocess
+    import sys
+
+    digests = set()
+    for core in ("Prescott", "Haswell"):
+        done = subprocess.run([sys.executable, "-c", ADMITTANCE_RUN], capture_output=True,
+                              text=True, env={**os.environ, "OPENBLAS_CORETYPE": core},
+                              timeout=300)
+        assert done.returncode == 0, done.stderr[-2000:]
+        digests.add(done.stdout.strip())
+    assert len(digests) == 1, digests

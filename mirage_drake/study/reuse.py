@@ -23,6 +23,8 @@ from pathlib import Path
 import yaml
 
 from mirage_drake.errors import StudyError
+from mirage_drake.provenance import CheckpointRecord
+from mirage_drake.scenario import LoadScenario
 from mirage_drake.study.runner import RUNS_FOLDER, SETTINGS_FILE, STUDY_TABLE, PlanStudy
 
 
@@ -89,8 +91,11 @@ def ReusableRows(source: str | os.PathLike, plan, scenario_text: str, out: str |
     except (json.JSONDecodeError, KeyError, TypeError) as e:
         raise StudyError(f"--reuse-runs-from {source}: {settings_file} is not a study's "
                          f"settings ({e}).") from e
-    same_scenario = (_ScenarioWithout(scenario_text, keep_mmipn=True)
-                     == _ScenarioWithout(source_scenario, keep_mmipn=True))
+    # The same MMIPN settings run the same network only if the checkpoint's content is too.
+    same_network = settings.get("checkpoint") == CheckpointRecord(
+        LoadScenario(data=scenario_text).teleop.mmipn.checkpoint)
+    same_scenario = same_network and (_ScenarioWithout(scenario_text, keep_mmipn=True)
+                                      == _ScenarioWithout(source_scenario, keep_mmipn=True))
     same_but_mmipn = (_ScenarioWithout(scenario_text, keep_mmipn=False)
                       == _ScenarioWithout(source_scenario, keep_mmipn=False))
     if not same_but_mmipn:

@@ -55,6 +55,29 @@ def backward_euler_matrices(mass: float, damping: float, stiffness: float, dt: f
     return Phi, Gamma
 
 
+def admittance_step(e: list[float], e_dot: list[float], force: list[float], Phi, Gamma,
+                    max_offset: float) -> tuple[list[float], list[float]]:
+    """One step of ``backward_euler_matrices``' update per axis, then the cap |e| <=
+    ``max_offset`` (at the cap, no motion outward).
+
+    Plain Python floats, every product and sum in a fixed order: IEEE doubles round the same on
+    every CPU. A numpy matrix product would go through BLAS, whose kernel the CPU picks at run
+    time (with or without fused multiply-adds, other blockings), so the last bit, and after
+    minutes of closed loop a grasp, would depend on the machine.
+    """
+    (p00, p01), (p10, p11) = ((float(v) for v in row) for row in Phi)
+    g0, g1 = (float(v) for v in Gamma)
+    e_next = [p00 * ei + p01 * vi + g0 * fi for ei, vi, fi in zip(e, e_dot, force, strict=True)]
+    e_dot_next = [p10 * ei + p11 * vi + g1 * fi for ei, vi, fi in zip(e, e_dot, force, strict=True)]
+    norm = math.sqrt(e_next[0] * e_next[0] + e_next[1] * e_next[1] + e_next[2] * e_next[2])
+    if norm > max_offset:  # Cap the pull; stop moving outward at the cap.
+        e_next = [v * (max_offset / norm) for v in e_next]
+        u = [v / max_offset for v in e_next]
+        outward = max(0.0, e_dot_next[0] * u[0] + e_dot_next[1] * u[1] + e_dot_next[2] * u[2])
+        e_dot_next = [v - outward * ui for v, ui in zip(e_dot_next, u, strict=True)]
+    return e_next, e_dot_next
+
+
 class VirtualAdmittance(LeafSystem):
     """M e'' + C e' + K e = F_APF, with e = x_r - x_d, on the TCP position (per axis).
 
@@ -81,10 +104,7 @@ class VirtualAdmittance(LeafSystem):
                  max_offset: float = 0.05, period: float = 0.002):
         super().__init__()
         self._gain, self._min_distance, self._max_offset = attraction_gain, min_distance, max_offset
-        Phi, Gamma = backward_euler_matrices(mass, damping, stiffness, period)
-        # The same per-axis update on the stacked state [e (3), e' (3)]: one product per tick.
-        self._A = np.kron(Phi, np.eye(3))
-        self._B = np.kron(Gamma.reshape(2, 1), np.eye(3))
+        self._Phi, self._Gamma = backward_euler_matrices(mass, damping, stiffness, period)
         self._desired_port = self.DeclareAbstractInputPort(
             "X_RT_desired", AbstractValue.Make(RigidTransform()))
         self._objects_port = self.DeclareAbstractInputPort(
@@ -125,15 +145,10 @@ class VirtualAdmittance(LeafSystem):
             state.get_mutable_discrete_state(self._state).SetFromVector(
                 np.concatenate([e, np.zeros(3)]))
             return
-        F = np.array(self._force(context, e.tolist()))
-        x_next = self._A @ x + self._B @ F
-        e_next, e_dot_next = x_next[:3], x_next[3:]
-        norm = math.sqrt(float(e_next @ e_next))
-        if norm > self._max_offset:  # Cap the pull; stop moving outward at the cap.
-            e_next *= self._max_offset / norm
-            u = e_next / self._max_offset
-            e_dot_next -= max(0.0, float(e_dot_next @ u)) * u
-        state.get_mutable_discrete_state(self._state).SetFromVector(x_next)
+        e = e.tolist()
+        e_next, e_dot_next = admittance_step(e, x[3:].tolist(), self._force(context, e),
+                                             self._Phi, self._Gamma, self._max_offset)
+        state.get_mutable_discrete_state(self._state).SetFromVector(e_next + e_dot_next)
 
     def _CalcCommanded(self, context, output) -> None:
         X_d = self._desired_port.Eval(context)
