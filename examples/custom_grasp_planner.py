@@ -9,7 +9,7 @@ them by name) and write ``Plan(request) -> xyz``. This one picks the cube neares
 operator's two gaze rays. A scripted operator keeps the hand still, looks at a cube that is not
 below the gripper and presses A; the grasp goes to that cube and lifts it.
 
-    .venv/bin/python examples/custom_grasp_planner.py             # headless, about 15 s
+    .venv/bin/python examples/custom_grasp_planner.py             # headless, about 4 s
     .venv/bin/python examples/custom_grasp_planner.py --cube red  # look at the red cube
     .venv/bin/python examples/custom_grasp_planner.py --meshcat   # watch it (real time)
     .venv/bin/python examples/custom_grasp_planner.py --short     # what the test runs

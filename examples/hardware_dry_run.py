@@ -14,7 +14,7 @@ own (127.x.y.z, on Linux; ``--host 127.0.0.1`` is what ``mirage emulate-ur`` use
 ports are free whatever else runs on 127.0.0.1. If they are taken there after all, the script
 exits with status 3 and names them. Needs ur-rtde (``pip install 'mirage-drake[hardware]'``).
 
-    .venv/bin/python examples/hardware_dry_run.py             # 3 s of driving
+    .venv/bin/python examples/hardware_dry_run.py             # 3 s of driving, about 7 s
     .venv/bin/python examples/hardware_dry_run.py --meshcat   # the measured robot in Meshcat
     .venv/bin/python examples/hardware_dry_run.py --short     # 1.5 s (what the test runs)
 

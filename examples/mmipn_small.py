@@ -14,7 +14,7 @@ A handful of samples teaches the network little (the paper used 3 x 125): this s
 pipeline, not MMIPN's accuracy. Each sample costs a grasp decision of simulated task (about
 10 s of simulation), so the dataset dominates the run time.
 
-    .venv/bin/python examples/mmipn_small.py               # 2 samples, 20 epochs
+    .venv/bin/python examples/mmipn_small.py               # 2 samples, 20 epochs, about 17 s
     .venv/bin/python examples/mmipn_small.py --samples 8   # more data
     .venv/bin/python examples/mmipn_small.py --grasp       # and run the planned grasp
     .venv/bin/python examples/mmipn_small.py --short       # 2 samples, 3 epochs (the test)

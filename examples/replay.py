@@ -6,7 +6,7 @@ the operator input at 90 Hz, joints, TCP, mode and IK status at 100 Hz, the cube
 same scenario then reproduces the robot's motion. The script records a scripted run under VA,
 replays it, and prints the largest joint difference between the two.
 
-    .venv/bin/python examples/replay.py             # headless, about 15 s
+    .venv/bin/python examples/replay.py             # headless, about 4 s
     .venv/bin/python examples/replay.py --meshcat   # draw the replay (real time)
     .venv/bin/python examples/replay.py --short --out /tmp/replay   # what the test runs
 """

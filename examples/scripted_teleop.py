@@ -6,7 +6,7 @@ The operator source is a function of time that returns what a headset would send
 condition ``va`` the virtual admittance adds a pull toward the cubes (the APF force). The script
 reads the TCP (``X_RT_measured``) and the admittance's force as it runs and saves a plot of both.
 
-    .venv/bin/python examples/scripted_teleop.py             # headless, about 10 s
+    .venv/bin/python examples/scripted_teleop.py             # headless, about 3 s
     .venv/bin/python examples/scripted_teleop.py --meshcat   # watch it in Meshcat (real time)
     .venv/bin/python examples/scripted_teleop.py --short --out /tmp/teleop   # what the test runs
 """

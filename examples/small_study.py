@@ -16,7 +16,7 @@ needs three): the script says so and prints what it can, the per-condition means
 participant's differences.
 ``--participants 3`` gives the full analysis.
 
-    .venv/bin/python examples/small_study.py                   # 2 participants, 40 s on 2 cores
+    .venv/bin/python examples/small_study.py                  # 2 participants, about 23 s (2 cores)
     .venv/bin/python examples/small_study.py --participants 3  # and the ANOVA, with a report
     .venv/bin/python examples/small_study.py --short           # the test's run (the same size)
 

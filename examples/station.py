@@ -5,7 +5,7 @@ with a Robotiq 2F-85 on a table with four cubes, the operator's camera, and the 
 UR controller would run. This script builds it from the packaged scenario, prints its ports,
 holds the start pose, turns the shoulder and closes the gripper, and saves the operator's view.
 
-    .venv/bin/python examples/station.py             # headless, about 5 s
+    .venv/bin/python examples/station.py             # headless, about 3 s
     .venv/bin/python examples/station.py --meshcat   # also draws it; prints the Meshcat URL
     .venv/bin/python examples/station.py --short --out /tmp/station   # what the test runs
 """

@@ -9,7 +9,7 @@ judged from the plant: success = the target cube lifted 5 cm and held for 0.5 s.
 ``ComputeMetrics`` then gives the paper's measures from the task's events and the 10 Hz hand
 samples.
 
-    .venv/bin/python examples/task_block.py                 # 2 trials, about 30 s
+    .venv/bin/python examples/task_block.py                 # 2 trials, about 8 s
     .venv/bin/python examples/task_block.py --trials 4      # the paper's block of four
     .venv/bin/python examples/task_block.py --meshcat       # watch it (real time)
     .venv/bin/python examples/task_block.py --short         # 1 trial (what the test runs)

@@ -343,7 +343,7 @@ def _ShowPrompt(meshcat: Meshcat, text: str) -> None:
 
 
 def _Describe(event: dict, blocks: int) -> str:
-    t = f"[{event['time']:7.1f} s]"
+    t = f"[{event['time']:7.1f} s sim]"  # Simulated time; the summary gives the wall time.
     kind = event["type"]
     if kind == "block_start":
         return f"{t} block {event['block']}/{blocks}: order {', '.join(event['order'])}"

@@ -1,5 +1,5 @@
 """Every script in examples/ runs (its ``--short`` run) and says what it did, so none of them
-rots; the README's Python snippets are excerpts of them.
+rots (``tests/test_docs.py`` runs the README's and the docs' Python blocks as they stand).
 
 Each example runs in a subprocess with this interpreter (the venv's), as a user would run it;
 the checks are on its exit status, its output files and a line of what it printed. No timing
@@ -11,7 +11,6 @@ from __future__ import annotations
 import re
 import subprocess
 import sys
-import textwrap
 from pathlib import Path
 
 import pytest
@@ -21,7 +20,7 @@ EXAMPLES_DIR = ROOT / "examples"
 EXAMPLES = sorted(path.stem for path in EXAMPLES_DIR.glob("*.py") if not path.name.startswith("_"))
 DOCUMENTED = {"station", "scripted_teleop", "keyboard_teleop", "task_block",
               "custom_grasp_planner", "mmipn_small", "replay", "hardware_dry_run",
-              "small_study"}
+              "small_study", "own_diagram"}
 # What each example's output must show (a regular expression, searched in stdout); an example
 # without an entry must at least print something.
 KEY_LINES = {
@@ -34,6 +33,7 @@ KEY_LINES = {
     "replay": r"/robot/joint_positions: .* max joint difference",
     "hardware_dry_run": r"the emulated arm's flange moved",
     "small_study": r"means per condition",
+    "own_diagram": r"clearance above the nearest cube went from \d+\.\d cm to \d+\.\d cm",
 }
 OUTPUT_FILES = {
     "station": ["operator_view.png"],
@@ -42,6 +42,7 @@ OUTPUT_FILES = {
     "mmipn_small": ["mmipn.pt", "dataset/samples.npz"],
     "replay": ["original.mcap", "replay.mcap"],
     "small_study": ["study.csv"],
+    "own_diagram": ["clearance.json"],
 }
 TIMEOUT_S = {"small_study": 1800, "mmipn_small": 900}  # Others: DEFAULT_TIMEOUT_S.
 DEFAULT_TIMEOUT_S = 600
@@ -60,12 +61,20 @@ def test_the_examples_are_the_documented_ones():
     assert set(EXAMPLES) == DOCUMENTED
 
 
-def test_the_readme_lists_every_example():
-    """The README's Examples section names each script."""
+def test_the_readme_and_examples_readme_list_every_example_with_its_docstring_time():
+    """The README's Examples table and examples/README.md name each script, with the same
+    wall time as the script's own docstring (its first "about N s")."""
     readme = (ROOT / "README.md").read_text()
     section = readme.split("## Examples", 1)[1].split("\n## ", 1)[0]
+    listing = (EXAMPLES_DIR / "README.md").read_text()
     for name in EXAMPLES:
-        assert f"{name}.py" in section, name
+        docstring = (EXAMPLES_DIR / f"{name}.py").read_text().split('"""')[1]
+        time = re.search(r"about (\d+ (?:s|min))", docstring)
+        for text in (section, listing):
+            row = next((line for line in text.splitlines() if f"{name}.py" in line), None)
+            assert row is not None, name
+            if time:
+                assert time.group(1) in row, (name, time.group(1), row)
 
 
 @pytest.mark.parametrize("name", EXAMPLES)
@@ -98,26 +107,3 @@ def test_station_example_draws_in_meshcat(tmp_path):
     result = RunExample("station", "--short", "--meshcat", "--out", str(tmp_path))
     assert result.returncode == 0, result.stderr
     assert re.search(r"Meshcat: http://\S+:\d+", result.stdout), result.stdout
-
-
-def _ReadmePythonBlocks() -> list[str]:
-    readme = (ROOT / "README.md").read_text()
-    return re.findall(r"```python\n(.*?)```", readme, flags=re.DOTALL)
-
-
-def _IsExcerpt(snippet: str, source: str) -> bool:
-    """Every line of ``snippet`` (but ``...`` lines and blank ones) appears in ``source`` in
-    the same order, up to indentation."""
-    lines = [line.strip() for line in textwrap.dedent(snippet).splitlines()]
-    wanted = [line for line in lines if line and line not in ("...", "# ...")]
-    have = iter(line.strip() for line in source.splitlines())
-    return all(any(line == candidate for candidate in have) for line in wanted)
-
-
-def test_readme_snippets_are_excerpts_of_the_examples():
-    """Each Python snippet in the README is taken from an example (so it runs there)."""
-    sources = {name: (EXAMPLES_DIR / f"{name}.py").read_text() for name in EXAMPLES}
-    blocks = _ReadmePythonBlocks()
-    assert blocks
-    for block in blocks:
-        assert any(_IsExcerpt(block, source) for source in sources.values()), block

@@ -4,7 +4,7 @@ Everything between the diagram and the wire is real: the station's systems, ur-r
 ``RTDEControlInterface`` and ``RTDEReceiveInterface`` (RTDE, dashboard, script upload, the
 control script's register protocol, the watchdog) and the Robotiq URCap socket. The emulator
 (``mirage emulate-ur``, in a child process: ur-rtde's bindings hold the GIL while they block)
-stands in for the controller; what it leaves untested is listed in the README (Hardware). Each
+stands in for the controller; what it leaves untested is listed in docs/testing.md. Each
 emulator listens on a loopback address of its own (127.x.y.z): ur-rtde fixes the robot's ports,
 not its address, so nothing else on 127.0.0.1 can take them from a test.
 """
@@ -121,34 +121,35 @@ def _flange(q):
 
 
 def _readme_ports() -> dict[str, dict[str, str]]:
-    """The README's port table: {port: {column: cell}} for the three diagrams' columns."""
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    section = readme[readme.index("### Ports: the two stations and the teleop diagram"):]
+    """The port table (docs/python.md): {port: {column: cell}} for the three diagrams'
+    columns."""
+    page = (Path(__file__).resolve().parents[1] / "docs" / "python.md").read_text()
+    section = page[page.index("## Ports: the two stations and the teleop diagram"):]
     rows = [line for line in section.splitlines() if line.startswith("| `")]
     table = {}
     for row in rows:
         cells = [c.strip() for c in row.strip("|").split("|")]
         port = cells[0].strip("`")
-        assert port not in table, f"{port} is listed twice in the README"
+        assert port not in table, f"{port} is listed twice in the port table"
         table[port] = {"direction": cells[1], "simulated station": cells[2],
                        "hardware station": cells[3], "teleop diagram": cells[4]}
     return table
 
 
 def _assert_ports_as_the_readme_lists(system, column: str, on_hardware=False) -> None:
-    """Each port of ``system`` is in the README's table with ✓ (or a condition) in ``column``,
-    the direction right; each ✓ in that column is a port of ``system``."""
+    """Each port of ``system`` is in the port table (docs/python.md) with ✓ (or a condition)
+    in ``column``, the direction right; each ✓ in that column is a port of ``system``."""
     table = _readme_ports()
     ports = {system.get_input_port(i).get_name(): "in" for i in range(system.num_input_ports())}
     ports |= {system.get_output_port(i).get_name(): "out"
               for i in range(system.num_output_ports())}
     for port, direction in ports.items():
-        assert port in table, f"{column} port {port} is missing from the README's port table"
+        assert port in table, f"{column} port {port} is missing from docs/python.md's table"
         assert table[port]["direction"] == direction, port
-        assert table[port][column] != "—", f"the README says the {column} has no {port}"
+        assert table[port][column] != "—", f"the port table says the {column} has no {port}"
     for port, cells in table.items():
         if cells[column] == "✓" or (on_hardware and cells[column] == "on the hardware station"):
-            assert port in ports, f"the README lists {port} for the {column}; it has none"
+            assert port in ports, f"the port table lists {port} for the {column}; it has none"
 
 
 def test_hardware_station_exports_the_simulated_ports_and_streams_from_the_measured_pose(
