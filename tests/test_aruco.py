@@ -392,3 +392,15 @@ def test_worker_thread_detects_off_the_update_and_stamps_the_image_time():
                                    _Dut().DetectInImage(_Synthetic(LAYOUT).data)[0])
     finally:
         dut.Close()
+
+
+def test_a_marker_sheet_prints_at_its_size():
+    """The marker PNG carries its print resolution: at 100 % the face is its 50 mm."""
+    from PIL import Image
+
+    from mirage_drake.models.aruco_markers import ArucoMarkerTexture
+
+    with Image.open(ArucoMarkerTexture("DICT_4X4_50", 0, 0.05, 0.04)) as image:
+        dpi_x, dpi_y = image.info["dpi"]
+        assert abs(image.width / dpi_x * 25.4 - 50.0) < 0.1
+        assert abs(image.height / dpi_y * 25.4 - 50.0) < 0.1

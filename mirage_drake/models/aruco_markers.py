@@ -13,6 +13,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+from PIL import Image
 
 from mirage_drake.models.asset_cache import cache_root
 
@@ -29,7 +30,7 @@ def ArucoMarkerTexture(dictionary: str, marker_id: int, face_size: float,
     side = (cv_dictionary.markerSize + 2) * PIXELS_PER_CELL
     pixels = int(round(side * face_size / marker_size))
     folder = cache_root() / "aruco"
-    path = folder / f"{dictionary}_{marker_id}_{side}_{pixels}.png"
+    path = folder / f"{dictionary}_{marker_id}_{side}_{pixels}_dpi.png"
     if path.is_file():
         return path
     marker = cv2.aruco.generateImageMarker(cv_dictionary, int(marker_id), side, borderBits=1)
@@ -40,8 +41,9 @@ def ArucoMarkerTexture(dictionary: str, marker_id: int, face_size: float,
     fd, tmp = tempfile.mkstemp(dir=folder, prefix=path.stem, suffix=".png")
     os.close(fd)
     try:  # Written, then renamed: two processes making it at once never see half a file.
-        if not cv2.imwrite(tmp, face):
-            raise OSError(f"OpenCV could not write {tmp}")
+        # The print resolution in the file: printed at 100 %, the face is face_size wide.
+        dpi = pixels / (face_size / 0.0254)
+        Image.fromarray(face).save(tmp, format="PNG", dpi=(dpi, dpi))
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
