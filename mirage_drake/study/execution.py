@@ -182,11 +182,14 @@ class _Pool:
             except BaseException:
                 self.End()
                 raise
+        # The workers by pid, kept here: a broken pool clears its own list.
+        self.workers = dict(self.executor._processes or {})
 
     def Outcomes(self) -> Iterator[tuple[Any, tuple[bool, Any]]]:
         unfinished = dict(enumerate(self.jobs))
         try:
             while self.pending:
+                self.workers.update(self.executor._processes or {})
                 finished, _ = wait(self.pending, return_when=FIRST_COMPLETED)
                 for future in finished:
                     outcome = future.result()  # BrokenProcessPool when a worker died.
@@ -195,9 +198,11 @@ class _Pool:
         except BrokenProcessPool:
             # A worker died (killed, out of memory, a crash in native code): the pool cannot
             # go on. Every finished run is kept by the caller; the others are named.
-            died = ", ".join(f"{p.pid} ({_ExitDescription(p.exitcode)})"
-                             for p in self._Processes() if p.exitcode not in (None, 0))
             self.End()
+            ended = [p for p in self.workers.values() if p.exitcode not in (None, 0)]
+            # The pool ends the other workers with SIGTERM once one has died: name that one.
+            died = ", ".join(f"{p.pid} ({_ExitDescription(p.exitcode)})" for p in (
+                [p for p in ended if p.exitcode != -signal.SIGTERM] or ended))
             for job in unfinished.values():
                 yield job, (False, f"not finished: worker process {died or '(unknown)'} died "
                                    "while the pool was running it or before it started; the "
@@ -205,21 +210,25 @@ class _Pool:
             return
         self.executor.shutdown(wait=True)
 
-    def _Processes(self) -> list:
-        return list((self.executor._processes or {}).values())
-
     def End(self) -> None:
         """Ctrl-C (or the caller stopped): cancels what has not started and ends the runs in
         progress instead of waiting for them (10 s each at most); what finished is kept by the
         caller (a study resumes from it). A second Ctrl-C exits at once; the workers then end
         with this process (``_EndWithTheStudy``)."""
         with InterruptsDeferred():
-            processes = self._Processes()
+            self.workers.update(self.executor._processes or {})
+            processes = [p for p in self.workers.values() if p.exitcode is None]
             self.executor.shutdown(wait=False, cancel_futures=True)
             for process in processes:
                 process.terminate()
             for process in processes:
                 process.join(timeout=10)
+            # Its manager thread closes the pool's wake-up pipe as it ends; Python 3.11's exit
+            # hook writes to that pipe without a lock, and a close between its check and its
+            # write printed an OSError traceback at exit: let the thread end first.
+            manager = getattr(self.executor, "_executor_manager_thread", None)
+            if manager is not None:
+                manager.join(timeout=10)
 
 
 def _ExitDescription(exitcode: int | None) -> str:
