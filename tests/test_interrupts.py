@@ -121,3 +121,32 @@ def test_a_worker_that_dies_is_reported_by_run_name_not_a_traceback():
     assert "run 2 failed" in message and "exit status 3" in message, message
     assert "BrokenProcessPool" not in message and "Traceback" not in message, message
     assert all(f"run {job} failed" in message for job in {1, 2, 3, 4} - set(finished))
+
+
+def _quick_or_slow(job):
+    time.sleep(0.1 if job == 1 else 60)
+    return job
+
+
+def test_a_stopped_pool_leaves_nothing_for_the_exit_hook_to_trip_on(monkeypatch):
+    """A pool stopped with runs in progress (Ctrl-C, or the caller leaving) has ended its
+    manager thread and closed its wake-up pipe before it returns: Python 3.11's exit hook
+    writes to that pipe unlocked, and one closed meanwhile printed an OSError traceback. (The
+    manager thread is made slow to end, as on a loaded machine.)"""
+    from concurrent.futures import process
+
+    tidy_up = process._ExecutorManagerThread.join_executor_internals
+
+    def slowly(self):
+        time.sleep(1.0)
+        tidy_up(self)
+
+    monkeypatch.setattr(process._ExecutorManagerThread, "join_executor_internals", slowly)
+    started = time.monotonic()
+    runs = RunJobs(_quick_or_slow, [1, 2, 3], workers=2, show_progress=False)
+    assert next(runs) == (1, 1)
+    runs.close()  # As a Ctrl-C in the caller's loop does: the pool ends its runs.
+    assert time.monotonic() - started < 55  # The slow runs were ended, not waited for.
+    # Every pool's manager thread has ended (a live one is still registered for the hook).
+    assert not any(thread.is_alive() for thread in list(process._threads_wakeups))
+    assert all(wakeup._closed for wakeup in list(process._threads_wakeups.values()))

@@ -218,6 +218,7 @@ class _Pool:
         with InterruptsDeferred():
             self.workers.update(self.executor._processes or {})
             processes = [p for p in self.workers.values() if p.exitcode is None]
+            manager = self.executor._executor_manager_thread  # shutdown() forgets it.
             self.executor.shutdown(wait=False, cancel_futures=True)
             for process in processes:
                 process.terminate()
@@ -226,7 +227,6 @@ class _Pool:
             # Its manager thread closes the pool's wake-up pipe as it ends; Python 3.11's exit
             # hook writes to that pipe without a lock, and a close between its check and its
             # write printed an OSError traceback at exit: let the thread end first.
-            manager = getattr(self.executor, "_executor_manager_thread", None)
             if manager is not None:
                 manager.join(timeout=10)
 
