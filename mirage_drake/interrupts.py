@@ -31,7 +31,8 @@ import sys
 import threading
 from collections.abc import Callable, Iterator
 
-__all__ = ["InstallCtrlC", "OnImmediateExit", "InterruptsDeferred", "WorkersIgnoreCtrlC",
+__all__ = ["InstallCtrlC", "SignalName", "OnImmediateExit", "InterruptsDeferred",
+           "WorkersIgnoreCtrlC",
            "IMMEDIATE_EXIT_STATUS", "SLOW_STOP_REPORT_S"]
 
 IMMEDIATE_EXIT_STATUS = 130  # 128 + SIGINT, what a shell reports for a Ctrl-C.
@@ -42,6 +43,14 @@ _installed = False
 _presses = 0  # Counted by the watcher thread.
 _first_press_raised = False  # The main thread has raised KeyboardInterrupt once.
 _on_immediate_exit: list[Callable[[], str | None]] = []
+
+
+def SignalName(number: int) -> str:
+    """``SIGKILL`` for 9: the name of a signal that ended a process (``-returncode``)."""
+    try:
+        return signal.Signals(number).name
+    except ValueError:
+        return f"signal {number}"
 
 
 def InstallCtrlC() -> None:

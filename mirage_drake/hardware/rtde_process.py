@@ -40,6 +40,7 @@ import threading
 from multiprocessing.connection import Connection
 
 from mirage_drake.errors import HardwareError
+from mirage_drake.interrupts import SignalName
 
 __all__ = [
     "COMMAND_REPLY_TIMEOUT",
@@ -76,11 +77,7 @@ def _Describe(returncode: int | None) -> str:
     if returncode is None:
         return "the ur-rtde process stopped answering"
     if returncode < 0:
-        try:
-            name = signal.Signals(-returncode).name
-        except ValueError:
-            name = f"signal {-returncode}"
-        return f"the ur-rtde process died ({name})"
+        return f"the ur-rtde process died ({SignalName(-returncode)})"
     return f"the ur-rtde process exited (code {returncode})"
 
 

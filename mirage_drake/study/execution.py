@@ -22,7 +22,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
 from mirage_drake.errors import StudyError
-from mirage_drake.interrupts import InterruptsDeferred, WorkersIgnoreCtrlC
+from mirage_drake.interrupts import InterruptsDeferred, SignalName, WorkersIgnoreCtrlC
 
 __all__ = ["RunJobs"]
 
@@ -235,10 +235,7 @@ def _ExitDescription(exitcode: int | None) -> str:
     if exitcode is None:
         return "still running"
     if exitcode < 0:
-        try:
-            name = signal.Signals(-exitcode).name
-        except ValueError:
-            name = f"signal {-exitcode}"
+        name = SignalName(-exitcode)
         hint = ": the out-of-memory killer, or a kill -9" if name == "SIGKILL" else ""
         return f"killed by {name}{hint}"
     return f"exit status {exitcode}"
