@@ -19,6 +19,9 @@ import pytest
 from chromium import CHROMIUM, CHROMIUM_ARGS, LaunchChromium, NewPage, needs_chromium
 
 TIMEOUT_MS = 120_000  # A loaded 2-core machine renders the scene in software: be patient.
+# The headset server's wall-clock limits, set far past any stall of a loaded machine (Chromium's
+# timers have stalled 5.4 s on CI): these tests are about the page; test_network tests limits.
+PATIENT_LIMITS = dict(stale_after_s=60.0, control_lease_s=120.0, hello_timeout_s=60.0)
 
 
 def test_page_server_serves_the_page_and_drakes_viewer():
@@ -138,9 +141,9 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
     the robot's TCP forward in the diagram: the 5 cm stroke is 1.5 cm (k_m = 0.3) along +y (the
     default calibration).
 
-    The source's stale limit is 5 s here, not 0.25 s, its control lease 60 s, not 3 s, and its
-    hello timeout 60 s, not 2 s: on a loaded 2-core machine Chromium's timers stall for a second
-    or more, and a stall past the stale limit lets the clutch go (the page then says so) and
+    The source's stale limit is 60 s here, not 0.25 s, its control lease 120 s, not 3 s, and its
+    hello timeout 60 s, not 2 s (PATIENT_LIMITS): on a loaded 2-core machine Chromium's timers
+    stall for seconds (5.4 s seen on CI), and a stall past the stale limit lets the clutch go (the page then says so) and
     loses part of the stroke, one past the lease ends control (the page says the stroke was
     cut), and a handshake and hello slower than the hello timeout are closed before the page is
     welcomed (the page says it cannot connect). The limits are tested in test_network."""
@@ -157,8 +160,7 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
 
     scenario = LoadScenario()
     meshcat = Meshcat()
-    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0, control_lease_s=60.0,
-                                   hello_timeout_s=60.0)
+    source = NetworkOperatorSource(token="s3cret", **PATIENT_LIMITS)
     page_server = WebXRPageServer()
     try:
         diagram = MakeTeleopDiagram(scenario, meshcat, source)
@@ -408,8 +410,7 @@ def test_the_https_gateway_serves_the_page_and_relays_the_scene_and_the_stream(t
                     "-addext", "subjectAltName=IP:127.0.0.1"], check=True, capture_output=True)
     meshcat = Meshcat()
     meshcat.SetObject("/gateway_test/box", Box(0.1, 0.1, 0.1), Rgba(1, 0, 0, 1))
-    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0, control_lease_s=60.0,
-                                   hello_timeout_s=60.0)
+    source = NetworkOperatorSource(token="s3cret", **PATIENT_LIMITS)
     gateway = HttpsHeadsetGateway(source.url, meshcat.web_url(), certfile=str(cert),
                                   keyfile=str(key), host="127.0.0.1")
     try:
@@ -469,8 +470,7 @@ def test_in_an_emulated_quest_one_session_draws_the_scene_and_streams_the_contro
 
     scenario = LoadScenario()
     meshcat = Meshcat()
-    source = NetworkOperatorSource(token="s3cret", stale_after_s=5.0,  # See the test above.
-                                   control_lease_s=60.0, hello_timeout_s=60.0)
+    source = NetworkOperatorSource(token="s3cret", **PATIENT_LIMITS)  # See above.
     page_server = WebXRPageServer()
     try:
         diagram = MakeTeleopDiagram(scenario, meshcat, source)
