@@ -24,7 +24,7 @@ from mirage_drake.mmipn.names import ResolveCheckpoint
 from mirage_drake.mmipn.train import train
 from mirage_drake.scenario import MmipnConfig
 
-CHECKPOINTS = (MmipnConfig().checkpoint, "default")  # the scenarios' default, the first one
+CHECKPOINTS = (MmipnConfig().checkpoint, "clutter_mmipn")  # ours, the paper's regression
 
 
 def main() -> None:

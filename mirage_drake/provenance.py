@@ -40,16 +40,21 @@ def CodeVersion() -> dict:
 
 def CheckpointRecord(checkpoint: str) -> dict:
     """``{"name": ..., "sha256": ...}`` of the MMIPN checkpoint a scenario names: a packaged
-    one by its name (an empty name is the packaged ``default``), a file by its path; the
+    one by its name (an empty name is the packaged default, ``DEFAULT_CHECKPOINT_NAME``), a file
+    by its path; the
     hash is of the file's bytes, so a retrained checkpoint under an old name is told apart.
 
     Raises:
         CheckpointNotFoundError: the checkpoint does not exist.
     """
-    from mirage_drake.mmipn.names import PACKAGED_CHECKPOINTS, ResolveCheckpoint
+    from mirage_drake.mmipn.names import (
+        DEFAULT_CHECKPOINT_NAME,
+        PACKAGED_CHECKPOINTS,
+        ResolveCheckpoint,
+    )
 
     path = ResolveCheckpoint(checkpoint)
-    name = str(checkpoint) or "default"
+    name = str(checkpoint) or DEFAULT_CHECKPOINT_NAME
     if name not in PACKAGED_CHECKPOINTS:
         name = str(Path(checkpoint).resolve())
     return {"name": name, "sha256": _FileSha256(path)}

@@ -271,10 +271,10 @@ class SupervisedGraspConfig:
 class MmipnConfig:
     """The MMIPN grasp planner of conditions mmipn and mirage."""
 
-    # A `mirage train` checkpoint (.pt), or a packaged one by name (clutter_cues, default,
-    # clutter_select, clutter_mmipn, clutter_mix, clutter_mix_12x125; empty: `default`, the
-    # 60-decision network the first committed studies name so). clutter_cues is the one that
-    # beats every rule pooled in both layouts (the README's evaluation and four-cube study).
+    # A `mirage train` checkpoint (.pt), or a packaged one by name: clutter_cues (the default;
+    # empty means it too), the one that beats every rule pooled in both layouts, or
+    # clutter_mmipn, the paper's regression network (the docs' MMIPN page, "The packaged
+    # checkpoints").
     checkpoint: str = "clutter_cues"
     # m: an estimate within this distance (x, y) of a known object's centre grasps that
     # object's centre instead (the network picks the object, the known position places the

@@ -235,7 +235,7 @@ def test_evaluate_without_default_checkpoint_says_how_to_make_it(tiny, tmp_path,
     import mirage_drake.mmipn.evaluate as evaluate_module
     from mirage_drake.mmipn import names
 
-    monkeypatch.setitem(names.PACKAGED_CHECKPOINTS, "default", tmp_path / "default_mmipn.pt")
+    monkeypatch.setitem(names.PACKAGED_CHECKPOINTS, "clutter_cues", tmp_path / "none.pt")
     with pytest.raises(MirageError, match="mirage train"):
         evaluate_module.evaluate(tiny)
 
@@ -256,18 +256,15 @@ def test_packaged_checkpoints_load_by_name_and_an_unknown_name_lists_them(tmp_pa
         assert path.is_file(), name
         model, config, _ = load_checkpoint(path)
         variants[name] = config.variant
-    assert variants == {"default": "mmipn", "clutter_select": "select", "clutter_mmipn": "mmipn",
-                        "clutter_mix": "select", "clutter_mix_12x125": "select",
-                        "clutter_cues": "select"}
+    assert variants == {"clutter_cues": "select", "clutter_mmipn": "mmipn"}
     mine = tmp_path / "mine.pt"
     mine.write_bytes(b"")
     assert ResolveCheckpoint(str(mine)) == mine
-    names = ("default, clutter_select, clutter_mmipn, clutter_mix, clutter_mix_12x125, "
-             "clutter_cues")
+    names = "clutter_cues, clutter_mmipn"
     with pytest.raises(FileNotFoundError, match=names):
         ResolveCheckpoint("clutter")
     images = ds.MakeSyntheticDataset(6, seed=3, n_objects=8)  # The view at its real 160 px.
-    result = evaluate(images, "clutter_select")
+    result = evaluate(images, "clutter_cues")
     assert np.isfinite(result["model"]["mae_mm"])
 
 

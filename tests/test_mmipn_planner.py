@@ -68,14 +68,14 @@ def test_the_packaged_checkpoint_loads():
 
 
 def test_a_packaged_checkpoint_by_name_plans_and_a_wrong_name_says_which_exist():
-    """teleop.mmipn.checkpoint: clutter_select (the select variant, which looks at the view)
+    """teleop.mmipn.checkpoint: clutter_cues (the select variant, which looks at the view)
     plans a grasp at one of the cubes; a name that is neither packaged nor a file is refused."""
     from pydrake.math import RigidTransform
 
     from mirage_drake.errors import MirageError
     from mirage_drake.grasp_planning import GraspRequest
 
-    planner = MmipnGraspPlanner("clutter_select")
+    planner = MmipnGraspPlanner("clutter_cues")
     assert planner.HasInputPort("camera_image")
     cubes = np.array([[-0.06 + 0.06 * i, 0.5, 0.025] for i in range(3)])
     renders = []
@@ -88,8 +88,7 @@ def test_a_packaged_checkpoint_by_name_plans_and_a_wrong_name_says_which_exist()
     assert renders == [1] and planner.fallbacks == 0
     # The select variant answers with one of the objects: the grasp is at a cube's centre.
     assert np.min(np.linalg.norm(cubes[:, :2] - target[:2], axis=1)) < 1e-6
-    with pytest.raises(MirageError, match="default, clutter_select, clutter_mmipn, "
-                                              "clutter_mix"):
+    with pytest.raises(MirageError, match="clutter_cues, clutter_mmipn"):
         MmipnGraspPlanner("clutter")
 
 

@@ -9,7 +9,7 @@ from mirage_drake.errors import StudyError
 from mirage_drake.study.reproduce import CheckStudyFolder, main
 from mirage_drake.study.runner import StudyRun
 
-STUDY = Path(__file__).resolve().parents[1] / "docs" / "results" / "study_novice_16x1"
+STUDY = Path(__file__).resolve().parents[1] / "docs" / "results" / "study_novice_16x1_cues"
 
 
 def _committed_rows():

@@ -219,8 +219,8 @@ def test_a_study_with_another_checkpoint_reuses_the_runs_without_mmipn(tmp_path)
 
 def test_a_study_names_its_checkpoint_by_name_and_content_and_refuses_another(tmp_path):
     """study.json records the MMIPN checkpoint by packaged name and sha256 (an empty name is
-    the packaged `default`, never ''), and the code that made it; resuming the folder, or
-    re-checking it, with a checkpoint of other content is refused, naming both."""
+    the packaged default `clutter_cues`, never ''), and the code that made it; resuming the
+    folder, or re-checking it, with a checkpoint of other content is refused, naming both."""
     import hashlib
     import json
 
@@ -234,8 +234,8 @@ def test_a_study_names_its_checkpoint_by_name_and_content_and_refuses_another(tm
     folder = tmp_path / "study"
     _FakeFinishedStudy(folder, yaml_dump_typed(scenario), **settings)
     stored = json.loads((folder / "study.json").read_text())
-    default_bytes = PACKAGED_CHECKPOINTS["default"].read_bytes()
-    assert stored["checkpoint"] == {"name": "default",
+    default_bytes = PACKAGED_CHECKPOINTS["clutter_cues"].read_bytes()
+    assert stored["checkpoint"] == {"name": "clutter_cues",
                                     "sha256": hashlib.sha256(default_bytes).hexdigest()}
     assert set(stored["made_by"]) == {"version", "commit", "modified"}
     assert len(RunStudy(scenario, folder, show_progress=False, **settings)) == 4  # Resumes.
@@ -249,8 +249,8 @@ def test_a_study_names_its_checkpoint_by_name_and_content_and_refuses_another(tm
         with pytest.raises(StudyError) as refused:
             attempt()
         message = str(refused.value)
-        assert "default (sha256 000000000000" in message, message
-        assert f"default (sha256 {hashlib.sha256(default_bytes).hexdigest()[:12]}" in message
+        assert "clutter_cues (sha256 000000000000" in message, message
+        assert f"clutter_cues (sha256 {hashlib.sha256(default_bytes).hexdigest()[:12]}" in message
 
 
 def test_a_run_gives_the_same_row_whatever_worker_or_order_it_runs_in(tmp_path):

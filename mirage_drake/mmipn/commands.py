@@ -10,7 +10,7 @@ import argparse
 from pathlib import Path
 
 from mirage_drake.mmipn.names import (
-    DEFAULT_CHECKPOINT,
+    DEFAULT_CHECKPOINT_NAME,
     MODALITIES,
     PACKAGED_CHECKPOINTS,
     SPLITS,
@@ -104,7 +104,7 @@ def add_evaluate_parser(subparsers) -> argparse.ArgumentParser:
                         help="dataset directory; several: a row each and the pooled figures")
     parser.add_argument("--model", nargs="+",
                         help="checkpoint file, or a packaged one by name ("
-                        f"{', '.join(PACKAGED_CHECKPOINTS)}; default: {DEFAULT_CHECKPOINT.name}); "
+                        f"{', '.join(PACKAGED_CHECKPOINTS)}; default: {DEFAULT_CHECKPOINT_NAME}); "
                         "several: a column each, with whether each beats every rule per set")
     parser.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     parser.set_defaults(run=_run("mirage_drake.mmipn.evaluate", "run_evaluate"))

@@ -32,7 +32,7 @@ import torch
 
 from mirage_drake.mmipn.dataset import DEFAULT_HEADSET_TO_ROBOT_MATRIX, SubsetArrays, load_dataset
 from mirage_drake.mmipn.model import MODALITIES, GazeRayDistances
-from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT, ResolveCheckpoint
+from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT_NAME, ResolveCheckpoint
 from mirage_drake.mmipn.train import load_checkpoint, predict, split_indices, train_restarts
 
 METRIC_KEYS = ("mae_mm", "mse_mm2", "mape_pct", "selection_accuracy")
@@ -227,7 +227,7 @@ def evaluate_sets(data_dirs, models) -> dict:
 
 
 def _ModelLabel(model) -> str:
-    return "default" if model is None or str(model) == "" else str(model)
+    return DEFAULT_CHECKPOINT_NAME if model is None or str(model) == "" else str(model)
 
 
 def _Verdict(model: dict, rules: list[dict]) -> str:
@@ -397,7 +397,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(_json_safe(result)))
         return 0
-    rows = [{"model": "model", "modality": str(args.model or DEFAULT_CHECKPOINT),
+    rows = [{"model": "model", "modality": str(args.model or DEFAULT_CHECKPOINT_NAME),
              "kind": "model", **result["model"]}]
     rows += [{"model": name, "modality": "baseline (no learning)", "kind": "baseline", **values}
              for name, values in result["baselines"].items()]

@@ -7,7 +7,7 @@ module reruns one participant's four runs from the stored settings, in a tempora
 and lists every cell that differs. ``scripts/check_results`` runs it on every committed study;
 run it before committing code that could change results, and regenerate what it reports.
 
-    python -m mirage_drake.study.reproduce docs/results/study_novice_16x1 [--participant 1]
+    python -m mirage_drake.study.reproduce docs/results/study_novice_16x1_cues [--participant 1]
 """
 
 from __future__ import annotations

@@ -17,7 +17,7 @@ from mirage_drake.systems.grasp_planner_system import GraspPlannerSystem
 
 
 def DefaultCheckpoint() -> Path:
-    """The small MMIPN checkpoint shipped in the package (see the README for its recipe)."""
+    """The packaged MMIPN checkpoint the planner loads unless told (``clutter_cues``)."""
     from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT
 
     return Path(DEFAULT_CHECKPOINT)
