@@ -8,6 +8,7 @@ theme:
   features: [navigation.sections, content.code.copy]
 markdown_extensions:
   - admonition
+  - attr_list
   - tables
   - toc: {permalink: true}
 plugins:

@@ -30,6 +30,35 @@ def _add_meshcat_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write a self-contained HTML replay of the run to this file")
 
 
+def _add_wait_argument(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--wait", action="store_true",
+                        help="with --meshcat: start once a browser has the page open, and keep "
+                        "the final scene until Ctrl-C")
+
+
+def _wait_for_a_browser(args, meshcat) -> None:
+    """With --wait, returns once a browser has the Meshcat page open (a run that starts before
+    would be over, and its server gone, by the time a user opens the URL)."""
+    if args.wait and meshcat is None:
+        raise MirageError("--wait needs --meshcat: it waits for a browser on the Meshcat page.")
+    if args.wait:
+        print("waiting for a browser on the Meshcat page (Ctrl-C to stop)", file=sys.stderr,
+              flush=True)
+        while meshcat.GetNumActiveConnections() < 1:
+            time.sleep(0.1)
+
+
+def _keep_the_scene(args) -> None:
+    """With --wait, keeps the process (and so its Meshcat server) until Ctrl-C."""
+    if args.wait:
+        print("the final scene stays in Meshcat; Ctrl-C to exit", file=sys.stderr, flush=True)
+        try:
+            while True:
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            pass
+
+
 def _load_scenario(args):
     from mirage_drake.scenario import LoadScenario
 
@@ -84,7 +113,8 @@ def _cmd_demo(args) -> int:
     scenario = _load_scenario(args)
     meshcat = _make_meshcat(args) if (args.meshcat or args.html) else None
     if meshcat is not None:
-        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr)
+        print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr, flush=True)
+    _wait_for_a_browser(args, meshcat if args.meshcat else None)
     print(f"station: seed {scenario.seed}, holding the start pose, then grasping "
           f"{args.cube or scenario.cubes.cubes[0].name}...", file=sys.stderr)
     start = time.perf_counter()
@@ -101,7 +131,8 @@ def _cmd_demo(args) -> int:
               f"gripper opening {1000 * report.gripper_opening_m:.1f} mm, "
               f"{'held' if report.held else 'NOT held'}")
         print(f"time:  {report.simulated_time_s:.1f} s simulated in {wall:.1f} s "
-              f"(real-time factor {report.simulated_time_s / wall:.2f})")
+              f"(real-time factor {report.simulated_time_s / wall:.2f})", flush=True)
+    _keep_the_scene(args)
     return 0 if report.held else 1
 
 
@@ -350,16 +381,10 @@ def _cmd_sim(args) -> int:
     ValidateScenario(scenario)
     if args.blocks < 1:
         raise MirageError(f"--blocks must be at least 1, got {args.blocks}.")
-    if args.wait and not args.meshcat:
-        raise MirageError("--wait needs --meshcat: it waits for a browser on the Meshcat page.")
     meshcat = _make_meshcat(args) if (args.meshcat or args.html) else None
     if meshcat is not None:
         print(f"Meshcat: {meshcat.web_url()}", file=sys.stderr, flush=True)
-    if args.wait:
-        print("waiting for a browser on the Meshcat page (Ctrl-C to stop)", file=sys.stderr,
-              flush=True)
-        while meshcat.GetNumActiveConnections() < 1:
-            time.sleep(0.1)
+    _wait_for_a_browser(args, meshcat if args.meshcat else None)
     print(f"mirage sim: condition {args.condition}, {args.blocks} block(s), operator "
           f"{args.operator}, seed {args.seed if args.seed is not None else scenario.seed}",
           file=sys.stderr)
@@ -376,13 +401,7 @@ def _cmd_sim(args) -> int:
     if args.record:
         print(f"recorded {args.record}", file=sys.stderr)
     _print_summary(run.summary, args.json)
-    if args.wait:
-        print("the final scene stays in Meshcat; Ctrl-C to exit", file=sys.stderr, flush=True)
-        try:
-            while True:
-                time.sleep(0.5)
-        except KeyboardInterrupt:
-            pass
+    _keep_the_scene(args)
     return 0
 
 
@@ -548,6 +567,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_scenario_arguments(demo)
     demo.add_argument("--cube", help="cube to grasp, by colour name (default: the first)")
     demo.add_argument("--meshcat", action="store_true", help="draw the run in Meshcat")
+    _add_wait_argument(demo)
     _add_meshcat_arguments(demo)
     demo.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     demo.set_defaults(run=_cmd_demo)
@@ -634,9 +654,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="operator profile: novice, expert, or a YAML file (default: expert)")
     sim.add_argument("--record", type=Path, help="write every modality to this MCAP file")
     sim.add_argument("--meshcat", action="store_true", help="draw the run in Meshcat")
-    sim.add_argument("--wait", action="store_true",
-                     help="with --meshcat: start once a browser has the page open, and keep the "
-                     "final scene until Ctrl-C")
+    _add_wait_argument(sim)
     _add_meshcat_arguments(sim)
     sim.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     sim.set_defaults(run=_cmd_sim)

@@ -32,7 +32,7 @@ class ArmConfig:
     # Joint PD gains of the simulated servo loop: kp (N m/rad) and kd (N m s/rad), 6 each.
     # With gravity feedforward these track a command to under 1 mm at the TCP.
     kp: list[float] = field(default_factory=lambda: [4000.0] * 3 + [1000.0] * 3)
-    kd: list[float] = field(default_factory=lambda: [400.0] * 3 + [100.0] * 3)
+    kd: list[float] = field(default_factory=lambda: [400.0] * 3 + [100.0] * 3)  # N m s/rad.
 
 
 @dataclass(kw_only=True)
@@ -63,7 +63,7 @@ class TableConfig:
 class CubeConfig:
     """One cube: its name (used in prompts and logs) and colour."""
 
-    name: str = "red"
+    name: str = "red"  # Unique; the prompts and the logs call the cube by it.
     rgba: list[float] = field(default_factory=lambda: [0.85, 0.1, 0.1, 1.0])  # 0..1 each.
 
 
@@ -96,7 +96,7 @@ class CubesConfig:
     mass: float = 0.1  # kg.
     friction: float = 1.0  # Coulomb coefficient.
     hydroelastic_modulus: float = 1.0e7  # Pa: compliant, so contact patches form.
-    cubes: list[CubeConfig] = field(default_factory=_default_cubes)
+    cubes: list[CubeConfig] = field(default_factory=_default_cubes)  # Their number: the task's.
     placement: PlacementConfig = field(default_factory=PlacementConfig)
     # true: each simulated cube carries its ArUco marker (hardware.perception's dictionary,
     # marker_ids and marker_size) on its top face, so ArucoObjectPositions can run on the
@@ -120,8 +120,8 @@ class PhysicsConfig:
     friction holds an off-centre grasp as the real silicone pads do; point contact there,
     with spheres or a box per pad, dropped a third to all of the grasps 15-30 mm off the
     cube's centre, ``benchmarks/bench_grasp_offsets.py``) and point contact for every other
-    pair (the cubes on the table by their corners, the arm). The configuration before issue 12
-    is ``{contact_model: hydroelastic_with_fallback, collision_filter: none, pad_geometry: box,
+    pair (the cubes on the table by their corners, the arm). The first configuration, which the
+    station benchmark compares with, is ``{contact_model: hydroelastic_with_fallback, collision_filter: none, pad_geometry: box,
     cube_geometry: box}`` with every part hydroelastic (``OLD_SETTINGS`` in
     ``benchmarks/bench_station.py``).
     """
@@ -171,8 +171,8 @@ class PhysicsConfig:
     # that every plant step starts on a control tick. The control chain and the servos still
     # run at `time_step` (500 Hz); the plant applies the servos' latest desired state through
     # its step (its PD actuators are implicit in SAP) and its measured state holds between
-    # steps, as a 250 Hz sensor's would. 4 ms halves the contact solves of a block (issue 12,
-    # `benchmarks/bench_station.py`); the studies before 2026-12-24 ran at 2 ms.
+    # steps, as a 250 Hz sensor's would. 4 ms halves the contact solves of a block
+    # (`benchmarks/bench_station.py`); a study's stored scenario keeps the step it ran at.
     plant_time_step: float = 0.004
 
 
@@ -192,7 +192,7 @@ class CameraConfig:
     far: float = 5.0  # m, clipping.
     # true: the camera renders from a SceneGraph of its own, posed from the plant only when an
     # image is asked for; false: the plant's SceneGraph holds the renderer, which it then
-    # re-poses at every plant step (the configuration before issue 12, about 30% slower).
+    # re-poses at every plant step (about 30% slower).
     own_scene_graph: bool = True
 
 
@@ -346,7 +346,7 @@ class RobotiqConfig:
     # RS-485 over TCP at host:rs485_port (the RS485 URCap; stop the Robotiq URCap's own gripper
     # service first: both would drive the same line).
     modbus_device: str = ""
-    rs485_port: int = 54321
+    rs485_port: int = 54321  # modbus over TCP: the RS485 URCap's port.
     slave_id: int = 9  # The gripper's Modbus id (Robotiq's default).
     baudrate: int = 115200  # Serial only (on the tool connector, set it in PolyScope's Tool I/O).
     speed: int = 255  # 0-255 (20-150 mm/s).

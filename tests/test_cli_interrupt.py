@@ -14,61 +14,13 @@ import os
 import signal
 import subprocess
 import sys
-import threading
 import time
 
 import pytest
+from mirage_command import RUNNING_LINE_TIMEOUT_S, Command, wait_for
 
-RUNNING_LINE_TIMEOUT_S = 240  # Starting Drake on a loaded machine takes long.
 STOP_AFTER_ONE_PRESS_S = 45  # The clean stop: a few seconds of work, on a loaded machine.
 STOP_AFTER_TWO_PRESSES_S = 15  # Exiting at once: the interpreter's own exit.
-
-
-class Command:
-    """``mirage ARGUMENTS`` in a process group of its own, its output collected as it comes."""
-
-    def __init__(self, arguments):
-        self.process = subprocess.Popen(
-            [sys.executable, "-m", "mirage_drake", *arguments], stdout=subprocess.PIPE,
-            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
-        self.chunks = []
-        self.reader = threading.Thread(target=self._read, daemon=True)
-        self.reader.start()
-
-    def _read(self):  # In chunks: a progress bar ends its updates with \r, not a new line.
-        while chunk := self.process.stdout.read1(4096):
-            self.chunks.append(chunk.decode(errors="replace"))
-
-    @property
-    def output(self) -> str:
-        return "".join(self.chunks)
-
-    def wait_for_text(self, text, timeout_s=RUNNING_LINE_TIMEOUT_S):
-        assert wait_for(lambda: text in self.output or self.process.poll() is not None,
-                        timeout_s), self.output
-        assert text in self.output, self.output
-
-    def interrupt(self, presses: int):
-        for press in range(presses):
-            if press:
-                time.sleep(0.05)
-            os.killpg(self.process.pid, signal.SIGINT)
-
-    def wait(self, timeout_s) -> int:
-        """The exit status; a process still running after ``timeout_s`` fails the test with
-        where its threads wait."""
-        try:
-            return self.process.wait(timeout=timeout_s)
-        except subprocess.TimeoutExpired:
-            os.kill(self.process.pid, signal.SIGUSR1)  # faulthandler: every thread's stack.
-            time.sleep(2)
-            pytest.fail(f"still running {timeout_s} s after Ctrl-C:\n{self.output[-12000:]}")
-
-    def close(self):
-        if self.process.poll() is None:
-            os.killpg(self.process.pid, signal.SIGKILL)
-            self.process.wait()
-        self.reader.join(timeout=10)
 
 
 def _interrupt(arguments, running_text, presses) -> tuple[int, str]:
@@ -201,36 +153,29 @@ def _hardware_interrupted(ur5e, tmp_path, presses):
     return command, returncode
 
 
-def test_sim_waits_for_a_browser_and_keeps_the_final_scene(tmp_path):
-    """`mirage sim --meshcat --wait` starts the task only once a client has the Meshcat page
-    open, and after the summary keeps running (the scene stays) until Ctrl-C, then exits 0."""
+@pytest.mark.parametrize("command_name, ran", [("sim", "trial 1"), ("demo", "grasp:")])
+def test_a_run_waits_for_a_browser_and_keeps_the_final_scene(command_name, ran, tmp_path):
+    """`mirage sim --meshcat --wait` and `mirage demo --meshcat --wait` start their run only
+    once a client has the Meshcat page open, and after the run keep running (the scene stays)
+    until Ctrl-C, then exit 0."""
     import re
 
     from websockets.sync.client import connect
 
-    command = Command(["sim", "--meshcat", "--wait", "--scenario",
+    command = Command([command_name, "--meshcat", "--wait", "--scenario",
                        str(_one_cube_scenario(tmp_path))])
     try:
         command.wait_for_text("waiting for a browser")
-        assert "trial 1" not in command.output  # Nothing ran before a browser came.
+        assert ran not in command.output  # Nothing ran before a browser came.
         url = re.search(r"Meshcat: (http://\S+)", command.output).group(1)
         with connect(url.replace("http://", "ws://"), open_timeout=60):
             command.wait_for_text("stays in Meshcat")
-        assert "trial 1" in command.output and command.process.poll() is None  # Still there.
+        assert ran in command.output and command.process.poll() is None  # Still there.
         command.interrupt(1)
         assert command.wait(STOP_AFTER_ONE_PRESS_S) == 0, command.output
     finally:
         command.close()
     assert "Traceback" not in command.output
-
-
-def wait_for(condition, timeout_s=RUNNING_LINE_TIMEOUT_S):
-    deadline = time.monotonic() + timeout_s
-    while not condition():
-        if time.monotonic() > deadline:
-            return False
-        time.sleep(0.05)
-    return True
 
 
 def _one_cube_scenario(tmp_path):

@@ -20,10 +20,9 @@ SNIPPET_TIMEOUT_S = 600  # A loaded machine; the snippets simulate a few seconds
 # Pages that say what is true now carry no history: no dates, issue numbers, commit hashes or
 # "this round". (The pages moved from the old README still keep some; CHANGELOG.md and the
 # results' own READMEs hold history by design.)
+# Every page but the results (each names the commit that made it) and the changelog.
 PAGES_WITHOUT_HISTORY = [ROOT / "README.md", ROOT / "examples" / "README.md",
-                         *(ROOT / "docs" / name for name in (
-                             "index.md", "install.md", "tutorial.md", "api.md",
-                             "commands.md"))]
+                         *sorted((ROOT / "docs").glob("*.md"))]
 HISTORY = re.compile(r"\b20\d\d-\d\d-\d\d\b|\b[Ii]ssue \d+|\bthis round\b|\b[Tt]his session\b"
                      r"|\bNext:|\b[0-9a-f]{7,40}\b(?<![0-9]{7})")
 
@@ -112,3 +111,40 @@ def test_the_results_index_lists_every_committed_study_and_checkpoint():
         assert f"`{folder.name}`" in index, folder.name
     for name in PACKAGED_CHECKPOINTS:
         assert f"`{name}`" in index, name
+
+
+def test_the_layout_page_is_the_tree():
+    """docs/layout.md's tree names every module and folder at the package's top level, and
+    every entry it lists (the first word of each line) exists."""
+    block = re.search(r"```text\n(mirage_drake/\n.*?)```", (ROOT / "docs" / "layout.md")
+                      .read_text(), flags=re.DOTALL).group(1)
+    package, rest = block.split("\nexamples/", 1)
+    named = set(re.findall(r"\b(\w+\.py|\w+/)", package))
+    actual = {p.name + ("/" if p.is_dir() else "") for p in (ROOT / "mirage_drake").iterdir()
+              if (p.suffix == ".py" or p.is_dir() and (p / "__init__.py").exists()
+                  or p.is_dir() and any(p.glob("*.yaml")))
+              and p.name not in ("__init__.py", "__main__.py", "__pycache__")}
+    assert not actual - named, f"not in docs/layout.md: {sorted(actual - named)}"
+    listed = [line.split()[0].rstrip(",") for line in package.splitlines()[1:]
+              if re.match(r"  \S", line)]
+    missing = [name for name in listed if not (ROOT / "mirage_drake" / name).exists()]
+    top = [line.split()[0] for line in ("examples/" + rest).splitlines() if line.strip()]
+    missing += [name for name in top if not (ROOT / name).exists()]
+    assert not missing, f"docs/layout.md lists what is not there: {missing}"
+
+
+def test_the_scenario_reference_is_the_code():
+    """docs/scenario.md's field reference is what scripts/scenario_reference.py writes from
+    mirage_drake/scenario.py today: every field, its type, default and documented unit."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("scenario_reference",
+                                                  ROOT / "scripts" / "scenario_reference.py")
+    reference = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(reference)
+    page = (ROOT / "docs" / "scenario.md").read_text()
+    assert reference.MARK in page
+    assert page.split(reference.MARK)[1].strip() == reference.Reference().split(
+        reference.MARK)[1].strip(), "run: .venv/bin/python scripts/scenario_reference.py --write"
+    rows = re.findall(r"^\| `(\w+)` \|", page, flags=re.M)
+    assert len(rows) >= 99 and {"plant_time_step", "checkpoint", "robot_ip"} <= set(rows)

@@ -141,12 +141,13 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
     the robot's TCP forward in the diagram: the 5 cm stroke is 1.5 cm (k_m = 0.3) along +y (the
     default calibration).
 
-    The source's stale limit is 60 s here, not 0.25 s, its control lease 120 s, not 3 s, and its
-    hello timeout 60 s, not 2 s (PATIENT_LIMITS): on a loaded 2-core machine Chromium's timers
-    stall for seconds (5.4 s seen on CI), and a stall past the stale limit lets the clutch go (the page then says so) and
-    loses part of the stroke, one past the lease ends control (the page says the stroke was
-    cut), and a handshake and hello slower than the hello timeout are closed before the page is
-    welcomed (the page says it cannot connect). The limits are tested in test_network."""
+    The source's stale limit is 60 s here, not 0.25 s, its control lease 120 s, not 3 s, and
+    its hello timeout 60 s, not 2 s (PATIENT_LIMITS): on a loaded 2-core machine Chromium's
+    timers stall for seconds (5.4 s seen on CI), and a stall past the stale limit lets the
+    clutch go (the page then says so) and loses part of the stroke, one past the lease ends
+    control (the page says the stroke was cut), and a handshake and hello slower than the hello
+    timeout are closed before the page is welcomed (the page says it cannot connect). The
+    limits are tested in test_network."""
     playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
     from pydrake.common.value import AbstractValue
     from pydrake.geometry import Meshcat
