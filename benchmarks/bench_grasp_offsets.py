@@ -22,7 +22,7 @@ from bench_station import NEW, NEW_2MS, OLD, new_with, seeded_grasp
 CONFIGURATIONS = {
     "old": ("old: every part hydroelastic, box pads", OLD),
     "new": ("new (default): hydroelastic pads and cubes", NEW),
-    "new_2ms": ("  new, plant step 2 ms (before 2026-12-24)", NEW_2MS),
+    "new_2ms": ("  new, plant step 2 ms, threshold 1.0", NEW_2MS),
     "point_spheres": ("  new, point contact, sphere pads",
                       new_with(physics={"contact_model": "point", "pad_geometry": "spheres"})),
     "point_box": ("  new, point contact, box pads", new_with(physics={"contact_model": "point"})),

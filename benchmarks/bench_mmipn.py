@@ -4,7 +4,7 @@ Prints beside the paper's figure (249.3 +- 7.1 ms per inference on an RTX 4060 l
   - cold start: loading a packaged checkpoint and the first estimate;
   - warm inference: 200 estimates on the inputs of real grasp requests' shape (160x160 image,
     T = 3, 4 objects), for the scenarios' checkpoint (`clutter_cues`, MMIPN-select with object
-    cues) and the first one (`default`, the paper's regression MMIPN), taking turns;
+    cues) and the paper's regression MMIPN (`clutter_mmipn`), taking turns;
   - the wall time of a 100-epoch training on 375 samples (the paper's dataset size; synthetic
     samples here, so only the time means anything).
 

@@ -99,15 +99,15 @@ SWEEP = [
     ("  old + hydroelastic only pads and cubes, corners", scenario_text(
         OLD_SETTINGS, physics={"hydroelastic": ["pads", "cubes"], "cube_geometry": "corners"})),
     ("new (default): all of the above, plant step 4 ms", NEW),
-    ("  new, plant step 2 ms, threshold 1.0 (before)", NEW_2MS),
+    ("  new, plant step 2 ms, threshold 1.0", NEW_2MS),
     ("  new, plant step 4 ms, near-rigid threshold 1.0", new_with(physics={
         "sap_near_rigid_threshold": 1.0})),
     ("  new, plant step 6 ms, near-rigid threshold 0.33", new_with(physics={
         "plant_time_step": 0.006, "sap_near_rigid_threshold": 0.33})),
-    ("  new, every part hydroelastic as before (boxes)", new_with(physics={
+    ("  new, every part hydroelastic (boxes)", new_with(physics={
         "hydroelastic": ["pads", "housing", "table", "floor", "cubes"],
         "cube_geometry": "box"})),
-    ("  new, point contact, sphere pads (the last default)", new_with(physics={
+    ("  new, point contact, sphere pads", new_with(physics={
         "contact_model": "point", "pad_geometry": "spheres"})),
     ("  new, point contact, box pads", new_with(physics={"contact_model": "point"})),
     ("  new, no collision filter", new_with(physics={"collision_filter": "none"})),

@@ -17,7 +17,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from bench_station import NEW_2MS  # The plant at the 2 ms control period, as before issue 12.
+from bench_station import NEW_2MS  # The plant at the 2 ms control period.
 
 from mirage_drake.grasp_demo import GraspDemo
 from mirage_drake.scenario import CONDITIONS, LoadScenario
@@ -51,7 +51,7 @@ def main() -> None:
     print(f"task benchmark: {args.blocks} block(s) per condition, operator {args.operator}, "
           f"seed {args.seed}")
     if not args.no_compare:
-        print("(CONDITION, 2 ms: the plant stepping at the control period, as before issue 12)")
+        print("(CONDITION, 2 ms: the plant stepping at the 2 ms control period)")
     print(f"{'condition':16s} {'wall s/block':>13s} {'CPU s/block':>12s} {'sim s/block':>12s} "
           f"{'real-time factor':>17s} {'grasps':>10s}")
     for condition, wall, cpu, sim, rtf, successes, attempts in rows:
