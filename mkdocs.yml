@@ -36,6 +36,7 @@ nav:
   - The scenario: scenario.md
   - Commands: commands.md
   - The task and its metrics: task.md
+  - The paper's definitions beside ours: definitions.md
   - The simulated operator: operator.md
   - Recording and LeRobot export: recording.md
   - MMIPN: mmipn.md

@@ -12,6 +12,7 @@ from pathlib import Path
 
 from mirage_drake.errors import MirageError
 from mirage_drake.interrupts import InstallCtrlC
+from mirage_drake.operator_model.mechanics import MECHANICS_METRICS
 from mirage_drake.scenario import CONDITIONS
 
 
@@ -361,7 +362,9 @@ def _cmd_hardware(args) -> int:
 
 SUMMARY_KEYS = ("condition", "blocks", "attempts", "successes", "success_rate", "perfect_blocks",
                 "bad_blocks", "mean_grasp_time_s", "mean_block_time_s", "hand_path_length_m",
-                "distance_per_success_m", "hand_speed_m_s", "sim_time_s", "wall_time_s")
+                "distance_per_success_m", "hand_speed_m_s", "sim_time_s", "wall_time_s",
+                "first_attempt_grasp_time_s", "grasp_time_per_success_s", "hand_path_clutched_m",
+                *MECHANICS_METRICS)
 
 
 def _print_summary(summary: dict, as_json: bool) -> None:
@@ -489,13 +492,11 @@ def _cmd_study(args) -> int:
     scenario = _load_scenario(args)
     print(f"mirage study: {args.participants} participants x 4 conditions x {args.blocks} "
           f"block(s), operator {args.operator}, seed {args.seed} -> {args.out}", file=sys.stderr)
-    try:
-        table = RunStudy(scenario, args.out, participants=args.participants,
-                         blocks=args.blocks, seed=args.seed, operator=args.operator,
-                         reuse_runs_from=args.reuse_runs_from, **_execution(args))
-    except KeyboardInterrupt:
-        print(f"\nmirage study: interrupted; the finished runs are kept in {args.out / 'runs'}: "
-              "the same command resumes the study.", file=sys.stderr)
+    table = _resumable("study", args.out / "runs", lambda: RunStudy(
+        scenario, args.out, participants=args.participants, blocks=args.blocks,
+        seed=args.seed, operator=args.operator, reuse_runs_from=args.reuse_runs_from,
+        **_execution(args)))
+    if table is None:
         return 130
     means = table.groupby("condition", sort=False)[
         ["success_rate", "mean_grasp_time_s", "hand_path_length_m"]].mean()
@@ -503,6 +504,35 @@ def _cmd_study(args) -> int:
         float_format=lambda x: f"{x:.3f}"))
     print(f"wrote {args.out / STUDY_TABLE}; analyse it with: mirage analyze {args.out}",
           file=sys.stderr)
+    return 0
+
+
+def _resumable(command: str, kept: Path, work):
+    """What ``work()`` returns; None after a Ctrl-C, having said where the finished runs are
+    and that the same command resumes."""
+    try:
+        return work()
+    except KeyboardInterrupt:
+        print(f"\nmirage {command}: interrupted; the finished runs are kept in {kept}: the same "
+              f"command resumes the {command}.", file=sys.stderr)
+        return None
+
+
+def _cmd_sweep(args) -> int:
+    from mirage_drake.study.sweep import SWEEP_TABLE, ParseSetting, RunSweep
+
+    path, values = ParseSetting(args.set)
+    print(f"mirage sweep: {path} over {values}, {args.participants} participants x 4 "
+          f"conditions x {args.blocks} block(s) each, operator {args.operator}, seed "
+          f"{args.seed} -> {args.out}", file=sys.stderr)
+    table = _resumable("sweep", args.out, lambda: RunSweep(
+        path, values, args.out, scenario_file=args.scenario, participants=args.participants,
+        blocks=args.blocks, seed=args.seed, operator=args.operator, **_execution(args)))
+    if table is None:
+        return 130
+    significant = table[table["significant"]].groupby("value", sort=False).size()
+    print(f"wrote {args.out / SWEEP_TABLE}: significant effects per value: "
+          + ", ".join(f"{value}: {significant.get(value, 0)}" for value in values))
     return 0
 
 
@@ -728,6 +758,24 @@ def build_parser() -> argparse.ArgumentParser:
                             "teleop.mmipn changed) instead of running them")
     _add_execution_arguments(study)
     study.set_defaults(run=_cmd_study)
+
+    sweep = commands.add_parser(
+        "sweep", help="one choice at several values: a small study each, one table of effects")
+    sweep.add_argument("--set", required=True, metavar="PATH=V1,V2,...",
+                       help="a scenario field (teleop.admittance.stiffness=30,60,120) or an "
+                       "operator profile field (operator.reach.height_tolerance=0.01,0.02)")
+    sweep.add_argument("--participants", type=int, default=8, help="per value (default 8)")
+    sweep.add_argument("--blocks", type=int, default=2,
+                       help="blocks per condition (default 2)")
+    sweep.add_argument("--seed", type=int, default=0,
+                       help="the seed of every value's study (default 0)")
+    sweep.add_argument("--operator", default="novice",
+                       help="operator population: a profile name or a YAML file (default novice)")
+    sweep.add_argument("--scenario", type=Path, help="scenario YAML file (default: packaged)")
+    sweep.add_argument("--out", type=Path, required=True,
+                       help="sweep folder; an existing one is resumed")
+    _add_execution_arguments(sweep)
+    sweep.set_defaults(run=_cmd_sweep)
 
     from mirage_drake.study import analyze_cli
 

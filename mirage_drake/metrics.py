@@ -57,6 +57,22 @@ What the paper says (Study Design, "Measurements", objective metrics), and what 
   time between the same consecutive samples, s), so pauses and supervised grasps do not dilute
   it.
 - ``sim_time_s``: the run's simulated length (bookkeeping, not a paper metric).
+
+Where the paper's words allow more than one reading, the other readings are reported beside
+the one above (the docs' page "The paper's definitions beside ours" says why each):
+
+- ``first_attempt_grasp_time_s``: the mean operation duration of each trial's *first* attempt
+  (a retry starts near the cube it missed, so it is short; per attempt, retries pull the mean
+  down where there are many).
+- ``grasp_time_per_success_s``: the operator's whole operation time (every attempt's, timeouts
+  included) over the successful grasps: the time a successful grasp costs.
+- ``hand_path_clutched_m``: the hand path over the same direct-control samples, counting only
+  the segments with the clutch (grip button) held at both ends: the hand moving the robot,
+  not re-centring. None where the samples carry no clutch state (an older recording).
+
+Last, what the simulated operator did (``mirage_drake.operator_model.mechanics``): its
+corrective strokes per attempt, by kind, their size, how often it judged a TCP still moving,
+and the seconds of each attempt's parts; None for a run without a simulated operator.
 """
 
 from __future__ import annotations
@@ -64,6 +80,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+
+from mirage_drake.operator_model.mechanics import MechanicsSummary
 
 HAND_SAMPLE_PERIOD = 0.1  # s: the paper logs hand kinematics at 10 Hz for its metrics.
 # s: a sample taken at an attempt's prompt or decision time belongs to the attempt. Times are
@@ -79,10 +97,12 @@ class HandSamples:
     times: np.ndarray  # (n,) s, simulated time of each sample.
     positions: np.ndarray  # (n, 3) m, the controller position (NaN where tracking was lost).
     supervised: np.ndarray  # (n,) bool, True while the supervised grasp runs.
+    clutch: np.ndarray | None = None  # (n,) bool, the grip held; None: not recorded.
 
     @staticmethod
     def Empty() -> HandSamples:
-        return HandSamples(np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=bool))
+        return HandSamples(np.zeros(0), np.zeros((0, 3)), np.zeros(0, dtype=bool),
+                           np.zeros(0, dtype=bool))
 
 
 def hand_path_length(hand_positions: np.ndarray) -> float:
@@ -113,14 +133,16 @@ def attempt_windows(events: list[dict], end_time: float) -> list[tuple[float, fl
     return windows
 
 
-def direct_control_path(hand: HandSamples,
-                        windows: list[tuple[float, float]]) -> tuple[float, float]:
+def direct_control_path(hand: HandSamples, windows: list[tuple[float, float]],
+                        clutched_only: bool = False) -> tuple[float, float]:
     """The hand path (m) over direct-control samples, and the time (s) it was traced over.
 
     A sample counts when it lies in a window (ends included) before the window's first sample
     with the supervised flag on (the grasp decision: for a window left open by a recording cut
     short, that is where direct control ended). The path of each window is summed on its own,
     so nothing between windows is counted; non-finite samples (tracking lost) are dropped.
+    ``clutched_only``: only the segments between two samples with the clutch held count (the
+    samples must carry ``clutch``).
     """
     times = np.asarray(hand.times, dtype=float)
     positions = np.asarray(hand.positions, dtype=float).reshape(-1, 3)
@@ -136,14 +158,30 @@ def direct_control_path(hand: HandSamples,
         inside = inside[finite[inside]]
         if len(inside) < 2:
             continue
-        length += hand_path_length(positions[inside])
-        duration += float(times[inside[-1]] - times[inside[0]])
+        if not clutched_only:
+            length += hand_path_length(positions[inside])
+            duration += float(times[inside[-1]] - times[inside[0]])
+            continue
+        held = np.asarray(hand.clutch, dtype=bool)[inside]
+        counted = held[:-1] & held[1:]
+        steps = np.linalg.norm(np.diff(positions[inside], axis=0), axis=1)
+        length += float(steps[counted].sum())
+        duration += float(np.diff(times[inside])[counted].sum())
     return length, duration
 
 
 def grasp_times(events: list[dict]) -> list[float]:
     """Every attempt's operation duration (s): its prompt to its grasp decision."""
     return [e["decision_time"] - e["start_time"] for e in events if e["type"] == "attempt"]
+
+
+def first_attempt_grasp_times(events: list[dict]) -> list[float]:
+    """The operation duration (s) of each trial's first attempt."""
+    first = {}
+    for e in events:
+        if e["type"] == "attempt":
+            first.setdefault((e["block"], e["trial"]), e["decision_time"] - e["start_time"])
+    return list(first.values())
 
 
 def ComputeMetrics(events: list[dict], hand: HandSamples, sim_time: float,
@@ -164,7 +202,10 @@ def ComputeMetrics(events: list[dict], hand: HandSamples, sim_time: float,
     block_starts = {e["block"]: e["time"] for e in events if e["type"] == "block_start"}
     block_times = [e["time"] - block_starts[e["block"]] for e in block_ends
                    if e["block"] in block_starts]
-    path, path_time = direct_control_path(hand, attempt_windows(events, sim_time))
+    windows = attempt_windows(events, sim_time)
+    path, path_time = direct_control_path(hand, windows)
+    clutched = (direct_control_path(hand, windows, clutched_only=True)[0]
+                if hand.clutch is not None else None)
 
     def mean(values):
         return float(np.mean(values)) if values else None
@@ -183,4 +224,9 @@ def ComputeMetrics(events: list[dict], hand: HandSamples, sim_time: float,
         "distance_per_success_m": path / len(successes) if successes else None,
         "hand_speed_m_s": path / path_time if path_time > 0 else 0.0,
         "sim_time_s": float(sim_time),
+        "first_attempt_grasp_time_s": mean(first_attempt_grasp_times(events)),
+        "grasp_time_per_success_s": (float(np.sum(grasp_times(events))) / len(successes)
+                                     if successes else None),
+        "hand_path_clutched_m": clutched,
+        **MechanicsSummary(events),
     }

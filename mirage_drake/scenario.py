@@ -121,8 +121,9 @@ class PhysicsConfig:
     with spheres or a box per pad, dropped a third to all of the grasps 15-30 mm off the
     cube's centre, ``benchmarks/bench_grasp_offsets.py``) and point contact for every other
     pair (the cubes on the table by their corners, the arm). The first configuration, which the
-    station benchmark compares with, is ``{contact_model: hydroelastic_with_fallback, collision_filter: none, pad_geometry: box,
-    cube_geometry: box}`` with every part hydroelastic (``OLD_SETTINGS`` in
+    station benchmark compares with, is ``{contact_model: hydroelastic_with_fallback,
+    collision_filter: none, pad_geometry: box, cube_geometry: box}`` with every part
+    hydroelastic (``OLD_SETTINGS`` in
     ``benchmarks/bench_station.py``).
     """
 

@@ -178,6 +178,19 @@ def RunTask(
     station = teleop.GetSubsystemByName("station")
     station_context = station.GetMyContextFromRoot(root)
     say = progress or (lambda line: None)
+    operator_source = teleop.GetSubsystemByName("operator_source")
+
+    def mechanics() -> dict | None:
+        """What the simulated operator did in the attempt so far (operator_model.mechanics)."""
+        if not operator_source.HasOutputPort("mechanics"):
+            return None
+        port = operator_source.GetOutputPort("mechanics")
+        return port.Eval(operator_source.GetMyContextFromRoot(root)).AsDict()
+
+    def with_mechanics(attempt_events, taken):
+        if taken is not None:
+            attempt_events[0]["mechanics"] = taken
+        return attempt_events
 
     task = TaskLogic(cubes.names, blocks, np.random.default_rng(task_seed))
     placement_rng = np.random.default_rng(placement_seed)
@@ -185,6 +198,7 @@ def RunTask(
     hand_times: list[float] = []
     hand: list[np.ndarray] = []
     hand_supervised: list[bool] = []
+    hand_clutch: list[bool] = []
     wall_start = time.perf_counter()
 
     def log(new_events):
@@ -208,11 +222,13 @@ def RunTask(
         hand_times.append(now)
         hand.append(p)
         hand_supervised.append(mode)
+        hand_clutch.append(bool(message.grip))
         if writer is not None:
             # The sample carries its own time (the log time is rounded to nanoseconds), so
             # `mirage metrics` finds it in the same attempt as the live run did.
             writer.write("/task/hand_position", now,
-                         {"time": now, "position": p.tolist(), "supervised": mode})
+                         {"time": now, "position": p.tolist(), "supervised": mode,
+                          "clutch": bool(message.grip)})
 
     def supervised() -> bool:
         return bool(teleop.GetOutputPort("supervised").Eval(teleop_context)[0] > 0.5)
@@ -233,17 +249,20 @@ def RunTask(
                 while not supervised() and root.get_time() - trial_clock < max_trial_seconds:
                     step()
                 if not supervised():
-                    log(task.RecordAttempt(root.get_time(), "timeout"))
+                    log(with_mechanics(task.RecordAttempt(root.get_time(), "timeout"),
+                                       mechanics()))
                     _Pause(target_port, teleop_context, step)
                     continue
                 decision_time = root.get_time()
+                taken = mechanics()
                 poses_before = cubes.poses()
                 if writer is not None:
                     _WriteCameraImage(writer, station, station_context, decision_time)
                 while supervised():
                     step()
                 outcome, grasped = _JudgeGrasp(cubes, tcp, step, target)
-                log(task.RecordAttempt(root.get_time(), outcome, grasped, decision_time))
+                log(with_mechanics(task.RecordAttempt(root.get_time(), outcome, grasped,
+                                                      decision_time), taken))
                 if grasped is not None:
                     # The lifted cube goes back to where it lay: all four stay on the table for
                     # the block, as candidates (for the admittance and for MMIPN).
@@ -258,7 +277,8 @@ def RunTask(
         raise
     sim_time = root.get_time()
     samples = HandSamples(np.array(hand_times), np.array(hand).reshape(-1, 3),
-                          np.array(hand_supervised, dtype=bool))
+                          np.array(hand_supervised, dtype=bool),
+                          np.array(hand_clutch, dtype=bool))
     summary = ComputeMetrics(events, samples, sim_time, scenario.teleop.condition)
     summary["wall_time_s"] = time.perf_counter() - wall_start
     if writer is not None:
@@ -291,9 +311,11 @@ def MetricsFromRecording(path: str) -> dict:
                              "and the hand path kept to direct shared control: it lacks the "
                              "attempts' prompts or the supervised flag per hand sample. "
                              "Record the run again with mirage sim --record.")
+    clutch = (np.array([m["clutch"] for m in samples], dtype=bool)
+              if all("clutch" in m for m in samples) else None)  # Older files: not recorded.
     hand = HandSamples(np.array([m["time"] for m in samples], dtype=float),
                        np.array([m["position"] for m in samples], dtype=float).reshape(-1, 3),
-                       np.array([m["supervised"] for m in samples], dtype=bool))
+                       np.array([m["supervised"] for m in samples], dtype=bool), clutch)
     ends = [e["time"] for e in events if e["type"] == "task_end"]
     sim_time = ends[-1] if ends else (float(hand.times[-1]) if len(hand.times) else 0.0)
     condition = recording.metadata.get("condition", "unknown")
@@ -383,10 +405,13 @@ def PrintSummary(summary: dict, stream=sys.stdout) -> None:
         f"{summary['bad_blocks']} bad)",
         f"grasps               {summary['successes']} of {summary['attempts']} attempts "
         f"(success rate {fmt(summary['success_rate'], ' %', 100, 0)})",
-        f"mean grasp time      {fmt(summary['mean_grasp_time_s'], ' s', digits=1)}",
+        f"mean grasp time      {fmt(summary['mean_grasp_time_s'], ' s', digits=1)} per attempt"
+        f" ({fmt(summary.get('first_attempt_grasp_time_s'), ' s', digits=1)} per first attempt,"
+        f" {fmt(summary.get('grasp_time_per_success_s'), ' s', digits=1)} per success)",
         f"mean block time      {fmt(summary['mean_block_time_s'], ' s', digits=1)}",
         f"hand path            {fmt(summary['hand_path_length_m'], ' m')}, "
-        f"{fmt(summary['distance_per_success_m'], ' m')} per successful grasp",
+        f"{fmt(summary['distance_per_success_m'], ' m')} per successful grasp "
+        f"({fmt(summary.get('hand_path_clutched_m'), ' m')} with the clutch held)",
         f"hand speed           {fmt(summary['hand_speed_m_s'], ' m/s', digits=3)}",
         f"simulated time       {summary['sim_time_s']:.1f} s"
         + (f" in {summary['wall_time_s']:.1f} s wall" if "wall_time_s" in summary else ""),

@@ -118,3 +118,53 @@ def test_a_recording_without_attempt_prompts_is_refused_by_name(tmp_path):
     writer.close()
     with pytest.raises(RecordingError, match="record the run again|Record the run again"):
         MetricsFromRecording(str(path))
+
+
+def test_the_other_readings_of_grasp_time_and_hand_path():
+    """Per first attempt: each trial's first, 2, 4 (the timeout), 2 and 1 s; per success: the
+    whole operation time, 11 s, over four successes; the path with the clutch held leaves out
+    the seven 1 cm segments that touch the samples of a re-centring (clutch off, 0.5-1.0 s);
+    without clutch states it is None."""
+    events = _events()
+    plain = _hand()
+    m = ComputeMetrics(events, plain, END, "baseline")
+    assert m["first_attempt_grasp_time_s"] == pytest.approx((2 + 4 + 2 + 1) / 4)
+    assert m["grasp_time_per_success_s"] == pytest.approx(11.0 / 4)
+    assert m["hand_path_clutched_m"] is None  # No clutch states in the samples.
+    clutch = ~((plain.times >= 0.5 - 1e-9) & (plain.times <= 1.0 + 1e-9))
+    held = HandSamples(plain.times, plain.positions, plain.supervised, clutch)
+    m = ComputeMetrics(events, held, END, "baseline")
+    assert m["hand_path_clutched_m"] == pytest.approx(m["hand_path_length_m"] - 0.07)
+    everywhere = HandSamples(plain.times, plain.positions, plain.supervised,
+                             np.ones(len(plain.times), dtype=bool))
+    m = ComputeMetrics(events, everywhere, END, "baseline")
+    assert m["hand_path_clutched_m"] == pytest.approx(m["hand_path_length_m"])
+
+
+def test_the_run_summary_gives_the_mechanics_per_attempt():
+    """Two attempts carrying mechanics (a simulated operator's): three strokes, two of them
+    height, 30 mm on average; one of four looks at a moving TCP; the seconds per attempt. A run
+    whose attempts carry none (a person) gives None for each."""
+    from mirage_drake.operator_model.mechanics import MECHANICS_METRICS
+
+    def mechanics(kinds, sizes, judgments, moving, seconds):
+        return {"corrections": [{"time": 0.0, "kind": k, "size_m": s, "tcp_speed_m_s": 0.0}
+                                for k, s in zip(kinds, sizes, strict=True)],
+                "judgments": judgments, "judged_moving": moving,
+                "seconds": dict(zip(("react", "transport", "correcting", "verifying"),
+                                    seconds, strict=True))}
+
+    events = _events(ATTEMPTS[:2])
+    attempts = [e for e in events if e["type"] == "attempt"]
+    attempts[0]["mechanics"] = mechanics(["height", "depth"], [0.02, 0.04], 3, 1, [1, 2, 3, 1])
+    attempts[1]["mechanics"] = mechanics(["height"], [0.03], 1, 0, [1, 1, 0, 1])
+    m = ComputeMetrics(events, _hand(ATTEMPTS[:2], 6.0), 6.0, "va")
+    assert m["corrections_per_attempt"] == 1.5
+    assert (m["height_corrections_per_attempt"], m["depth_corrections_per_attempt"],
+            m["sideways_corrections_per_attempt"]) == (1.0, 0.5, 0.0)
+    assert m["mean_correction_mm"] == pytest.approx(30.0)
+    assert m["judged_moving_fraction"] == 0.25
+    assert (m["react_s_per_attempt"], m["transport_s_per_attempt"],
+            m["correcting_s_per_attempt"], m["verifying_s_per_attempt"]) == (1.0, 1.5, 1.5, 1.0)
+    bare = ComputeMetrics(_events(ATTEMPTS[:2]), _hand(ATTEMPTS[:2], 6.0), 6.0, "va")
+    assert all(bare[key] is None for key in MECHANICS_METRICS)

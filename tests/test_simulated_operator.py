@@ -459,3 +459,55 @@ def test_an_expert_in_the_baseline_loop_decides_to_grasp_above_the_first_cube():
     grasp_target = teleop.GetOutputPort("grasp_target").Eval(teleop_context)
     assert np.linalg.norm(grasp_target[:2] - cube[:2]) < 0.04
     assert context.get_time() > 2.0  # It took a human-like while, with re-clutching.
+
+
+def test_the_mechanics_name_each_correction_and_the_time_of_each_part():
+    """A TCP straight above the target but 5 cm higher than the operator aims (the pre-grasp
+    height), that never moves, and an operator who perceives exactly: every look finds the same
+    5 cm height error, so the attempt has the profile's three corrective strokes, each of kind
+    height and size 5 cm, four looks (three corrections and the last), none at a moving TCP;
+    its react part is the reaction time."""
+    from mirage_drake.operator_model.mechanics import CorrectionKind
+
+    expert = LoadOperatorProfile("expert")
+    exact = dataclasses.replace(
+        expert,
+        perception=dataclasses.replace(expert.perception, depth_bias=0.0, depth_noise=0.0,
+                                       lateral_noise_deg=0.0),
+        reach=dataclasses.replace(expert.reach, extent_error=0.0, direction_error_deg=0.0))
+    aim = exact.reach.pre_grasp_height  # The TCP's height above the table it aims at.
+    operator = SimulatedOperator(exact, calibration=HeadsetToRobot(), k_m=0.3,
+                                 eye_position_R=EYE_R, seed=1)
+    mechanics = operator.GetOutputPort("mechanics").Eval(operator.CreateDefaultContext())
+    assert mechanics.judgments == 0  # A fresh context: nothing done yet.
+    done = _RunUntilThePress(operator, exact, tcp=(0.3, 0.55, aim + 0.05))
+    assert [c.kind for c in done.corrections] == ["height"] * exact.reach.max_corrections
+    for correction in done.corrections:
+        assert correction.size_m == pytest.approx(0.05, abs=1e-9)
+        assert correction.tcp_speed_m_s == 0.0
+    assert (done.judgments, done.judged_moving) == (exact.reach.max_corrections + 1, 0)
+    seconds = dict(done.AsDict()["seconds"])
+    assert seconds["react"] == pytest.approx(exact.timing.reaction_time, abs=1.5 / 90)
+    assert seconds["transport"] > 0 and seconds["correcting"] > 0 and seconds["verifying"] > 0
+    # The kinds by geometry: the eyes at the origin, the target 1 m along +y.
+    assert CorrectionKind([0.0, 0.02, 0.01], [0, 0, 0], [0, 1, 0]) == "depth"
+    assert CorrectionKind([0.02, 0.01, 0.01], [0, 0, 0], [0, 1, 0]) == "sideways"
+    assert CorrectionKind([0.01, 0.01, -0.03], [0, 0, 0], [0, 1, 0]) == "height"
+
+
+def _RunUntilThePress(operator, profile, tcp):
+    """The operator's mechanics once it has pressed A, against a TCP at ``tcp``."""
+    simulator = Simulator(operator)
+    context = simulator.get_mutable_context()
+    operator.GetInputPort("target_index").FixValue(context, [0.0])
+    operator.GetInputPort("objects_positions").FixValue(
+        context, np.array([[0.3, 0.55, 0.025], [0.1, 0.4, 0.025]]))
+    operator.GetInputPort("X_RT_measured").FixValue(
+        context, RigidTransform(RotationMatrix.MakeXRotation(np.pi), list(tcp)))
+    operator.GetInputPort("supervised").FixValue(context, [0.0])
+    operator.GetInputPort("gripper_position_measured").FixValue(context, [0.085])
+    simulator.Initialize()
+    while Phase(int(operator.GetOutputPort("phase").Eval(context)[0])) != Phase.PRESS:
+        assert context.get_time() < 30.0, "no press within 30 s"
+        simulator.AdvanceTo(context.get_time() + 1.0 / profile.headset_rate)
+    return operator.GetOutputPort("mechanics").Eval(context)

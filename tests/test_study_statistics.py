@@ -308,3 +308,17 @@ def test_block_counts_get_a_mean_with_its_confidence_interval():
     assert mean == 0.75
     assert half == pytest.approx(0.25 * 3.182446, rel=1e-5)  # sem x t(0.975, 3)
     assert mean_confidence_interval(np.array([1.0])) == (1.0, 0.0)
+
+
+def test_the_report_gives_the_pooled_success_rate_beside_the_mean(tmp_path):
+    """Participants 1 of 2 attempts, 9 of 10 and 4 of 4, in every condition: the mean of their
+    rates is 0.8, the pooled rate 14 of 16 = 0.875; the report says the second."""
+    rows = [{"participant": p, "condition": c, "va": va, "mmipn": mm, "attempts": n,
+             "successes": s, "success_rate": s / n}
+            for p, n, s in (("1", 2, 1), ("2", 10, 9), ("3", 4, 4))
+            for c, (va, mm) in {"baseline": (0, 0), "va": (1, 0), "mmipn": (0, 1),
+                                "mirage": (1, 1)}.items()]
+    table = pd.DataFrame(rows)
+    text = write_report(table, analyze_table(table, metrics=["success_rate"]),
+                        tmp_path / "report").read_text()
+    assert "pooled over participants" in text and "baseline 0.875 (14 of 16)" in text

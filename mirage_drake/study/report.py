@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from mirage_drake.operator_model.mechanics import MECHANICS_METRICS
 from mirage_drake.study.paper_results import PAPER_EFFECTS, paper_effect
 from mirage_drake.study.statistics import CONDITIONS, EFFECTS, SPHERICITY_NOTE, StudyResults
 
@@ -17,6 +18,20 @@ STATISTICS = "statistics.csv"
 POSTHOC = "posthoc.csv"
 BOXPLOTS = "boxplots.png"
 SCORED_TABLE = "scored_table.csv"
+
+
+def _PooledSuccessRates(table: pd.DataFrame) -> str:
+    """The other reading of the success rate: all successes over all attempts, per condition
+    (the table's success_rate is each participant's, averaged)."""
+    cells = []
+    for condition in CONDITIONS:
+        rows = table[table["condition"] == condition]
+        attempts = rows["attempts"].sum()
+        if len(rows) and attempts > 0:
+            cells.append(f"{condition} {rows['successes'].sum() / attempts:.3f} "
+                         f"({int(rows['successes'].sum())} of {int(attempts)})")
+    return ("Success rate pooled over participants (all successes over all attempts): "
+            + ", ".join(cells) + ".")
 
 
 def format_p(p: float) -> str:
@@ -264,6 +279,17 @@ def write_report(table: pd.DataFrame, results: StudyResults, out_dir: str | Path
 
     lines += ["## Means per condition (mean ± SD, all available values)", "",
               _md_table(_descriptives(table, results.metrics)), ""]
+    if {"successes", "attempts"} <= set(table.columns):
+        lines += [_PooledSuccessRates(table), ""]
+    mechanics = [c for c in MECHANICS_METRICS if c in table.columns and table[c].notna().any()]
+    if mechanics:
+        lines += ["## Mechanics per condition (mean ± SD over participants)", "",
+                  "What the simulated operator did, per attempt with a grasp decision or a "
+                  "timeout: corrective strokes (all, and by the largest part of the "
+                  "misalignment each corrects), their mean size, the share of its looks at a "
+                  "TCP still moving, and the seconds of each part of an attempt "
+                  "(`mirage_drake/operator_model/mechanics.py`).", "",
+                  _md_table(_descriptives(table, mechanics)), ""]
 
     lines += ["## Normality per condition (Shapiro-Wilk p)", ""]
     cells = []

@@ -25,6 +25,7 @@ from mirage_drake.provenance import CheckpointRecord
 from mirage_drake.scenario import LoadScenario
 from mirage_drake.study.execution import RunJobs
 from mirage_drake.study.runner import (
+    READING_METRICS,
     RUNS_FOLDER,
     SETTINGS_FILE,
     STUDY_TABLE,
@@ -127,7 +128,10 @@ def CheckStudyFolder(folder: str | Path, *, participant: int = 1, workers: int =
             if stored is None:
                 differences.append(Difference(name, "(row)", "missing", "present"))
                 continue
-            for column in COMPARED_COLUMNS:
+            # The other readings where the committed table has them (one made before they
+            # were measured lacks them).
+            readings = [c for c in READING_METRICS if c in stored.index]
+            for column in (*COMPARED_COLUMNS, *readings):
                 if not _Same(stored[column], row[column]):
                     differences.append(Difference(name, column, stored[column], row[column]))
     return sorted(differences, key=lambda d: (d.run, COMPARED_COLUMNS.index(d.column)

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from mirage_drake.errors import StudyError
+from mirage_drake.operator_model.mechanics import MECHANICS_METRICS
 from mirage_drake.provenance import CheckpointRecord, CodeVersion, DescribeCheckpoint
 from mirage_drake.scenario import CONDITIONS, LoadScenario, Scenario
 from mirage_drake.study.execution import RunJobs
@@ -43,6 +44,10 @@ RUNS_FOLDER = "runs"
 TABLE_METRICS = ("attempts", "successes", "success_rate", "perfect_blocks", "bad_blocks",
                  "mean_grasp_time_s", "mean_block_time_s", "hand_path_length_m",
                  "distance_per_success_m", "hand_speed_m_s", "sim_time_s")
+# The other readings of the paper's words (``mirage_drake.metrics``), in the row after them; a
+# table made before they were measured lacks them, and is checked without them.
+READING_METRICS = ("first_attempt_grasp_time_s", "grasp_time_per_success_s",
+                   "hand_path_clutched_m", *MECHANICS_METRICS)
 
 
 @dataclass(frozen=True)
@@ -114,7 +119,7 @@ def _ExecuteRun(job: tuple[dict, str, str]) -> dict:
            "va": int(run.condition in VA_CONDITIONS),
            "mmipn": int(run.condition in MMIPN_CONDITIONS),
            "operator": run.operator, "blocks": run.blocks,
-           **{key: summary[key] for key in TABLE_METRICS},
+           **{key: summary[key] for key in (*TABLE_METRICS, *READING_METRICS)},
            "recording": f"{RUNS_FOLDER}/{recording.name}"}
     _WriteAtomically(runs / f"{run.name}.json",
                      json.dumps({"row": row, "wall_time_s": summary["wall_time_s"]}, indent=1))

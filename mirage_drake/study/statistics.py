@@ -32,6 +32,7 @@ import pandas as pd
 from scipy import stats
 
 from mirage_drake.errors import StudyError
+from mirage_drake.operator_model.mechanics import MECHANICS_METRICS
 from mirage_drake.study.questionnaires import ITEM_COLUMNS, score_questionnaires
 
 STUDY_TABLE = "study.csv"
@@ -50,6 +51,9 @@ BOOKKEEPING_COLUMNS = frozenset({"participant", "order", "condition", "va", "mmi
                                  "sim_time_s", "wall_time_s", "blocks", "seed", "operator",
                                  "recording", "run", "position", "task_seed",
                                  "participant_seed"})
+# What the simulated operator did (operator_model.mechanics): described per condition in the
+# report, to explain the effects, not tested as outcomes.
+MECHANICS_COLUMNS = frozenset(MECHANICS_METRICS)
 ALPHA = 0.05
 SPHERICITY_NOTE = ("Sphericity: each factor has two levels, so every effect has one degree of "
                    "freedom and sphericity holds trivially (Mauchly's test is undefined, the "
@@ -94,6 +98,7 @@ def metric_columns(table: pd.DataFrame) -> list[str]:
     known = [m for m in OUTCOME_METRICS if m in table.columns]
     others = [c for c in table.columns
               if c not in BOOKKEEPING_COLUMNS and c not in ITEM_COLUMNS and c not in known
+              and c not in MECHANICS_COLUMNS
               and pd.api.types.is_numeric_dtype(table[c]) and not pd.api.types.is_bool_dtype(
                   table[c])]
     return known + others

@@ -67,6 +67,7 @@ from mirage_drake.operator_model.gaze import (
     LookAtRotation,
     QuaternionFromRotationMatrix,
 )
+from mirage_drake.operator_model.mechanics import AttemptMechanics, Correction, CorrectionKind
 from mirage_drake.operator_model.perception import (
     PerceivedAlignmentError,
     SamplePerceptionDraw,
@@ -131,6 +132,19 @@ class GazeTarget(IntEnum):
     GLANCE = 2  # A glance at the gripper while a target is set.
 
 
+def _TimePart(phase: Phase, assessed: bool) -> str | None:
+    """The part of an attempt's time a phase is spent in (``mechanics.TIME_PARTS``)."""
+    if phase == Phase.REACT:
+        return "react"
+    if phase in (Phase.ENGAGE, Phase.STROKE, Phase.RELEASE, Phase.RETURN):
+        return "correcting" if assessed else "transport"
+    if phase == Phase.ASSESS:
+        return "correcting"
+    if phase == Phase.VERIFY:
+        return "verifying"
+    return None
+
+
 def _zeros(*shape) -> np.ndarray:
     return np.zeros(shape)
 
@@ -157,6 +171,10 @@ class _OperatorState(Immutable):
     gaze_offsets: np.ndarray = field(default_factory=lambda: _zeros(2, 2))  # rad, [eye, axis].
     next_saccade: float = 0.0  # s
     glance_end: float = 0.0  # s
+    # Bookkeeping only (nothing above depends on it): this attempt's mechanics, and the TCP at
+    # the last sample (its speed when the operator judges it).
+    mechanics: AttemptMechanics = field(default_factory=AttemptMechanics)
+    last_tcp: np.ndarray = field(default_factory=lambda: _zeros(3))  # R, m.
 
 
 @dataclass(frozen=True)
@@ -200,7 +218,9 @@ class SimulatedOperator(LeafSystem):
         output ``phase`` (1): the ``Phase`` number; ``attempts`` (1); ``grasp_decisions`` (1):
             A presses that asked for a grasp; ``gaze_target`` (1): what the eyes fixate, the
             ``GazeTarget`` number (the eye tracker's rays in ``operator_input`` miss it by the
-            fixation offset and jitter).
+            fixation offset and jitter); ``mechanics`` (``AttemptMechanics``): what it did in
+            the attempt so far, its corrective strokes and the time of each part
+            (``mirage_drake.operator_model.mechanics``; bookkeeping that changes nothing).
     """
 
     def __init__(
@@ -289,6 +309,12 @@ class SimulatedOperator(LeafSystem):
             lambda c, o: o.SetAtIndex(0, self._get(c).grasp_decisions),
             prerequisites_of_calc=ticket,
         )
+        self.DeclareAbstractOutputPort(
+            "mechanics",
+            lambda: AbstractValue.Make(AttemptMechanics()),
+            lambda c, o: o.set_value(self._get(c).mechanics),
+            prerequisites_of_calc=ticket,
+        )
         self.DeclareVectorOutputPort(
             "gaze_target",
             1,
@@ -332,7 +358,7 @@ class SimulatedOperator(LeafSystem):
             if following is s:
                 break
             s = following
-        s = self._UpdateGaze(s, seen, rng)
+        s = self._UpdateGaze(s, seen, rng).evolve(last_tcp=seen.tcp)
         self._Store(state, s, self._Message(s, seen, rng))
 
     def _Store(self, state, s: _OperatorState, message: OperatorInput) -> None:
@@ -389,14 +415,17 @@ class SimulatedOperator(LeafSystem):
 
     @staticmethod
     def _Enter(s: _OperatorState, phase: Phase, t: float) -> _OperatorState:
-        return s.evolve(phase=int(phase), phase_start=t)
+        part = _TimePart(Phase(s.phase), s.mechanics.judgments > 0)
+        return s.evolve(phase=int(phase), phase_start=t,
+                        mechanics=s.mechanics.Spent(part, t - s.phase_start))
 
     # The mind.
     def _PerceivedError_H(
         self, s: _OperatorState, seen: _Seen, rng, *, correction: bool = False
-    ) -> tuple[np.ndarray, float, float]:
+    ) -> tuple[np.ndarray, float, float, np.ndarray]:
         """One look: the hand displacement (m, H) the operator believes aligns the TCP above
-        the target, and the perceived horizontal and vertical misalignments (m, robot frame).
+        the target, the perceived horizontal and vertical misalignments (m, robot frame), and
+        the misalignment the displacement corrects (m, robot frame).
 
         The approach aims at the pre-grasp height too; a ``correction`` keeps the height when
         it seems within the profile's height tolerance (the vertical grasp does not need it,
@@ -424,7 +453,7 @@ class SimulatedOperator(LeafSystem):
         if correction and vertical <= self._profile.reach.height_tolerance:
             error_R = np.array([error_R[0], error_R[1], 0.0])
         # The operator's model of the mapping: robot displacement = k_m A hand displacement.
-        return self._calibration.A.T @ error_R / self._k_m, horizontal, vertical
+        return self._calibration.A.T @ error_R / self._k_m, horizontal, vertical, error_R
 
     def _StartStroke(self, s: _OperatorState, t: float, rng) -> _OperatorState:
         reach, hand = self._profile.reach, self._profile.hand
@@ -459,7 +488,7 @@ class SimulatedOperator(LeafSystem):
             corrections=0,
             persistent=rng.standard_normal(3),
         )
-        return self._Enter(s, Phase.REACT, t)
+        return self._Enter(s, Phase.REACT, t).evolve(mechanics=AttemptMechanics())
 
     def _Transition(self, s: _OperatorState, seen: _Seen, rng) -> _OperatorState:
         """The next state, or ``s`` itself when nothing changes at this sample."""
@@ -483,7 +512,7 @@ class SimulatedOperator(LeafSystem):
         if phase == Phase.REACT:
             if elapsed < timing.reaction_time:
                 return s
-            remaining, _, _ = self._PerceivedError_H(s, seen, rng)
+            remaining, _, _, _ = self._PerceivedError_H(s, seen, rng)
             return self._Enter(s.evolve(remaining=remaining, corrections=0), Phase.ENGAGE, t)
         if phase == Phase.ENGAGE:
             return self._StartStroke(s, t, rng) if elapsed >= hand.clutch_toggle_time else s
@@ -511,11 +540,19 @@ class SimulatedOperator(LeafSystem):
         if phase == Phase.ASSESS:
             if elapsed < reach.correction_pause:
                 return s
-            remaining, horizontal, vertical = self._PerceivedError_H(s, seen, rng, correction=True)
+            remaining, horizontal, vertical, error_R = self._PerceivedError_H(
+                s, seen, rng, correction=True)
+            tcp_speed = float(np.linalg.norm(seen.tcp - s.last_tcp)) / self._period
+            mechanics = s.mechanics.Judged(tcp_speed)
             off = horizontal > reach.correction_threshold or vertical > reach.height_tolerance
             if off and s.corrections < reach.max_corrections:
-                s = s.evolve(remaining=remaining, corrections=s.corrections + 1)
+                kind = CorrectionKind(error_R, self._Eye_R(t), seen.objects[s.target_index])
+                mechanics = mechanics.Corrected(Correction(
+                    t, kind, float(np.linalg.norm(error_R)), tcp_speed))
+                s = s.evolve(remaining=remaining, corrections=s.corrections + 1,
+                             mechanics=mechanics)
                 return self._StartStroke(s, t, rng)
+            s = s.evolve(mechanics=mechanics)
             return self._Enter(s, Phase.VERIFY, t)
         if phase == Phase.VERIFY:
             if elapsed < timing.verification_time:
