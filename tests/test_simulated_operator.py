@@ -480,7 +480,8 @@ def test_the_mechanics_name_each_correction_and_the_time_of_each_part():
                                  eye_position_R=EYE_R, seed=1)
     mechanics = operator.GetOutputPort("mechanics").Eval(operator.CreateDefaultContext())
     assert mechanics.judgments == 0  # A fresh context: nothing done yet.
-    done = _RunUntilThePress(operator, exact, tcp=(0.3, 0.55, aim + 0.05))
+    done = operator.GetOutputPort("mechanics").Eval(
+        _RunUntilThePress(operator, exact, tcp=(0.3, 0.55, aim + 0.05)))
     assert [c.kind for c in done.corrections] == ["height"] * exact.reach.max_corrections
     for correction in done.corrections:
         assert correction.size_m == pytest.approx(0.05, abs=1e-9)
@@ -496,7 +497,7 @@ def test_the_mechanics_name_each_correction_and_the_time_of_each_part():
 
 
 def _RunUntilThePress(operator, profile, tcp):
-    """The operator's mechanics once it has pressed A, against a TCP at ``tcp``."""
+    """The operator's context once it has pressed A, against a TCP at ``tcp``."""
     simulator = Simulator(operator)
     context = simulator.get_mutable_context()
     operator.GetInputPort("target_index").FixValue(context, [0.0])
@@ -510,4 +511,77 @@ def _RunUntilThePress(operator, profile, tcp):
     while Phase(int(operator.GetOutputPort("phase").Eval(context)[0])) != Phase.PRESS:
         assert context.get_time() < 30.0, "no press within 30 s"
         simulator.AdvanceTo(context.get_time() + 1.0 / profile.headset_rate)
-    return operator.GetOutputPort("mechanics").Eval(context)
+    return context
+
+
+def _exact(profile_name="expert", **strategy):
+    """A profile that perceives and moves exactly, with the given strategy fields."""
+    base = LoadOperatorProfile(profile_name)
+    return dataclasses.replace(
+        base,
+        perception=dataclasses.replace(base.perception, depth_bias=0.0, depth_noise=0.0,
+                                       lateral_noise_deg=0.0),
+        reach=dataclasses.replace(base.reach, extent_error=0.0, direction_error_deg=0.0),
+        strategy=dataclasses.replace(base.strategy, **strategy))
+
+
+def test_adaptation_learns_the_share_of_each_surprise_and_is_off_by_default():
+    """A TCP 5 cm too high that never moves: each look after a planned motion finds that the
+    robot did not move by the 5 cm meant, and learns adaptation_rate of it: four looks learn
+    (after the transport and each of three corrections), so the bias is 4 x 0.2 x 5 cm up. The
+    shipped profiles do not adapt."""
+    assert LoadOperatorProfile("novice").strategy.adaptation_rate == 0.0
+    assert LoadOperatorProfile("novice").strategy.wait_for_still_speed == 0.0
+    profile = _exact(adaptation_rate=0.2)
+    operator = SimulatedOperator(profile, calibration=HeadsetToRobot(), k_m=0.3,
+                                 eye_position_R=EYE_R, seed=1)
+    context = _RunUntilThePress(operator, profile,
+                                tcp=(0.3, 0.55, profile.reach.pre_grasp_height + 0.05))
+    bias = operator.GetOutputPort("robot_model_bias").Eval(context)
+    np.testing.assert_allclose(bias, [0.0, 0.0, 4 * 0.2 * 0.05], atol=1e-9)
+
+
+def test_move_and_wait_looks_only_at_a_still_tcp():
+    """A TCP that creeps down at 2 cm/s for the first 6 s, then stops: without the strategy
+    the operator judges it while it moves; waiting for a TCP slower than 5 mm/s, every look
+    comes after it stopped."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.framework import LeafSystem
+
+    class CreepingTcp(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareAbstractOutputPort(
+                "X_RT", lambda: AbstractValue.Make(RigidTransform()),
+                lambda context, out: out.set_value(RigidTransform(
+                    RotationMatrix.MakeXRotation(np.pi),
+                    [0.3, 0.55, 0.20 - 0.02 * min(context.get_time(), 6.0)])))
+
+    looks = {}
+    for speed in (0.0, 0.005):
+        profile = _exact(wait_for_still_speed=speed, max_wait=10.0)
+        builder = DiagramBuilder()
+        operator = builder.AddSystem(SimulatedOperator(
+            profile, calibration=HeadsetToRobot(), k_m=0.3, eye_position_R=EYE_R, seed=1))
+        tcp = builder.AddSystem(CreepingTcp())
+        builder.Connect(tcp.get_output_port(), operator.GetInputPort("X_RT_measured"))
+        for name in ("target_index", "supervised", "gripper_position_measured"):
+            builder.ExportInput(operator.GetInputPort(name), name)
+        builder.ExportInput(operator.GetInputPort("objects_positions"), "objects")
+        diagram = builder.Build()
+        simulator = Simulator(diagram)
+        context = simulator.get_mutable_context()
+        for name, value in (("target_index", [0.0]), ("supervised", [0.0]),
+                            ("gripper_position_measured", [0.085])):
+            diagram.GetInputPort(name).FixValue(context, value)
+        diagram.GetInputPort("objects").FixValue(
+            context, np.array([[0.3, 0.55, 0.025], [0.1, 0.4, 0.025]]))
+        simulator.Initialize()
+        own = operator.GetMyContextFromRoot(context)
+        while Phase(int(operator.GetOutputPort("phase").Eval(own)[0])) != Phase.PRESS:
+            assert context.get_time() < 40.0, "no press within 40 s"
+            simulator.AdvanceTo(context.get_time() + 1.0 / profile.headset_rate)
+        looks[speed] = operator.GetOutputPort("mechanics").Eval(own)
+    assert looks[0.0].judged_moving >= 1
+    assert looks[0.005].judgments >= 1 and looks[0.005].judged_moving == 0
+    assert all(c.time >= 6.0 for c in looks[0.005].corrections)

@@ -29,6 +29,14 @@ CORRECTION_KINDS = ("height", "depth", "sideways")
 TIME_PARTS = ("react", "transport", "correcting", "verifying")
 
 
+def TimePart(phase: str, assessed: bool) -> str | None:
+    """The part of an attempt's time the operator's phase (``Phase``'s name) is spent in;
+    the moves before the first look are transport, after it correcting."""
+    if phase in ("ENGAGE", "STROKE", "RELEASE", "RETURN"):
+        return "correcting" if assessed else "transport"
+    return {"REACT": "react", "ASSESS": "correcting", "VERIFY": "verifying"}.get(phase)
+
+
 @dataclass(frozen=True)
 class Correction:
     """One corrective stroke."""

@@ -200,6 +200,31 @@ class HeadProfile:
 
 
 @dataclass(kw_only=True)
+class StrategyProfile:
+    """How the operator deals with a robot that does not do exactly what the hand asked.
+
+    Both are off (0) in every shipped profile: the committed studies ran without them. Each
+    comes from the literature on human control, not from a study's outcome, and is swept
+    (`mirage sweep --set operator.strategy.adaptation_rate=0,0.1,0.2,0.3`) before any profile
+    takes it on.
+    """
+
+    # m/s, >= 0: after a stroke the operator waits, beyond correction_pause, until the TCP
+    # moves slower than this before it looks again (at most max_wait): the move-and-wait
+    # strategy operators adopt when the remote arm lags their hand (Ferrell, IEEE Trans Hum
+    # Factors Electron 1965). 0: it looks after correction_pause whatever the TCP does.
+    wait_for_still_speed: float = 0.0
+    max_wait: float = 2.0  # s, > 0: the longest wait for a still TCP.
+    # >= 0, < 1: at each look after a stroke, the share of the difference between the TCP's
+    # motion and the motion the operator meant that it learns into its model of the robot (a
+    # bias in the robot frame, kept across attempts, the same in every condition): the
+    # error-driven, trial-by-trial update of motor adaptation (Thoroughman & Shadmehr, Nature
+    # 2000); the fast process of Smith, Ghazizadeh & Shadmehr (PLoS Biol 2006) learns about
+    # 0.2 of an error per trial. 0: no adaptation.
+    adaptation_rate: float = 0.0
+
+
+@dataclass(kw_only=True)
 class OperatorProfile:
     """Everything the simulated operator does, as named parameters (SI units)."""
 
@@ -213,6 +238,8 @@ class OperatorProfile:
     # Hz, 72-90: how often the headset samples the controllers and the eyes (the Quest Pro eye
     # tracker runs at up to 90 Hz, Aziz et al., arXiv 2403.07210, 2024).
     headset_rate: float = 90.0
+    # Last, so that a participant's draws of the fields above stay what they were.
+    strategy: StrategyProfile = field(default_factory=StrategyProfile)
 
 
 def AvailableOperatorProfiles() -> list[str]:
@@ -340,6 +367,12 @@ def ValidateOperatorProfile(profile: OperatorProfile, *, source_name: str = "pro
     check(head.sway_rms >= 0, "head.sway_rms", "must be >= 0 m")
     check(head.sway_max_frequency > 0, "head.sway_max_frequency", "must be > 0 Hz")
     check(1 <= profile.headset_rate <= 1000, "headset_rate", "must be in [1, 1000] Hz")
+    strategy = profile.strategy
+    check(strategy.wait_for_still_speed >= 0, "strategy.wait_for_still_speed",
+          "must be >= 0 m/s (0: off)")
+    check(strategy.max_wait > 0, "strategy.max_wait", "must be > 0 s")
+    check(0 <= strategy.adaptation_rate < 1, "strategy.adaptation_rate",
+          "must be in [0, 1) (0: off)")
 
 
 # Relative spreads (log-normal sigma) that differ from the default one in ParticipantProfile.
@@ -355,6 +388,7 @@ _CLIPS = {
     "perception.depth_bias": (-0.85, np.inf),
     "perception.depth_noise_persistence": (0.0, 1.0),
     "hand.reclutch_backoff": (0.0, 1.0),
+    "strategy.adaptation_rate": (0.0, 0.95),
     "gaze.gripper_glance_probability": (0.0, 1.0),
     "gaze.alignment_glance_probability": (0.0, 1.0),
     "head.ipd": (0.03, 0.09),

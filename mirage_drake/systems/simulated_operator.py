@@ -67,7 +67,12 @@ from mirage_drake.operator_model.gaze import (
     LookAtRotation,
     QuaternionFromRotationMatrix,
 )
-from mirage_drake.operator_model.mechanics import AttemptMechanics, Correction, CorrectionKind
+from mirage_drake.operator_model.mechanics import (
+    AttemptMechanics,
+    Correction,
+    CorrectionKind,
+    TimePart,
+)
 from mirage_drake.operator_model.perception import (
     PerceivedAlignmentError,
     SamplePerceptionDraw,
@@ -132,19 +137,6 @@ class GazeTarget(IntEnum):
     GLANCE = 2  # A glance at the gripper while a target is set.
 
 
-def _TimePart(phase: Phase, assessed: bool) -> str | None:
-    """The part of an attempt's time a phase is spent in (``mechanics.TIME_PARTS``)."""
-    if phase == Phase.REACT:
-        return "react"
-    if phase in (Phase.ENGAGE, Phase.STROKE, Phase.RELEASE, Phase.RETURN):
-        return "correcting" if assessed else "transport"
-    if phase == Phase.ASSESS:
-        return "correcting"
-    if phase == Phase.VERIFY:
-        return "verifying"
-    return None
-
-
 def _zeros(*shape) -> np.ndarray:
     return np.zeros(shape)
 
@@ -175,6 +167,11 @@ class _OperatorState(Immutable):
     # the last sample (its speed when the operator judges it).
     mechanics: AttemptMechanics = field(default_factory=AttemptMechanics)
     last_tcp: np.ndarray = field(default_factory=lambda: _zeros(3))  # R, m.
+    # The strategy (profile.strategy; with it off these stay zero): the learned bias of the
+    # robot's motion against the meant one, and the last look's TCP and meant motion.
+    model_bias_R: np.ndarray = field(default_factory=lambda: _zeros(3))  # m.
+    look_tcp: np.ndarray = field(default_factory=lambda: _zeros(3))  # R, m.
+    look_intent_R: np.ndarray = field(default_factory=lambda: _zeros(3))  # m.
 
 
 @dataclass(frozen=True)
@@ -220,7 +217,10 @@ class SimulatedOperator(LeafSystem):
             ``GazeTarget`` number (the eye tracker's rays in ``operator_input`` miss it by the
             fixation offset and jitter); ``mechanics`` (``AttemptMechanics``): what it did in
             the attempt so far, its corrective strokes and the time of each part
-            (``mirage_drake.operator_model.mechanics``; bookkeeping that changes nothing).
+            (``mirage_drake.operator_model.mechanics``; bookkeeping that changes nothing);
+            ``robot_model_bias`` (3, m, robot frame): what the operator has learned of the
+            robot's motion against the meant one (``profile.strategy.adaptation_rate``; zero
+            without adaptation).
     """
 
     def __init__(
@@ -307,6 +307,12 @@ class SimulatedOperator(LeafSystem):
             "grasp_decisions",
             1,
             lambda c, o: o.SetAtIndex(0, self._get(c).grasp_decisions),
+            prerequisites_of_calc=ticket,
+        )
+        self.DeclareVectorOutputPort(
+            "robot_model_bias",
+            3,
+            lambda c, o: o.SetFromVector(self._get(c).model_bias_R),
             prerequisites_of_calc=ticket,
         )
         self.DeclareAbstractOutputPort(
@@ -415,7 +421,7 @@ class SimulatedOperator(LeafSystem):
 
     @staticmethod
     def _Enter(s: _OperatorState, phase: Phase, t: float) -> _OperatorState:
-        part = _TimePart(Phase(s.phase), s.mechanics.judgments > 0)
+        part = TimePart(Phase(s.phase).name, s.mechanics.judgments > 0)
         return s.evolve(phase=int(phase), phase_start=t,
                         mechanics=s.mechanics.Spent(part, t - s.phase_start))
 
@@ -454,6 +460,29 @@ class SimulatedOperator(LeafSystem):
             error_R = np.array([error_R[0], error_R[1], 0.0])
         # The operator's model of the mapping: robot displacement = k_m A hand displacement.
         return self._calibration.A.T @ error_R / self._k_m, horizontal, vertical, error_R
+
+    # The strategy's adaptation (profile.strategy.adaptation_rate; nothing changes when 0).
+    def _Looked(self, s: _OperatorState, seen: _Seen, error_R: np.ndarray) -> _OperatorState:
+        """Remembers a look that plans a motion: the TCP then, and the motion meant."""
+        if self._profile.strategy.adaptation_rate == 0:
+            return s
+        return s.evolve(look_tcp=seen.tcp.copy(), look_intent_R=np.array(error_R, dtype=float))
+
+    def _Planned(self, s: _OperatorState, remaining: np.ndarray,
+                 error_R: np.ndarray) -> np.ndarray:
+        """The hand displacement for ``error_R``, with the learned bias taken off."""
+        if self._profile.strategy.adaptation_rate == 0:
+            return remaining
+        return self._calibration.A.T @ (np.asarray(error_R) - s.model_bias_R) / self._k_m
+
+    def _Learned(self, s: _OperatorState, seen: _Seen) -> _OperatorState:
+        """After a planned motion, the error-driven update of the robot model: a share of the
+        difference between the TCP's motion since the look and the motion meant."""
+        rate = self._profile.strategy.adaptation_rate
+        if rate == 0:
+            return s
+        surprise = (seen.tcp - s.look_tcp) - s.look_intent_R
+        return s.evolve(model_bias_R=s.model_bias_R + rate * surprise)
 
     def _StartStroke(self, s: _OperatorState, t: float, rng) -> _OperatorState:
         reach, hand = self._profile.reach, self._profile.hand
@@ -512,7 +541,9 @@ class SimulatedOperator(LeafSystem):
         if phase == Phase.REACT:
             if elapsed < timing.reaction_time:
                 return s
-            remaining, _, _, _ = self._PerceivedError_H(s, seen, rng)
+            remaining, _, _, error_R = self._PerceivedError_H(s, seen, rng)
+            s = self._Looked(s, seen, error_R)
+            remaining = self._Planned(s, remaining, error_R)
             return self._Enter(s.evolve(remaining=remaining, corrections=0), Phase.ENGAGE, t)
         if phase == Phase.ENGAGE:
             return self._StartStroke(s, t, rng) if elapsed >= hand.clutch_toggle_time else s
@@ -540,17 +571,23 @@ class SimulatedOperator(LeafSystem):
         if phase == Phase.ASSESS:
             if elapsed < reach.correction_pause:
                 return s
+            tcp_speed = float(np.linalg.norm(seen.tcp - s.last_tcp)) / self._period
+            strategy = self._profile.strategy
+            if (0 < strategy.wait_for_still_speed < tcp_speed
+                    and elapsed < reach.correction_pause + strategy.max_wait):
+                return s  # Move and wait: the robot is still settling.
+            s = self._Learned(s, seen)
             remaining, horizontal, vertical, error_R = self._PerceivedError_H(
                 s, seen, rng, correction=True)
-            tcp_speed = float(np.linalg.norm(seen.tcp - s.last_tcp)) / self._period
             mechanics = s.mechanics.Judged(tcp_speed)
             off = horizontal > reach.correction_threshold or vertical > reach.height_tolerance
             if off and s.corrections < reach.max_corrections:
                 kind = CorrectionKind(error_R, self._Eye_R(t), seen.objects[s.target_index])
                 mechanics = mechanics.Corrected(Correction(
                     t, kind, float(np.linalg.norm(error_R)), tcp_speed))
-                s = s.evolve(remaining=remaining, corrections=s.corrections + 1,
-                             mechanics=mechanics)
+                s = self._Looked(s.evolve(corrections=s.corrections + 1, mechanics=mechanics),
+                                 seen, error_R)
+                s = s.evolve(remaining=self._Planned(s, remaining, error_R))
                 return self._StartStroke(s, t, rng)
             s = s.evolve(mechanics=mechanics)
             return self._Enter(s, Phase.VERIFY, t)
