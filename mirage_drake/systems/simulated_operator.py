@@ -167,8 +167,7 @@ class _OperatorState(Immutable):
     # the last sample (its speed when the operator judges it).
     mechanics: AttemptMechanics = field(default_factory=AttemptMechanics)
     last_tcp: np.ndarray = field(default_factory=lambda: _zeros(3))  # R, m.
-    # The strategy (profile.strategy; with it off these stay zero): the learned bias of the
-    # robot's motion against the meant one, and the last look's TCP and meant motion.
+    # profile.strategy (zero with it off): the learned bias, the last look's TCP and intent.
     model_bias_R: np.ndarray = field(default_factory=lambda: _zeros(3))  # m.
     look_tcp: np.ndarray = field(default_factory=lambda: _zeros(3))  # R, m.
     look_intent_R: np.ndarray = field(default_factory=lambda: _zeros(3))  # m.
@@ -218,9 +217,8 @@ class SimulatedOperator(LeafSystem):
             fixation offset and jitter); ``mechanics`` (``AttemptMechanics``): what it did in
             the attempt so far, its corrective strokes and the time of each part
             (``mirage_drake.operator_model.mechanics``; bookkeeping that changes nothing);
-            ``robot_model_bias`` (3, m, robot frame): what the operator has learned of the
-            robot's motion against the meant one (``profile.strategy.adaptation_rate``; zero
-            without adaptation).
+            ``robot_model_bias`` (3, m, robot frame): the robot's motion against the meant one,
+            as learned (``profile.strategy.adaptation_rate``; zero without adaptation).
     """
 
     def __init__(
