@@ -22,6 +22,7 @@ address of this test's own, where the robot's fixed ports are free whatever else
 """
 
 import argparse
+import contextlib
 import os
 import random
 import re
@@ -157,7 +158,7 @@ def _Run(command: str, background: bool) -> Command | None:
     from websockets.sync.client import connect
 
     running = Command(shell=command, cwd=ROOT, env=_Environment())
-    browser = None
+    browser = contextlib.ExitStack()  # A websocket client on the Meshcat page, if needed.
     try:
         def said(*texts):
             return any(text in running.output for text in texts)
@@ -168,7 +169,7 @@ def _Run(command: str, background: bool) -> Command | None:
         assert wait_for(settled, LINE_TIMEOUT_S), f"`{command}`: no end:\n{running.output}"
         if running.process.poll() is None and said("waiting for a browser"):
             url = re.search(r"Meshcat: (http://\S+)", running.output).group(1)
-            browser = connect(url.replace("http://", "ws://"), open_timeout=60)
+            browser.enter_context(connect(url.replace("http://", "ws://"), open_timeout=60))
             assert wait_for(lambda: running.process.poll() is not None
                             or said("Ctrl-C to exit"), LINE_TIMEOUT_S), running.output
         if running.process.poll() is None:
@@ -182,8 +183,7 @@ def _Run(command: str, background: bool) -> Command | None:
             assert returncode == 0, f"`{command}` exited {returncode}:\n{running.output}"
         assert "Traceback" not in running.output, f"`{command}`:\n{running.output}"
     finally:
-        if browser is not None:
-            browser.close()
+        browser.close()
         if not background or running.process.poll() is not None:
             running.close()
     return None
