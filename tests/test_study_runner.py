@@ -278,3 +278,25 @@ def test_a_run_gives_the_same_row_whatever_worker_or_order_it_runs_in(tmp_path):
     in_pool = rows(tmp_path / "pool", list(reversed(plan)), workers=2)
     assert in_process == in_pool
     assert all(row["attempts"] >= 1 for row in in_process.values())
+
+
+def test_a_table_keeps_only_the_readings_every_row_has(tmp_path):
+    """A study folder begun before the other readings were measured: a finished run's stored
+    row without them, the others with them; the table leaves them out rather than analyse
+    them half-filled, and keeps the paper's metrics."""
+    import json
+
+    from mirage_drake.study.runner import READING_METRICS, RUNS_FOLDER
+
+    scenario = LoadScenario(data=ONE_CUBE)
+    settings = {"participants": 1, "blocks": 1, "seed": 4, "operator": "expert"}
+    out = tmp_path / "study"
+    full = RunStudy(scenario, out, show_progress=False, **settings)
+    assert set(READING_METRICS) <= set(full.columns)
+    stored = sorted((out / RUNS_FOLDER).glob("*.json"))[0]
+    record = json.loads(stored.read_text())
+    record["row"] = {k: v for k, v in record["row"].items() if k not in READING_METRICS}
+    stored.write_text(json.dumps(record))
+    mixed = RunStudy(scenario, out, show_progress=False, **settings)
+    assert not set(READING_METRICS) & set(mixed.columns)
+    assert set(TABLE_METRICS) <= set(mixed.columns) and len(mixed) == 4

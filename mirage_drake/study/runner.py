@@ -236,5 +236,10 @@ def RunStudy(scenario: Scenario, out: str | os.PathLike, *, participants: int = 
                             label=lambda job: StudyRun(**job[0]).name):
         rows[StudyRun(**job[0]).name] = row
     table = pd.DataFrame([rows[run.name] for run in plan])
+    # A folder begun before the other readings were measured mixes rows with and without them:
+    # the table keeps only the readings every row has, so none is analysed half-filled.
+    partial = [c for c in READING_METRICS if c in table.columns
+               and any(c not in rows[run.name] for run in plan)]
+    table = table.drop(columns=partial)
     _WriteAtomically(out / STUDY_TABLE, table.to_csv(index=False))
     return table
