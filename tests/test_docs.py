@@ -150,19 +150,21 @@ def test_the_scenario_reference_is_the_code():
     assert len(rows) >= 99 and {"plant_time_step", "checkpoint", "robot_ip"} <= set(rows)
 
 
+# Spelled in two pieces so that this file does not itself refer to the folder.
+TEAM_FOLDER = re.compile(r"\.\./" + "sha" + r"red\b")
+
+
 def test_nothing_refers_to_a_file_outside_the_repository():
-    """No tracked text file points at the team's folder beside the checkout (`../shared`):
-    what a user needs from it is written into the project's own pages."""
+    """No tracked text file points at the team's folder beside the checkout (a relative path
+    up and into it): what a user needs from it is written into the project's own pages."""
     files = subprocess.run(["git", "ls-files"], cwd=ROOT, capture_output=True, text=True,
                            check=True).stdout.split()
     found = []
     for name in files:
         path = ROOT / name
-        if path == Path(__file__).resolve():
-            continue  # This test names what it looks for.
         if path.suffix in (".py", ".md", ".yaml", ".yml", ".toml", ".cfg", ".txt", ".sh", "") \
                 and path.is_file() and path.stat().st_size < 2_000_000:
             text = path.read_text(errors="replace")
-            if re.search(r"\.\./shared\b", text):
+            if re.search(TEAM_FOLDER, text):
                 found.append(name)
-    assert not found, f"refer to ../shared: {found}"
+    assert not found, f"refer to the team's folder outside the repository: {found}"
