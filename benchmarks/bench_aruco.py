@@ -19,11 +19,11 @@ import time
 
 import numpy as np
 
-from mirage_drake.kinematics import closest_ik_solution, ur5e_forward_kinematics
+from mirage_drake.core.kinematics import closest_ik_solution, ur5e_forward_kinematics
 from mirage_drake.models.scene import sample_cube_poses
-from mirage_drake.perception import MakeArucoObjectPositions
 from mirage_drake.scenario import LoadScenario, Scenario
-from mirage_drake.station import MakeStation
+from mirage_drake.station.perception import MakeArucoObjectPositions
+from mirage_drake.station.simulated import MakeStation
 
 
 def OccludingJoints(scenario: Scenario, top: np.ndarray, above: float = 0.10) -> np.ndarray:

@@ -32,11 +32,12 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
-from mirage_drake.kinematics import (
+from mirage_drake.core.kinematics import (
     ClosestIkSolver,
     closest_ik_solution,
     ur5e_forward_kinematics,
 )
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.models.ur5e import (
     UR5E_HOME_POSITIONS,
@@ -44,7 +45,6 @@ from mirage_drake.models.ur5e import (
     UR5E_POSITION_UPPER,
     AddUr5e,
 )
-from mirage_drake.operator_input import OperatorInput
 from mirage_drake.systems.command_guard import CommandGuard
 from mirage_drake.systems.incremental_mapping import IncrementalMapping
 from mirage_drake.systems.mode_switcher import ModeSwitcher

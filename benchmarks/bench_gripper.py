@@ -25,9 +25,9 @@ import time
 
 import numpy as np
 
+from mirage_drake.hardware.emulator import UrEmulator
 from mirage_drake.hardware.robotiq_modbus import RobotiqModbusGripper
 from mirage_drake.hardware.robotiq_socket import RobotiqSocketGripper
-from mirage_drake.hardware.ur_emulator import UrEmulator
 
 
 def _measure(gripper, seconds: float) -> dict:

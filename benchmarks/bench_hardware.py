@@ -12,7 +12,7 @@ real ur-rtde client, one after the other in one process, each for ``--seconds``:
    priority (compared) and at ``teleop.realtime_priority`` (80, the default).
 
 The loops run as ``mirage hardware`` runs them, the thread under SCHED_FIFO at the scenario's
-``realtime_priority`` where this user may (``mirage_drake/realtime.py``; the first line printed
+``realtime_priority`` where this user may (``mirage_drake/core/realtime.py``; the first line printed
 says whether it may), and ur-rtde's child too; the emulator, the robot's stand-in (a real controller
 is a machine of its own), runs at SCHED_FIFO 90 where allowed.
 
@@ -44,13 +44,13 @@ from bench_live import BrowserOn, RequestRealtimePriorityLine
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
-from mirage_drake.hardware.station import ConnectUr5e, MakeHardwareStation
-from mirage_drake.hardware.ur_emulator import UrEmulatorProcess
-from mirage_drake.operator_input import OperatorInput
-from mirage_drake.realtime import RealtimePriority
+from mirage_drake.core.operator_input import OperatorInput
+from mirage_drake.core.realtime import RealtimePriority
+from mirage_drake.hardware.emulator import UrEmulatorProcess
 from mirage_drake.scenario import LoadScenario
+from mirage_drake.station.hardware import ConnectUr5e, MakeHardwareStation
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-from mirage_drake.teleop import MakeTeleopDiagram
 
 PERIOD = 0.002
 LATE = 0.003

@@ -1,9 +1,9 @@
 """Live teleoperation in real time: headless, with Meshcat, and with a real browser on the page.
 
 `mirage teleop` advances the teleop diagram at a target real-time rate of 1 in steps of 50 ms
-(`cli._run_in_real_time`), with the status line and, when Meshcat is on, the board in the
+(`cli.common.run_in_real_time`), with the status line and, when Meshcat is on, the board in the
 scene, its thread under SCHED_FIFO at ``teleop.realtime_priority`` (80) where this user may
-(``mirage_drake/realtime.py``; the first line printed says whether it may). This benchmark runs
+(``mirage_drake/core/realtime.py``; the first line printed says whether it may). This benchmark runs
 that same loop with a scripted hand (clutch held, circling, so the arm moves and every Meshcat
 publish has new poses) in four configurations, one after the other in one process:
   - headless (no Meshcat),
@@ -32,12 +32,12 @@ import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
-from mirage_drake.meshcat_status import MakeOperatorStatus
-from mirage_drake.operator_input import OperatorInput
-from mirage_drake.realtime import RealtimePriority, RequestRealtimePriority
+from mirage_drake.core.operator_input import OperatorInput
+from mirage_drake.core.realtime import RealtimePriority, RequestRealtimePriority
+from mirage_drake.display.meshcat_status import MakeOperatorStatus
 from mirage_drake.scenario import LoadScenario
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-from mirage_drake.teleop import MakeTeleopDiagram
 
 STEP_S = 0.05  # What `mirage teleop` advances per call.
 _NULL = open(os.devnull, "w")  # noqa: SIM115 - the status lines' sink for the whole run.

@@ -24,10 +24,10 @@ import time
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
-from mirage_drake.operator_input import OperatorInput
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.scenario import LoadScenario
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.network_operator_source import NetworkOperatorSource
-from mirage_drake.teleop import MakeTeleopDiagram
 
 PAPER_LOOP_MS = (56.0, 3.8)  # The paper's end-to-end loop latency, mean +- sd.
 TOKEN = "bench"

@@ -36,11 +36,11 @@ from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from mirage_drake.grasp_demo import GraspDemo, plan_joint_path
-from mirage_drake.kinematics import ur5e_forward_kinematics
+from mirage_drake.core.kinematics import ur5e_forward_kinematics
 from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING, X_FLANGE_TCP
 from mirage_drake.scenario import LoadScenario
-from mirage_drake.station import MakeStation
+from mirage_drake.station.simulated import MakeStation
+from mirage_drake.task.grasp_demo import GraspDemo, plan_joint_path
 
 HOLD_SECONDS = 10.0 - sum(GraspDemo.SEGMENT_SECONDS)  # So the whole run is 10 s simulated.
 WINDOW = 0.05  # s of simulated time each run advances in its turn.

@@ -19,9 +19,9 @@ import time
 
 from bench_station import NEW_2MS  # The plant at the 2 ms control period.
 
-from mirage_drake.grasp_demo import GraspDemo
 from mirage_drake.scenario import CONDITIONS, LoadScenario
-from mirage_drake.sim import RunTask
+from mirage_drake.task.grasp_demo import GraspDemo
+from mirage_drake.task.runner import RunTask
 
 
 def main() -> None:

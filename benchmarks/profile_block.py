@@ -35,11 +35,12 @@ from pydrake.systems.framework import LeafSystem
 
 import mirage_drake
 from mirage_drake.scenario import LoadScenario
-from mirage_drake.sim import RunTask
+from mirage_drake.task.runner import RunTask
 
 PACKAGE = Path(mirage_drake.__file__).parent
-RECORDING_FILES = {"recording.py", "mcap_recorder.py"}
-RUNNER_FILES = {"sim.py", "task.py", "metrics.py"}
+# recording/mcap.py, encoding.py, schemas.py and systems/mcap_recorder.py
+RECORDING_FILES = {"mcap.py", "encoding.py", "schemas.py", "mcap_recorder.py"}
+RUNNER_FILES = {"runner.py", "logic.py", "metrics.py"}  # in task/
 
 
 def _system_files() -> dict[str, str]:
@@ -70,8 +71,8 @@ def _owner_of_file(filename: str, systems: dict[str, str]) -> str | None:
         return systems.get(path.name, path.stem)
     if path.name in RECORDING_FILES:
         return "recording (MCAP)"
-    if path.name in RUNNER_FILES:
-        return "task runner (sim.py, task.py)"
+    if path.parent.name == "task" and path.name in RUNNER_FILES:
+        return "task runner (task/runner.py, logic.py)"
     if path.parent.name in ("operator_model",):
         return "SimulatedOperator"
     return None  # kinematics.py, workspace.py, frames.py, ...: their callers pay.
@@ -176,7 +177,7 @@ def main() -> None:
         if simulators:
             samples.append(simulators[0].get_context().Clone())
 
-    import mirage_drake.sim as sim_module
+    import mirage_drake.task.runner as sim_module
 
     original = sim_module.Simulator
     sim_module.Simulator = lambda *a, **k: simulators.append(original(*a, **k)) or simulators[-1]

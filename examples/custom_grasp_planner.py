@@ -25,13 +25,13 @@ import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
-from mirage_drake.frames import HeadsetToRobot
-from mirage_drake.grasp_planning import GraspRequest
-from mirage_drake.operator_input import OperatorInput
-from mirage_drake.scenario import LoadScenario
+from mirage_drake import LoadScenario
+from mirage_drake.core.frames import HeadsetToRobot
+from mirage_drake.core.grasp_planning import GraspRequest
+from mirage_drake.core.operator_input import OperatorInput
+from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
 from mirage_drake.systems.grasp_planner_system import GraspPlannerSystem
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-from mirage_drake.teleop import HeadsetCalibration, MakeTeleopDiagram
 
 PRESS_AT = 0.5  # s: the operator presses A.
 IPD = 0.063  # m between the eyes.

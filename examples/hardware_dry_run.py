@@ -1,6 +1,6 @@
 """A hardware dry run: the teleop diagram on the hardware station, against the UR emulator.
 
-``MakeStation(scenario, meshcat, hardware=True)`` builds the real station: ur-rtde's
+``MakeHardwareStation(scenario, meshcat)`` builds the real station: ur-rtde's
 RTDEControlInterface and RTDEReceiveInterface for the UR5e (servoJ at 500 Hz), the Robotiq
 URCap socket for the gripper, and the same ports as the simulated station, so
 ``MakeTeleopDiagram(..., station=station)`` drives it unchanged. Instead of a robot, this script
@@ -32,13 +32,11 @@ import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
-from mirage_drake.errors import MirageError
-from mirage_drake.kinematics import ur5e_forward_kinematics
-from mirage_drake.operator_input import OperatorInput
-from mirage_drake.scenario import LoadScenario
-from mirage_drake.station import MakeStation
+from mirage_drake import LoadScenario, MakeHardwareStation, MakeTeleopDiagram
+from mirage_drake.core.errors import MirageError
+from mirage_drake.core.kinematics import ur5e_forward_kinematics
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-from mirage_drake.teleop import MakeTeleopDiagram
 
 PORTS_BUSY = 3  # Exit status when the standard UR ports are taken.
 # The emulated robot at the address it listens on. The watchdog is lowered from its default
@@ -78,7 +76,7 @@ def main() -> int:
     try:  # ur-rtde is an extra: say what to install rather than fail on the import.
         import rtde_control  # noqa: F401
 
-        from mirage_drake.hardware.ur_emulator import BusyPorts, UrEmulatorProcess
+        from mirage_drake.hardware.emulator import BusyPorts, UrEmulatorProcess
     except ImportError as e:
         print(f"needs ur-rtde: pip install 'mirage-drake[hardware]' ({e})")
         return 1
@@ -104,7 +102,7 @@ def main() -> int:
           f"{emulator.rtde_port}, gripper on port {emulator.gripper_port}")
     station = None
     try:
-        station = MakeStation(scenario, meshcat, hardware=True)  # Connects, uploads the program.
+        station = MakeHardwareStation(scenario, meshcat)  # Connects, uploads the program.
         diagram = MakeTeleopDiagram(scenario, meshcat, source=ScriptedOperatorSource(Hand),
                                     station=station)
         driver = station.GetSubsystemByName("ur5e_driver")

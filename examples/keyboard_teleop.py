@@ -34,8 +34,8 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
 from mirage_drake.scenario import CONDITIONS, LoadScenario
+from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
 from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
-from mirage_drake.teleop import HeadsetCalibration, MakeTeleopDiagram
 
 REPORT_EVERY = 0.1  # s simulated between checks of the robot's state.
 

@@ -28,10 +28,9 @@ from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
-from mirage_drake.operator_input import OperatorInput
-from mirage_drake.scenario import LoadScenario
+from mirage_drake import LoadScenario, MakeTeleopDiagram
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-from mirage_drake.teleop import MakeTeleopDiagram
 
 
 class ClearanceMonitor(LeafSystem):

@@ -23,13 +23,12 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from mirage_drake.operator_input import OperatorInput
-from mirage_drake.recording import Recording, RecordingWriter, read_recording
-from mirage_drake.scenario import LoadScenario
+from mirage_drake import LoadScenario, MakeTeleopDiagram
+from mirage_drake.core.operator_input import OperatorInput
+from mirage_drake.recording.mcap import Recording, RecordingWriter, read_recording
 from mirage_drake.systems.mcap_recorder import AddTeleopRecorder
 from mirage_drake.systems.replay_operator_source import ReplayOperatorSource
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-from mirage_drake.teleop import MakeTeleopDiagram
 
 
 def ParseArguments() -> argparse.Namespace:

@@ -26,10 +26,9 @@ import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
-from mirage_drake.operator_input import OperatorInput
-from mirage_drake.scenario import LoadScenario
+from mirage_drake import LoadScenario, MakeTeleopDiagram
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-from mirage_drake.teleop import MakeTeleopDiagram
 
 SAMPLE_PERIOD = 0.01  # s between the samples this script reads.
 

@@ -31,7 +31,7 @@ import sys
 import tempfile
 from pathlib import Path
 
-from mirage_drake.errors import StudyError
+from mirage_drake.core.errors import StudyError
 from mirage_drake.scenario import CONDITIONS, LoadScenario
 from mirage_drake.study.runner import STUDY_TABLE, RunStudy
 

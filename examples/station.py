@@ -27,10 +27,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import PortDataType
 from pydrake.systems.sensors import ImageRgb8U
 
-from mirage_drake.kinematics import ur5e_forward_kinematics
+from mirage_drake import LoadScenario, MakeStation
+from mirage_drake.core.kinematics import ur5e_forward_kinematics
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
-from mirage_drake.scenario import LoadScenario
-from mirage_drake.station import MakeStation
 
 
 def ParseArguments() -> argparse.Namespace:

@@ -29,13 +29,13 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
 from pydrake.systems.analysis import Simulator
 
-from mirage_drake.metrics import HAND_SAMPLE_PERIOD, ComputeMetrics, HandSamples
 from mirage_drake.operator_model.profile import LoadOperatorProfile, ParticipantProfile
 from mirage_drake.scenario import CONDITIONS, LoadScenario
-from mirage_drake.sim import HOLD_FOR_SUCCESS, LIFT_FOR_SUCCESS, PROMPT_GAP, PrintSummary
+from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
 from mirage_drake.systems.simulated_operator import SimulatedOperator
-from mirage_drake.task import TaskLogic
-from mirage_drake.teleop import HeadsetCalibration, MakeTeleopDiagram
+from mirage_drake.task.logic import TaskLogic
+from mirage_drake.task.metrics import HAND_SAMPLE_PERIOD, ComputeMetrics, HandSamples
+from mirage_drake.task.runner import HOLD_FOR_SUCCESS, LIFT_FOR_SUCCESS, PROMPT_GAP, PrintSummary
 
 MAX_TRIAL_SECONDS = 60.0  # s simulated without a grasp decision: the attempt times out.
 

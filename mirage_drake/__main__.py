@@ -2,6 +2,6 @@
 
 import sys
 
-from mirage_drake.cli import main
+from mirage_drake.cli.main import main
 
 sys.exit(main())

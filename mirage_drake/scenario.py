@@ -15,8 +15,8 @@ from pathlib import Path
 import yaml  # PyYAML, a dependency of Drake's Python package.
 from pydrake.common.yaml import yaml_load_typed
 
-from mirage_drake.errors import ScenarioError
-from mirage_drake.yaml_schema import SchemaProblem
+from mirage_drake.core.errors import ScenarioError
+from mirage_drake.core.yaml_schema import SchemaProblem
 
 DEFAULT_SCENARIO_FILE = "default.yaml"
 
@@ -300,7 +300,7 @@ class TeleopConfig:
     # `mirage hardware`) and of ur-rtde's child process, where the system allows it (root,
     # CAP_SYS_NICE or an rtprio limit; otherwise the command says how to allow it and runs on):
     # a browser or other work on the same machine then cannot hold up the 500 Hz loop
-    # (mirage_drake/realtime.py). Simulations run ahead of real time (`mirage sim`, studies)
+    # (mirage_drake/core/realtime.py). Simulations run ahead of real time (`mirage sim`, studies)
     # do not use it.
     realtime_priority: int = 80
 
@@ -451,14 +451,21 @@ def PackagedScenarioFile(name: str) -> Path:
     return Path(str(resources.files("mirage_drake.scenarios") / f"{name}.yaml"))
 
 
-def LoadScenario(*, filename: str | Path | None = None, data: str | None = None) -> Scenario:
+def LoadScenario(*, filename: str | Path | None = None, data: str | None = None,
+                 overrides: dict | None = None) -> Scenario:
     """Loads a scenario from a YAML file or a YAML string, over the defaults.
+
+    A loaded scenario is not changed afterwards by anything in this package: a command's flags,
+    a study's condition and a run's seed are ``overrides`` given here, and a runner that needs
+    another value works on its own copy.
 
     Args:
         filename: A YAML file, or the name of one shipped in the package (``clutter6``,
             ``clutter8``; see ``PackagedScenarios``) where no such file exists. With neither
-            argument, the default scenario of the package.
+            argument (nor ``data``), the default scenario of the package.
         data: YAML text (for tests and ``--scenario-text``). Applied after ``filename``.
+        overrides: Nested fields, e.g. ``{"seed": 3, "teleop": {"condition": "va"}}``,
+            applied last and checked like the file's.
 
     Raises:
         ScenarioError: The file is missing or not YAML, a field is unknown or has the wrong
@@ -478,6 +485,8 @@ def LoadScenario(*, filename: str | Path | None = None, data: str | None = None)
         sources.append((str(filename), Path(filename).read_text()))
     if data is not None:
         sources.append(("<data>", data))
+    if overrides:
+        sources.append(("<overrides>", yaml.safe_dump(overrides)))
     for name, text in sources:
         try:
             document = yaml.safe_load(text)

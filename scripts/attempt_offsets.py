@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mirage_drake.recording import read_recording
+from mirage_drake.recording.mcap import read_recording
 from mirage_drake.scenario import LoadScenario
 
 

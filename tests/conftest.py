@@ -5,7 +5,7 @@ listeners that accept and never answer."""
 import pytest
 
 from mirage_drake.scenario import LoadScenario
-from mirage_drake.station import MakeStation
+from mirage_drake.station.simulated import MakeStation
 
 
 @pytest.fixture(scope="module")
@@ -22,7 +22,7 @@ def station(scenario):
 def emulator():
     """A ``UrEmulator`` in this process on ephemeral ports: never the robot's standard ones,
     which a ur-rtde test (or a CI run beside this one) may hold."""
-    from mirage_drake.hardware.ur_emulator import UrEmulator
+    from mirage_drake.hardware.emulator import UrEmulator
 
     ports = {"rtde_port": 0, "dashboard_port": 0, "script_ports": (0, 0, 0), "gripper_port": 0,
              "rs485_port": 0}

@@ -12,13 +12,14 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource
 from pydrake.systems.sensors import CameraInfo, ImageRgb8U
 
-from mirage_drake.errors import ScenarioError
-from mirage_drake.hardware.station import AddObjectPositions
+from mirage_drake.core.errors import ScenarioError
 from mirage_drake.models.aruco_markers import ArucoMarkerTexture
 from mirage_drake.models.scene import sample_cube_poses
-from mirage_drake.perception import MakeArucoObjectPositions, PerceptionCamera
 from mirage_drake.scenario import LoadScenario
-from mirage_drake.station import CameraPoseFromLookAt, MakeStation
+from mirage_drake.station.camera import CameraPoseFromLookAt
+from mirage_drake.station.hardware import AddObjectPositions
+from mirage_drake.station.perception import MakeArucoObjectPositions, PerceptionCamera
+from mirage_drake.station.simulated import MakeStation
 from mirage_drake.systems.aruco_object_positions import (
     ArucoObjectPositions,
     CameraMatrixFromFieldOfView,
@@ -287,7 +288,7 @@ def test_missing_cube_rows_downstream():
     """NaN rows (cubes perception has lost): the admittance pulls toward the known cubes only;
     MMIPN estimates from the known cubes (finite, as with those rows alone) and, with none
     known, grasps straight below the gripper."""
-    from mirage_drake.grasp_planning import GraspRequest
+    from mirage_drake.core.grasp_planning import GraspRequest
     from mirage_drake.systems.mmipn_grasp_planner import MmipnGraspPlanner
     from mirage_drake.systems.virtual_admittance import attraction_force
 

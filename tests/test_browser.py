@@ -12,7 +12,7 @@ import pytest
 from chromium import LaunchChromium, NewPage, needs_chromium
 from image_colors import count_pixels_of_color, count_robot_blue_pixels
 
-from mirage_drake.cli import main
+from mirage_drake.cli.main import main
 
 pytestmark = [pytest.mark.browser, needs_chromium]
 
@@ -73,8 +73,8 @@ def test_keyboard_in_a_real_browser_drives_the_robot():
 
     from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
     from mirage_drake.scenario import LoadScenario
+    from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
     from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
-    from mirage_drake.teleop import HeadsetCalibration, MakeTeleopDiagram
 
     scenario = LoadScenario()
     meshcat = Meshcat()

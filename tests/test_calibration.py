@@ -1,4 +1,4 @@
-"""Calibration (mirage_drake.calibration, mirage calibrate): each calibration recovers the truth
+"""Calibration (mirage_drake.calibration.fit, mirage calibrate): each calibration recovers the truth
 of images rendered by the station's own camera (RenderEngineVtk, CameraInfo from the field of
 view), or of synthetic point pairs; bad inputs give errors that say what to do."""
 
@@ -11,25 +11,26 @@ import yaml
 from pydrake.geometry import Box, GeometryInstance, PerceptionProperties, Rgba
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
-from mirage_drake import cli
-from mirage_drake.calibration import (
+from mirage_drake.calibration.fit import (
     CalibrateCamera,
     CameraPoseFromBoard,
     CameraPoseFromHandEye,
     CharucoBoardConfig,
     CharucoBoardImage,
-    FitHeadsetToRobot,
     PoseVector,
     ReadTcpPoses,
     WriteCharucoBoardImage,
     WriteScenarioFragment,
 )
-from mirage_drake.errors import CalibrationError
-from mirage_drake.frames import OPERATOR_FACING_ROBOT_Y
-from mirage_drake.kinematics import closest_ik_solution
-from mirage_drake.perception import PerceptionCamera
+from mirage_drake.calibration.headset import FitHeadsetToRobot
+from mirage_drake.cli import main as cli
+from mirage_drake.core.errors import CalibrationError
+from mirage_drake.core.frames import OPERATOR_FACING_ROBOT_Y
+from mirage_drake.core.kinematics import closest_ik_solution
 from mirage_drake.scenario import LoadScenario
-from mirage_drake.station import CameraPoseFromLookAt, MakeStation, SetArmPositions
+from mirage_drake.station.camera import CameraPoseFromLookAt
+from mirage_drake.station.perception import PerceptionCamera
+from mirage_drake.station.simulated import MakeStation, SetArmPositions
 from mirage_drake.systems.aruco_object_positions import CameraMatrixFromFieldOfView
 
 # The station's camera at its default pose (the operator's eyes), rendering 1280 x 960; the
@@ -144,7 +145,7 @@ def test_rendered_principal_point_is_half_a_pixel_off(scene):
     """Board corners rendered face on at a known pose land 0.5 px up and left of where
     CameraInfo's matrix (cx = w/2 - 0.5) projects them, at any distance and roll: a
     principal point offset of the renderer, which the intrinsics' truth here includes."""
-    from mirage_drake.calibration import DetectCharucoBoard, MakeCharucoBoard
+    from mirage_drake.calibration.fit import DetectCharucoBoard, MakeCharucoBoard
 
     board = MakeCharucoBoard(BOARD)
     offsets = []
@@ -336,8 +337,8 @@ def test_headset_mapping_refuses_degenerate_points():
 def test_fragments_load_as_scenarios_and_merge(tmp_path, intrinsics):
     """Each fragment is a valid scenario file; writing a second into it merges the keys; a
     file that mirage calibrate did not write is refused."""
-    from mirage_drake.calibration import CameraPoseFragment, HeadsetFragment, IntrinsicsFragment
-    from mirage_drake.teleop import HeadsetCalibration
+    from mirage_drake.calibration.fit import CameraPoseFragment, HeadsetFragment, IntrinsicsFragment
+    from mirage_drake.station.teleop import HeadsetCalibration
 
     path = tmp_path / "cell.yaml"
     WriteScenarioFragment(path, IntrinsicsFragment(intrinsics), ["camera: rms 0.1 px"])
@@ -364,7 +365,7 @@ def test_printable_board_is_found_at_its_size(tmp_path):
     path = tmp_path / "board.png"
     width_mm, height_mm = WriteCharucoBoardImage(CharucoBoardConfig(), path)
     assert (width_mm, height_mm) == pytest.approx((280.0, 210.0), abs=0.5)  # With margins.
-    from mirage_drake.calibration import DetectCharucoBoard, MakeCharucoBoard
+    from mirage_drake.calibration.fit import DetectCharucoBoard, MakeCharucoBoard
 
     view = DetectCharucoBoard(MakeCharucoBoard(CharucoBoardConfig()), cv2.imread(str(path)))
     assert view is not None and len(view.ids) == 24
@@ -435,7 +436,7 @@ def emulated_robot(loopback_host):
     without a timeout in this process, so a hang fails the run loudly."""
     import faulthandler
 
-    from mirage_drake.hardware.ur_emulator import UrEmulatorProcess
+    from mirage_drake.hardware.emulator import UrEmulatorProcess
 
     faulthandler.dump_traceback_later(120, exit=True)
     emulator = UrEmulatorProcess(host=loopback_host, initial_q=Q0, gripper_port=None).start()
@@ -457,7 +458,7 @@ def test_capture_writes_frames_and_the_emulators_tcp(tmp_path, emulated_robot, c
     """mirage calibrate capture --video --interval: each kept view is a PNG and a poses.csv row
     holding the emulator's TCP (its q through ur5e_forward_kinematics) and q; a frame without
     the board is skipped and said so; views that do not turn are warned about."""
-    from mirage_drake.kinematics import ur5e_forward_kinematics
+    from mirage_drake.core.kinematics import ur5e_forward_kinematics
 
     board = CharucoBoardImage(CharucoBoardConfig(), 80, 40)
     frame = cv2.cvtColor(cv2.resize(board, (640, 480)), cv2.COLOR_GRAY2BGR)
@@ -548,7 +549,7 @@ def test_capture_then_hand_eye_recovers_the_camera_pose(tmp_path, scene, intrins
     assert len(images) == 8
     for X, X_RF in zip(poses, hand_eye_views[1], strict=True):
         np.testing.assert_allclose(X.GetAsMatrix4(), X_RF.GetAsMatrix4(), atol=1e-6)
-    from mirage_drake.calibration import IntrinsicsFragment
+    from mirage_drake.calibration.fit import IntrinsicsFragment
 
     cell = tmp_path / "cell.yaml"
     WriteScenarioFragment(cell, IntrinsicsFragment(intrinsics))

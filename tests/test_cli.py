@@ -8,7 +8,7 @@ from pathlib import Path
 
 from test_realtime import CanRunRealtime
 
-from mirage_drake.cli import main
+from mirage_drake.cli.main import main
 
 
 def test_demo_json_reports_a_held_cube(capsys):
@@ -68,11 +68,11 @@ def test_the_status_line_rewrites_itself_on_a_terminal():
 
     from pydrake.systems.analysis import Simulator
 
-    from mirage_drake.operator_input import OperatorInput
+    from mirage_drake.core.operator_input import OperatorInput
+    from mirage_drake.display.status_line import TeleopStatusLine
     from mirage_drake.scenario import LoadScenario
-    from mirage_drake.status_line import TeleopStatusLine
+    from mirage_drake.station.teleop import MakeTeleopDiagram
     from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-    from mirage_drake.teleop import MakeTeleopDiagram
 
     class Terminal(io.StringIO):
         def isatty(self):
@@ -94,7 +94,7 @@ def test_the_status_line_rewrites_itself_on_a_terminal():
 
 def test_help_does_not_import_torch():
     """`mirage --help` and flag parsing stay fast: torch loads only for the MMIPN commands."""
-    code = ("import sys; from mirage_drake.cli import build_parser; "
+    code = ("import sys; from mirage_drake.cli.main import build_parser; "
             "build_parser().parse_args(['train', '--data', 'd', '--out', 'm.pt']); "
             "print(sorted(m for m in ('torch', 'cv2') if m in sys.modules))")
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -104,7 +104,8 @@ def test_help_does_not_import_torch():
 
 def test_hardware_gripper_flags_set_the_scenario(capsys):
     """`mirage hardware`'s gripper flags choose the interface and where it is."""
-    from mirage_drake.cli import _hardware_scenario, build_parser
+    from mirage_drake.cli.main import build_parser
+    from mirage_drake.cli.teleop import _hardware_scenario
 
     def gripper(*flags):
         args = build_parser().parse_args(["hardware", "--robot-ip", "10.0.0.2", *flags])
@@ -140,7 +141,7 @@ def test_diagram_command_writes_a_graph_naming_every_system(tmp_path, capsys):
     import contextlib
     import shutil
 
-    from mirage_drake.diagram_picture import MakeDiagramForPicture
+    from mirage_drake.cli.diagram import MakeDiagramForPicture
     from mirage_drake.scenario import LoadScenario
 
     scenario = LoadScenario()
@@ -181,7 +182,7 @@ def test_help_lists_every_command_on_one_line_and_every_flag_has_help():
     each subcommand has help text, and its default shows (unless it has none)."""
     import argparse
 
-    from mirage_drake.cli import build_parser
+    from mirage_drake.cli.main import build_parser
 
     parser = build_parser()
     commands = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
@@ -204,7 +205,7 @@ def test_help_lists_every_command_on_one_line_and_every_flag_has_help():
 def test_the_readme_documents_every_command():
     import argparse
 
-    from mirage_drake.cli import build_parser
+    from mirage_drake.cli.main import build_parser
 
     readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
     commands = next(a for a in build_parser()._actions

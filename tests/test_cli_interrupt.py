@@ -62,7 +62,7 @@ def test_ctrl_c_stops_a_command_cleanly(arguments, running_text, presses, tmp_pa
     if arguments[0] == "study" and presses == 1:  # Says what it kept and how to go on.
         assert returncode == 130 and "the finished runs are kept" in output, output
     if arguments[0] == "sim" and presses == 1:  # The recording so far, closed and whole.
-        from mirage_drake.recording import read_recording
+        from mirage_drake.recording.mcap import read_recording
 
         assert returncode == 130 and "complete in" in output, output
         assert not read_recording(tmp_path / "run.mcap").truncated
@@ -102,7 +102,7 @@ def test_ctrl_c_while_a_study_starts_its_workers(tmp_path):
 def ur5e(loopback_host):
     """An emulated UR5e on the standard ports of a loopback address of its own (no gripper),
     in a process of its own, to be asked afterwards what it saw."""
-    from mirage_drake.hardware.ur_emulator import UrEmulatorProcess
+    from mirage_drake.hardware.emulator import UrEmulatorProcess
     from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS
 
     emulator = UrEmulatorProcess(host=loopback_host, initial_q=UR5E_HOME_POSITIONS,

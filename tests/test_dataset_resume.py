@@ -7,10 +7,10 @@ is replaced by synthetic samples, since what is tested is the bookkeeping around
 import numpy as np
 import pytest
 
-from mirage_drake import dataset_generation
-from mirage_drake.errors import MirageError
+from mirage_drake.core.errors import MirageError
 from mirage_drake.mmipn import dataset as ds
 from mirage_drake.scenario import LoadScenario
+from mirage_drake.task import dataset_generation
 
 
 class _Interrupted(Exception):
@@ -96,7 +96,7 @@ def test_a_subject_that_grasps_every_cube_at_once_fills_its_samples(scenario, sa
     """The blocks budgeted for a subject (``BlockBudget``) hold the decisions asked with room
     to spare, counted by the task's own rules: a block is four trials whatever the number of
     cubes (an earlier budget divided by the cubes, and clutter datasets came out short)."""
-    from mirage_drake.task import TaskLogic
+    from mirage_drake.task.logic import TaskLogic
 
     cubes = LoadScenario(filename=scenario).cubes.cubes
     blocks = dataset_generation.BlockBudget(samples_per_subject, len(cubes))

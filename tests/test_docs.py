@@ -79,7 +79,7 @@ def test_the_readme_is_a_front_page():
 
 
 def _Commands() -> list[str]:
-    from mirage_drake.cli import build_parser
+    from mirage_drake.cli.main import build_parser
 
     subparsers = next(a for a in build_parser()._actions
                       if isinstance(a, argparse._SubParsersAction))
@@ -125,6 +125,9 @@ def test_the_layout_page_is_the_tree():
                   or p.is_dir() and any(p.glob("*.yaml")))
               and p.name not in ("__init__.py", "__main__.py", "__pycache__")}
     assert not actual - named, f"not in docs/layout.md: {sorted(actual - named)}"
+    modules = {p.name for p in (ROOT / "mirage_drake").glob("*/*.py")  # Systems: by class.
+               if p.name != "__init__.py" and p.parent.name != "systems"}
+    assert not modules - named, f"modules not in docs/layout.md: {sorted(modules - named)}"
     listed = [line.split()[0].rstrip(",") for line in package.splitlines()[1:]
               if re.match(r"  \S", line)]
     missing = [name for name in listed if not (ROOT / "mirage_drake" / name).exists()]

@@ -107,7 +107,7 @@ def test_a_marked_command_names_what_exists(page, line):
     """A marked line is not run, but its command, its flags and its script are real."""
     words = _Words(line)
     if words[0] in ("mirage", ".venv/bin/mirage"):
-        from mirage_drake.cli import build_parser
+        from mirage_drake.cli.main import build_parser
 
         class Refused(Exception):
             pass

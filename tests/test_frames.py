@@ -5,8 +5,8 @@ import pytest
 from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RollPitchYaw, RotationMatrix
 
-from mirage_drake.errors import MirageError
-from mirage_drake.frames import (
+from mirage_drake.core.errors import MirageError
+from mirage_drake.core.frames import (
     OPERATOR_FACING_ROBOT_Y,
     PAPER_MIRROR,
     UNITY_TO_ROBOT,

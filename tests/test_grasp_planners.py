@@ -6,13 +6,13 @@ import pytest
 from pydrake.systems.framework import LeafSystem
 from test_teleop_diagram import HAND_START, Rig
 
-from mirage_drake.errors import MirageError
-from mirage_drake.operator_input import OperatorInput
+from mirage_drake.core.errors import MirageError
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.scenario import LoadScenario
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.grasp_planner_system import GraspPlannerSystem
 from mirage_drake.systems.rgba_to_rgb import RgbaToRgb
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-from mirage_drake.teleop import MakeTeleopDiagram
 
 
 def _press_a_at(*times):

@@ -23,17 +23,17 @@ from polling import wait_until
 from pydrake.systems.analysis import Simulator
 from test_realtime import CanRunRealtime
 
-from mirage_drake.errors import HardwareError
+from mirage_drake.core.errors import HardwareError
+from mirage_drake.core.kinematics import ur5e_forward_kinematics
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.hardware.robotiq_link import opening_to_position
-from mirage_drake.hardware.station import MakeHardwareStation
-from mirage_drake.kinematics import ur5e_forward_kinematics
-from mirage_drake.operator_input import OperatorInput
 from mirage_drake.scenario import LoadScenario
+from mirage_drake.station.hardware import MakeHardwareStation
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-from mirage_drake.teleop import MakeTeleopDiagram
 
 pytest.importorskip("rtde_control", reason="needs ur-rtde (pip install ur-rtde==1.6.5)")
-from mirage_drake.hardware.ur_emulator import UrEmulatorProcess  # noqa: E402
+from mirage_drake.hardware.emulator import UrEmulatorProcess  # noqa: E402
 
 HAND_START = np.array([0.0, 1.2, 0.3])
 # The watchdog's period is tested in test_ur_emulator; here a 2-core machine under load can stall
@@ -346,7 +346,7 @@ def test_a_stale_operator_stream_stops_the_arm_and_holds_it(robot):
 
 def test_mirage_hardware_with_an_unreachable_robot_says_what_to_do():
     done = subprocess.run(
-        [sys.executable, "-m", "mirage_drake.cli", "hardware", "--robot-ip", "127.0.0.2",
+        [sys.executable, "-m", "mirage_drake.cli.main", "hardware", "--robot-ip", "127.0.0.2",
          "--no-gripper", "--duration", "1"], capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
     error = _one_error_line(done.stderr)
@@ -381,7 +381,7 @@ def _mirage_hardware(*argv, tmp_path, scenario="", interrupt_after=None, timeout
         signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         process = subprocess.Popen(
-            [sys.executable, "-m", "mirage_drake.cli", "hardware", *argv, "--duration", "1",
+            [sys.executable, "-m", "mirage_drake.cli.main", "hardware", *argv, "--duration", "1",
              "--scenario", str(settings)], stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
             stderr=subprocess.PIPE, text=True)
     finally:
@@ -450,8 +450,8 @@ def _private_emulator(host, **kwargs):
 
 def test_a_silent_dashboard_is_named(silent_listener, hang_guard):
     """RTDE answers, the dashboard (29999) accepts and never greets: its step is named."""
-    from mirage_drake.hardware.station import ConnectUr5e
     from mirage_drake.hardware.ur_connection import ConnectionStepError
+    from mirage_drake.station.hardware import ConnectUr5e
 
     host, _ = silent_listener(29999)
     with _private_emulator(host, dashboard_port=0, gripper_port=0):
@@ -468,8 +468,8 @@ def test_a_silent_dashboard_is_named(silent_listener, hang_guard):
 def test_a_script_port_that_never_runs_the_program_is_named(silent_listener, hang_guard):
     """Everything answers but the uploaded program never starts (a silent 30003): ur-rtde's
     5 s wait ends in the script-upload step."""
-    from mirage_drake.hardware.station import ConnectUr5e
     from mirage_drake.hardware.ur_connection import ConnectionStepError
+    from mirage_drake.station.hardware import ConnectUr5e
 
     host, _ = silent_listener(30003)
     with _private_emulator(host, script_ports=(30001, 30002, 0), gripper_port=0) as emulator:
@@ -524,11 +524,9 @@ def test_a_replayed_session_drives_the_emulated_robot_from_the_cli(robot, tmp_pa
     cleanly after --duration, stopping the arm and its program."""
     from dataclasses import replace
 
-    from mirage_drake.recording import (
-        OPERATOR_INPUT_SCHEMA,
-        RecordingWriter,
-        encode_operator_input,
-    )
+    from mirage_drake.recording.encoding import encode_operator_input
+    from mirage_drake.recording.mcap import RecordingWriter
+    from mirage_drake.recording.schemas import OPERATOR_INPUT_SCHEMA
 
     log = tmp_path / "hand.mcap"
     script = _forward((0.3, 1.3))
@@ -541,7 +539,7 @@ def test_a_replayed_session_drives_the_emulated_robot_from_the_cli(robot, tmp_pa
     relaxed.write_text("hardware: {ur5e: {watchdog_min_frequency: 2.0, max_state_age: 0.5}}\n")
     start = time.monotonic()
     done = subprocess.run(
-        [sys.executable, "-m", "mirage_drake.cli", "hardware", "--robot-ip", robot.host,
+        [sys.executable, "-m", "mirage_drake.cli.main", "hardware", "--robot-ip", robot.host,
          "--no-gripper", "--source", "replay", "--replay", str(log), "--duration", "3",
          "--scenario", str(relaxed)],
         capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
@@ -566,7 +564,7 @@ def test_a_replayed_session_drives_the_emulated_robot_from_the_cli(robot, tmp_pa
 def test_a_configured_camera_feeds_camera_rgb_image_and_mmipn_needs_one(robot, tmp_path):
     import cv2
 
-    from mirage_drake.errors import ScenarioError
+    from mirage_drake.core.errors import ScenarioError
 
     video = tmp_path / "view.avi"
     writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (320, 240))

@@ -51,7 +51,7 @@ def test_page_server_serves_the_page_and_drakes_viewer():
 def test_board_image_draws_each_line():
     """The board's image has text (bright pixels) on every line given, the prompt on a
     lighter band than the rest."""
-    from mirage_drake.meshcat_status import _LINE_PIXELS, RenderBoardImage
+    from mirage_drake.display.meshcat_status import _LINE_PIXELS, RenderBoardImage
 
     image = RenderBoardImage(["Prompt", "clutch on | direct", "TCP (0, 0, 0) m"])
     for line in range(3):
@@ -66,11 +66,11 @@ def test_status_line_redraws_the_board_at_its_own_rate():
     IK, input age, RTF and the keys; redrawn once per board period however often Update runs."""
     from pydrake.systems.analysis import Simulator
 
-    from mirage_drake.operator_input import OperatorInput
+    from mirage_drake.core.operator_input import OperatorInput
+    from mirage_drake.display.status_line import TeleopStatusLine
     from mirage_drake.scenario import LoadScenario
-    from mirage_drake.status_line import TeleopStatusLine
+    from mirage_drake.station.teleop import MakeTeleopDiagram
     from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-    from mirage_drake.teleop import MakeTeleopDiagram
 
     class Board:
         def __init__(self):
@@ -153,11 +153,11 @@ def test_headset_page_loads_the_scene_connects_and_its_test_frame_moves_the_robo
     from pydrake.geometry import Meshcat
     from pydrake.systems.analysis import Simulator
 
-    from mirage_drake.meshcat_status import MakeOperatorStatus
+    from mirage_drake.display.meshcat_status import MakeOperatorStatus
     from mirage_drake.network.server import WebXRPageServer
     from mirage_drake.scenario import LoadScenario
+    from mirage_drake.station.teleop import MakeTeleopDiagram
     from mirage_drake.systems.network_operator_source import NetworkOperatorSource
-    from mirage_drake.teleop import MakeTeleopDiagram
 
     scenario = LoadScenario()
     meshcat = Meshcat()
@@ -251,7 +251,7 @@ def test_meshcat_page_board_counts_the_keys_that_arrive():
     playwright = pytest.importorskip("playwright.sync_api", reason="pip install playwright")
     from pydrake.geometry import Meshcat
 
-    from mirage_drake.meshcat_status import KeyPressCounter, MeshcatStatusBoard
+    from mirage_drake.display.meshcat_status import KeyPressCounter, MeshcatStatusBoard
     from mirage_drake.scenario import LoadScenario
     from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
 
@@ -466,8 +466,8 @@ def test_in_an_emulated_quest_one_session_draws_the_scene_and_streams_the_contro
 
     from mirage_drake.network.server import WebXRPageServer
     from mirage_drake.scenario import LoadScenario
+    from mirage_drake.station.teleop import MakeTeleopDiagram
     from mirage_drake.systems.network_operator_source import NetworkOperatorSource
-    from mirage_drake.teleop import MakeTeleopDiagram
 
     scenario = LoadScenario()
     meshcat = Meshcat()

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from pydrake.math import RigidTransform
 
-from mirage_drake.operator_input import OperatorInput
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.systems.command_guard import _GuardState
 
 

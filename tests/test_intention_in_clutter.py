@@ -4,7 +4,7 @@ between them (issue 13), in a CI-sized configuration.
 The samples come from the real simulated operator (``novice_poor_depth``: depth misjudged,
 one correction at most) approaching cubes of the ``clutter8`` scenario (eight cubes, 6 cm
 apart) through the real ``IncrementalMapping``, with a robot that tracks exactly
-(``mirage_drake.operator_model.approach_loop``): what it leaves out of ``mirage dataset`` is the
+(``mirage_drake.task.approach_loop``): what it leaves out of ``mirage dataset`` is the
 arm's lag and the rendered view, so the models here are trained without the image. Four
 participants, each held out whole in turn.
 """
@@ -16,8 +16,8 @@ import numpy as np
 from mirage_drake.mmipn.dataset import SubsetArrays
 from mirage_drake.mmipn.evaluate import metrics, nearest_gaze_baseline, nearest_gripper_baseline
 from mirage_drake.mmipn.train import predict, train
-from mirage_drake.operator_model.approach_loop import ApproachDataset, RunApproaches
 from mirage_drake.scenario import LoadScenario
+from mirage_drake.task.approach_loop import ApproachDataset, RunApproaches
 
 PARTICIPANTS = 4
 ATTEMPTS = 60 * PARTICIPANTS

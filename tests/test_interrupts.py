@@ -1,4 +1,4 @@
-"""The one Ctrl-C mechanism (``mirage_drake.interrupts``) and the pool workers' start-up."""
+"""The one Ctrl-C mechanism (``mirage_drake.core.interrupts``) and the pool workers' start-up."""
 
 import os
 import signal
@@ -9,13 +9,13 @@ import time
 
 import pytest
 
-from mirage_drake.errors import StudyError
-from mirage_drake.study.execution import RunJobs
+from mirage_drake.core.errors import StudyError
+from mirage_drake.core.execution import RunJobs
 
 # A clean-up that never ends: the first Ctrl-C is caught, then the program hangs on purpose.
 HANGING_CLEANUP = textwrap.dedent("""
     import sys, time
-    from mirage_drake.interrupts import InstallCtrlC, OnImmediateExit
+    from mirage_drake.core.interrupts import InstallCtrlC, OnImmediateExit
     InstallCtrlC()
     with OnImmediateExit(lambda: "the emergency action ran"):
         try:
@@ -56,7 +56,7 @@ def test_the_second_ctrl_c_exits_at_once_after_the_emergency_actions():
 def test_a_slow_stop_says_where_it_waits():
     """Still stopping a while after the first press: every thread's stack is printed once
     (faulthandler), so a hang names its cause; the process goes on stopping."""
-    script = HANGING_CLEANUP.replace("InstallCtrlC()", "import mirage_drake.interrupts as i\n"
+    script = HANGING_CLEANUP.replace("InstallCtrlC()", "import mirage_drake.core.interrupts as i\n"
                                      "i.SLOW_STOP_REPORT_S = 0.5\nInstallCtrlC()")
     process = _start(script)
     try:

@@ -1,4 +1,4 @@
-"""Tests for the closed-form UR5e kinematics in mirage_drake.kinematics."""
+"""Tests for the closed-form UR5e kinematics in mirage_drake.core.kinematics."""
 
 import math
 
@@ -7,7 +7,7 @@ import pytest
 import ur_analytic_ik
 from pydrake.math import RigidTransform, RollPitchYaw
 
-from mirage_drake.kinematics import (
+from mirage_drake.core.kinematics import (
     UR5E_DH,
     closest_ik_solution,
     solve_ur5e_ik,

@@ -13,9 +13,10 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from mirage_drake.cli import main
-from mirage_drake.lerobot_export import CAMERA_KEY, CODEBASE_VERSION, FEATURES
-from mirage_drake.recording import decode_compressed_image, read_recording
+from mirage_drake.cli.main import main
+from mirage_drake.recording.encoding import decode_compressed_image
+from mirage_drake.recording.lerobot import CAMERA_KEY, CODEBASE_VERSION, FEATURES
+from mirage_drake.recording.mcap import read_recording
 
 FPS = 30
 VIDEO = f"videos/{CAMERA_KEY}/chunk-000/file-000.mp4"
@@ -24,9 +25,9 @@ VIDEO = f"videos/{CAMERA_KEY}/chunk-000/file-000.mp4"
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     """Two grasp attempts of the baseline task (seed 3), recorded: a block cut short."""
-    from mirage_drake.dataset_generation import CapturingGraspPlanner
     from mirage_drake.scenario import LoadScenario
-    from mirage_drake.sim import RunTask
+    from mirage_drake.task.dataset_generation import CapturingGraspPlanner
+    from mirage_drake.task.runner import RunTask
 
     scenario = LoadScenario()
     planner = CapturingGraspPlanner(scenario.teleop.grasp.grasp_height, subject=0)
@@ -180,7 +181,7 @@ def test_refusals_say_what_was_wrong_and_what_to_do(recording, dataset, tmp_path
     """A non-empty folder (without --overwrite, or holding no dataset), a recording without
     the robot topics, and a file that is not MCAP are refused with a message, not a
     traceback; --overwrite replaces a dataset."""
-    from mirage_drake.recording import RecordingWriter
+    from mirage_drake.recording.mcap import RecordingWriter
 
     busy = tmp_path / "busy"
     busy.mkdir()
@@ -285,7 +286,7 @@ def test_an_attempt_that_timed_out_is_an_episode_of_black_frames(tmp_path):
     """A recording whose only attempt timed out has no operator view at all: its episode's
     video is black throughout and the view's age is -1 on every frame."""
     from mirage_drake.scenario import LoadScenario
-    from mirage_drake.sim import RunTask
+    from mirage_drake.task.runner import RunTask
 
     path, attempts = tmp_path / "timeout.mcap", []
     RunTask(LoadScenario(), blocks=1, seed=3, record=str(path), max_trial_seconds=0.5,

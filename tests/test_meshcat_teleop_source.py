@@ -13,9 +13,9 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import InitializeParams, Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from mirage_drake.errors import MirageError
-from mirage_drake.frames import PAPER_MIRROR, UNITY_TO_ROBOT, HeadsetToRobot
-from mirage_drake.operator_input import OperatorInput
+from mirage_drake.core.errors import MirageError
+from mirage_drake.core.frames import PAPER_MIRROR, UNITY_TO_ROBOT, HeadsetToRobot
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
 
 PERIOD = 1.0 / 60.0

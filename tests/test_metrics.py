@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from mirage_drake.metrics import ComputeMetrics, HandSamples, attempt_windows, grasp_times
-from mirage_drake.task import TaskLogic
+from mirage_drake.task.logic import TaskLogic
+from mirage_drake.task.metrics import ComputeMetrics, HandSamples, attempt_windows, grasp_times
 
 CUBES = ["red", "green", "blue", "yellow"]
 
@@ -106,9 +106,9 @@ def test_lost_tracking_samples_are_dropped_from_the_attempts_path():
 
 def test_a_recording_without_attempt_prompts_is_refused_by_name(tmp_path):
     """`mirage metrics` on a recording made before per-attempt timing says to record again."""
-    from mirage_drake.errors import RecordingError
-    from mirage_drake.recording import RecordingWriter
-    from mirage_drake.sim import MetricsFromRecording
+    from mirage_drake.core.errors import RecordingError
+    from mirage_drake.recording.mcap import RecordingWriter
+    from mirage_drake.task.runner import MetricsFromRecording
 
     path = tmp_path / "old.mcap"
     writer = RecordingWriter(str(path), metadata={"condition": "baseline"})

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from mirage_drake.errors import MirageError
-from mirage_drake.frames import HeadsetToRobot
+from mirage_drake.cli.mmipn import add_ablation_parser, add_evaluate_parser, add_train_parser
+from mirage_drake.core.errors import MirageError
+from mirage_drake.core.frames import HeadsetToRobot
 from mirage_drake.mmipn import dataset as ds
-from mirage_drake.mmipn.commands import add_ablation_parser, add_evaluate_parser, add_train_parser
 from mirage_drake.mmipn.estimator import MmipnEstimator
 from mirage_drake.mmipn.evaluate import (
     BASELINES,
@@ -271,7 +271,7 @@ def test_packaged_checkpoints_load_by_name_and_an_unknown_name_lists_them(tmp_pa
 def test_merged_datasets_keep_each_subject_whole(tmp_path):
     """mirage dataset --merge: the samples in order, each source's subjects renumbered after
     the previous ones'; what cannot be one dataset is refused, saying why."""
-    from mirage_drake.cli import main
+    from mirage_drake.cli.main import main
 
     a = ds.MakeSyntheticDataset(12, seed=4, image_size=SMALL_IMAGE, n_subjects=3)
     b = ds.MakeSyntheticDataset(8, seed=5, image_size=SMALL_IMAGE, n_subjects=2)
@@ -349,7 +349,7 @@ def test_grasp_planner_uses_the_estimate(tiny, tmp_path):
     """The MMIPN GraspPlanner returns the estimator's position, at the grasp height if given."""
     from pydrake.math import RigidTransform
 
-    from mirage_drake.grasp_planning import GraspRequest
+    from mirage_drake.core.grasp_planning import GraspRequest
     from mirage_drake.systems.mmipn_grasp_planner import MmipnGraspPlanner
 
     model, history = train(tiny, epochs=1, seed=0, progress=False)
@@ -769,7 +769,7 @@ def test_evaluate_on_several_sets_gives_each_set_the_pooled_figures_and_verdicts
     """`mirage evaluate --data A B --model M N`: each set's figures are what `evaluate` gives
     it alone, the pooled ones are over all samples of both (four objects and six, as the two
     layouts), and each model's verdict says on which sets it beats every rule."""
-    from mirage_drake.cli import main
+    from mirage_drake.cli.main import main
     from mirage_drake.mmipn.evaluate import _Verdict, evaluate_sets, mcnemar_exact_p
 
     a = tmp_path / "four"

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from test_teleop_diagram import HAND_START, Rig, _reach_toward
 
-from mirage_drake.operator_input import OperatorInput
+from mirage_drake.core.operator_input import OperatorInput
+from mirage_drake.station.teleop import HeadsetCalibration
 from mirage_drake.systems.mmipn_grasp_planner import DefaultCheckpoint, MmipnGraspPlanner
-from mirage_drake.teleop import HeadsetCalibration
 
 
 def _unit(v):
@@ -19,7 +19,7 @@ def test_an_estimate_outside_the_workspace_falls_back_to_vertical():
     """A wild estimate (out of the workspace) is not followed: straight below the gripper."""
     from pydrake.math import RigidTransform
 
-    from mirage_drake.grasp_planning import GraspRequest
+    from mirage_drake.core.grasp_planning import GraspRequest
 
     planner = MmipnGraspPlanner(workspace=(-0.55, 0.55, 0.15, 0.85))
     request = GraspRequest(time=0.0, X_RT=RigidTransform([0.1, 0.4, 0.2]),
@@ -40,7 +40,7 @@ def test_snap_radius_grasps_the_centre_of_the_object_the_estimate_is_near():
     cube, or a fallback, is left as it is; 0 (the default) never snaps."""
     from pydrake.math import RigidTransform
 
-    from mirage_drake.grasp_planning import GraspRequest
+    from mirage_drake.core.grasp_planning import GraspRequest
 
     cubes = np.array([[0.0, 0.5, 0.025], [0.12, 0.5, 0.025], [np.nan, np.nan, np.nan]])
     request = GraspRequest(time=0.0, X_RT=RigidTransform([0.3, 0.4, 0.2]),
@@ -72,8 +72,8 @@ def test_a_packaged_checkpoint_by_name_plans_and_a_wrong_name_says_which_exist()
     plans a grasp at one of the cubes; a name that is neither packaged nor a file is refused."""
     from pydrake.math import RigidTransform
 
-    from mirage_drake.errors import MirageError
-    from mirage_drake.grasp_planning import GraspRequest
+    from mirage_drake.core.errors import MirageError
+    from mirage_drake.core.grasp_planning import GraspRequest
 
     planner = MmipnGraspPlanner("clutter_cues")
     assert planner.HasInputPort("camera_image")
@@ -137,8 +137,8 @@ def test_a_cue_checkpoint_measures_gaze_in_the_scenarios_calibration():
     are on; measured with another mirror, or without the offset, the same rays do not."""
     from mirage_drake.mmipn.model import SetHeadsetToRobot
     from mirage_drake.scenario import LoadScenario
+    from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
     from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-    from mirage_drake.teleop import HeadsetCalibration, MakeTeleopDiagram
 
     mirror = [-1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0]  # det -1, not the default
     offset = [0.3, 1.5, -0.4]
@@ -167,7 +167,7 @@ def _PickBetweenTwoCubes(planner, calibration, looked_at) -> int:
     ``calibration``)."""
     from pydrake.math import RigidTransform
 
-    from mirage_drake.grasp_planning import GraspRequest
+    from mirage_drake.core.grasp_planning import GraspRequest
 
     cubes = np.array([[-0.06, 0.5, 0.025], [0.0, 0.5, 0.025], [0.06, 0.5, 0.025]])
     eye = np.array([0.0, -0.2, 0.6])

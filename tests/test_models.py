@@ -6,7 +6,7 @@ import ur_analytic_ik
 from pydrake.geometry import Role, SceneGraph
 from pydrake.multibody.plant import MultibodyPlant
 
-from mirage_drake.kinematics import ur5e_forward_kinematics
+from mirage_drake.core.kinematics import ur5e_forward_kinematics
 from mirage_drake.models.mesh_conversion import read_stl, triangles_to_obj
 from mirage_drake.models.robotiq_2f85 import AddRobotiq2F85, gripper_obj_meshes
 from mirage_drake.models.ur5e import (

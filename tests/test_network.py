@@ -23,14 +23,14 @@ from hypothesis import strategies as st
 from polling import wait_until
 from pydrake.systems.analysis import Simulator
 
-from mirage_drake.errors import NetworkError
+from mirage_drake.core.errors import NetworkError
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.network import protocol
 from mirage_drake.network.client import HeadsetClient, stream_frames
-from mirage_drake.operator_input import OperatorInput
 from mirage_drake.scenario import LoadScenario
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.network_operator_source import NetworkOperatorSource
-from mirage_drake.teleop import MakeTeleopDiagram
 
 TOKEN = "test-token"
 HAND_START = np.array([0.0, 1.2, 0.3])
@@ -615,11 +615,9 @@ def test_webxr_page_in_a_real_browser_says_hello_and_sends_a_frame(source):
 
 
 def _write_recording(path, count=6, times=None):
-    from mirage_drake.recording import (
-        OPERATOR_INPUT_SCHEMA,
-        RecordingWriter,
-        encode_operator_input,
-    )
+    from mirage_drake.recording.encoding import encode_operator_input
+    from mirage_drake.recording.mcap import RecordingWriter
+    from mirage_drake.recording.schemas import OPERATOR_INPUT_SCHEMA
 
     with RecordingWriter(path) as writer:
         for i, t in enumerate(times or [i / 90 for i in range(count)]):
@@ -705,7 +703,7 @@ def test_vr_client_errors_are_one_line_network_errors(source, tmp_path):
 def test_vr_client_says_in_one_line_why_the_server_revoked_control(tmp_path, capsys):
     """A recording with a pause longer than the lease: `mirage vr-client` stops with one
     error line that gives the server's reason (the lease), and exit status 2."""
-    from mirage_drake.cli import main
+    from mirage_drake.cli.main import main
 
     _write_recording(tmp_path / "pause.mcap", times=[0.0, 1 / 90, 1 / 90 + 4 * LEASE_S])
     dut = NetworkOperatorSource(token=TOKEN, control_lease_s=LEASE_S)

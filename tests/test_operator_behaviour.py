@@ -1,7 +1,7 @@
 """The simulated operator's eyes and hand against the published figures they model.
 
 Measured over many seeded attempts in a loop closed through the real IncrementalMapping with a
-robot that tracks exactly (``mirage_drake.operator_model.approach_loop``): the operator alone,
+robot that tracks exactly (``mirage_drake.task.approach_loop``): the operator alone,
 without the plant's lag. Each attempt has its own participant drawn from the population and its
 own layout from the scenario's sampler.
 """
@@ -12,12 +12,12 @@ import functools
 import pytest
 
 from mirage_drake.operator_model import LoadOperatorProfile
-from mirage_drake.operator_model.approach_loop import (
+from mirage_drake.scenario import LoadScenario
+from mirage_drake.task.approach_loop import (
     ApproachFigures,
     LeadTime,
     RunApproaches,
 )
-from mirage_drake.scenario import LoadScenario
 
 ATTEMPTS = 16
 
@@ -135,7 +135,7 @@ def test_with_poor_eye_tracking_the_gaze_rule_names_the_wrong_cube_more_often():
     than for ``novice_eyehand``, over the same participants and layouts, while the hand is the
     same (the gripper rule does exactly as well)."""
     from mirage_drake.mmipn.evaluate import metrics, nearest_gaze_baseline, nearest_gripper_baseline
-    from mirage_drake.operator_model.approach_loop import ApproachDataset
+    from mirage_drake.task.approach_loop import ApproachDataset
 
     scenario = LoadScenario(filename="clutter8")
     figures = {}

@@ -10,12 +10,12 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from mirage_drake.errors import ScenarioError
-from mirage_drake.grasp_demo import plan_joint_path
-from mirage_drake.kinematics import ur5e_forward_kinematics
+from mirage_drake.core.errors import ScenarioError
+from mirage_drake.core.kinematics import ur5e_forward_kinematics
 from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING, X_FLANGE_TCP
 from mirage_drake.scenario import LoadScenario
-from mirage_drake.station import MakeStation
+from mirage_drake.station.simulated import MakeStation
+from mirage_drake.task.grasp_demo import plan_joint_path
 
 # The configuration before issue 12 (as in benchmarks/bench_station.py).
 OLD = ("physics: {contact_model: hydroelastic_with_fallback, collision_filter: none, "

@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mirage_drake.errors import StudyError
+from mirage_drake.core.errors import StudyError
 from mirage_drake.study.questionnaires import (
     SUS_ITEMS,
     TLX_ITEMS,

@@ -1,4 +1,4 @@
-"""Real-time scheduling of the live loop (``mirage_drake/realtime.py``): granted where the
+"""Real-time scheduling of the live loop (``mirage_drake/core/realtime.py``): granted where the
 system allows it, restored after the loop, refused with a line that says how to allow it."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import threading
 
 import pytest
 
-from mirage_drake.errors import ScenarioError
-from mirage_drake.realtime import (
+from mirage_drake.core.errors import ScenarioError
+from mirage_drake.core.realtime import (
     DropRealtimePriority,
     RealtimePriority,
     RequestRealtimePriority,
@@ -68,7 +68,7 @@ def test_the_loop_s_block_runs_its_thread_fifo_and_restores_it_after():
 
 
 def test_a_refused_priority_says_how_to_allow_it_and_leaves_the_loop_running():
-    code = ("from mirage_drake.realtime import RequestRealtimePriority as R; "
+    code = ("from mirage_drake.core.realtime import RequestRealtimePriority as R; "
             "import os; ok, line = R(80); print(ok, os.sched_getscheduler(0)); print(line)")
     if os.geteuid() == 0 or CanRunRealtime():
         # Without the capability and with no rtprio limit, as an ordinary user would be.

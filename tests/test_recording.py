@@ -23,16 +23,10 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
-from mirage_drake.cli import main
-from mirage_drake.errors import RecordingError
-from mirage_drake.operator_input import OperatorInput
-from mirage_drake.recording import (
-    COMPRESSED_IMAGE_SCHEMA,
-    OBJECT_POSITIONS_SCHEMA,
-    OPERATOR_INPUT_SCHEMA,
-    POSE_SCHEMA,
-    RecordingWriter,
-    RecoverRecording,
+from mirage_drake.cli.main import main
+from mirage_drake.core.errors import RecordingError
+from mirage_drake.core.operator_input import OperatorInput
+from mirage_drake.recording.encoding import (
     decode_compressed_image,
     decode_object_positions,
     decode_operator_input,
@@ -43,7 +37,13 @@ from mirage_drake.recording import (
     encode_operator_input,
     encode_pose,
     encode_vector,
-    read_recording,
+)
+from mirage_drake.recording.mcap import RecordingWriter, RecoverRecording, read_recording
+from mirage_drake.recording.schemas import (
+    COMPRESSED_IMAGE_SCHEMA,
+    OBJECT_POSITIONS_SCHEMA,
+    OPERATOR_INPUT_SCHEMA,
+    POSE_SCHEMA,
     vector_schema,
 )
 from mirage_drake.systems.mcap_recorder import (
@@ -186,7 +186,7 @@ def test_round_trip_keeps_every_message_schema_and_metadata(tmp_path):
 
 KILLED_WRITER = textwrap.dedent("""
     import sys, time
-    from mirage_drake.recording import RecordingWriter
+    from mirage_drake.recording.mcap import RecordingWriter
 
     writer = RecordingWriter(sys.argv[1], metadata={"role": "killed"})
     print("ready", flush=True)

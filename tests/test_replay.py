@@ -4,13 +4,13 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
-from mirage_drake.operator_input import OperatorInput
-from mirage_drake.recording import RecordingWriter, read_recording
+from mirage_drake.core.operator_input import OperatorInput
+from mirage_drake.recording.mcap import RecordingWriter, read_recording
 from mirage_drake.scenario import LoadScenario
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.mcap_recorder import AddTeleopRecorder
 from mirage_drake.systems.replay_operator_source import ReplayOperatorSource
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
-from mirage_drake.teleop import MakeTeleopDiagram
 
 
 def _run(source, path, seconds, condition="va"):

@@ -14,7 +14,7 @@ import pytest
 from polling import wait_until
 from test_robotiq_socket import assert_move_and_state_never_block
 
-from mirage_drake.errors import HardwareError
+from mirage_drake.core.errors import HardwareError
 from mirage_drake.hardware.robotiq_link import (
     OBJECT_AT_TARGET,
     OBJECT_DETECTED_CLOSING,

@@ -7,7 +7,7 @@ import time
 import pytest
 from polling import wait_until
 
-from mirage_drake.errors import HardwareError
+from mirage_drake.core.errors import HardwareError
 from mirage_drake.hardware.robotiq_socket import (
     OBJECT_AT_TARGET,
     OBJECT_DETECTED_CLOSING,
@@ -187,9 +187,9 @@ def test_connect_gripper_names_a_silent_gripper_within_its_reply_timeout(silent_
                                                                          interface):
     """A port that accepts and never answers: ConnectGripper fails within
     hardware.gripper.reply_timeout, naming the step and the address."""
-    from mirage_drake.hardware.station import ConnectGripper
     from mirage_drake.hardware.ur_connection import ConnectionStepError
     from mirage_drake.scenario import LoadScenario
+    from mirage_drake.station.hardware import ConnectGripper
 
     host, (port,) = silent_listener(0)
     scenario = LoadScenario(data=f"hardware: {{gripper: {{interface: {interface}, host: '{host}',"

@@ -30,7 +30,7 @@ from mirage_drake.hardware.rtde_process import (  # noqa: E402
     ChildControl,
     RtdeProcessError,
 )
-from mirage_drake.hardware.station import ConnectUr5e, MakeHardwareStation  # noqa: E402
+from mirage_drake.station.hardware import ConnectUr5e, MakeHardwareStation  # noqa: E402
 
 
 class EmulatorRecord:
@@ -220,7 +220,7 @@ def test_mirage_hardware_reports_a_dead_ur_rtde_process_and_exits_cleanly(robot,
     relaxed = tmp_path / "relaxed_watchdog.yaml"
     relaxed.write_text("hardware: {ur5e: {watchdog_min_frequency: 2.0, max_state_age: 0.5}}\n")
     process = subprocess.Popen(
-        [sys.executable, "-m", "mirage_drake.cli", "hardware", "--robot-ip", robot.host,
+        [sys.executable, "-m", "mirage_drake.cli.main", "hardware", "--robot-ip", robot.host,
          "--no-gripper", "--source", "replay", "--replay", str(_still_hand(tmp_path)),
          "--duration", "3", "--scenario", str(relaxed)],
         stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
@@ -249,12 +249,10 @@ def test_mirage_hardware_reports_a_dead_ur_rtde_process_and_exits_cleanly(robot,
 
 def _still_hand(tmp_path) -> Path:
     """A recorded operator: the hand still, clutch off (a replay for ``mirage hardware``)."""
-    from mirage_drake.operator_input import OperatorInput
-    from mirage_drake.recording import (
-        OPERATOR_INPUT_SCHEMA,
-        RecordingWriter,
-        encode_operator_input,
-    )
+    from mirage_drake.core.operator_input import OperatorInput
+    from mirage_drake.recording.encoding import encode_operator_input
+    from mirage_drake.recording.mcap import RecordingWriter
+    from mirage_drake.recording.schemas import OPERATOR_INPUT_SCHEMA
 
     log = tmp_path / "hand.mcap"
     with RecordingWriter(str(log), metadata={"condition": "baseline"}) as writer:

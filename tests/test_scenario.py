@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from mirage_drake.errors import PlacementError, ScenarioError
+from mirage_drake.core.errors import PlacementError, ScenarioError
 from mirage_drake.models.scene import sample_cube_poses
 from mirage_drake.scenario import LoadScenario, Scenario
 
@@ -204,3 +204,35 @@ def test_perception_settings_are_checked_only_where_they_are_used():
                  "hardware: {perception: {source: aruco}}"):
         with pytest.raises(ScenarioError, match="hardware.perception.marker_ids"):
             LoadScenario(data=used)
+
+
+def test_overrides_apply_last_and_are_checked_like_a_file():
+    scenario = LoadScenario(data="seed: 9", overrides={"seed": 4, "teleop": {"condition": "va"}})
+    assert scenario.seed == 4 and scenario.teleop.condition == "va"
+    assert scenario.teleop.mmipn.checkpoint == LoadScenario().teleop.mmipn.checkpoint
+    with pytest.raises(ScenarioError, match="teleop.condtion"):
+        LoadScenario(overrides={"teleop": {"condtion": "va"}})
+
+
+def test_a_loaded_scenario_is_never_changed_by_the_runners():
+    """RunTask with its own seed, the study's run and the command line's flags: each works on
+    its own scenario, the caller's stays as it was loaded."""
+    import argparse
+
+    from pydrake.common.yaml import yaml_dump_typed
+
+    from mirage_drake.cli.common import load_scenario
+    from mirage_drake.task.runner import RunTask
+
+    scenario = LoadScenario(filename="clutter6")
+    loaded = yaml_dump_typed(scenario)
+    # One block of attempts that time out at 0.3 s: a few seconds of simulation.
+    run = RunTask(scenario, blocks=1, seed=scenario.seed + 5, max_trial_seconds=0.3)
+    assert run.summary["attempts"] >= 1  # It ran, with its own seed.
+    assert yaml_dump_typed(scenario) == loaded
+
+    args = argparse.Namespace(scenario="clutter6", seed=11, contact_forces=True)
+    flagged = load_scenario(args, teleop={"condition": "mirage"})
+    assert (flagged.seed, flagged.teleop.condition) == (11, "mirage")
+    assert flagged.visualization.show_contact_forces
+    assert yaml_dump_typed(scenario) == loaded

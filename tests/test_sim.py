@@ -10,9 +10,11 @@ import time
 import numpy as np
 import pytest
 
-from mirage_drake.cli import SUMMARY_KEYS, main
-from mirage_drake.recording import decode_compressed_image, read_recording
-from mirage_drake.sim import MetricsFromRecording
+from mirage_drake.cli.main import main
+from mirage_drake.cli.simulation import SUMMARY_KEYS
+from mirage_drake.recording.encoding import decode_compressed_image
+from mirage_drake.recording.mcap import read_recording
+from mirage_drake.task.runner import MetricsFromRecording
 
 
 @pytest.fixture(scope="module")
@@ -116,12 +118,12 @@ def test_a_killed_run_leaves_a_readable_recording(tmp_path):
 
 def test_mmipn_samples_rebuilt_from_a_recording_match_the_live_capture(tmp_path):
     """`mirage dataset` captures at the planner; the recording rebuilds the same samples."""
-    from mirage_drake.dataset_generation import (
+    from mirage_drake.scenario import LoadScenario
+    from mirage_drake.task.dataset_generation import (
         CapturingGraspPlanner,
         ExtractSamplesFromRecording,
     )
-    from mirage_drake.scenario import LoadScenario
-    from mirage_drake.sim import RunTask
+    from mirage_drake.task.runner import RunTask
 
     scenario = LoadScenario()
     counts = []

@@ -11,8 +11,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from mirage_drake.errors import ScenarioError
-from mirage_drake.frames import HeadsetToRobot
+from mirage_drake.core.errors import ScenarioError
+from mirage_drake.core.frames import HeadsetToRobot
 from mirage_drake.operator_model import (
     AvailableOperatorProfiles,
     LoadOperatorProfile,
@@ -42,8 +42,8 @@ from mirage_drake.operator_model.reach import (
     ScatterEndpoint,
 )
 from mirage_drake.scenario import LoadScenario
+from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
 from mirage_drake.systems.simulated_operator import Phase, SimulatedOperator
-from mirage_drake.teleop import HeadsetCalibration, MakeTeleopDiagram
 
 EYE_R = np.array([-0.75, -0.15, 0.85])  # The default scenario's eye position (m, robot frame).
 UP_H = np.array([0.0, 1.0, 0.0])  # Unity's up.

@@ -7,13 +7,13 @@ from pydrake.math import RigidTransform, RollPitchYaw
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.sensors import ImageRgb8U
 
-from mirage_drake.errors import MirageError
-from mirage_drake.grasp_demo import RunGraspDemo
-from mirage_drake.kinematics import ur5e_forward_kinematics
+from mirage_drake.core.errors import MirageError
+from mirage_drake.core.kinematics import ur5e_forward_kinematics
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.scenario import LoadScenario
-from mirage_drake.station import MakeStation, SetArmPositions
+from mirage_drake.station.simulated import MakeStation, SetArmPositions
 from mirage_drake.systems.object_positions import ObjectPositions
+from mirage_drake.task.grasp_demo import RunGraspDemo
 
 
 def _fix_inputs(station, context, q, opening=0.085):

@@ -5,7 +5,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from mirage_drake.errors import StudyError
+from mirage_drake.core.errors import StudyError
 from mirage_drake.study.reproduce import CheckStudyFolder, main
 from mirage_drake.study.runner import StudyRun
 

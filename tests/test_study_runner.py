@@ -19,9 +19,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mirage_drake.errors import StudyError
+from mirage_drake.core.errors import StudyError
+from mirage_drake.core.execution import RunJobs
 from mirage_drake.scenario import CONDITIONS, LoadScenario
-from mirage_drake.study.execution import RunJobs
 from mirage_drake.study.latin_square import BalancedLatinSquare, ConditionOrder
 from mirage_drake.study.runner import STUDY_TABLE, TABLE_METRICS, PlanStudy, RunStudy
 
@@ -94,7 +94,7 @@ def test_resuming_with_other_settings_is_refused(tmp_path):
 
 def _mirage_study(out: Path, scenario: Path, *execution: str) -> subprocess.Popen:
     return subprocess.Popen(
-        [sys.executable, "-m", "mirage_drake.cli", "study", "--participants", "1", "--blocks",
+        [sys.executable, "-m", "mirage_drake.cli.main", "study", "--participants", "1", "--blocks",
          "1", "--seed", "3", "--operator", "expert", "--scenario", str(scenario), "--out",
          str(out), *execution],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
@@ -156,8 +156,8 @@ def _FakeFinishedStudy(folder: Path, scenario_text: str, **settings) -> None:
     simulation gives, so a reused row is told from a run one."""
     import json
 
+    from mirage_drake.station.teleop import MMIPN_CONDITIONS, VA_CONDITIONS
     from mirage_drake.study.runner import _Settings
-    from mirage_drake.teleop import MMIPN_CONDITIONS, VA_CONDITIONS
 
     (folder / "runs").mkdir(parents=True)
     (folder / "study.json").write_text(json.dumps(_Settings(

@@ -11,8 +11,8 @@ import pytest
 from scipy import stats
 from statsmodels.stats.anova import AnovaRM
 
-from mirage_drake.errors import MirageError, StudyError
-from mirage_drake.study import analyze_cli
+from mirage_drake.cli import analyze as analyze_cli
+from mirage_drake.core.errors import MirageError, StudyError
 from mirage_drake.study.paper_results import PAPER_EFFECTS, paper_effect
 from mirage_drake.study.report import comparison_with_paper, format_effect, format_p, write_report
 from mirage_drake.study.statistics import (

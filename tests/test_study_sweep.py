@@ -5,7 +5,7 @@ import json
 import pandas as pd
 import pytest
 
-from mirage_drake.errors import StudyError
+from mirage_drake.core.errors import StudyError
 from mirage_drake.study.sweep import SWEEP_TABLE, ParseSetting, RunSweep, ValueFolder
 
 ONE_CUBE = "cubes:\n  cubes:\n    - {name: red, rgba: [0.85, 0.10, 0.10, 1.0]}\n"

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from mirage_drake.metrics import ComputeMetrics, HandSamples, hand_path_length
-from mirage_drake.task import TaskLogic
+from mirage_drake.task.logic import TaskLogic
+from mirage_drake.task.metrics import ComputeMetrics, HandSamples, hand_path_length
 
 CUBES = ["red", "green", "blue", "yellow"]
 

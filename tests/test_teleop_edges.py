@@ -7,12 +7,12 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
 from pydrake.systems.primitives import VectorLogSink
 
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
-from mirage_drake.operator_input import OperatorInput
 from mirage_drake.scenario import LoadScenario
+from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 from mirage_drake.systems.ur_analytic_ik import IK_UNREACHABLE
-from mirage_drake.teleop import HeadsetCalibration, MakeTeleopDiagram
 
 HAND_START = np.array([0.0, 1.2, 0.3])  # Unity: 1.2 m up, 0.3 m in front of the operator.
 

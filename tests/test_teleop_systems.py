@@ -8,10 +8,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.systems.analysis import Simulator
 
-from mirage_drake.kinematics import ur5e_forward_kinematics
+from mirage_drake.core.kinematics import ur5e_forward_kinematics
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS
-from mirage_drake.operator_input import OperatorInput
+from mirage_drake.models.workspace import TcpWorkspace
 from mirage_drake.systems.command_guard import CommandGuard
 from mirage_drake.systems.grasp_planner_system import PLANNER_INPUTS, GraspPlannerSystem
 from mirage_drake.systems.incremental_mapping import IncrementalMapping
@@ -25,7 +26,6 @@ from mirage_drake.systems.virtual_admittance import (
     attraction_force,
     backward_euler_matrices,
 )
-from mirage_drake.workspace import TcpWorkspace
 
 DOWN = RotationMatrix.MakeXRotation(np.pi)  # TCP z pointing at the table.
 X_START = RigidTransform(DOWN, [0.0, 0.45, 0.20])
@@ -577,7 +577,7 @@ def test_vertical_planner_grasps_straight_below_the_gripper():
 
 def test_an_unconnected_planner_input_is_a_clear_error_at_the_grasp_request():
     """A mode switcher whose grasp_target is not connected says so when A is pressed."""
-    from mirage_drake.errors import MirageError
+    from mirage_drake.core.errors import MirageError
 
     dut = ModeSwitcher()
     simulator = Simulator(dut)
@@ -590,7 +590,7 @@ def test_an_unconnected_planner_input_is_a_clear_error_at_the_grasp_request():
 
 
 def test_planner_inputs_must_be_ones_the_diagram_provides():
-    from mirage_drake.errors import MirageError
+    from mirage_drake.core.errors import MirageError
 
     with pytest.raises(MirageError, match="choose from"):
         GraspPlannerSystem(inputs=("depth_image",))

@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 from polling import wait_until
 
-from mirage_drake.hardware.rtde_protocol import Command, pack_packet
-from mirage_drake.hardware.ur_emulator import (
+from mirage_drake.core.kinematics import ur5e_forward_kinematics
+from mirage_drake.hardware.emulator import (
     JOINT_ACCELERATION_LIMIT,
     BusyPorts,
     UrEmulator,
     UrEmulatorProcess,
 )
-from mirage_drake.kinematics import ur5e_forward_kinematics
+from mirage_drake.hardware.rtde_protocol import Command, pack_packet
 from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS, UR5E_VELOCITY_LIMIT
 
 Q = [0.1, -1.2, 1.3, -1.4, -1.5, 0.6]
@@ -213,7 +213,7 @@ def test_stop_closes_ports():
 def _emulate_args(*argv):
     import argparse
 
-    from mirage_drake.hardware import emulate_cli
+    from mirage_drake.cli import emulate as emulate_cli
 
     parser = argparse.ArgumentParser()
     emulate_cli.add_arguments(parser)

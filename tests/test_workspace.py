@@ -5,9 +5,9 @@ import math
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
-from mirage_drake.kinematics import UR5E_DH, solve_ur5e_ik
+from mirage_drake.core.kinematics import UR5E_DH, solve_ur5e_ik
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
-from mirage_drake.workspace import TcpWorkspace
+from mirage_drake.models.workspace import TcpWorkspace
 
 BOX = [-0.55, 0.55, 0.15, 0.85, 0.005, 0.65]
 VERTICAL = RotationMatrix(np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]]))

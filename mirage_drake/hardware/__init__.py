@@ -10,7 +10,7 @@
 - ``robotiq_socket``, ``robotiq_modbus``: non-blocking clients of the Robotiq 2F-85, through the
   URCap socket (port 63352) or over Modbus RTU (a serial device, or the tool's RS-485 over TCP);
   ``robotiq_link`` holds what they share (the worker thread, the state).
-- ``ur_emulator``: ``mirage emulate-ur``, a UR controller emulator that speaks RTDE, the
+- ``emulator``: ``mirage emulate-ur``, a UR controller emulator that speaks RTDE, the
   dashboard server, the script port (ur-rtde's control script modelled by its registers) and
   the Robotiq socket and Modbus RTU, with faults to inject; ``rtde_protocol`` holds the RTDE
   wire format.

@@ -18,7 +18,7 @@ import threading
 import time
 from typing import Self
 
-from mirage_drake.errors import HardwareError
+from mirage_drake.core.errors import HardwareError
 from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING
 
 __all__ = [

@@ -23,7 +23,7 @@ import socket
 import struct
 import time
 
-from mirage_drake.errors import HardwareError
+from mirage_drake.core.errors import HardwareError
 from mirage_drake.hardware.robotiq_link import RobotiqGripperBase
 
 # The state, OBJ constants and position conversions are robotiq_link's.
@@ -146,6 +146,7 @@ class _SerialTransport:
 
     def __init__(self, device: str, baudrate: int, timeout: float):
         try:
+            # Lazy: optional: pyserial only for a Modbus RTU serial device.
             import serial
         except ImportError as exc:
             raise HardwareError("the Modbus RTU serial transport needs pyserial: pip install "

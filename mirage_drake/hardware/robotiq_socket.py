@@ -13,7 +13,7 @@ import re
 import socket
 import time
 
-from mirage_drake.errors import HardwareError
+from mirage_drake.core.errors import HardwareError
 from mirage_drake.hardware.robotiq_link import (
     OBJECT_AT_TARGET,
     OBJECT_DETECTED_CLOSING,

@@ -30,6 +30,7 @@ The child ignores Ctrl-C (this process decides when it ends), dies with this pro
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import importlib.util
 import os
 import signal
@@ -39,8 +40,10 @@ import sys
 import threading
 from multiprocessing.connection import Connection
 
-from mirage_drake.errors import HardwareError
-from mirage_drake.interrupts import SignalName
+from mirage_drake.core.errors import HardwareError
+from mirage_drake.core.interrupts import SignalName
+from mirage_drake.core.realtime import DropRealtimePriority, RequestRealtimePriority
+from mirage_drake.hardware import ur_connection as uc
 
 __all__ = [
     "COMMAND_REPLY_TIMEOUT",
@@ -183,11 +186,9 @@ class UrRtdeProcess:
         Raises:
             ConnectionStepError: a step failed. RtdeProcessError: the child died meanwhile.
         """
-        from mirage_drake.hardware.ur_connection import UR_RTDE_SCRIPT_START_WAIT
-
         timeout = self.connect_timeout + _CONNECT_MARGIN
         if which == "control":
-            timeout += UR_RTDE_SCRIPT_START_WAIT  # ur-rtde's wait for the uploaded program.
+            timeout += uc.UR_RTDE_SCRIPT_START_WAIT  # ur-rtde's wait for the uploaded program.
         self.ForgetPosted()
         self.Request("connect", which, self.host, self.frequency, self.connect_timeout,
                      timeout=timeout)
@@ -288,9 +289,7 @@ def _Unpack(kind: str, value):
     if kind == "ok":
         return value
     if kind == "step":  # A ConnectionStepError's parts, raised here as it was there.
-        from mirage_drake.hardware.ur_connection import ConnectionStepError
-
-        raise ConnectionStepError(*value)
+        raise uc.ConnectionStepError(*value)
     if kind == "hardware":
         raise HardwareError(value)
     raise RuntimeError(value)  # What ur-rtde raised (the driver's dead-link case).
@@ -415,8 +414,6 @@ def ConnectInChild(host: str, frequency: float, timeout: float,
         HardwareError: ur-rtde is missing, or the child would not start.
         ConnectionStepError: a step failed; the message says which, where and what to check.
     """
-    from mirage_drake.hardware import ur_connection as uc
-
     process = UrRtdeProcess(host, frequency, timeout, realtime_priority).Start()
     try:
         uc.CheckRtdeHandshake(host, uc.RTDE_PORT, timeout)
@@ -435,28 +432,23 @@ def ConnectInChild(host: str, frequency: float, timeout: float,
 
 def _DieWithParent() -> None:
     with contextlib.suppress(Exception):
-        import ctypes
-
         ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, int(signal.SIGKILL))  # PDEATHSIG
 
 
 def _ChildMain(fd: int, realtime_priority: int = 0) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # The parent decides when this ends.
     _DieWithParent()
-    from mirage_drake.realtime import DropRealtimePriority, RequestRealtimePriority
-
     # A child started from the real-time loop (a re-arm) inherits its policy: 0 means normal.
     DropRealtimePriority()
     RequestRealtimePriority(realtime_priority)  # Refused: as the parent's loop, it says why.
     conn = Connection(fd)
     try:
+        # Lazy: optional: ur-rtde (the [hardware] extra) only on the real robot.
         import rtde_control
         import rtde_receive
     except ImportError as e:
         conn.send(("error", f"cannot import ur-rtde ({e})"))
         return
-    from mirage_drake.hardware import ur_connection as uc
-
     conn.send(("ready", os.getpid()))
     interfaces: dict[str, object] = {"control": None, "receive": None}
 

@@ -30,7 +30,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 
-from mirage_drake.errors import HardwareError
+from mirage_drake.core.errors import HardwareError
 from mirage_drake.hardware.rtde_protocol import HEADER, Command, pack_packet
 
 __all__ = [
@@ -307,27 +307,19 @@ def _Quietly(method: Callable[[], object]) -> None:
         method()
 
 
-def ConnectUrRtde(host: str, frequency: float, timeout: float, *, in_child: bool = True,
-                  realtime_priority: int = 0):
+def ConnectUrRtde(host: str, frequency: float, timeout: float):
     """Checks RTDE, the dashboard and the script port, then opens ur-rtde's receive and control
-    interfaces (the control program is uploaded); each step ends within about ``timeout`` s.
-    Returns ``(control, receive)``.
-
-    Args:
-        in_child: ur-rtde in a child process (``rtde_process``: a crash of ur-rtde is then a
-            fault, not the end of this process), returning its proxies; False: in this process.
-        realtime_priority: the child's SCHED_FIFO priority (0: normal; see ``realtime``). In
-            this process, the session's loop sets its own.
+    interfaces in this process (the control program is uploaded); each step ends within about
+    ``timeout`` s. Returns ``(control, receive)``. ``rtde_process.ConnectInChild`` does the same
+    with ur-rtde in a child process (a crash of ur-rtde is then a fault, not the end of this
+    one).
 
     Raises:
         HardwareError: ur-rtde is missing.
         ConnectionStepError: a step failed; the message says which, where and what to check.
     """
-    if in_child:
-        from mirage_drake.hardware.rtde_process import ConnectInChild
-
-        return ConnectInChild(host, frequency, timeout, realtime_priority)
     try:
+        # Lazy: optional: ur-rtde (the [hardware] extra) only on the real robot.
         import rtde_control
         import rtde_receive
     except ImportError as e:
@@ -361,6 +353,7 @@ def ConnectUrRtdeReceive(host: str, frequency: float, timeout: float):
         ConnectionStepError: a step failed; the message says which, where and what to check.
     """
     try:
+        # Lazy: optional: ur-rtde (the [hardware] extra) only on the real robot.
         import rtde_receive
     except ImportError as e:
         raise HardwareError("Reading the robot needs ur-rtde: pip install "

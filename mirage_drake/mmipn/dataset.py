@@ -38,7 +38,7 @@ On disk a dataset is a directory holding
 Frame convention: gaze stays in the headset frame (Unity: left-handed, y up), as the headset
 gives it; ``headset_to_robot`` converts it, p_R = A p_H + offset and d_R = A d_H, with A a mirror
 (det -1). The default A = [[1, 0, 0], [0, 0, 1], [0, 1, 0]] and offset 0 equal
-``mirage_drake.frames.OPERATOR_FACING_ROBOT_Y`` (not imported, to keep this module free of
+``mirage_drake.core.frames.OPERATOR_FACING_ROBOT_Y`` (not imported, to keep this module free of
 pydrake). ``load_dataset`` returns the arrays plus ``headset_to_robot_matrix`` (3, 3) and
 ``headset_to_robot_offset`` (3,) taken from the meta, so a loaded dataset is one dict of arrays.
 
@@ -58,14 +58,15 @@ import cv2
 import numpy as np
 import torch
 
-from mirage_drake.errors import MirageError
+from mirage_drake.core.errors import MirageError
+from mirage_drake.core.provenance import CodeVersion
 
 FORMAT = "mirage_drake.mmipn.dataset"
 FORMAT_VERSION = 1
 TIME_WINDOW = 3  # T, frames
 GAZE_SIZE = 12  # per eye: origin 3 + direction 3
 IMAGE_SIZE = 160  # the paper's H = W (pixels)
-# Headset (Unity) to robot base: equal to mirage_drake.frames.OPERATOR_FACING_ROBOT_Y.
+# Headset (Unity) to robot base: equal to mirage_drake.core.frames.OPERATOR_FACING_ROBOT_Y.
 DEFAULT_HEADSET_TO_ROBOT_MATRIX = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0]])
 
 SAMPLE_ARRAYS = ("image", "robot_positions", "objects_positions", "gaze", "target_position",
@@ -101,8 +102,6 @@ def DefaultMeta(*, creator: str, seed: int | None = None, profiles: list[str] | 
         else np.asarray(headset_to_robot_matrix, dtype=float)
     offset = np.zeros(3) if headset_to_robot_offset is None \
         else np.asarray(headset_to_robot_offset, dtype=float)
-    from mirage_drake.provenance import CodeVersion
-
     return {"format": FORMAT, "format_version": FORMAT_VERSION, "creator": creator,
             "seed": seed, "profiles": list(profiles or []), "synthetic": bool(synthetic),
             "headset_to_robot": {"matrix": A.tolist(), "offset": offset.tolist()},

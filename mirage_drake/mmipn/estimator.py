@@ -14,7 +14,7 @@ from mirage_drake.mmipn.model import ModelInputs, SetHeadsetToRobot
 from mirage_drake.mmipn.train import load_checkpoint
 
 if TYPE_CHECKING:
-    from mirage_drake.frames import HeadsetToRobot
+    from mirage_drake.core.frames import HeadsetToRobot
 
 
 class MmipnEstimator:

@@ -33,6 +33,7 @@ import torch
 from mirage_drake.mmipn.dataset import DEFAULT_HEADSET_TO_ROBOT_MATRIX, SubsetArrays, load_dataset
 from mirage_drake.mmipn.model import MODALITIES, GazeRayDistances
 from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT_NAME, ResolveCheckpoint
+from mirage_drake.mmipn.selection import selection_accuracy, selection_correct
 from mirage_drake.mmipn.train import load_checkpoint, predict, split_indices, train_restarts
 
 METRIC_KEYS = ("mae_mm", "mse_mm2", "mape_pct", "selection_accuracy")
@@ -48,19 +49,6 @@ def per_coordinate_mape_pct(estimate: np.ndarray, true: np.ndarray) -> float:
     true = np.asarray(true, dtype=float)
     return float(100 * np.mean(np.abs(np.asarray(estimate) - true)
                                / np.maximum(np.abs(true), 1e-7)))
-
-
-def selection_correct(estimate: np.ndarray, objects_positions: np.ndarray,
-                      target_index: np.ndarray) -> np.ndarray:
-    """Per sample, whether its estimate is nearest the target among the objects (N,) bool."""
-    d = np.linalg.norm(np.asarray(objects_positions) - np.asarray(estimate)[:, None], axis=-1)
-    return d.argmin(axis=1) == np.asarray(target_index)
-
-
-def selection_accuracy(estimate: np.ndarray, objects_positions: np.ndarray,
-                       target_index: np.ndarray) -> float:
-    """Share of samples whose estimate is nearest the target among the objects (0..1)."""
-    return float(np.mean(selection_correct(estimate, objects_positions, target_index)))
 
 
 def mcnemar_exact_p(only_first: int, only_second: int) -> float:

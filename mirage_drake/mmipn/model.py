@@ -45,7 +45,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from mirage_drake.errors import MirageError
+from mirage_drake.core.errors import MirageError
 from mirage_drake.mmipn.dataset import DEFAULT_HEADSET_TO_ROBOT_MATRIX
 from mirage_drake.mmipn.names import MODALITIES, VARIANTS
 

@@ -1,6 +1,10 @@
-"""MMIPN's vocabulary, importable without torch (the command line declares its flags from it)."""
+"""MMIPN's vocabulary, importable without torch (the command line declares its flags from it),
+and how a checkpoint is named in a result: by its name and the sha256 of its bytes."""
 
+import hashlib
 from pathlib import Path
+
+from mirage_drake.core.errors import CheckpointNotFoundError
 
 MODALITIES = ("image", "robot", "objects", "gaze")
 VARIANTS = ("mmipn", "select")
@@ -29,8 +33,6 @@ def ResolveCheckpoint(checkpoint: str | Path | None) -> Path:
         CheckpointNotFoundError: neither a packaged name nor an existing file (the message
             lists the names), or a packaged file missing (a broken install).
     """
-    from mirage_drake.errors import CheckpointNotFoundError
-
     name = (DEFAULT_CHECKPOINT_NAME if checkpoint is None or str(checkpoint) == ""
             else str(checkpoint))
     if name in PACKAGED_CHECKPOINTS:
@@ -47,3 +49,34 @@ def ResolveCheckpoint(checkpoint: str | Path | None) -> Path:
             f"({', '.join(PACKAGED_CHECKPOINTS)}). Make one with `mirage dataset` and "
             "`mirage train` (see the README), or give the path of yours.")
     return path
+
+
+def CheckpointRecord(checkpoint: str) -> dict:
+    """``{"name": ..., "sha256": ...}`` of the MMIPN checkpoint a scenario names: a packaged
+    one by its name (an empty name is the packaged default, ``DEFAULT_CHECKPOINT_NAME``), a file
+    by its path; the
+    hash is of the file's bytes, so a retrained checkpoint under an old name is told apart.
+
+    Raises:
+        CheckpointNotFoundError: the checkpoint does not exist.
+    """
+    path = ResolveCheckpoint(checkpoint)
+    name = str(checkpoint) or DEFAULT_CHECKPOINT_NAME
+    if name not in PACKAGED_CHECKPOINTS:
+        name = str(Path(checkpoint).resolve())
+    return {"name": name, "sha256": _FileSha256(path)}
+
+
+def _FileSha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def DescribeCheckpoint(record: dict | None) -> str:
+    """One readable phrase: ``clutter_cues (sha256 3f2a...)``."""
+    if not record:
+        return "no checkpoint recorded"
+    return f"{record.get('name')} (sha256 {str(record.get('sha256'))[:12]}...)"

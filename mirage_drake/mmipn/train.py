@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 import torch
 
-from mirage_drake.errors import MirageError
+from mirage_drake.core.errors import MirageError
 from mirage_drake.mmipn.dataset import (
     ComputeNormalisation,
     DatasetError,
@@ -38,6 +38,7 @@ from mirage_drake.mmipn.model import (
     ModelInputs,
 )
 from mirage_drake.mmipn.names import SPLITS
+from mirage_drake.mmipn.selection import selection_accuracy
 
 CHECKPOINT_FORMAT = "mirage_drake.mmipn.checkpoint"
 CHECKPOINT_VERSION = 1
@@ -387,10 +388,11 @@ def load_checkpoint(path: str | os.PathLike) -> tuple[torch.nn.Module, MmipnConf
 def PlotTrainingCurves(history: dict, path: str | os.PathLike, title: str = "") -> Path:
     """Draws the training, validation and held-out MAE per epoch (mm) and the epoch kept
     into ``path`` (a PNG); returns it."""
+    # Lazy: matplotlib loads only to draw a figure.
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # After choosing the file-only Agg backend.
 
     path = Path(path)
     epochs = np.arange(1, len(history["train_loss"]) + 1)
@@ -445,8 +447,6 @@ def run_train(args: argparse.Namespace) -> int:
                    f"of each: {each} mm)")
     held_out = ""
     if len(history["val_indices"]):
-        from mirage_drake.mmipn.evaluate import selection_accuracy
-
         held = history["val_indices"]
         share = selection_accuracy(predict(model, arrays, held),
                                    arrays["objects_positions"][held], arrays["target_index"][held])

@@ -10,7 +10,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from mirage_drake.errors import ModelError
+from mirage_drake.core.errors import ModelError
 
 # Bump when the generated files change, so old caches are not reused.
 CACHE_FORMAT_VERSION = 1

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mirage_drake.errors import ModelError
+from mirage_drake.core.errors import ModelError
 from mirage_drake.models.asset_cache import write_atomically
 
 

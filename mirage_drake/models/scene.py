@@ -20,7 +20,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Body, ModelInstanceIndex, SpatialInertia
 
-from mirage_drake.errors import PlacementError
+from mirage_drake.core.errors import PlacementError
 from mirage_drake.models.contact import (
     compliant_hydroelastic_properties,
     contact_properties,

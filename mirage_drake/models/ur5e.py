@@ -8,7 +8,7 @@ the user cache (the package files are never changed):
    range: the kinematics are wrong. An empty ``<joint/>`` in each such class restores them.
 2. The Menagerie link offsets are rounded to the millimetre. They are set to the UR5e's
    published DH values, so that the plant's forward kinematics equal the controller's (and
-   ``mirage_drake.kinematics``) to well under a millimetre.
+   ``mirage_drake.core.kinematics``) to well under a millimetre.
 3. Tags Drake ignores (actuators, keyframe, lights, sites) are removed, and the OBJ meshes are
    copied without their references to .mtl files the package does not ship (the MJCF sets the
    colours), so parsing is quiet. The actuators the parser drops are added here with the
@@ -28,7 +28,7 @@ from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import FixedOffsetFrame, Frame, ModelInstanceIndex, PdControllerGains
 
-from mirage_drake.errors import ModelError
+from mirage_drake.core.errors import ModelError
 from mirage_drake.models.asset_cache import cache_root, write_atomically
 
 UR5E_JOINT_NAMES = (

@@ -18,7 +18,8 @@ from pathlib import Path
 from websockets.exceptions import ConnectionClosed, InvalidHandshake, InvalidURI
 from websockets.sync.client import ClientConnection, connect
 
-from mirage_drake.errors import NetworkError
+from mirage_drake.core.errors import NetworkError
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.network.protocol import (
     SERVER_TYPES,
     encode_message,
@@ -26,7 +27,8 @@ from mirage_drake.network.protocol import (
     input_message,
     safe_decode,
 )
-from mirage_drake.operator_input import OperatorInput
+from mirage_drake.recording.encoding import decode_operator_input
+from mirage_drake.recording.mcap import read_recording
 
 CONNECT_TIMEOUT_S = 5.0
 MAX_SERVER_MESSAGE_BYTES = 64 * 1024
@@ -167,8 +169,6 @@ class HeadsetClient:
 def recording_frames(path: str | Path, topic: str = "/operator/input"
                      ) -> list[tuple[float, OperatorInput]]:
     """(log time in s, frame) of a recording's topic, in time order."""
-    from mirage_drake.recording import decode_operator_input, read_recording
-
     return [(t, decode_operator_input(m)) for t, m in read_recording(path).messages(topic)]
 
 

@@ -27,7 +27,7 @@ from websockets.http11 import Request, Response
 from websockets.sync.client import connect
 from websockets.sync.server import Server, ServerConnection, serve
 
-from mirage_drake.errors import NetworkError
+from mirage_drake.core.errors import NetworkError
 from mirage_drake.network.server import HeadsetPageFiles, HeadsetPageQuery
 
 LOGGER = logging.getLogger(__name__)

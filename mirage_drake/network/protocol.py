@@ -20,8 +20,8 @@ from typing import Any
 import msgpack
 import numpy as np
 
-from mirage_drake.errors import NetworkError
-from mirage_drake.operator_input import OperatorInput
+from mirage_drake.core.errors import NetworkError
+from mirage_drake.core.operator_input import OperatorInput
 
 PROTOCOL_VERSION = 1  # The major version; a peer with another one is refused.
 DEFAULT_MAX_MESSAGE_BYTES = 4096  # Largest message the server accepts (an input is ~400 B).

@@ -27,11 +27,14 @@ import threading
 import time
 from collections import Counter
 from dataclasses import dataclass
+from urllib.parse import urlencode
 
+from pydrake.common import FindResourceOrThrow
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.server import Server, ServerConnection, serve
 
-from mirage_drake.errors import NetworkError
+from mirage_drake.core.errors import NetworkError
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.network.protocol import (
     CLIENT_TYPES,
     ProtocolError,
@@ -42,7 +45,6 @@ from mirage_drake.network.protocol import (
     safe_decode,
     welcome_message,
 )
-from mirage_drake.operator_input import OperatorInput
 
 LOGGER = logging.getLogger(__name__)
 HELLO_TIMEOUT_S = 2.0  # A connection that sends no hello within this is closed.
@@ -412,8 +414,6 @@ def _Abort(connection: ServerConnection) -> None:
 def HeadsetPageQuery(ws_url: str = "", token: str = "", meshcat_url: str = "", eye=None,
                      target=None) -> str:
     """The headset page's query string (see ``WebXRPageServer.page_url``)."""
-    from urllib.parse import urlencode
-
     def triple(v):
         return None if v is None else ",".join(f"{float(x):g}" for x in v)
 
@@ -426,8 +426,6 @@ def HeadsetPageFiles() -> dict[str, tuple[bytes, str]]:
     """The headset page's files by URL path: (body, content type). Drake's own viewer comes from
     the installed Drake (the version that serves the scene): Drake's Meshcat serves it only
     under a content hash, which the page cannot know."""
-    from pydrake.common import FindResourceOrThrow
-
     page = importlib.resources.files("mirage_drake.network").joinpath(
         "webxr/index.html").read_bytes()
     with open(FindResourceOrThrow("drake/geometry/meshcat.js"), "rb") as f:

@@ -25,8 +25,8 @@ import numpy as np
 import yaml  # PyYAML, a dependency of Drake's Python package.
 from pydrake.common.yaml import yaml_load_typed
 
-from mirage_drake.errors import ScenarioError
-from mirage_drake.yaml_schema import SchemaProblem, join_field_path
+from mirage_drake.core.errors import ScenarioError
+from mirage_drake.core.yaml_schema import SchemaProblem, join_field_path
 
 PROFILES_PACKAGE = "mirage_drake.operator_profiles"
 

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from mirage_drake.errors import StudyError
+from mirage_drake.core.errors import StudyError
 
 TLX_SUBSCALES = ("mental", "physical", "temporal", "performance", "effort", "frustration")
 TLX_ITEMS = tuple(f"tlx_{s}" for s in TLX_SUBSCALES)

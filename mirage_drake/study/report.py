@@ -137,6 +137,7 @@ COUNT_METRICS = ("perfect_blocks", "bad_blocks")
 def mean_confidence_interval(values: np.ndarray, level: float = 0.95) -> tuple[float, float]:
     """The mean and the half-width of its ``level`` confidence interval (Student's t; 0 for
     fewer than two values)."""
+    # Lazy: SciPy loads only for this computation.
     from scipy import stats
 
     values = np.asarray(values, dtype=float)
@@ -165,10 +166,11 @@ def write_boxplots(table: pd.DataFrame, results: StudyResults, path: Path) -> Pa
     """One panel per metric, conditions in the paper's order, stars on significant effects:
     box plots, and for the block counts (``COUNT_METRICS``) bars of the mean with its 95%
     confidence interval."""
+    # Lazy: matplotlib loads only to draw a figure.
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # After choosing the file-only Agg backend.
 
     metrics = results.metrics
     cols = min(4, max(1, len(metrics)))

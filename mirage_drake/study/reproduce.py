@@ -20,10 +20,10 @@ import tempfile
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from mirage_drake.errors import StudyError
-from mirage_drake.provenance import CheckpointRecord
+from mirage_drake.core.errors import StudyError
+from mirage_drake.core.execution import RunJobs
+from mirage_drake.mmipn.names import CheckpointRecord
 from mirage_drake.scenario import LoadScenario
-from mirage_drake.study.execution import RunJobs
 from mirage_drake.study.runner import (
     READING_METRICS,
     RUNS_FOLDER,
@@ -91,6 +91,7 @@ def CheckStudyFolder(folder: str | Path, *, participant: int = 1, workers: int =
     Raises:
         StudyError: the folder is not a study folder, or has no such participant.
     """
+    # Lazy: pandas (half a second) loads only to write or read the table.
     import pandas as pd
 
     folder = Path(folder)

@@ -21,21 +21,18 @@ from dataclasses import asdict
 from pathlib import Path
 
 import yaml
+from pydrake.common.yaml import yaml_dump_typed
 
-from mirage_drake.errors import StudyError
-from mirage_drake.provenance import CheckpointRecord
+from mirage_drake.core.errors import StudyError
+from mirage_drake.mmipn.names import CheckpointRecord
 from mirage_drake.scenario import LoadScenario
-from mirage_drake.study.runner import RUNS_FOLDER, SETTINGS_FILE, STUDY_TABLE, PlanStudy
+from mirage_drake.study.plan import RUNS_FOLDER, SETTINGS_FILE, STUDY_TABLE, PlanStudy
 
 
 def _ScenarioWithout(scenario_text: str, *, keep_mmipn: bool) -> dict:
     """The scenario as today's code reads it (keys added since a folder was written take their
     defaults, as ``study.reproduce`` reruns it), without the condition (each run sets it) and,
     unless ``keep_mmipn``, without ``teleop.mmipn``."""
-    from pydrake.common.yaml import yaml_dump_typed
-
-    from mirage_drake.scenario import LoadScenario
-
     scenario = yaml.safe_load(yaml_dump_typed(LoadScenario(data=scenario_text))) or {}
     teleop = dict(scenario.get("teleop") or {})
     teleop.pop("condition", None)
@@ -51,6 +48,7 @@ def _SourceRows(source: Path, source_plan) -> dict[str, dict]:
     rows = {}
     table = source / STUDY_TABLE
     if table.exists():
+        # Lazy: pandas (half a second) loads only to write or read the table.
         import pandas as pd
 
         # round_trip: the floats come back exactly as written, so a reused row is the same text.

@@ -22,70 +22,34 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict
 from pathlib import Path
 
-import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
 
-from mirage_drake.errors import StudyError
+from mirage_drake.core.errors import StudyError
+from mirage_drake.core.execution import RunJobs
+from mirage_drake.core.provenance import CodeVersion
+from mirage_drake.mmipn.names import CheckpointRecord, DescribeCheckpoint
 from mirage_drake.operator_model.mechanics import MECHANICS_METRICS
-from mirage_drake.provenance import CheckpointRecord, CodeVersion, DescribeCheckpoint
+from mirage_drake.operator_model.profile import LoadOperatorProfile
 from mirage_drake.scenario import CONDITIONS, LoadScenario, Scenario
-from mirage_drake.study.execution import RunJobs
-from mirage_drake.study.latin_square import ConditionOrder
+from mirage_drake.station.teleop import MMIPN_CONDITIONS, VA_CONDITIONS
+from mirage_drake.study.plan import RUNS_FOLDER, SETTINGS_FILE, STUDY_TABLE, PlanStudy, StudyRun
+from mirage_drake.study.reuse import ReusableRows
+from mirage_drake.task.runner import RunTask
 
 __all__ = ["StudyRun", "PlanStudy", "RunStudy", "CheckCheckpoint", "STUDY_TABLE", "TABLE_METRICS"]
 
-STUDY_TABLE = "study.csv"
-SETTINGS_FILE = "study.json"
-RUNS_FOLDER = "runs"
 # The run summary's task metrics, in the order of ``mirage sim --json``. Wall time is left out
 # of the table: it measures this machine, not the participant (it stays in runs/<run>.json).
 TABLE_METRICS = ("attempts", "successes", "success_rate", "perfect_blocks", "bad_blocks",
                  "mean_grasp_time_s", "mean_block_time_s", "hand_path_length_m",
                  "distance_per_success_m", "hand_speed_m_s", "sim_time_s")
-# The other readings of the paper's words (``mirage_drake.metrics``), in the row after them; a
+# The other readings of the paper's words (``mirage_drake.task.metrics``), in the row after them; a
 # table made before they were measured lacks them, and is checked without them.
 READING_METRICS = ("first_attempt_grasp_time_s", "grasp_time_per_success_s",
                    "hand_path_clutched_m", *MECHANICS_METRICS)
-
-
-@dataclass(frozen=True)
-class StudyRun:
-    """One participant x condition: what a worker needs to run it."""
-
-    participant: int  # From 1.
-    order: tuple[str, ...]  # The participant's condition order (its Latin-square row).
-    condition: str
-    task_seed: int  # Cube layouts, prompts and motor noise: the same in every condition.
-    participant_seed: int  # Who the participant is: the same in every condition.
-    blocks: int
-    operator: str
-
-    @property
-    def position(self) -> int:
-        """Where the condition comes in the participant's order (from 1)."""
-        return self.order.index(self.condition) + 1
-
-    @property
-    def name(self) -> str:
-        return f"p{self.participant:02d}_{self.position}_{self.condition}"
-
-
-def PlanStudy(*, participants: int, blocks: int, seed: int, operator: str,
-              conditions: tuple[str, ...] = CONDITIONS) -> list[StudyRun]:
-    """Every run of the study, participant by participant, each in its condition order."""
-    if participants < 1 or blocks < 1:
-        raise StudyError(f"--participants and --blocks must be at least 1, got "
-                         f"{participants} and {blocks}.")
-    runs = []
-    for participant in range(1, participants + 1):
-        task_seed, participant_seed = (
-            int(x) for x in np.random.SeedSequence([seed, participant]).generate_state(2))
-        order = tuple(ConditionOrder(conditions, participant))
-        runs += [StudyRun(participant, order, condition, task_seed, participant_seed, blocks,
-                          operator) for condition in order]
-    return runs
 
 
 def _WriteAtomically(path: Path, text: str) -> None:
@@ -100,13 +64,10 @@ def _WriteAtomically(path: Path, text: str) -> None:
 
 def _ExecuteRun(job: tuple[dict, str, str]) -> dict:
     """Runs one participant x condition in a worker, records it, and writes its row."""
-    from mirage_drake.sim import RunTask
-    from mirage_drake.teleop import MMIPN_CONDITIONS, VA_CONDITIONS
 
     run_fields, scenario_text, out = job
     run = StudyRun(**{**run_fields, "order": tuple(run_fields["order"])})
-    scenario = LoadScenario(data=scenario_text)
-    scenario.teleop.condition = run.condition
+    scenario = LoadScenario(data=scenario_text, overrides={"teleop": {"condition": run.condition}})
     runs = Path(out) / RUNS_FOLDER
     recording = runs / f"{run.name}.mcap"
     partial = runs / f".{run.name}.mcap.partial"
@@ -205,10 +166,8 @@ def RunStudy(scenario: Scenario, out: str | os.PathLike, *, participants: int = 
         StudyError: bad settings, a folder holding another study, or failed runs (the others
             are kept; running again retries the failed ones).
     """
+    # Lazy: pandas (half a second) loads only to write or read the table.
     import pandas as pd
-    from pydrake.common.yaml import yaml_dump_typed
-
-    from mirage_drake.operator_model.profile import LoadOperatorProfile
 
     LoadOperatorProfile(operator)  # A bad profile fails here, not in every worker.
     if Path(operator).suffix in (".yaml", ".yml"):
@@ -218,9 +177,6 @@ def RunStudy(scenario: Scenario, out: str | os.PathLike, *, participants: int = 
     scenario_text = yaml_dump_typed(scenario)
     reusable = {}
     if reuse_runs_from is not None:  # Refused before anything is written.
-        from mirage_drake.study.reuse import ReusableRows
-        from mirage_drake.teleop import MMIPN_CONDITIONS
-
         reusable = ReusableRows(reuse_runs_from, plan, scenario_text, out, MMIPN_CONDITIONS)
     (out / RUNS_FOLDER).mkdir(parents=True, exist_ok=True)
     _CheckOrWriteSettings(out, _Settings(participants, blocks, seed, operator, scenario_text))

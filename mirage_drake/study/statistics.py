@@ -31,7 +31,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from mirage_drake.errors import StudyError
+from mirage_drake.core.errors import StudyError
 from mirage_drake.operator_model.mechanics import MECHANICS_METRICS
 from mirage_drake.study.questionnaires import ITEM_COLUMNS, score_questionnaires
 
@@ -201,6 +201,7 @@ def is_normal(normality_table: pd.DataFrame, alpha: float = ALPHA) -> bool:
 
 def _anova(data: pd.DataFrame, dv: str) -> pd.DataFrame:
     """pingouin's two-way RM-ANOVA, rows indexed by effect ``va``, ``mmipn``, ``va:mmipn``."""
+    # Lazy: pingouin loads only for the ANOVA.
     import pingouin as pg
 
     with warnings.catch_warnings():

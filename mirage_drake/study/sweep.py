@@ -23,7 +23,12 @@ from pathlib import Path
 
 import yaml
 
-from mirage_drake.errors import StudyError
+from mirage_drake.core.errors import StudyError
+from mirage_drake.operator_model.profile import LoadOperatorProfile
+from mirage_drake.scenario import DEFAULT_SCENARIO_FILE, LoadScenario, PackagedScenarioFile
+from mirage_drake.study.report import comparison_with_paper
+from mirage_drake.study.runner import RunStudy
+from mirage_drake.study.statistics import CONDITIONS, analyze_table
 
 SWEEP_TABLE = "sweep.csv"
 SWEEP_SETTINGS = "sweep.json"
@@ -62,8 +67,6 @@ def ValueFolder(out: Path, path: str, value) -> Path:
 
 def _Study(path: str, value, scenario_file, operator: str, folder: Path):
     """The scenario and the operator (a name or a profile file) of one value's study."""
-    from mirage_drake.operator_model.profile import LoadOperatorProfile
-    from mirage_drake.scenario import DEFAULT_SCENARIO_FILE, LoadScenario, PackagedScenarioFile
 
     base = scenario_file or PackagedScenarioFile(DEFAULT_SCENARIO_FILE.removesuffix(".yaml"))
     if not path.startswith(OPERATOR_PREFIX):
@@ -87,8 +90,6 @@ def _Direction(table, metric: str, effect: str):
 
 def _Rows(path: str, value, table) -> list[dict]:
     """One value's effects, with the paper's answer beside each it reports."""
-    from mirage_drake.study.report import comparison_with_paper
-    from mirage_drake.study.statistics import CONDITIONS, analyze_table
 
     results = analyze_table(table)
     paper = comparison_with_paper(results.table, results).set_index(["metric", "effect"])
@@ -118,9 +119,8 @@ def RunSweep(path: str, values: list, out: str | os.PathLike, *, scenario_file=N
         StudyError: a folder holding another sweep, bad settings, or failed runs (the finished
             ones are kept; the same command resumes).
     """
+    # Lazy: pandas (half a second) loads only to write or read the table.
     import pandas as pd
-
-    from mirage_drake.study.runner import RunStudy
 
     out = Path(out)
     settings = {"parameter": path, "values": values, "participants": participants,

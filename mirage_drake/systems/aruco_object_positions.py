@@ -37,7 +37,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 from pydrake.systems.sensors import ImageRgb8U
 
-from mirage_drake.realtime import DropRealtimePriority
+from mirage_drake.core.realtime import DropRealtimePriority
 
 __all__ = ["ArucoObjectPositions", "MarkerDetection", "DetectMarkers", "CubeCentresFromMarkers",
            "ScaledCameraMatrix", "CameraMatrixFromFieldOfView", "ArucoDictionary",

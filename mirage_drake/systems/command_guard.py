@@ -11,9 +11,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from mirage_drake.immutable import Immutable
-from mirage_drake.kinematics import is_rigid_pose
-from mirage_drake.workspace import TcpWorkspace
+from mirage_drake.core.immutable import Immutable
+from mirage_drake.core.poses import is_rigid_pose
+from mirage_drake.models.workspace import TcpWorkspace
 
 
 @dataclass(frozen=True)

@@ -18,8 +18,8 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgb8U
 
-from mirage_drake.errors import MirageError
-from mirage_drake.grasp_planning import GraspRequest
+from mirage_drake.core.errors import MirageError
+from mirage_drake.core.grasp_planning import GraspRequest
 
 # The inputs MakeTeleopDiagram connects by name, and what each carries.
 PLANNER_INPUTS = {

@@ -11,18 +11,20 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 
-from mirage_drake.errors import RecordingError
-from mirage_drake.operator_input import OperatorInput
-from mirage_drake.recording import (
-    OBJECT_POSITIONS_SCHEMA,
-    OPERATOR_INPUT_SCHEMA,
-    POSE_SCHEMA,
-    VECTOR_SCHEMA,
-    RecordingWriter,
+from mirage_drake.core.errors import RecordingError
+from mirage_drake.core.operator_input import OperatorInput
+from mirage_drake.recording.encoding import (
     encode_object_positions,
     encode_operator_input,
     encode_pose,
     encode_vector,
+)
+from mirage_drake.recording.mcap import RecordingWriter
+from mirage_drake.recording.schemas import (
+    OBJECT_POSITIONS_SCHEMA,
+    OPERATOR_INPUT_SCHEMA,
+    POSE_SCHEMA,
+    VECTOR_SCHEMA,
     vector_schema,
 )
 

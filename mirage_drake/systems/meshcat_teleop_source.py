@@ -15,9 +15,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.geometry import Meshcat
 from pydrake.systems.framework import LeafSystem, OutputPort
 
-from mirage_drake.errors import MirageError
-from mirage_drake.frames import HeadsetToRobot
-from mirage_drake.operator_input import OperatorInput
+from mirage_drake.core.errors import MirageError
+from mirage_drake.core.frames import HeadsetToRobot
+from mirage_drake.core.operator_input import OperatorInput
 
 # The motion keys: (key code, key, what it does, step direction in {H}, yaw sign). Unity's
 # forward is +z and right is +x; a positive rotation about Unity's +y turns forward toward right

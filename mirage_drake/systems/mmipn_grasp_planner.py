@@ -11,15 +11,14 @@ from pathlib import Path
 
 import numpy as np
 
-from mirage_drake.frames import HeadsetToRobot
-from mirage_drake.grasp_planning import GraspRequest, last_frames
+from mirage_drake.core.frames import HeadsetToRobot
+from mirage_drake.core.grasp_planning import GraspRequest, last_frames
+from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT, ResolveCheckpoint
 from mirage_drake.systems.grasp_planner_system import GraspPlannerSystem
 
 
 def DefaultCheckpoint() -> Path:
     """The packaged MMIPN checkpoint the planner loads unless told (``clutter_cues``)."""
-    from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT
-
     return Path(DEFAULT_CHECKPOINT)
 
 
@@ -55,8 +54,8 @@ class MmipnGraspPlanner(GraspPlannerSystem):
     def __init__(self, checkpoint: str | Path | None = None, *, grasp_height: float = 0.013,
                  workspace: tuple[float, float, float, float] = (-0.55, 0.55, 0.15, 0.85),
                  snap_radius: float = 0.0, headset_to_robot: HeadsetToRobot | None = None):
+        # Lazy: torch (over a second to import) loads only when a diagram uses the network.
         from mirage_drake.mmipn.estimator import MmipnEstimator
-        from mirage_drake.mmipn.names import ResolveCheckpoint
 
         estimator = MmipnEstimator(ResolveCheckpoint(checkpoint),
                                    headset_to_robot=headset_to_robot)

@@ -9,11 +9,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from mirage_drake.errors import MirageError
-from mirage_drake.grasp_planning import TIME_WINDOW
-from mirage_drake.immutable import Immutable
+from mirage_drake.core.errors import MirageError
+from mirage_drake.core.grasp_planning import TIME_WINDOW
+from mirage_drake.core.immutable import Immutable
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING
-from mirage_drake.operator_input import OperatorInput
 
 DIRECT, SUPERVISED = 0, 1
 HISTORY_LENGTH = TIME_WINDOW  # Frames of robot motion and gaze kept for the planner.

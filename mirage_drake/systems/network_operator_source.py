@@ -10,8 +10,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from mirage_drake.errors import NetworkError
-from mirage_drake.immutable import Immutable
+from mirage_drake.core.errors import NetworkError
+from mirage_drake.core.immutable import Immutable
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.network.protocol import state_message
 from mirage_drake.network.server import (
     DEFAULT_CONTROL_LEASE_S,
@@ -20,7 +21,6 @@ from mirage_drake.network.server import (
     HELLO_TIMEOUT_S,
     HeadsetServer,
 )
-from mirage_drake.operator_input import OperatorInput
 
 
 @dataclass(frozen=True)

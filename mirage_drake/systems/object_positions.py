@@ -9,7 +9,7 @@ from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import Body
 from pydrake.systems.framework import LeafSystem
 
-from mirage_drake.errors import MirageError
+from mirage_drake.core.errors import MirageError
 
 
 class ObjectPositions(LeafSystem):

@@ -15,8 +15,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgb8U
 
-from mirage_drake.errors import HardwareError
-from mirage_drake.realtime import DropRealtimePriority
+from mirage_drake.core.errors import HardwareError
+from mirage_drake.core.realtime import DropRealtimePriority
 
 __all__ = ["OpenCvCamera"]
 

@@ -9,9 +9,10 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from mirage_drake.errors import RecordingError
-from mirage_drake.operator_input import OperatorInput
-from mirage_drake.recording import Recording, decode_operator_input, read_recording
+from mirage_drake.core.errors import RecordingError
+from mirage_drake.core.operator_input import OperatorInput
+from mirage_drake.recording.encoding import decode_operator_input
+from mirage_drake.recording.mcap import Recording, read_recording
 
 TIME_TOLERANCE_S = 1e-9  # Event times and recorded stamps that differ by less are the same.
 TIME_STAMPS = ("frame", "log")

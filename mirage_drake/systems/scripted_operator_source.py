@@ -7,7 +7,7 @@ from collections.abc import Callable
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from mirage_drake.operator_input import OperatorInput
+from mirage_drake.core.operator_input import OperatorInput
 
 
 class ScriptedOperatorSource(LeafSystem):

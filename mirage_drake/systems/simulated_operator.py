@@ -58,10 +58,10 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from mirage_drake.errors import MirageError
-from mirage_drake.frames import HeadsetToRobot
-from mirage_drake.immutable import Immutable
-from mirage_drake.operator_input import OperatorInput
+from mirage_drake.core.errors import MirageError
+from mirage_drake.core.frames import HeadsetToRobot
+from mirage_drake.core.immutable import Immutable
+from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.operator_model.gaze import (
     EyeRays,
     LookAtRotation,

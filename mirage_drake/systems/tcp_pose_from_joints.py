@@ -7,7 +7,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
-from mirage_drake.kinematics import ur5e_forward_kinematics
+from mirage_drake.core.kinematics import ur5e_forward_kinematics
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 
 

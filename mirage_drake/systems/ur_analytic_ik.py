@@ -7,7 +7,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from mirage_drake.kinematics import ClosestIkSolver
+from mirage_drake.core.kinematics import ClosestIkSolver
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.models.ur5e import UR5E_POSITION_LOWER, UR5E_POSITION_UPPER
 

@@ -32,9 +32,9 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
-from mirage_drake.errors import HardwareError
+from mirage_drake.core.errors import HardwareError
+from mirage_drake.core.immutable import Immutable
 from mirage_drake.hardware.rtde_process import RtdeProcessError
-from mirage_drake.immutable import Immutable
 from mirage_drake.systems.position_servo import LimitStep
 
 __all__ = ["UrDriverStatus", "UrRtdeDriver", "PROTECTIVE_STOP_BIT", "EMERGENCY_STOP_BITS",

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mirage_drake.grasp_planning import GraspRequest
+from mirage_drake.core.grasp_planning import GraspRequest
 from mirage_drake.systems.grasp_planner_system import GraspPlannerSystem
 
 

@@ -1,0 +1,209 @@
+"""Driving the robot live: ``mirage teleop`` (the teleop diagram on the simulated station, driven
+from the Meshcat page, a headset over the network, or a recording) and ``mirage hardware`` (the
+same diagram on a real UR5e and its gripper, or on ``mirage emulate-ur``). Both take the
+operator source flags (``--source`` and the headset server's)."""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import sys
+from pathlib import Path
+
+from mirage_drake.cli.common import (
+    add_condition_argument,
+    add_duration_argument,
+    add_meshcat_arguments,
+    add_scenario_arguments,
+    load_scenario,
+    make_meshcat,
+    replay_to_html,
+    run_in_real_time,
+)
+from mirage_drake.core.errors import MirageError
+
+
+def _make_operator_source(args, scenario, meshcat, closing: contextlib.ExitStack):
+    """The operator source ``--source`` names (teleop and hardware share it).
+
+    Servers it starts are closed by ``closing``: explicitly, before the interpreter shuts down
+    (a connected headset would otherwise be closed by a finalizer at exit)."""
+    from mirage_drake.station.teleop import HeadsetCalibration
+
+    if args.source == "network":
+        from mirage_drake.network.server import WebXRPageServer
+        from mirage_drake.systems.network_operator_source import NetworkOperatorSource
+
+        if not args.token:
+            raise MirageError("--source network needs --token: the shared secret the headset "
+                              "app sends in its hello.")
+        source = NetworkOperatorSource(args.host, args.headset_port, token=args.token,
+                                       control_lease_s=args.control_lease)
+        closing.callback(source.Close)
+        page = WebXRPageServer(args.host, args.page_port)
+        closing.callback(page.Close)
+        print(f"Headset server: {source.url} (protocol: docs/headset_protocol.md)")
+        print("WebXR page (the scene in VR, and the stream): " + page.page_url(
+            source.url, args.token, meshcat_url=meshcat.web_url(),
+            eye=scenario.camera.eye_position, target=scenario.camera.target_position))
+        print("  a Quest over USB: " + "; ".join(
+            f"adb reverse tcp:{port} tcp:{port}" for port in (page.port, source.port,
+                                                              meshcat.port())))
+        https = (args.https_cert, args.https_key, args.https_address)
+        if any(v is not None for v in https):
+            if not all(v is not None for v in https):
+                raise MirageError("HTTPS needs --https-cert, --https-key and --https-address "
+                                  "together (README: the headset page over HTTPS).")
+            from mirage_drake.network.gateway import HttpsHeadsetGateway
+
+            gateway = HttpsHeadsetGateway(source.url, meshcat.web_url(),
+                                          certfile=str(args.https_cert),
+                                          keyfile=str(args.https_key), port=args.https_port)
+            closing.callback(gateway.Close)
+            print("Headset page over HTTPS: " + gateway.page_url(
+                args.https_address, args.token, eye=scenario.camera.eye_position,
+                target=scenario.camera.target_position))
+        return source
+    if args.source == "replay":
+        from mirage_drake.systems.replay_operator_source import ReplayOperatorSource
+
+        if not args.replay:
+            raise MirageError("--source replay needs --replay FILE.mcap (a mirage sim --record "
+                              "or mirage teleop recording).")
+        return ReplayOperatorSource(str(args.replay))
+    from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
+
+    source = MeshcatTeleopSource(meshcat, calibration=HeadsetCalibration(scenario))
+    print("Open the Meshcat page, click into it, and drive with the keys in its control panel:")
+    for name in source.button_names:
+        print(f"  {name}")
+    print("or a gamepad: left stick moves, right stick up/down and yaw, right bumper = "
+          "clutch, A = grasp.")
+    return source
+
+
+def _add_source_arguments(parser: argparse.ArgumentParser) -> None:
+    from mirage_drake.network.server import DEFAULT_CONTROL_LEASE_S
+
+    parser.add_argument("--source", choices=("meshcat", "network", "replay"), default="meshcat",
+                        help="keyboard/gamepad in the Meshcat page, a headset over the network "
+                        "protocol, or a recorded session (--replay)")
+    parser.add_argument("--replay", type=Path, metavar="FILE.mcap",
+                        help="--source replay: the recording whose operator input to play")
+    parser.add_argument("--token", help="--source network: the shared token")
+    parser.add_argument("--host", default="127.0.0.1",
+                        help="--source network: interface to listen on (default: this machine)")
+    parser.add_argument("--headset-port", type=int, default=0,
+                        help="--source network: WebSocket port (default: a free one)")
+    parser.add_argument("--page-port", type=int, default=0,
+                        help="--source network: the headset page's HTTP port (default: a free "
+                        "one; fix it, --headset-port and --port to run adb reverse once)")
+    parser.add_argument("--https-cert", type=Path, metavar="CERT.pem",
+                        help="--source network: also serve the headset page over HTTPS with "
+                        "this certificate (with --https-key and --https-address), for a headset "
+                        "on the LAN without adb")
+    parser.add_argument("--https-key", type=Path, metavar="KEY.pem",
+                        help="--source network: the certificate's private key")
+    parser.add_argument("--https-address",
+                        help="--source network: this machine's address as the headset reaches "
+                        "it (the name or IP address in the certificate)")
+    parser.add_argument("--https-port", type=int, default=8443,
+                        help="--source network: the HTTPS port, on every interface "
+                        "(default: 8443)")
+    parser.add_argument("--control-lease", type=float, default=DEFAULT_CONTROL_LEASE_S,
+                        metavar="SECONDS",
+                        help="--source network: a headset that sends no valid frame for this "
+                        f"long loses control and is closed (default: {DEFAULT_CONTROL_LEASE_S:g})")
+
+
+def add_teleop_arguments(parser: argparse.ArgumentParser) -> None:
+    add_scenario_arguments(parser)
+    add_condition_argument(parser)
+    _add_source_arguments(parser)
+    add_meshcat_arguments(parser)
+    add_duration_argument(parser)
+
+
+def run_teleop(args) -> int:
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.analysis import Simulator
+
+    from mirage_drake.display.meshcat_status import MakeOperatorStatus, OperatorPrompt
+    from mirage_drake.station.teleop import MakeTeleopDiagram
+
+    scenario = load_scenario(args, teleop={"condition": args.condition})
+    meshcat = make_meshcat(args)
+    with contextlib.ExitStack() as closing:
+        source = _make_operator_source(args, scenario, meshcat, closing)
+        diagram = MakeTeleopDiagram(scenario, meshcat, source)
+        simulator = Simulator(diagram)
+        if diagram.HasInputPort("prompt"):  # The headset's prompt (its state messages).
+            diagram.GetInputPort("prompt").FixValue(simulator.get_mutable_context(),
+                                                    AbstractValue.Make(OperatorPrompt(source)))
+        simulator.Initialize()
+        print(f"Meshcat: {meshcat.web_url()}  (condition {args.condition}; Ctrl-C to stop)")
+        sys.stdout.flush()
+        with replay_to_html(meshcat, args.html):
+            run_in_real_time(simulator, args.duration,
+                             MakeOperatorStatus(diagram, meshcat, scenario, source),
+                             realtime_priority=scenario.teleop.realtime_priority)
+    return 0
+
+
+def add_hardware_arguments(parser: argparse.ArgumentParser) -> None:
+    add_scenario_arguments(parser)
+    parser.add_argument("--robot-ip", required=True,
+                        help="the UR controller's address (127.0.0.1: mirage emulate-ur)")
+    parser.add_argument("--gripper-interface", choices=("socket", "modbus"),
+                        help="the Robotiq URCap socket, or Modbus RTU (default: the scenario's, "
+                        "socket)")
+    parser.add_argument("--gripper-port", type=int,
+                        help="the gripper's TCP port: the URCap socket's (default 63352), or "
+                        "with modbus the RS485 URCap's (default 54321)")
+    parser.add_argument("--gripper-device", metavar="DEVICE",
+                        help="Modbus RTU over this serial device (e.g. /dev/ttyUSB0) instead "
+                        "of the tool's RS-485 over TCP; implies --gripper-interface modbus")
+    parser.add_argument("--no-gripper", action="store_true", help="run without a gripper")
+    parser.add_argument("--camera", help="OpenCV capture for the operator's view (device "
+                        "index, file or URL; MMIPN needs one)")
+    add_condition_argument(parser)
+    _add_source_arguments(parser)
+    add_meshcat_arguments(parser)
+    add_duration_argument(parser, help="seconds to run (default: until Ctrl-C)")
+
+
+def _hardware_scenario(args):
+    """The scenario with ``mirage hardware``'s flags applied while loading."""
+    given = [flag for flag, value in (("--gripper-interface", args.gripper_interface),
+                                      ("--gripper-device", args.gripper_device),
+                                      ("--gripper-port", args.gripper_port)) if value is not None]
+    if args.no_gripper and given:
+        raise MirageError(f"--no-gripper runs without a gripper: leave out {', '.join(given)}.")
+    gripper = {}
+    if args.gripper_interface is not None:
+        gripper["interface"] = args.gripper_interface
+    if args.gripper_device is not None:
+        gripper.update(interface="modbus", modbus_device=args.gripper_device)
+    if args.gripper_port is not None:
+        # The port is the Modbus bridge's where the gripper is on Modbus (by flag or file).
+        interface = gripper.get("interface") or load_scenario(args).hardware.gripper.interface
+        gripper["rs485_port" if interface == "modbus" else "port"] = args.gripper_port
+    if args.no_gripper:
+        gripper["interface"] = "none"
+    hardware = {"ur5e": {"robot_ip": args.robot_ip}, "gripper": gripper}
+    if args.camera is not None:
+        hardware["camera"] = args.camera
+    return load_scenario(args, teleop={"condition": args.condition}, hardware=hardware)
+
+
+def run_hardware(args) -> int:
+    from mirage_drake.session.hardware import RunHardwareSession
+
+    scenario = _hardware_scenario(args)
+    meshcat = make_meshcat(args)
+    print(f"mirage hardware: UR5e at {args.robot_ip}, condition {args.condition}, source "
+          f"{args.source}", file=sys.stderr)
+    with contextlib.ExitStack() as closing:
+        return RunHardwareSession(
+            scenario, meshcat, lambda: _make_operator_source(args, scenario, meshcat, closing),
+            duration=args.duration)

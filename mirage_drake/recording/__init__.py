@@ -1,0 +1,1 @@
+"""Recordings: the MCAP format (writer, reader, schemas) and the LeRobot export."""

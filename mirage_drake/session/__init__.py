@@ -1,0 +1,1 @@
+"""Live sessions: the teleoperation diagram on the real robot in real time."""
