@@ -408,7 +408,7 @@ class PerceptionConfig:
 
 @dataclass(kw_only=True)
 class HardwareConfig:
-    """The real station (``MakeStation(..., hardware=True)``)."""
+    """The real station (``MakeHardwareStation``)."""
 
     ur5e: UrRtdeConfig = field(default_factory=UrRtdeConfig)
     gripper: RobotiqConfig = field(default_factory=RobotiqConfig)

@@ -1,8 +1,8 @@
-"""The real station and its test bed.
+"""The robot's and the gripper's protocols, their clients, and a controller emulator to test them.
 
-- ``station``: ``MakeHardwareStation`` (``MakeStation(..., hardware=True)``), the UR5e over RTDE
-  (ur-rtde) and the Robotiq 2F-85 over its URCap socket, with the simulated station's ports.
-- ``session``: ``mirage hardware``, the teleoperation diagram on it in real time.
+The hardware station built on them is ``mirage_drake.station.hardware.MakeHardwareStation``;
+``mirage hardware`` runs the teleoperation diagram on it (``mirage_drake.session.hardware``).
+
 - ``ur_connection``: connecting to the controller in steps that each end within a timeout
   (RTDE handshake, dashboard, script port, ur-rtde's sessions), with one clear error.
 - ``rtde_process``: ur-rtde's interfaces in a child process, and their proxies here (a crash

@@ -1,6 +1,6 @@
 """The hardware station: a UR5e over RTDE and a Robotiq 2F-85, with the simulated ports.
 
-``MakeStation(scenario, meshcat, hardware=True)`` builds it; ``MakeTeleopDiagram(...,
+``MakeHardwareStation(scenario, meshcat)`` builds it; ``MakeTeleopDiagram(...,
 station=...)`` drives it exactly as it drives the simulation. Ports (as the simulated station):
 
     input  ur5e.position (6)          servoJ targets, 500 Hz (UrRtdeDriver)
