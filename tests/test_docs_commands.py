@@ -40,7 +40,7 @@ PAGES = [ROOT / "README.md", ROOT / "examples" / "README.md",
          *sorted((ROOT / "docs" / "results").glob("*/README.md"))]
 NEEDS = re.compile(r"#.*\bneeds: (hardware|a headset|the network|minutes|hours)\s*$")
 RUNNING = ("Ctrl-C to stop", "Ctrl-C to exit", "arm streaming")
-LINE_TIMEOUT_S = 1200  # The tutorial's small study, on a loaded 2-core machine.
+LINE_TIMEOUT_S = 1200  # The longest command run as pasted, on a loaded 2-core machine.
 STOP_S = 60  # One Ctrl-C to the exit, loaded.
 CI_LINES = ("scripts/setup", ".venv/bin/python -m pytest")  # What .ci/run runs.
 
