@@ -49,14 +49,8 @@ def load_scenario(args, **overrides):
         flags["seed"] = args.seed
     if getattr(args, "contact_forces", False):
         flags["visualization"] = {"show_contact_forces": True}
-    filename = args.scenario if args.scenario else None
-    if filename is None and not flags and not overrides:
-        return LoadScenario()
-    if filename is None:
-        from mirage_drake.scenario import DEFAULT_SCENARIO_FILE, PackagedScenarioFile
-
-        filename = PackagedScenarioFile(DEFAULT_SCENARIO_FILE.removesuffix(".yaml"))
-    return LoadScenario(filename=filename, overrides=_Merged(flags, overrides))
+    # Without --scenario, LoadScenario starts from the packaged default.
+    return LoadScenario(filename=args.scenario or None, overrides=_Merged(flags, overrides))
 
 
 def _Merged(base: dict, extra: dict) -> dict:

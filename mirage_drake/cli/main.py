@@ -11,9 +11,14 @@ from __future__ import annotations
 import argparse
 import sys
 
+from mirage_drake.cli import analyze as analyze_cli
 from mirage_drake.cli import data, simulation, study, teleop
+from mirage_drake.cli import emulate as emulate_cli
+from mirage_drake.cli.calibrate import add_calibrate_parser
+from mirage_drake.cli.mmipn import add_ablation_parser, add_evaluate_parser, add_train_parser
 from mirage_drake.core.errors import MirageError
 from mirage_drake.core.interrupts import InstallCtrlC
+from mirage_drake.network.client import add_vr_client_parser
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -80,13 +85,9 @@ def build_parser() -> argparse.ArgumentParser:
                  "draw the teleop diagram (Graphviz .dot, or .svg/.png/.pdf with dot)",
                  simulation.add_diagram_arguments, simulation.run_diagram)
 
-    from mirage_drake.cli import emulate as emulate_cli
-
     _add_command(commands, "emulate-ur",
                  "a UR controller emulator on loopback, for dry runs and tests",
                  emulate_cli.add_arguments, emulate_cli.run)
-
-    from mirage_drake.cli.calibrate import add_calibrate_parser
 
     add_calibrate_parser(commands)
 
@@ -108,18 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
                  "one choice at several values: a small study each, one table of effects",
                  study.add_sweep_arguments, study.run_sweep)
 
-    from mirage_drake.cli import analyze as analyze_cli
-
     _add_command(commands, "analyze",
                  "the paper's statistics, box plots and report for a study table",
                  analyze_cli.add_arguments, analyze_cli.run)
-
-    from mirage_drake.cli.mmipn import (
-        add_ablation_parser,
-        add_evaluate_parser,
-        add_train_parser,
-    )
-    from mirage_drake.network.client import add_vr_client_parser
 
     add_train_parser(commands)
     add_ablation_parser(commands)
