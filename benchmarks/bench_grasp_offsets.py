@@ -24,10 +24,12 @@ CONFIGURATIONS = {
     "new": ("new (default): hydroelastic pads and cubes", NEW),
     "new_2ms": ("  new, plant step 2 ms, threshold 1.0", NEW_2MS),
     "point_spheres": ("  new, point contact, sphere pads",
-                      new_with(physics={"contact_model": "point", "pad_geometry": "spheres"})),
-    "point_box": ("  new, point contact, box pads", new_with(physics={"contact_model": "point"})),
+                      new_with(plant={"contact_model": "point"},
+                               physics={"pad_geometry": "spheres"})),
+    "point_box": ("  new, point contact, box pads", new_with(plant={"contact_model": "point"})),
     "point_grid": ("  new, point contact, full-face sphere grid",
-                   new_with(physics={"contact_model": "point", "pad_geometry": "sphere_grid"})),
+                   new_with(plant={"contact_model": "point"},
+                            physics={"pad_geometry": "sphere_grid"})),
 }
 
 

@@ -1,7 +1,7 @@
 """Live teleoperation in real time: headless, with Meshcat, and with a real browser on the page.
 
 `mirage teleop` advances the teleop diagram at a target real-time rate of 1 in steps of 50 ms
-(`cli.common.run_in_real_time`), with the status line and, when Meshcat is on, the board in the
+(`session.live_loop.RunLive`), with the status line and, when Meshcat is on, the board in the
 scene, its thread under SCHED_FIFO at ``teleop.realtime_priority`` (80) where this user may
 (``mirage_drake/core/realtime.py``; the first line printed says whether it may). This benchmark runs
 that same loop with a scripted hand (clutch held, circling, so the arm moves and every Meshcat
@@ -29,17 +29,19 @@ import threading
 import time
 
 import numpy as np
+from pydrake.common.yaml import yaml_dump_typed
 from pydrake.geometry import Meshcat
-from pydrake.systems.analysis import Simulator
 
 from mirage_drake.core.operator_input import OperatorInput
-from mirage_drake.core.realtime import RealtimePriority, RequestRealtimePriority
+from mirage_drake.core.realtime import RequestRealtimePriority
+from mirage_drake.core.simulation import MakeSimulator
 from mirage_drake.display.meshcat_status import MakeOperatorStatus
 from mirage_drake.scenario import LoadScenario
+from mirage_drake.session.live_loop import STEP as STEP_S
+from mirage_drake.session.live_loop import RunLive
 from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 
-STEP_S = 0.05  # What `mirage teleop` advances per call.
 _NULL = open(os.devnull, "w")  # noqa: SIM115 - the status lines' sink for the whole run.
 
 
@@ -54,7 +56,7 @@ def CirclingHand(t: float) -> OperatorInput:
 def _Build(scenario, meshcat):
     source = ScriptedOperatorSource(CirclingHand, rate=90.0)
     diagram = MakeTeleopDiagram(scenario, meshcat, source)
-    simulator = Simulator(diagram)
+    simulator = MakeSimulator(diagram, scenario.simulator)
     simulator.Initialize()
     # The line goes to the null device: drawing the board counts, the terminal does not.
     with contextlib.redirect_stderr(_NULL):
@@ -62,23 +64,27 @@ def _Build(scenario, meshcat):
     return simulator, status
 
 
-def RunLive(scenario, meshcat, seconds: float, realtime_priority: int = 0) -> dict:
-    """The `mirage teleop` loop at real-time rate 1 for ``seconds`` of simulated time, its
-    thread under SCHED_FIFO ``realtime_priority`` where allowed (0: normal)."""
-    simulator, status = _Build(scenario, meshcat)
-    simulator.set_target_realtime_rate(1.0)
+def MeasureLive(scenario, meshcat, seconds: float, realtime_priority: int = 0) -> dict:
+    """The `mirage teleop` loop itself (``RunLive``, the scenario's simulator at real-time rate
+    1) for ``seconds`` of simulated time, its thread under SCHED_FIFO ``realtime_priority``
+    where allowed (0: normal), measuring how far behind real time it falls."""
+    live = LoadScenario(data=yaml_dump_typed(scenario), overrides={
+        "simulator": {"target_realtime_rate": 1.0}})
+    simulator, status = _Build(live, meshcat)
     context = simulator.get_context()
     t0, wall0 = context.get_time(), time.monotonic()
     behind, late, steps = 0.0, 0, 0
-    with RealtimePriority(realtime_priority):
-        while context.get_time() - t0 < seconds:
-            target = context.get_time() + STEP_S
-            simulator.AdvanceTo(target)
-            status.Update(context)
-            lag = (time.monotonic() - wall0) - (context.get_time() - t0)
-            behind = max(behind, lag)
-            late += lag > STEP_S
-            steps += 1
+
+    def on_step(context) -> None:
+        nonlocal behind, late, steps
+        status.Update(context)
+        lag = (time.monotonic() - wall0) - (context.get_time() - t0)
+        behind = max(behind, lag)
+        late += lag > STEP_S
+        steps += 1
+
+    RunLive(simulator, t0 + seconds, on_step=on_step, realtime_priority=realtime_priority,
+            say=lambda line: None)
     wall = time.monotonic() - wall0
     return {"rtf": (context.get_time() - t0) / wall, "behind_s": behind,
             "late": late / steps}
@@ -149,7 +155,7 @@ def main() -> None:
             ("chromium on the page, normal priority", meshcat, True, 0),
             (f"chromium on the page, SCHED_FIFO {priority}", meshcat, True, priority)):
         with BrowserOn(meshcat) if browser else contextlib.nullcontext():
-            live = RunLive(scenario, drawn, args.seconds, live_priority)
+            live = MeasureLive(scenario, drawn, args.seconds, live_priority)
             free = RunFree(scenario, drawn, args.free_seconds)
         rows.append((name, live, free))
         if drawn is not None:

@@ -47,14 +47,14 @@ WINDOW = 0.05  # s of simulated time each run advances in its turn.
 
 # The plant stepping at the 2 ms control period, as it did until 2026-12-24 (with the SAP
 # near-rigid threshold that keeps its contact stiffness there).
-PLANT_AT_CONTROL_PERIOD = {"plant_time_step": 0.002, "sap_near_rigid_threshold": 1.0}
+PLANT_AT_CONTROL_PERIOD = {"time_step": 0.002, "sap_near_rigid_threshold": 1.0}
 
-# The configuration before issue 12, in today's scenario fields.
+# The first configuration, in today's scenario fields.
 OLD_SETTINGS = {
-    "physics": {"contact_model": "hydroelastic_with_fallback", "collision_filter": "none",
-                "pad_geometry": "box", "cube_geometry": "box", "sampled_output_ports": True,
-                "hydroelastic": ["pads", "housing", "table", "floor", "cubes"],
-                **PLANT_AT_CONTROL_PERIOD},
+    "plant": {"contact_model": "hydroelastic_with_fallback", "use_sampled_output_ports": True,
+              **PLANT_AT_CONTROL_PERIOD},
+    "physics": {"collision_filter": "none", "pad_geometry": "box", "cube_geometry": "box",
+                "hydroelastic": ["pads", "housing", "table", "floor", "cubes"]},
     "gripper": {"command_period": 0.002},
     "camera": {"own_scene_graph": False},
 }
@@ -72,7 +72,7 @@ OLD = scenario_text(OLD_SETTINGS)
 NEW = ""  # The defaults.
 # The default before the plant's step was split from the control period (2026-12-24): what the
 # studies committed before then ran.
-NEW_2MS = scenario_text({}, physics=PLANT_AT_CONTROL_PERIOD)
+NEW_2MS = scenario_text({}, plant=PLANT_AT_CONTROL_PERIOD)
 
 
 def new_with(**changes: dict) -> str:
@@ -88,37 +88,37 @@ SWEEP = [
     ("  old + camera in its own scene graph", scenario_text(
         OLD_SETTINGS, camera={"own_scene_graph": True})),
     ("  old + outputs not sampled", scenario_text(
-        OLD_SETTINGS, physics={"sampled_output_ports": False})),
+        OLD_SETTINGS, plant={"use_sampled_output_ports": False})),
     ("  old + gripper command every 10 ms", scenario_text(
         OLD_SETTINGS, gripper={"command_period": 0.01})),
     ("  old + point contact (box pads, box cubes)", scenario_text(
-        OLD_SETTINGS, physics={"contact_model": "point"})),
+        OLD_SETTINGS, plant={"contact_model": "point"})),
     ("  old + point contact, sphere pads, cube corners", scenario_text(
-        OLD_SETTINGS, physics={"contact_model": "point", "pad_geometry": "spheres",
-                               "cube_geometry": "corners"})),
+        OLD_SETTINGS, plant={"contact_model": "point"},
+        physics={"pad_geometry": "spheres", "cube_geometry": "corners"})),
     ("  old + hydroelastic only pads and cubes, corners", scenario_text(
         OLD_SETTINGS, physics={"hydroelastic": ["pads", "cubes"], "cube_geometry": "corners"})),
     ("new (default): all of the above, plant step 4 ms", NEW),
     ("  new, plant step 2 ms, threshold 1.0", NEW_2MS),
-    ("  new, plant step 4 ms, near-rigid threshold 1.0", new_with(physics={
+    ("  new, plant step 4 ms, near-rigid threshold 1.0", new_with(plant={
         "sap_near_rigid_threshold": 1.0})),
-    ("  new, plant step 6 ms, near-rigid threshold 0.33", new_with(physics={
-        "plant_time_step": 0.006, "sap_near_rigid_threshold": 0.33})),
+    ("  new, plant step 6 ms, near-rigid threshold 0.33", new_with(plant={
+        "time_step": 0.006, "sap_near_rigid_threshold": 0.33})),
     ("  new, every part hydroelastic (boxes)", new_with(physics={
         "hydroelastic": ["pads", "housing", "table", "floor", "cubes"],
         "cube_geometry": "box"})),
-    ("  new, point contact, sphere pads", new_with(physics={
-        "contact_model": "point", "pad_geometry": "spheres"})),
-    ("  new, point contact, box pads", new_with(physics={"contact_model": "point"})),
+    ("  new, point contact, sphere pads", new_with(
+        plant={"contact_model": "point"}, physics={"pad_geometry": "spheres"})),
+    ("  new, point contact, box pads", new_with(plant={"contact_model": "point"})),
     ("  new, no collision filter", new_with(physics={"collision_filter": "none"})),
     ("  new, arm self-collision filter only", new_with(physics={"collision_filter": "arm_self"})),
     ("  new, camera in the plant's scene graph", new_with(camera={"own_scene_graph": False})),
-    ("  new, outputs sampled", new_with(physics={"sampled_output_ports": True})),
+    ("  new, outputs sampled", new_with(plant={"use_sampled_output_ports": True})),
     ("  new, gripper command every 10 ms", new_with(gripper={"command_period": 0.01})),
-    ("  new, similar", new_with(physics={"discrete_contact_approximation": "similar"})),
-    ("  new, lagged", new_with(physics={"discrete_contact_approximation": "lagged"})),
+    ("  new, similar", new_with(plant={"discrete_contact_approximation": "similar"})),
+    ("  new, lagged", new_with(plant={"discrete_contact_approximation": "lagged"})),
     ("  new, tamsi (ignores the PD gains)", new_with(
-        physics={"discrete_contact_approximation": "tamsi"})),
+        plant={"discrete_contact_approximation": "tamsi"})),
 ]
 NEW_ROW = 8
 
@@ -312,7 +312,7 @@ def main() -> None:
 
     meshcat = Meshcat()
     new = LoadScenario()
-    arrows = LoadScenario(data="visualization: {show_contact_forces: true}")
+    arrows = LoadScenario(data="visualization: {publish_contacts: true}")
     drawn = [Run("new, headless", GraspDemo(new, hold_seconds=HOLD_SECONDS)),
              Run("new, Meshcat at 32 Hz (no contact arrows, the default)",
                  GraspDemo(new, meshcat=meshcat, hold_seconds=HOLD_SECONDS)),
@@ -354,7 +354,8 @@ def main() -> None:
     renders = render_times([NEW, new_with(camera={"own_scene_graph": False})])
     for label, (first, warm) in zip(("its own scene graph (new)", "the plant's scene graph"),
                                     renders, strict=True):
-        print(f"camera render, {new.camera.width}x{new.camera.height} RGB (VTK), {label}: "
+        sensor = new.camera.sensor
+        print(f"camera render, {sensor.width}x{sensor.height} RGB (VTK), {label}: "
               f"first {1000 * first:.0f} ms, warm median {1000 * warm:.1f} ms")
     print(f"  compared: control period {1000 * new.time_step:.0f} ms; "
           "paper's MMIPN inference per grasp decision 249.3 ms")

@@ -15,7 +15,7 @@ Profiling slows Python down; the shares, not the seconds, are the result.
 
 Run: python benchmarks/profile_block.py [--condition C] [--operator expert] [--meshcat]
                                        [--scenario-text YAML]
-(``--scenario-text 'physics: {plant_time_step: 0.002, sap_near_rigid_threshold: 1.0}'``: the
+(``--scenario-text 'plant: {time_step: 0.002, sap_near_rigid_threshold: 1.0}'``: the
 physics before the plant's step was split from the control period, for a before-and-after.)
 """
 
@@ -192,7 +192,7 @@ def main() -> None:
     sim_module.Simulator = original
     stats = pstats.Stats(profiler)
     python = AttributePython(stats, systems)
-    steps = int(round(run.summary["sim_time_s"] / scenario.physics.plant_time_step))
+    steps = int(round(run.summary["sim_time_s"] / scenario.plant.time_step))
     step_s, query_s = MeasureDrakeParts(simulators[0], samples[:12])
     cpp = wall - sum(python.values())
     # The same block without the profiler: cProfile's per-call cost inflates the Python

@@ -1,9 +1,10 @@
 #!/usr/bin/env python3
-"""Writes the field reference of docs/scenario.md from mirage_drake/scenario.py.
+"""Writes the field reference of docs/scenario.md from mirage_drake/scenario/types.py.
 
 Every field of ``Scenario``, section by section, with its type, its default and the comment
 that documents it in the source (its unit and range), and which Drake config each section
-corresponds to. ``tests/test_docs.py`` checks that the page holds what this prints, so the
+corresponds to; for Drake's own configs, every field with the value the scenario gives it
+(set here, or Drake's default). ``tests/test_docs.py`` checks that the page holds what this prints, so the
 reference cannot drift from the code: after changing a field, run
 
     .venv/bin/python scripts/scenario_reference.py --write
@@ -12,32 +13,23 @@ reference cannot drift from the code: after changing a field, run
 import argparse
 import ast
 import dataclasses
+import types
 import typing
 from pathlib import Path
 
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
-SOURCE = ROOT / "mirage_drake" / "scenario.py"
+SOURCE = ROOT / "mirage_drake" / "scenario" / "types.py"
 PAGE = ROOT / "docs" / "scenario.md"
 MARK = "<!-- The reference below is written by scripts/scenario_reference.py: do not edit. -->"
 DRAKE = "https://drake.mit.edu/pydrake/"
-# Which Drake config a section stands for (its own fields named as Drake names them).
-DRAKE_CONFIGS = {
-    "physics": f"the contact settings of Drake's [`MultibodyPlantConfig`]({DRAKE}"
-               "pydrake.multibody.plant.html#pydrake.multibody.plant.MultibodyPlantConfig): "
-               "`plant_time_step` is its `time_step`, `contact_model`, "
-               "`discrete_contact_approximation` and `sap_near_rigid_threshold` its own, "
-               "`sampled_output_ports` its `use_sampled_output_ports`; the collision filter "
-               "and the shapes are this project's",
-    "camera": f"the fields of Drake's [`CameraConfig`]({DRAKE}"
-              "pydrake.systems.sensors.html#pydrake.systems.sensors.CameraConfig) that the "
-              "operator's view needs: `width`, `height`, `fov_y` (here in degrees), "
-              "`clipping` (`near`, `far`), and its pose `X_PB` given as an eye and a target",
-    "visualization": f"the Meshcat part of Drake's [`VisualizationConfig`]({DRAKE}"
-                     "pydrake.visualization.html#pydrake.visualization.VisualizationConfig): "
-                     "`publish_period`, `publish_proximity` (`show_collision_geometry`), "
-                     "`publish_contacts` (`show_contact_forces`)",
+# Drake's own configs the scenario holds, and where Drake documents each.
+DRAKE_PAGES = {
+    "MultibodyPlantConfig": "pydrake.multibody.plant.html#pydrake.multibody.plant.MultibodyPlantConfig",
+    "SimulatorConfig": "pydrake.systems.analysis.html#pydrake.systems.analysis.SimulatorConfig",
+    "CameraConfig": "pydrake.systems.sensors.html#pydrake.systems.sensors.CameraConfig",
+    "VisualizationConfig": "pydrake.visualization.html#pydrake.visualization.VisualizationConfig",
 }
 
 
@@ -72,6 +64,8 @@ def _TypeName(annotation) -> str:
         return annotation.__name__
     if typing.get_origin(annotation) is list:
         return f"list[{_TypeName(typing.get_args(annotation)[0])}]"
+    if typing.get_origin(annotation) in (typing.Union, types.UnionType):
+        return " or ".join(_TypeName(arg) for arg in typing.get_args(annotation))
     return getattr(annotation, "__name__", str(annotation))
 
 
@@ -84,6 +78,37 @@ def _Default(value) -> str:
     return text.removesuffix("\n...").replace("|", "\\|")
 
 
+def _IsDrakeConfig(kind) -> bool:
+    return getattr(kind, "__name__", "") in DRAKE_PAGES
+
+
+def _DrakeRows(value) -> list[tuple[str, str, str, str]]:
+    """One row per field of Drake's config ``value``: its value here, and whether the scenario
+    sets it or keeps Drake's default."""
+    from pydrake.common.yaml import yaml_dump_typed
+
+    here = yaml.safe_load(_Untagged(yaml_dump_typed(value)))
+    drake = yaml.safe_load(_Untagged(yaml_dump_typed(type(value)())))
+    rows = []
+    for field in type(value).__fields__:
+        value = here.get(field.name)
+        if isinstance(value, dict) and "_tag" in value:
+            rest = {k: v for k, v in value.items() if k != "_tag"}
+            shown = f"!{value['_tag']} {_Default(rest)}"
+        else:
+            shown = _Default(value)
+        origin = "set here" if here.get(field.name) != drake.get(field.name) else "Drake's default"
+        rows.append((field.name, _TypeName(field.type), shown, origin))
+    return rows
+
+
+def _Untagged(text: str) -> str:
+    """YAML text with ``!Tag`` written as a key, so that a safe loader reads it."""
+    import re
+
+    return re.sub(r"!(\w+)\s*\n(\s+)", r"\n\2_tag: \1\n\2", text)
+
+
 def _Sections(cls, instance, path, comments):
     """(path, class, rows) for ``cls`` and each config nested in it, depth first."""
     rows, nested = [], []
@@ -91,18 +116,45 @@ def _Sections(cls, instance, path, comments):
         value = getattr(instance, field.name)
         kind = field.type
         name = f"{path}.{field.name}" if path else field.name
+        if _IsDrakeConfig(kind):
+            nested.append((name, kind, value, field.default_factory.__doc__ or ""))
+            rows.append((field.name, kind.__name__, "",
+                         f"Drake's own: see [`{name}`](#{_Anchor(name)}). "
+                         + comments.get(cls.__name__, {}).get(field.name, "")))
+            continue
         if dataclasses.is_dataclass(kind):
-            nested.append((name, kind, value))
+            nested.append((name, kind, value, ""))
             rows.append((field.name, kind.__name__, "", f"see [`{name}`](#{_Anchor(name)})"))
             continue
         inner = typing.get_args(kind)[0] if typing.get_origin(kind) is list else None
         if inner is not None and dataclasses.is_dataclass(inner):
-            nested.append((name + "[]", inner, value[0] if value else inner()))
+            nested.append((name + "[]", inner, value[0] if value else inner(), ""))
         rows.append((field.name, _TypeName(kind), _Default(value),
                      comments.get(cls.__name__, {}).get(field.name, "")))
-    yield path, cls, rows
-    for name, kind, value in nested:
-        yield from _Sections(kind, value, name, comments)
+    yield path, cls, rows, ""
+    for name, kind, value, why in nested:
+        if _IsDrakeConfig(kind):
+            yield name, kind, _DrakeRows(value), why
+        else:
+            yield from _Sections(kind, value, name, comments)
+
+
+def _Paragraphs(docstring: str) -> str:
+    """A default factory's docstring as Markdown: its first line, then its list."""
+    lines = [line.strip() for line in docstring.strip().splitlines()]
+    out, item = [], None
+    for line in lines:
+        if line.startswith("- "):
+            if item is not None:
+                out.append(item)
+            item = line
+        elif item is not None and line:
+            item += " " + line
+        elif line:
+            out.append(line if not out or out[-1].startswith("- ") else out.pop() + " " + line)
+    if item is not None:
+        out.append(item)
+    return "\n".join(out)
 
 
 def _Anchor(path: str) -> str:
@@ -114,17 +166,22 @@ def Reference() -> str:
 
     comments = _FieldComments()
     out = [MARK, ""]
-    for path, cls, rows in _Sections(Scenario, Scenario(), "", comments):
+    for path, cls, rows, why in _Sections(Scenario, Scenario(), "", comments):
         title = path or "the top level"
         out.append(f"### `{title}` {{#{_Anchor(path) or 'top'}}}")
         out.append("")
-        doc = (cls.__doc__ or "").strip().split("\n\n")[0].replace("\n    ", " ")
-        out.append(f"`{cls.__name__}`: {doc}")
-        section = path.split(".")[0] if path else ""
-        if path in DRAKE_CONFIGS:
-            out.append(f"Drake: {DRAKE_CONFIGS[path]}.")
-        elif section and path == section:
-            out.append("Drake has no config for this: it is this project's own.")
+        if _IsDrakeConfig(cls):
+            out.append(f"Drake's own [`{cls.__name__}`]({DRAKE}{DRAKE_PAGES[cls.__name__]}), "
+                       "every field as Drake names and documents it; the default column is the "
+                       "value the scenario gives it.")
+            if why:
+                out.append("")
+                out.append(_Paragraphs(why))
+        else:
+            doc = (cls.__doc__ or "").strip().split("\n\n")[0].replace("\n    ", " ")
+            out.append(f"`{cls.__name__}`: {doc}")
+            if path and "." not in path:
+                out.append("Drake has no config for this: it is this project's own.")
         out.append("")
         out.append("| field | type | default | what it is |")
         out.append("|---|---|---|---|")

@@ -182,7 +182,8 @@ def test_hardware_station_objects_from_configuration_or_perception():
         AddObjectPositions(DiagramBuilder(), scenario, None)
     builder = DiagramBuilder()
     image = builder.AddSystem(ConstantValueSource(
-        AbstractValue.Make(ImageRgb8U(scenario.camera.width, scenario.camera.height))))
+        AbstractValue.Make(ImageRgb8U(scenario.camera.sensor.width,
+                                      scenario.camera.sensor.height))))
     assert AddObjectPositions(builder, scenario, image.get_output_port()) is None
     diagram = builder.Build()
     names = {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
@@ -328,7 +329,7 @@ def test_hardware_path_from_a_video_of_the_rendered_view(rendered, tmp_path):
     truth = _Place(rendered, 4, context)
     frame = station.GetOutputPort("camera.rgb_image").Eval(
         station.GetMyContextFromRoot(context)).data
-    size = scenario.camera.width
+    size = scenario.camera.sensor.width
     video = tmp_path / "view.avi"
     writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 30, (size, size))
     for _ in range(5):

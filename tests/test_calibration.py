@@ -74,7 +74,7 @@ class BoardScene:
         self.flange = self.plant.GetFrameByName("flange")
         self.geometry = None
         self.K = CameraMatrixFromFieldOfView(WIDTH, HEIGHT,
-                                             np.deg2rad(self.scenario.camera.fov_y_deg))
+                                             np.deg2rad(self.scenario.camera.sensor.focal.y))
         self.X_RC = CameraPoseFromLookAt(self.scenario.camera.eye_position,
                                          self.scenario.camera.target_position)
 

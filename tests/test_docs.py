@@ -138,7 +138,8 @@ def test_the_layout_page_is_the_tree():
 
 def test_the_scenario_reference_is_the_code():
     """docs/scenario.md's field reference is what scripts/scenario_reference.py writes from
-    mirage_drake/scenario.py today: every field, its type, default and documented unit."""
+    mirage_drake/scenario/types.py today: every field, its type, default and documented unit;
+    every field of the Drake configs the scenario holds."""
     import importlib.util
 
     spec = importlib.util.spec_from_file_location("scenario_reference",
@@ -150,7 +151,8 @@ def test_the_scenario_reference_is_the_code():
     assert page.split(reference.MARK)[1].strip() == reference.Reference().split(
         reference.MARK)[1].strip(), "run: .venv/bin/python scripts/scenario_reference.py --write"
     rows = re.findall(r"^\| `(\w+)` \|", page, flags=re.M)
-    assert len(rows) >= 99 and {"plant_time_step", "checkpoint", "robot_ip"} <= set(rows)
+    assert len(rows) >= 140 and {"sap_near_rigid_threshold", "target_realtime_rate", "focal",
+                                 "publish_contacts", "checkpoint", "robot_ip"} <= set(rows)
 
 
 # Spelled in two pieces so that this file does not itself refer to the folder.

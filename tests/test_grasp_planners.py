@@ -56,7 +56,8 @@ def test_the_camera_renders_only_at_grasp_requests(renders):
     assert renders["n"] == 0
     rig.advance(1.0)
     assert renders["n"] == 1 and len(planner.images) == 1
-    assert planner.images[0].shape == (rig.scenario.camera.height, rig.scenario.camera.width, 3)
+    sensor = rig.scenario.camera.sensor
+    assert planner.images[0].shape == (sensor.height, sensor.width, 3)
     target = rig.teleop.GetOutputPort("grasp_target").Eval(
         rig.teleop.GetMyContextFromRoot(rig.context))
     np.testing.assert_allclose(target, [0.05, 0.5, 0.013])

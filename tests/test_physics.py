@@ -18,10 +18,10 @@ from mirage_drake.station.simulated import MakeStation
 from mirage_drake.task.grasp_demo import plan_joint_path
 
 # The configuration before issue 12 (as in benchmarks/bench_station.py).
-OLD = ("physics: {contact_model: hydroelastic_with_fallback, collision_filter: none, "
-       "pad_geometry: box, cube_geometry: box, sampled_output_ports: true, "
-       "hydroelastic: [pads, housing, table, floor, cubes], plant_time_step: 0.002, "
-       "sap_near_rigid_threshold: 1.0}\n"
+OLD = ("plant: {contact_model: hydroelastic_with_fallback, use_sampled_output_ports: true, "
+       "time_step: 0.002, sap_near_rigid_threshold: 1.0}\n"
+       "physics: {collision_filter: none, pad_geometry: box, cube_geometry: box, "
+       "hydroelastic: [pads, housing, table, floor, cubes]}\n"
        "gripper: {command_period: 0.002}\ncamera: {own_scene_graph: false}")
 ARM_LINKS = ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link",
              "wrist_3_link")
@@ -101,7 +101,7 @@ def test_the_plant_steps_every_4_ms_under_the_500_hz_servo():
     """The plant advances every second control tick; the arm's servo still every tick, and a
     command it sends between two plant steps reaches the plant at the next one."""
     scenario = LoadScenario()
-    assert (scenario.time_step, scenario.physics.plant_time_step) == (0.002, 0.004)
+    assert (scenario.time_step, scenario.plant.time_step) == (0.002, 0.004)
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", MakeStation(scenario))
     plant = station.GetSubsystemByName("plant")
@@ -349,21 +349,21 @@ def test_the_arm_cannot_pass_through_the_table(dq, what):
 
 
 @pytest.mark.parametrize("data, named", [
-    ("physics: {contact_model: hydroelastic}", "physics.contact_model"),
-    ("physics: {discrete_contact_approximation: fast}", "physics.discrete_contact_approximation"),
+    ("plant: {contact_model: hydroelastic}", "plant.contact_model"),
+    ("plant: {discrete_contact_approximation: fast}", "plant.discrete_contact_approximation"),
     ("physics: {collision_filter: all}", "physics.collision_filter"),
     ("physics: {pad_geometry: mesh}", "physics.pad_geometry"),
     ("physics: {cube_geometry: spheres}", "physics.cube_geometry"),
     ("physics: {hydroelastic: [cubes, arm]}", "physics.hydroelastic"),
     ("physics: {hydroelastic: [cubes, cubes]}", "physics.hydroelastic"),
-    ("physics: {sap_near_rigid_threshold: -0.5}", "physics.sap_near_rigid_threshold"),
-    ("physics: {sampled_output_ports: 1}", "physics.sampled_output_ports"),
+    ("plant: {sap_near_rigid_threshold: -0.5}", "plant.sap_near_rigid_threshold"),
+    ("plant: {use_sampled_output_ports: 1}", "plant.use_sampled_output_ports"),
     ("physics: {bogus: 1}", "physics.bogus"),
-    ("physics: {plant_time_step: 0.003}", "physics.plant_time_step"),
-    ("physics: {plant_time_step: 0.012}", "physics.plant_time_step"),
-    ("physics: {plant_time_step: .nan}", "physics.plant_time_step"),
-    ("physics: {plant_time_step: .inf}", "physics.plant_time_step"),
-    ("time_step: 0.004\nphysics: {plant_time_step: 0.002}", "physics.plant_time_step"),
+    ("plant: {time_step: 0.003}", "plant.time_step"),
+    ("plant: {time_step: 0.012}", "plant.time_step"),
+    ("plant: {time_step: .nan}", "plant.time_step"),
+    ("plant: {time_step: .inf}", "plant.time_step"),
+    ("time_step: 0.004\nplant: {time_step: 0.002}", "plant.time_step"),
     ("gripper: {command_period: 0.001}", "gripper.command_period"),
     ("camera: {own_scene_graph: yes please}", "camera.own_scene_graph"),
 ])

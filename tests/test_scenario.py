@@ -1,11 +1,23 @@
 """The scenario schema: defaults, YAML loading and errors that name the field."""
 
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
+import yaml
+from pydrake.common.yaml import yaml_dump_typed
+from pydrake.multibody.plant import MultibodyPlantConfig
+from pydrake.systems.analysis import SimulatorConfig
+from pydrake.systems.sensors import CameraConfig
+from pydrake.visualization import VisualizationConfig
 
 from mirage_drake.core.errors import PlacementError, ScenarioError
+from mirage_drake.core.yaml_schema import LoadYamlKeepingTags, Tagged
 from mirage_drake.models.scene import sample_cube_poses
-from mirage_drake.scenario import LoadScenario, Scenario
+from mirage_drake.scenario import LoadScenario, PackagedScenarios, Scenario
+from mirage_drake.scenario.changes import MigrateScenarioText
 
 
 def test_default_scenario_is_shipped_and_matches_the_dataclass_defaults():
@@ -14,19 +26,19 @@ def test_default_scenario_is_shipped_and_matches_the_dataclass_defaults():
     assert scenario.time_step == 0.002
     assert [c.name for c in scenario.cubes.cubes] == ["red", "green", "blue", "yellow"]
     assert scenario.cubes.size == 0.05
-    assert (scenario.camera.width, scenario.camera.height) == (160, 160)
+    assert (scenario.camera.sensor.width, scenario.camera.sensor.height) == (160, 160)
     assert scenario.arm.initial_positions == Scenario().arm.initial_positions
 
 
 def test_data_overrides_only_the_fields_it_names(tmp_path):
     """A file and inline data apply over the defaults, data last."""
     path = tmp_path / "s.yaml"
-    path.write_text("seed: 3\ncamera: {fov_y_deg: 50}\n")
+    path.write_text("seed: 3\ncamera: {sensor: {focal: !FovDegrees {y: 50}}}\n")
     scenario = LoadScenario(filename=path, data="seed: 9\ncubes: {hydroelastic_modulus: 1e6}")
     assert scenario.seed == 9
-    assert scenario.camera.fov_y_deg == 50
+    assert scenario.camera.sensor.focal.y == 50
     assert scenario.cubes.hydroelastic_modulus == 1e6
-    assert scenario.camera.width == 160
+    assert scenario.camera.sensor.width == 160
 
 
 @pytest.mark.parametrize(
@@ -47,7 +59,9 @@ def test_unknown_field_is_named_by_its_path(data, named):
     "data, named",
     [
         ("time_step: fast", "time_step"),
-        ("camera: {width: 1.5}", "camera.width"),
+        ("camera: {sensor: {width: 1.5}}", "camera.sensor.width"),
+        ("plant: {time_step: fast}", "plant.time_step"),
+        ("camera: {sensor: {focal: !FovRadians {y: 1}}}", "camera.sensor.focal.*!FovDegrees"),
         ("cubes: {placement: {region: 3}}", "cubes.placement.region"),
         ("seed: true", "seed"),
         ("arm: {initial_positions: [0, 0, a, 0, 0, 0]}", r"arm.initial_positions\[2\]"),
@@ -234,5 +248,81 @@ def test_a_loaded_scenario_is_never_changed_by_the_runners():
     args = argparse.Namespace(scenario="clutter6", seed=11, contact_forces=True)
     flagged = load_scenario(args, teleop={"condition": "mirage"})
     assert (flagged.seed, flagged.teleop.condition) == (11, "mirage")
-    assert flagged.visualization.show_contact_forces
+    assert flagged.visualization.publish_contacts
     assert yaml_dump_typed(scenario) == loaded
+
+
+OLD_SCENARIO = Path(__file__).parent / "data" / "scenario_before_drake_configs.yaml"
+
+
+@pytest.mark.parametrize("name", PackagedScenarios())
+def test_every_packaged_scenario_round_trips_through_yaml(name):
+    """load -> yaml_dump_typed -> load gives the same scenario (Drake's configs included)."""
+    scenario = LoadScenario(filename=name)
+    text = yaml_dump_typed(scenario)
+    again = LoadScenario(data=text)
+    assert yaml_dump_typed(again) == text
+    assert isinstance(again.plant, MultibodyPlantConfig)
+    assert isinstance(again.simulator, SimulatorConfig)
+    assert isinstance(again.visualization, VisualizationConfig)
+    assert isinstance(again.camera.sensor, CameraConfig)
+
+
+def test_the_scenario_holds_drakes_configs_with_the_stations_values():
+    scenario = LoadScenario()
+    assert (scenario.plant.time_step, scenario.plant.discrete_contact_approximation,
+            scenario.plant.sap_near_rigid_threshold) == (0.004, "sap", 0.5)
+    assert scenario.simulator.target_realtime_rate == 0.0  # As fast as it can.
+    assert scenario.visualization.publish_period == 1 / 32
+    assert not scenario.visualization.publish_contacts
+    assert (scenario.camera.sensor.width, scenario.camera.sensor.focal.y) == (160, 60.0)
+
+
+@pytest.mark.parametrize("old, new", [
+    ("physics: {plant_time_step: 0.004}", "physics.plant_time_step is now plant.time_step"),
+    ("physics: {sampled_output_ports: true}",
+     "physics.sampled_output_ports is now plant.use_sampled_output_ports"),
+    ("camera: {fov_y_deg: 50}", r"camera.fov_y_deg is now camera.sensor.focal: !FovDegrees"),
+    ("camera: {width: 320}", "camera.width is now camera.sensor.width"),
+    ("visualization: {show_contact_forces: true}",
+     "visualization.show_contact_forces is now visualization.publish_contacts"),
+])
+def test_an_old_scenario_file_is_refused_naming_the_field_and_what_it_became(old, new):
+    with pytest.raises(ScenarioError, match="older version.*" + new.replace(".", r"\.")):
+        LoadScenario(data=old)
+
+
+def test_an_old_scenario_is_rewritten_to_the_same_scenario():
+    """The default scenario as stored before the move comes back as today's default."""
+    with pytest.raises(ScenarioError, match="physics.plant_time_step is now plant.time_step"):
+        LoadScenario(filename=OLD_SCENARIO)
+    rewritten = MigrateScenarioText(OLD_SCENARIO.read_text())
+    assert yaml_dump_typed(LoadScenario(data=rewritten)) == yaml_dump_typed(LoadScenario())
+    # Only what a file sets is rewritten; a file without old fields comes back as it was.
+    assert LoadYamlKeepingTags(MigrateScenarioText("camera: {fov_y_deg: 50, near: 0.1}")) == {
+        "camera": {"sensor": {"clipping_near": 0.1, "z_near": 0.11,
+                              "focal": Tagged("FovDegrees", {"y": 50.0})}}}
+    assert yaml.safe_load(MigrateScenarioText("seed: 4\n")) == {"seed": 4}
+
+
+def test_python_m_mirage_drake_scenario_prints_the_rewritten_file(tmp_path):
+    old = tmp_path / "old.yaml"
+    old.write_text("seed: 2\nphysics: {plant_time_step: 0.002, collision_filter: none}\n")
+    done = subprocess.run([sys.executable, "-m", "mirage_drake.scenario", str(old)],
+                          capture_output=True, text=True, check=True)
+    assert "RuntimeWarning" not in done.stderr
+    scenario = LoadScenario(data=done.stdout)
+    assert (scenario.seed, scenario.plant.time_step, scenario.physics.collision_filter) == (
+        2, 0.002, "none")
+
+
+@pytest.mark.parametrize("data, named", [
+    ("camera: {sensor: {fps: 30}}", "camera.sensor.*fps"),
+    ("camera: {sensor: {X_PB: {translation: [1, 0, 0]}}}", "camera.sensor.*X_PB"),
+    ("camera: {sensor: {renderer_class: RenderEngineGl}}", "camera.sensor.renderer_class"),
+    ("camera: {sensor: {clipping_near: 1.0, clipping_far: 0.5}}", "camera.sensor.*Drake refused"),
+    ("simulator: {target_realtime_rate: -1}", "simulator.target_realtime_rate"),
+])
+def test_drake_config_values_the_station_cannot_use_are_refused(data, named):
+    with pytest.raises(ScenarioError, match=named):
+        LoadScenario(data=data)

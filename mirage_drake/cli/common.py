@@ -34,21 +34,26 @@ def add_meshcat_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", type=int, help="Meshcat port (default: first free from 7000)")
     parser.add_argument("--contact-forces", action="store_true",
                         help="draw contact forces as arrows in Meshcat (the simulated station; "
-                        "visualization.show_contact_forces)")
+                        "visualization.publish_contacts)")
     parser.add_argument("--html", type=Path,
                         help="write a self-contained HTML replay of the run to this file")
 
 
+# What a live command (view, teleop, hardware) loads over the scenario: a person is watching
+# or driving, so the simulator keeps real time.
+LIVE = {"simulator": {"target_realtime_rate": 1.0}}
+
+
 def load_scenario(args, **overrides):
     """The scenario of ``--scenario`` with the command's flags (``--seed``, ``--contact-forces``
-    and ``overrides``) applied while loading: nothing changes it afterwards."""
+    and ``overrides``, e.g. ``**LIVE``) applied while loading: nothing changes it afterwards."""
     from mirage_drake.scenario import LoadScenario
 
     flags = {}
     if args.seed is not None:
         flags["seed"] = args.seed
     if getattr(args, "contact_forces", False):
-        flags["visualization"] = {"show_contact_forces": True}
+        flags["visualization"] = {"publish_contacts": True}
     # Without --scenario, LoadScenario starts from the packaged default.
     return LoadScenario(filename=args.scenario or None, overrides=_Merged(flags, overrides))
 
@@ -118,24 +123,14 @@ def replay_to_html(meshcat, html: Path | None, replay_in_browser: bool = False):
             write_html(meshcat, html)
 
 
-def run_in_real_time(simulator, duration, status=None, realtime_priority: int = 0) -> None:
-    """Advances in real time until ``duration`` simulated seconds (or forever) or Ctrl-C,
-    updating ``status`` (a TeleopStatusLine) as it goes; the loop's thread under SCHED_FIFO
-    ``realtime_priority`` where allowed (0: normal; ``mirage_drake/core/realtime.py``)."""
-    from mirage_drake.core.realtime import RealtimePriority
+def run_live(simulator, duration, status=None, realtime_priority: int = 0) -> None:
+    """The live loop (``session/live_loop.py``) until ``duration`` or Ctrl-C, updating
+    ``status`` (a TeleopStatusLine) as it goes."""
+    from mirage_drake.session.live_loop import RunLive
 
-    simulator.set_target_realtime_rate(1.0)
-    context = simulator.get_context()
-    end = duration if duration is not None else float("inf")
     try:
-        with RealtimePriority(realtime_priority, who="the live loop",
-                              say=lambda line: print(line, file=sys.stderr, flush=True)):
-            while context.get_time() < end:
-                simulator.AdvanceTo(min(end, context.get_time() + 0.05))
-                if status is not None:
-                    status.Update(context)
-    except KeyboardInterrupt:  # The first Ctrl-C ends the loop; a second exits at once.
-        pass
+        RunLive(simulator, duration, realtime_priority=realtime_priority,
+                on_step=None if status is None else status.Update)
     finally:
         if status is not None:
             status.Finish()

@@ -14,6 +14,7 @@ import time
 from pathlib import Path
 
 from mirage_drake.cli.common import (
+    LIVE,
     add_condition_argument,
     add_duration_argument,
     add_meshcat_arguments,
@@ -21,7 +22,7 @@ from mirage_drake.cli.common import (
     load_scenario,
     make_meshcat,
     replay_to_html,
-    run_in_real_time,
+    run_live,
     write_html,
 )
 from mirage_drake.core.errors import MirageError
@@ -123,14 +124,14 @@ def add_view_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_view(args) -> int:
     import numpy as np
-    from pydrake.systems.analysis import Simulator
 
+    from mirage_drake.core.simulation import MakeSimulator
     from mirage_drake.station.simulated import MakeStation
 
-    scenario = load_scenario(args)
+    scenario = load_scenario(args, **LIVE)
     meshcat = make_meshcat(args)
     station = MakeStation(scenario, meshcat)
-    simulator = Simulator(station)
+    simulator = MakeSimulator(station, scenario.simulator)
     context = simulator.get_mutable_context()
     station.GetInputPort("ur5e.position").FixValue(
         context, np.asarray(scenario.arm.initial_positions))
@@ -138,7 +139,7 @@ def run_view(args) -> int:
     print(f"Meshcat: {meshcat.web_url()}  (the station holds its pose; Ctrl-C to stop)",
           flush=True)
     with replay_to_html(meshcat, args.html):
-        run_in_real_time(simulator, args.duration)
+        run_live(simulator, args.duration)
     return 0
 
 

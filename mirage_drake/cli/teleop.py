@@ -11,6 +11,7 @@ import sys
 from pathlib import Path
 
 from mirage_drake.cli.common import (
+    LIVE,
     add_condition_argument,
     add_duration_argument,
     add_meshcat_arguments,
@@ -18,7 +19,7 @@ from mirage_drake.cli.common import (
     load_scenario,
     make_meshcat,
     replay_to_html,
-    run_in_real_time,
+    run_live,
 )
 from mirage_drake.core.errors import MirageError
 
@@ -126,17 +127,17 @@ def add_teleop_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_teleop(args) -> int:
     from pydrake.common.value import AbstractValue
-    from pydrake.systems.analysis import Simulator
 
+    from mirage_drake.core.simulation import MakeSimulator
     from mirage_drake.display.meshcat_status import MakeOperatorStatus, OperatorPrompt
     from mirage_drake.station.teleop import MakeTeleopDiagram
 
-    scenario = load_scenario(args, teleop={"condition": args.condition})
+    scenario = load_scenario(args, teleop={"condition": args.condition}, **LIVE)
     meshcat = make_meshcat(args)
     with contextlib.ExitStack() as closing:
         source = _make_operator_source(args, scenario, meshcat, closing)
         diagram = MakeTeleopDiagram(scenario, meshcat, source)
-        simulator = Simulator(diagram)
+        simulator = MakeSimulator(diagram, scenario.simulator)
         if diagram.HasInputPort("prompt"):  # The headset's prompt (its state messages).
             diagram.GetInputPort("prompt").FixValue(simulator.get_mutable_context(),
                                                     AbstractValue.Make(OperatorPrompt(source)))
@@ -144,9 +145,9 @@ def run_teleop(args) -> int:
         print(f"Meshcat: {meshcat.web_url()}  (condition {args.condition}; Ctrl-C to stop)")
         sys.stdout.flush()
         with replay_to_html(meshcat, args.html):
-            run_in_real_time(simulator, args.duration,
-                             MakeOperatorStatus(diagram, meshcat, scenario, source),
-                             realtime_priority=scenario.teleop.realtime_priority)
+            run_live(simulator, args.duration,
+                     MakeOperatorStatus(diagram, meshcat, scenario, source),
+                     realtime_priority=scenario.teleop.realtime_priority)
     return 0
 
 
@@ -193,7 +194,7 @@ def _hardware_scenario(args):
     hardware = {"ur5e": {"robot_ip": args.robot_ip}, "gripper": gripper}
     if args.camera is not None:
         hardware["camera"] = args.camera
-    return load_scenario(args, teleop={"condition": args.condition}, hardware=hardware)
+    return load_scenario(args, teleop={"condition": args.condition}, hardware=hardware, **LIVE)
 
 
 def run_hardware(args) -> int:

@@ -45,6 +45,7 @@ import numpy as np
 import yaml
 
 from mirage_drake.core.realtime import SchedulingPolicyKept
+from mirage_drake.core.yaml_schema import LoadYamlKeepingTags
 from mirage_drake.recording.encoding import decode_compressed_image, decode_operator_input
 from mirage_drake.recording.lerobot_files import (
     LeRobotExportError,
@@ -335,10 +336,13 @@ def _operator_row(message: dict) -> list:
 
 
 def _camera_size(recording) -> tuple[int, int]:
-    """(height, width) of the operator's view, from the scenario in the metadata."""
+    """(height, width) of the operator's view, from the scenario in the metadata
+    (``camera.sensor``, or ``camera`` itself in a recording made before the scenario held
+    Drake's CameraConfig)."""
     try:
-        camera = yaml.safe_load(recording.metadata["scenario"])["camera"]
-        return int(camera["height"]), int(camera["width"])
+        camera = LoadYamlKeepingTags(recording.metadata["scenario"])["camera"]
+        size = camera.get("sensor", camera)
+        return int(size["height"]), int(size["width"])
     except (KeyError, TypeError, ValueError, yaml.YAMLError) as e:
         raise LeRobotExportError(
             f"{recording.path}: its metadata holds no scenario with a camera size ({e!r}); "

@@ -1,4 +1,4 @@
-# Clutter (issue 13): six 5 cm cubes, centres at least 8 cm apart (3 cm between faces where the
+# Clutter: six 5 cm cubes, centres at least 8 cm apart (3 cm between faces where the
 # cubes are square to each other; turned cubes are redrawn until 5 mm apart). The paper's claim
 # is about many objects: with cubes this close, where the gripper stops no longer names the
 # intended one. Over the defaults, as any scenario file: `mirage sim --scenario clutter6`.

@@ -1,4 +1,4 @@
-# Clutter (issue 13): eight 5 cm cubes, centres at least 6 cm apart (1 cm between faces where
+# Clutter: eight 5 cm cubes, centres at least 6 cm apart (1 cm between faces where
 # the cubes are square to each other; turned cubes are redrawn until 5 mm apart). The open
 # fingers (85 mm) straddle a neighbour here: the operator closes in along a gap or grasps the
 # neighbour. `mirage sim --scenario clutter8`.

@@ -14,20 +14,20 @@ import sys
 from collections.abc import Callable
 
 from pydrake.geometry import Meshcat
-from pydrake.systems.analysis import Simulator
 
 from mirage_drake.core.errors import HardwareError
 from mirage_drake.core.interrupts import OnImmediateExit
-from mirage_drake.core.realtime import RealtimePriority
+from mirage_drake.core.simulation import MakeSimulator
 from mirage_drake.display.meshcat_status import MakeOperatorStatus
 from mirage_drake.hardware.ur_connection import DashboardStop
 from mirage_drake.scenario import Scenario
+from mirage_drake.session.live_loop import RunLive
 from mirage_drake.station.hardware import MakeHardwareStation
 from mirage_drake.station.teleop import MakeTeleopDiagram
 
-__all__ = ["RunHardwareSession", "STEP"]
+__all__ = ["RunHardwareSession"]
 
-STEP = 0.05  # s between status checks.
+STOPPING = "\nstopping (Ctrl-C; again: stop the program and exit at once)"
 
 
 def _RearmRequested() -> bool:
@@ -71,41 +71,44 @@ def RunHardwareSession(scenario: Scenario, meshcat: Meshcat | None,
         try:
             source = make_source()
             diagram = MakeTeleopDiagram(scenario, meshcat, source, station=station)
-            simulator = Simulator(diagram)
-            simulator.set_target_realtime_rate(1.0)
+            simulator = MakeSimulator(diagram, scenario.simulator)
             root = simulator.get_mutable_context()
             driver_context = driver.GetMyMutableContextFromRoot(root)
             simulator.Initialize()
             if meshcat is not None:
                 say(f"Meshcat: {meshcat.web_url()}")
-            end = float("inf") if duration is None else duration
             last = None
             line = MakeOperatorStatus(diagram, meshcat, scenario, source,
                                       extra=lambda context: "arm " + driver.GetStatus(
                                           driver.GetMyContextFromRoot(context)).mode)
+
+            def on_step(root) -> None:
+                nonlocal last
+                status = driver.GetStatus(driver_context)
+                if (status.mode, status.message) != last:
+                    last = (status.mode, status.message)
+                    line.Finish()
+                    say(f"[{root.get_time():8.2f} s] arm {status.mode}: {status.message}")
+                    if status.mode == "fault":
+                        say("clear the cause (pendant), then type r + Enter to re-arm")
+                if status.mode == "fault" and _RearmRequested():
+                    try:
+                        driver.Rearm(driver_context)
+                    except HardwareError as e:
+                        say(f"re-arm refused: {e}")
+                line.Update(root)
+
             # The loop's thread real-time while it streams (restored after: the caller may be a
             # longer-lived process); Meshcat's and the other threads were started at normal
             # priority before, so drawing cannot delay a tick.
-            with RealtimePriority(scenario.teleop.realtime_priority, say=say,
-                                  who="the 500 Hz loop"):
-                while root.get_time() < end:
-                    simulator.AdvanceTo(min(end, root.get_time() + STEP))
-                    status = driver.GetStatus(driver_context)
-                    if (status.mode, status.message) != last:
-                        last = (status.mode, status.message)
-                        line.Finish()
-                        say(f"[{root.get_time():8.2f} s] arm {status.mode}: {status.message}")
-                        if status.mode == "fault":
-                            say("clear the cause (pendant), then type r + Enter to re-arm")
-                    if status.mode == "fault" and _RearmRequested():
-                        try:
-                            driver.Rearm(driver_context)
-                        except HardwareError as e:
-                            say(f"re-arm refused: {e}")
-                    line.Update(root)
+            interrupted = RunLive(simulator, duration, on_step=on_step, say=say,
+                                  realtime_priority=scenario.teleop.realtime_priority,
+                                  who="the 500 Hz loop")
             line.Finish()
-        except KeyboardInterrupt:
-            say("\nstopping (Ctrl-C; again: stop the program and exit at once)")
+            if interrupted:
+                say(STOPPING)
+        except KeyboardInterrupt:  # While the source or the diagram was being made.
+            say(STOPPING)
         finally:
             driver.Stop()
             if station.HasSubsystemNamed("gripper_driver"):

@@ -1,15 +1,29 @@
-"""Where the operator looks from: the camera pose from a look-at, and Meshcat opened on that view.
+"""Where the operator looks from: the camera pose from a look-at, the camera matrix of
+``camera.sensor`` (Drake's CameraConfig), and Meshcat opened on that view.
 
 Shared by the simulated station, the hardware station and the ArUco perception.
 """
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.sensors import CameraConfig
 
 from mirage_drake.scenario import Scenario
+
+
+def SensorCameraMatrix(sensor: CameraConfig, size: tuple[int, int] | None = None) -> np.ndarray:
+    """The 3x3 pinhole matrix Drake renders ``sensor`` with (its MakeCameras), at ``size``
+    (width, height) pixels if given: the same focal specification at another resolution."""
+    if size is not None:
+        sensor = copy.copy(sensor)
+        sensor.width, sensor.height = int(size[0]), int(size[1])
+    color, _ = sensor.MakeCameras()
+    return color.core().intrinsics().intrinsic_matrix()
 
 
 def CameraPoseFromLookAt(eye: np.ndarray, target: np.ndarray) -> RigidTransform:

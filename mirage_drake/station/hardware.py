@@ -25,10 +25,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.geometry import (
     Box,
     Meshcat,
-    MeshcatVisualizer,
-    MeshcatVisualizerParams,
     Rgba,
-    Role,
     SceneGraph,
 )
 from pydrake.math import RigidTransform
@@ -52,17 +49,16 @@ from mirage_drake.hardware.ur_connection import (
     ConnectUrRtde,
     DisconnectUrRtde,
 )
-from mirage_drake.models.robotiq_2f85 import AddRobotiq2F85
-from mirage_drake.models.scene import AddTable, sample_cube_poses
+from mirage_drake.models.scene import sample_cube_poses
 from mirage_drake.models.ur5e import (
     UR5E_POSITION_LOWER,
     UR5E_POSITION_UPPER,
     UR5E_VELOCITY_LIMIT,
-    AddUr5e,
 )
 from mirage_drake.scenario import Scenario, ValidateScenario
 from mirage_drake.station.camera import ShowOperatorView
 from mirage_drake.station.perception import MakeArucoObjectPositions
+from mirage_drake.station.simulated import AddStationModels, AddStationVisualization
 from mirage_drake.systems.opencv_camera import OpenCvCamera
 from mirage_drake.systems.robotiq_gripper_driver import RobotiqGripperDriver
 from mirage_drake.systems.ur_rtde_driver import UrRtdeDriver
@@ -211,7 +207,7 @@ def MakeHardwareStation(scenario: Scenario, meshcat: Meshcat | None = None, *, c
 
     if hw.camera:
         camera = builder.AddNamedSystem("camera", OpenCvCamera(
-            hw.camera, width=scenario.camera.width, height=scenario.camera.height))
+            hw.camera, width=scenario.camera.sensor.width, height=scenario.camera.sensor.height))
         builder.ExportOutput(camera.GetOutputPort("rgb_image"), "camera.rgb_image")
 
     objects = AddObjectPositions(
@@ -229,14 +225,10 @@ def _ShowMeasuredRobot(builder, scenario, meshcat, q_measured, opening, objects)
     """Draws the robot at its measured joints and opening; the cubes where they are known
     (``objects`` None: found by perception, not drawn)."""
     scene_graph = builder.AddNamedSystem("scene_graph", SceneGraph())
-    # Used for its geometry only.
+    # Used for its geometry only: the simulated station's models, less the cubes.
     plant = MultibodyPlant(0.0)
     plant.RegisterAsSourceForSceneGraph(scene_graph)
-    ur5e = AddUr5e(plant, (scenario.arm.kp, scenario.arm.kd))
-    AddRobotiq2F85(plant, ur5e.flange_frame, pad_friction=scenario.gripper.pad_friction,
-                   finger_pd_gains=(scenario.gripper.kp, scenario.gripper.kd))
-    AddTable(plant, scenario.table)
-    plant.Finalize()
+    AddStationModels(plant, scenario, cubes=False)
     # Plant positions: the six joints, then each finger at half the opening.
     joints = builder.AddNamedSystem("measured_positions", Multiplexer([6, 1]))
     builder.Connect(q_measured, joints.get_input_port(0))
@@ -251,9 +243,7 @@ def _ShowMeasuredRobot(builder, scenario, meshcat, q_measured, opening, objects)
     builder.Connect(to_plant.get_output_port(), to_pose.get_input_port())
     builder.Connect(to_pose.get_output_port(),
                     scene_graph.get_source_pose_port(plant.get_source_id()))
-    MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
-        publish_period=scenario.visualization.publish_period, role=Role.kIllustration,
-        prefix="illustration"))
+    AddStationVisualization(builder, plant, scene_graph, meshcat, scenario.visualization)
     ShowOperatorView(meshcat, scenario)  # As in the simulation: the operator's view.
     size = scenario.cubes.size
     for cube, position in zip(scenario.cubes.cubes, () if objects is None else objects,

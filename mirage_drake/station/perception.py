@@ -13,11 +13,8 @@ from pydrake.common.eigen_geometry import Quaternion
 from pydrake.math import RigidTransform
 
 from mirage_drake.scenario import Scenario
-from mirage_drake.station.camera import CameraPoseFromLookAt
-from mirage_drake.systems.aruco_object_positions import (
-    ArucoObjectPositions,
-    CameraMatrixFromFieldOfView,
-)
+from mirage_drake.station.camera import CameraPoseFromLookAt, SensorCameraMatrix
+from mirage_drake.systems.aruco_object_positions import ArucoObjectPositions
 
 __all__ = ["PerceptionCamera", "MakeArucoObjectPositions"]
 
@@ -25,12 +22,13 @@ __all__ = ["PerceptionCamera", "MakeArucoObjectPositions"]
 def PerceptionCamera(scenario: Scenario) -> tuple[np.ndarray, tuple[int, int], RigidTransform]:
     """(camera matrix 3x3, the (width, height) it holds at, X_RC) of ``hardware.perception``."""
     per, cam = scenario.hardware.perception, scenario.camera
-    size = tuple(per.calibrated_size) if per.calibrated_size else (cam.width, cam.height)
+    size = (tuple(per.calibrated_size) if per.calibrated_size
+            else (cam.sensor.width, cam.sensor.height))
     if per.camera_matrix:
         fx, fy, cx, cy = per.camera_matrix
         K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
     else:
-        K = CameraMatrixFromFieldOfView(size[0], size[1], np.deg2rad(cam.fov_y_deg))
+        K = SensorCameraMatrix(cam.sensor, size)
     if per.camera_pose:
         x, y, z, qw, qx, qy, qz = per.camera_pose
         q = np.array([qw, qx, qy, qz]) / np.linalg.norm([qw, qx, qy, qz])

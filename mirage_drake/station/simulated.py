@@ -3,8 +3,11 @@
 ``MakeStation(scenario)`` builds the simulated station: a MultibodyPlant with the UR5e, the
 Robotiq 2F-85, the table and the cubes, a SceneGraph with a VTK renderer for the operator's
 camera, and the servo loops a real controller would run (every 2 ms, ``time_step``; the
-plant itself steps every ``physics.plant_time_step``, 4 ms by default, and applies the servos'
-latest targets at each step). The hardware station (RTDE, ``MakeHardwareStation(scenario)``
+plant itself steps every ``plant.time_step``, 4 ms by default, and applies the servos'
+latest targets at each step). It is a straight sequence: Drake's ``AddMultibodyPlant`` with
+``scenario.plant``, the models, the servos, the camera from ``scenario.camera.sensor``
+(Drake's CameraConfig) and, with a Meshcat, Drake's ``ApplyVisualizationConfig`` with
+``scenario.visualization``. The hardware station (RTDE, ``MakeHardwareStation(scenario)``
 in ``mirage_drake.station.hardware``) exports the same ports (less the camera unless
 ``hardware.camera`` is set; plus ``ur5e.hold``, ``ur5e.status``, ``ur5e.halted``), so nothing
 upstream knows which one it drives. The README's port table lists them all.
@@ -29,32 +32,28 @@ Exported ports:
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 from pydrake.geometry import (
-    ClippingRange,
     CollisionFilterDeclaration,
-    ColorRenderCamera,
-    DepthRange,
-    DepthRenderCamera,
     GeometrySet,
     MakeRenderEngineVtk,
     Meshcat,
-    MeshcatVisualizer,
-    MeshcatVisualizerParams,
-    RenderCameraCore,
     RenderEngineVtkParams,
-    Role,
     SceneGraph,
 )
-from pydrake.math import RigidTransform
+from pydrake.lcm import DrakeLcm
 from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
-from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant, MultibodyPlantConfig
+from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
 from pydrake.systems.controllers import InverseDynamics
 from pydrake.systems.framework import Context, Diagram, DiagramBuilder
+from pydrake.systems.lcm import LcmInterfaceSystem
 from pydrake.systems.primitives import Demultiplexer, MatrixGain
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
-from pydrake.systems.sensors import CameraInfo, RgbdSensor
+from pydrake.systems.sensors import CameraConfig, RgbdSensor
+from pydrake.visualization import ApplyVisualizationConfig, VisualizationConfig
 
 from mirage_drake.core.errors import ModelError
 from mirage_drake.models.aruco_markers import ArucoMarkerTexture
@@ -66,13 +65,12 @@ from mirage_drake.models.ur5e import (
     UR5E_VELOCITY_LIMIT,
     AddUr5e,
 )
-from mirage_drake.scenario import CameraConfig, Scenario
+from mirage_drake.scenario import OperatorCameraConfig, Scenario
 from mirage_drake.station.camera import CameraPoseFromLookAt, ShowOperatorView
 from mirage_drake.systems.object_positions import ObjectPositions
 from mirage_drake.systems.position_servo import PositionServo
 from mirage_drake.systems.rgba_to_rgb import RgbaToRgb
 
-RENDERER_NAME = "mirage_vtk"
 GRIPPER_MAX_SPEED = 0.15  # m/s, the 2F-85's fastest closing speed (Robotiq datasheet).
 
 
@@ -90,19 +88,10 @@ def MakeStation(scenario: Scenario, meshcat: Meshcat | None = None) -> Diagram:
     """
     builder = DiagramBuilder()
     physics = scenario.physics
-    plant, scene_graph = AddMultibodyPlant(
-        MultibodyPlantConfig(
-            time_step=physics.plant_time_step,
-            discrete_contact_approximation=physics.discrete_contact_approximation,
-            contact_model=physics.contact_model,
-            sap_near_rigid_threshold=physics.sap_near_rigid_threshold,
-            use_sampled_output_ports=physics.sampled_output_ports,
-        ),
-        builder,
-    )
+    plant, scene_graph = AddMultibodyPlant(scenario.plant, builder)
 
-    ur5e, gripper, cubes = _AddModels(plant, scenario, hydroelastic=[
-        part for part in physics.hydroelastic if physics.contact_model != "point"])
+    ur5e, gripper, cubes = AddStationModels(plant, scenario, hydroelastic=[
+        part for part in physics.hydroelastic if scenario.plant.contact_model != "point"])
 
     q0 = np.asarray(scenario.arm.initial_positions, dtype=float)
     plant.SetDefaultPositions(ur5e.model_instance, q0)
@@ -152,12 +141,12 @@ def MakeStation(scenario: Scenario, meshcat: Meshcat | None = None) -> Diagram:
         camera_scene_graph = _AddCameraSceneGraph(builder, plant, scenario)
     else:
         camera_scene_graph = scene_graph
-    camera_scene_graph.AddRenderer(RENDERER_NAME, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    sensor = scenario.camera.sensor
+    camera_scene_graph.AddRenderer(sensor.renderer_name, _MakeRenderer(sensor))
     camera = builder.AddNamedSystem("camera", _MakeCamera(scenario.camera, camera_scene_graph))
     builder.Connect(camera_scene_graph.get_query_output_port(),
                     camera.query_object_input_port())
-    to_rgb = builder.AddNamedSystem("camera_rgb", RgbaToRgb(scenario.camera.width,
-                                                            scenario.camera.height))
+    to_rgb = builder.AddNamedSystem("camera_rgb", RgbaToRgb(sensor.width, sensor.height))
     builder.Connect(camera.color_image_output_port(), to_rgb.get_input_port())
 
     objects = builder.AddNamedSystem("object_positions",
@@ -181,10 +170,13 @@ def MakeStation(scenario: Scenario, meshcat: Meshcat | None = None) -> Diagram:
     return station
 
 
-def _AddModels(plant: MultibodyPlant, scenario: Scenario, hydroelastic: list[str]):
-    """Adds the arm, the gripper, the table and the cubes; returns (ur5e, gripper, cubes).
+def AddStationModels(plant: MultibodyPlant, scenario: Scenario, *,
+                     hydroelastic: list[str] = (), cubes: bool = True):
+    """Adds the arm, the gripper, the table and (``cubes``) the cubes, and finalizes ``plant``;
+    returns (ur5e, gripper, cubes). The one model assembly: the simulated station's plant, its
+    camera's copy and the hardware station's twin.
 
-    ``hydroelastic`` names the parts given hydroelastic properties (see PhysicsConfig).
+    ``hydroelastic`` names the parts given hydroelastic properties (``physics.hydroelastic``).
     """
     ur5e = AddUr5e(plant, (scenario.arm.kp, scenario.arm.kd))
     gripper = AddRobotiq2F85(
@@ -200,7 +192,7 @@ def _AddModels(plant: MultibodyPlant, scenario: Scenario, hydroelastic: list[str
              hydroelastic_floor="floor" in hydroelastic)
     cubes = AddCubes(plant, scenario.cubes, hydroelastic="cubes" in hydroelastic,
                      geometry=scenario.physics.cube_geometry,
-                     marker_textures=_MarkerTextures(scenario))
+                     marker_textures=_MarkerTextures(scenario)) if cubes else []
     plant.Finalize()
     return ur5e, gripper, cubes
 
@@ -228,7 +220,7 @@ def _AddCameraSceneGraph(builder: DiagramBuilder, plant: MultibodyPlant,
     camera_plant = MultibodyPlant(0.0)
     camera_plant.set_name("camera_plant")
     camera_plant.RegisterAsSourceForSceneGraph(scene_graph)
-    _AddModels(camera_plant, scenario, hydroelastic=[])
+    AddStationModels(camera_plant, scenario)
     if camera_plant.num_positions() != plant.num_positions():
         raise ModelError("The camera's copy of the plant does not match the plant.")
     # The system keeps a reference to camera_plant, which pydrake keeps alive with it.
@@ -293,7 +285,7 @@ UR5E_LINKS_CLEAR_OF_THE_TABLE = ("shoulder_link", "upper_arm_link")
 
 def ApplyCollisionFilter(plant: MultibodyPlant, scene_graph, collision_filter: str,
                          arm: ModelInstanceIndex, gripper: ModelInstanceIndex) -> None:
-    """Removes the geometry pairs ``collision_filter`` names from contact (see PhysicsConfig).
+    """Removes the geometry pairs ``collision_filter`` names from contact (``physics``).
 
     none: nothing more than Drake's own filters; arm_self: the arm's links against each other
     and the gripper; task: also the links of ``UR5E_LINKS_CLEAR_OF_THE_TABLE`` against
@@ -313,19 +305,46 @@ def ApplyCollisionFilter(plant: MultibodyPlant, scene_graph, collision_filter: s
     scene_graph.collision_filter_manager().Apply(declaration)
 
 
-def _MakeCamera(config: CameraConfig, scene_graph) -> RgbdSensor:
-    core = RenderCameraCore(
-        RENDERER_NAME,
-        CameraInfo(config.width, config.height, np.deg2rad(config.fov_y_deg)),
-        ClippingRange(config.near, config.far),
-        RigidTransform(),
-    )
-    return RgbdSensor(
-        scene_graph.world_frame_id(),
-        CameraPoseFromLookAt(config.eye_position, config.target_position),
-        ColorRenderCamera(core, False),
-        DepthRenderCamera(core, DepthRange(config.near + 0.01, config.far - 0.01)),
-    )
+def _MakeRenderer(sensor: CameraConfig):
+    """The VTK render engine ``sensor`` asks for (its renderer_class, else Drake's defaults with
+    its background), as Drake's ApplyCameraConfig would make it."""
+    params = sensor.renderer_class
+    if not isinstance(params, RenderEngineVtkParams):
+        params = RenderEngineVtkParams()
+        params.default_clear_color = sensor.background.rgba[:3]
+    return MakeRenderEngineVtk(params)
+
+
+def _MakeCamera(config: OperatorCameraConfig, scene_graph) -> RgbdSensor:
+    """The operator's camera, rendering on demand (an RgbdSensor, not Drake's periodic
+    RgbdSensorDiscrete that ApplyCameraConfig adds: the images are needed only at grasp
+    decisions), with Drake's camera models from ``config.sensor``."""
+    color, depth = config.sensor.MakeCameras()
+    return RgbdSensor(scene_graph.world_frame_id(),
+                      CameraPoseFromLookAt(config.eye_position, config.target_position),
+                      color, depth)
+
+
+def AddStationVisualization(builder: DiagramBuilder, plant: MultibodyPlant,
+                            scene_graph: SceneGraph, meshcat: Meshcat,
+                            config: VisualizationConfig) -> None:
+    """Drake's ApplyVisualizationConfig into ``meshcat`` (LCM kept in this process), with the
+    contact arrows at this package's scale (the simulated and the hardware station's twin).
+
+    Drake draws contact forces at 10 N per metre: a grasp's 40 N squeeze would be a 4 m arrow,
+    so with ``publish_contacts`` the arrows are added here at ``CONTACT_FORCE_NEWTONS_PER_METER``.
+    Drake's visualizers also publish to LCM (for Meldis); an in-memory LCM keeps that off the
+    network.
+    """
+    drake_part = copy.copy(config)
+    drake_part.publish_contacts = False
+    lcm = builder.AddNamedSystem("visualization_lcm", LcmInterfaceSystem(DrakeLcm("memq://")))
+    ApplyVisualizationConfig(drake_part, builder, plant=plant, scene_graph=scene_graph,
+                             meshcat=meshcat, lcm=lcm)
+    if config.publish_contacts:
+        ContactVisualizer.AddToBuilder(builder, plant, meshcat, ContactVisualizerParams(
+            publish_period=config.publish_period,
+            newtons_per_meter=CONTACT_FORCE_NEWTONS_PER_METER))
 
 
 # N per metre of a contact-force arrow: the 40 N squeeze of a grasp is 10 cm, in view.
@@ -333,15 +352,5 @@ CONTACT_FORCE_NEWTONS_PER_METER = 400.0
 
 
 def _AddMeshcat(builder, plant, scene_graph, meshcat, scenario) -> None:
-    vis = scenario.visualization
     ShowOperatorView(meshcat, scenario)
-    MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
-        publish_period=vis.publish_period, role=Role.kIllustration, prefix="illustration"))
-    if vis.show_collision_geometry:
-        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
-            publish_period=vis.publish_period, role=Role.kProximity, prefix="collision",
-            visible_by_default=False))
-    if vis.show_contact_forces:
-        ContactVisualizer.AddToBuilder(builder, plant, meshcat, ContactVisualizerParams(
-            publish_period=vis.publish_period,
-            newtons_per_meter=CONTACT_FORCE_NEWTONS_PER_METER))
+    AddStationVisualization(builder, plant, scene_graph, meshcat, scenario.visualization)

@@ -23,7 +23,7 @@ from pathlib import Path
 from mirage_drake.core.errors import StudyError
 from mirage_drake.core.execution import RunJobs
 from mirage_drake.mmipn.names import CheckpointRecord
-from mirage_drake.scenario import LoadScenario
+from mirage_drake.scenario import LoadScenario, UpgradeStoredScenario
 from mirage_drake.study.runner import (
     READING_METRICS,
     RUNS_FOLDER,
@@ -100,6 +100,7 @@ def CheckStudyFolder(folder: str | Path, *, participant: int = 1, workers: int =
         raise StudyError(f"{folder} is not a study folder: it needs {SETTINGS_FILE} and "
                          f"{STUDY_TABLE} (as `mirage study --out DIR` writes them).")
     settings = json.loads(settings_path.read_text())
+    settings["scenario"] = UpgradeStoredScenario(settings["scenario"])
     CheckCheckpoint(folder, settings, CheckpointRecord(
         LoadScenario(data=settings["scenario"]).teleop.mmipn.checkpoint))
     if not 1 <= participant <= settings["participants"]:

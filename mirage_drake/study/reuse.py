@@ -20,12 +20,12 @@ import os
 from dataclasses import asdict
 from pathlib import Path
 
-import yaml
 from pydrake.common.yaml import yaml_dump_typed
 
 from mirage_drake.core.errors import StudyError
+from mirage_drake.core.yaml_schema import LoadYamlKeepingTags
 from mirage_drake.mmipn.names import CheckpointRecord
-from mirage_drake.scenario import LoadScenario
+from mirage_drake.scenario import LoadScenario, UpgradeStoredScenario
 from mirage_drake.study.plan import RUNS_FOLDER, SETTINGS_FILE, STUDY_TABLE, PlanStudy
 
 
@@ -33,7 +33,7 @@ def _ScenarioWithout(scenario_text: str, *, keep_mmipn: bool) -> dict:
     """The scenario as today's code reads it (keys added since a folder was written take their
     defaults, as ``study.reproduce`` reruns it), without the condition (each run sets it) and,
     unless ``keep_mmipn``, without ``teleop.mmipn``."""
-    scenario = yaml.safe_load(yaml_dump_typed(LoadScenario(data=scenario_text))) or {}
+    scenario = LoadYamlKeepingTags(yaml_dump_typed(LoadScenario(data=scenario_text))) or {}
     teleop = dict(scenario.get("teleop") or {})
     teleop.pop("condition", None)
     if not keep_mmipn:
@@ -85,7 +85,7 @@ def ReusableRows(source: str | os.PathLike, plan, scenario_text: str, out: str |
         source_plan = PlanStudy(participants=settings["participants"],
                                 blocks=settings["blocks"], seed=settings["seed"],
                                 operator=settings["operator"])
-        source_scenario = settings["scenario"]
+        source_scenario = UpgradeStoredScenario(settings["scenario"])
     except (json.JSONDecodeError, KeyError, TypeError) as e:
         raise StudyError(f"--reuse-runs-from {source}: {settings_file} is not a study's "
                          f"settings ({e}).") from e

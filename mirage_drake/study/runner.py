@@ -33,7 +33,7 @@ from mirage_drake.core.provenance import CodeVersion
 from mirage_drake.mmipn.names import CheckpointRecord, DescribeCheckpoint
 from mirage_drake.operator_model.mechanics import MECHANICS_METRICS
 from mirage_drake.operator_model.profile import LoadOperatorProfile
-from mirage_drake.scenario import CONDITIONS, LoadScenario, Scenario
+from mirage_drake.scenario import CONDITIONS, LoadScenario, Scenario, UpgradeStoredScenario
 from mirage_drake.station.teleop import MMIPN_CONDITIONS, VA_CONDITIONS
 from mirage_drake.study.plan import RUNS_FOLDER, SETTINGS_FILE, STUDY_TABLE, PlanStudy, StudyRun
 from mirage_drake.study.reuse import ReusableRows
@@ -126,6 +126,8 @@ def _CheckOrWriteSettings(out: Path, settings: dict) -> None:
             raise StudyError(f"{path} is not valid JSON ({e}); it is not a mirage study folder, "
                              "or it was edited: use a new --out.") from e
         CheckCheckpoint(out, stored, settings["checkpoint"])
+        if "scenario" in stored:  # A folder from before fields moved into Drake's configs.
+            stored["scenario"] = UpgradeStoredScenario(stored["scenario"])
         changed = [key for key in settings if key not in _UNCOMPARED_SETTINGS + ("checkpoint",)
                    and stored.get(key) != settings[key]]
         if changed:

@@ -18,10 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantValueSource, ConstantVectorSource
 
+from mirage_drake.core.simulation import MakeSimulator
 from mirage_drake.mmipn.dataset import TIME_WINDOW
 from mirage_drake.models.scene import sample_cube_poses
 from mirage_drake.operator_model.profile import (
@@ -89,7 +89,7 @@ def RunApproach(scenario: Scenario, profile: OperatorProfile, objects: np.ndarra
     builder.Connect(builder.AddSystem(ConstantVectorSource([float(target)])).get_output_port(),
                     operator.GetInputPort("target_index"))
     diagram = builder.Build()
-    simulator = Simulator(diagram)
+    simulator = MakeSimulator(diagram, scenario.simulator)
     root = simulator.get_mutable_context()
     context = operator.GetMyContextFromRoot(root)
     mapping_context = mapping.GetMyContextFromRoot(root)

@@ -16,12 +16,12 @@ from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
-import yaml
 from pydrake.common.yaml import yaml_dump_typed
 
 from mirage_drake.core.errors import MirageError, RecordingError
 from mirage_drake.core.execution import RunJobs
 from mirage_drake.core.grasp_planning import TIME_WINDOW, GraspRequest, last_frames
+from mirage_drake.core.yaml_schema import LoadYamlKeepingTags
 from mirage_drake.mmipn.dataset import DatasetWriter, DefaultMeta
 from mirage_drake.recording.encoding import (
     decode_compressed_image,
@@ -29,7 +29,7 @@ from mirage_drake.recording.encoding import (
     decode_operator_input,
 )
 from mirage_drake.recording.mcap import read_recording
-from mirage_drake.scenario import LoadScenario, Scenario
+from mirage_drake.scenario import LoadScenario, Scenario, UpgradeStoredScenario
 from mirage_drake.station.teleop import HeadsetCalibration
 from mirage_drake.systems.grasp_planner_system import PLANNER_INPUTS
 from mirage_drake.systems.vertical_grasp_planner import VerticalGraspPlanner
@@ -172,7 +172,10 @@ def GenerateDataset(scenario: Scenario, out: str | Path, *, subjects: int,
     parts.mkdir(parents=True, exist_ok=True)
     settings = {"creator": creator, "scenario": scenario_text}
     settings_file = parts / "settings.json"
-    if settings_file.exists() and json.loads(settings_file.read_text()) != settings:
+    stored = json.loads(settings_file.read_text()) if settings_file.exists() else None
+    if stored is not None and "scenario" in stored:  # Made before fields moved (changes.py).
+        stored["scenario"] = UpgradeStoredScenario(stored["scenario"])
+    if stored is not None and stored != settings:
         raise MirageError(
             f"{out} holds part of a dataset made with other settings "
             f"({json.loads(settings_file.read_text())['creator']!r} or another scenario): "
@@ -224,7 +227,8 @@ def ExtractSamplesFromRecording(path: str | Path, subject: int = 0) -> list[dict
     if missing:
         raise RecordingError(f"{path} lacks {', '.join(missing)}: record with mirage sim "
                              "--record to get every modality.")
-    names = [c["name"] for c in yaml.safe_load(recording.metadata["scenario"])["cubes"]["cubes"]]
+    scenario = LoadYamlKeepingTags(recording.metadata["scenario"])
+    names = [c["name"] for c in scenario["cubes"]["cubes"]]
     frames = recording.messages("/operator/input")
     frame_times = np.array([m["time"] for _, m in frames])
     tcp = recording.messages("/robot/tcp_pose")

@@ -11,13 +11,13 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from pydrake.geometry import Meshcat
 from pydrake.math import RigidTransform, RotationMatrix
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from mirage_drake.core.errors import MirageError
 from mirage_drake.core.kinematics import closest_ik_solution, ur5e_forward_kinematics
+from mirage_drake.core.simulation import MakeSimulator
 from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING, X_FLANGE_TCP
 from mirage_drake.models.ur5e import UR5E_POSITION_LOWER, UR5E_POSITION_UPPER
 from mirage_drake.scenario import Scenario
@@ -133,7 +133,7 @@ class GraspDemo:
         builder.Connect(arm.get_output_port(), self.station.GetInputPort("ur5e.position"))
         builder.Connect(grip.get_output_port(), self.station.GetInputPort("gripper.command"))
         self.diagram = builder.Build()
-        self.simulator = Simulator(self.diagram)
+        self.simulator = MakeSimulator(self.diagram, scenario.simulator)
 
     def Run(self) -> GraspDemoReport:
         """Simulates the whole demo and measures it."""

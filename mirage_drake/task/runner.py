@@ -20,11 +20,11 @@ from pydrake.common.yaml import yaml_dump_typed
 from pydrake.geometry import Meshcat
 from pydrake.math import RigidTransform
 from pydrake.multibody.math import SpatialVelocity
-from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 
 from mirage_drake.core.errors import RecordingError
 from mirage_drake.core.provenance import CodeVersion
+from mirage_drake.core.simulation import MakeSimulator
 from mirage_drake.core.version import __version__
 from mirage_drake.display.meshcat_status import MeshcatStatusBoard
 from mirage_drake.models.scene import sample_cube_poses
@@ -166,7 +166,7 @@ def RunTask(
         writer = RecordingWriter(record, metadata=_Metadata(scenario, operator, seed, blocks))
         AddTeleopRecorder(builder, teleop, writer, headset_rate=scenario.teleop.headset_rate)
     diagram = builder.Build()
-    simulator = Simulator(diagram)
+    simulator = MakeSimulator(diagram, scenario.simulator)
     root = simulator.get_mutable_context()
     teleop_context = teleop.GetMyMutableContextFromRoot(root)
     raw_target_port = teleop.GetInputPort("target_index")

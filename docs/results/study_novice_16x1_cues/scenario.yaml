@@ -1,15 +1,28 @@
 seed: 0
 time_step: 0.002
-physics:
+plant:
+  time_step: 0.004
+  use_sampled_output_ports: false
+  penetration_allowance: 0.001
+  stiction_tolerance: 0.0001
   contact_model: hydroelastic_with_fallback
   discrete_contact_approximation: sap
   sap_near_rigid_threshold: 0.5
-  sampled_output_ports: false
+  contact_surface_representation: polygon
+  adjacent_bodies_collision_filters: true
+physics:
   collision_filter: task
   pad_geometry: box
   cube_geometry: corners
   hydroelastic: [pads, cubes]
-  plant_time_step: 0.004
+simulator:
+  integration_scheme: runge_kutta3
+  max_step_size: 0.1
+  accuracy: 0.0001
+  use_error_control: true
+  start_time: 0.0
+  target_realtime_rate: 0.0
+  publish_every_time_step: false
 arm:
   initial_positions: [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]
   kp: [4000.0, 4000.0, 4000.0, 1000.0, 1000.0, 1000.0]
@@ -46,24 +59,63 @@ cubes:
     random_yaw: true
   aruco_markers: false
 camera:
-  width: 160
-  height: 160
-  fov_y_deg: 60.0
+  sensor:
+    width: 160
+    height: 160
+    focal: !FovDegrees
+      y: 60.0
+    clipping_near: 0.05
+    clipping_far: 5.0
+    z_near: 0.06
+    z_far: 4.99
+    X_PB:
+      translation: [0.0, 0.0, 0.0]
+      rotation: {}
+    X_BC:
+      translation: [0.0, 0.0, 0.0]
+      rotation: {}
+    X_BD:
+      translation: [0.0, 0.0, 0.0]
+      rotation: {}
+    renderer_name: mirage_vtk
+    renderer_class: ''
+    background:
+      rgba: [0.8, 0.8980392156862745, 1.0, 1.0]
+    name: operator_camera
+    fps: 10.0
+    capture_offset: 0.0
+    output_delay: 0.0
+    rgb: true
+    depth: false
+    label: false
+    show_rgb: false
+    do_compress: true
+    lcm_bus: default
   eye_position: [-0.75, -0.15, 0.85]
   target_position: [0.0, 0.45, 0.0]
-  near: 0.05
-  far: 5.0
   own_scene_graph: true
 visualization:
+  lcm_bus: default
   publish_period: 0.03125
-  show_collision_geometry: false
-  show_contact_forces: false
+  publish_illustration: true
+  default_illustration_color:
+    rgba: [0.9, 0.9, 0.9, 1.0]
+  publish_proximity: false
+  default_proximity_color:
+    rgba: [0.8, 0.0, 0.0, 1.0]
+  initial_proximity_alpha: 0.5
+  publish_contacts: false
+  publish_inertia: false
+  enable_meshcat_creation: true
+  delete_on_initialization_event: true
+  enable_alpha_sliders: false
 teleop:
   condition: baseline
   headset_rate: 90.0
   mapping:
     k_m: 0.3
     headset_to_robot: [1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0]
+    headset_to_robot_offset: [0.0, 0.0, 0.0]
     follow_orientation: false
   admittance:
     mass: 1.0
@@ -86,6 +138,7 @@ teleop:
   mmipn:
     checkpoint: clutter_cues
     snap_radius: 0.0
+  realtime_priority: 80
 hardware:
   ur5e:
     robot_ip: 127.0.0.1
