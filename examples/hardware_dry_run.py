@@ -45,7 +45,7 @@ PORTS_BUSY = 3  # Exit status when the standard UR ports are taken.
 SCENARIO = """
 hardware:
   ur5e: {{robot_ip: {host}, watchdog_min_frequency: 2.0}}
-  gripper: {{interface: socket}}
+  gripper: {{link: !RobotiqSocketLink {{}}}}
 """
 
 

@@ -213,7 +213,7 @@ hardware:
 # The rendered test: the station's own camera (the operator's view), larger than its default
 # 160 x 160 so the 4 cm markers span 25-45 pixels (a 720p camera at the same place sees them
 # about as large).
-RENDERED = "cubes: {aruco_markers: true}\ncamera: {width: 960, height: 960}"
+RENDERED = "cubes: {aruco_markers: true}\ncamera: {sensor: {width: 960, height: 960}}"
 
 
 @pytest.fixture(scope="module")
@@ -338,7 +338,7 @@ def test_hardware_path_from_a_video_of_the_rendered_view(rendered, tmp_path):
     K, _, _ = PerceptionCamera(scenario)  # The simulated camera's, at its 960 x 960.
     fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     hardware = LoadScenario(data=f"""
-camera: {{width: 800, height: 800}}
+camera: {{sensor: {{width: 800, height: 800}}}}
 hardware:
   camera: '{video}'
   perception: {{source: aruco, camera_matrix: [{fx}, {fy}, {cx}, {cy}],

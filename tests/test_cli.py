@@ -102,7 +102,7 @@ def test_help_does_not_import_torch():
     assert done.stdout.strip() == "[]"
 
 
-def test_hardware_gripper_flags_set_the_scenario(capsys):
+def test_hardware_gripper_flags_set_the_scenario(capsys, tmp_path):
     """`mirage hardware`'s gripper flags choose the interface and where it is."""
     from mirage_drake.cli.main import build_parser
     from mirage_drake.cli.teleop import _hardware_scenario
@@ -111,14 +111,22 @@ def test_hardware_gripper_flags_set_the_scenario(capsys):
         args = build_parser().parse_args(["hardware", "--robot-ip", "10.0.0.2", *flags])
         return _hardware_scenario(args).hardware.gripper
 
-    default = gripper()
-    assert (default.interface, default.port) == ("socket", 63352)
-    assert gripper("--gripper-port", "63000").port == 63000
-    modbus = gripper("--gripper-interface", "modbus", "--gripper-port", "54000")
-    assert (modbus.interface, modbus.rs485_port, modbus.modbus_device) == ("modbus", 54000, "")
-    serial = gripper("--gripper-device", "/dev/ttyUSB0")
-    assert (serial.interface, serial.modbus_device) == ("modbus", "/dev/ttyUSB0")
-    assert gripper("--no-gripper").interface == "none"
+    default = gripper().link
+    assert (type(default).__name__, default.port) == ("RobotiqSocketLink", 63352)
+    assert gripper("--gripper-port", "63000").link.port == 63000
+    modbus = gripper("--gripper-interface", "modbus", "--gripper-port", "54000").link
+    assert (type(modbus).__name__, modbus.rs485_port, modbus.modbus_device) == (
+        "RobotiqModbusLink", 54000, "")
+    serial = gripper("--gripper-device", "/dev/ttyUSB0").link
+    assert (type(serial).__name__, serial.modbus_device) == ("RobotiqModbusLink", "/dev/ttyUSB0")
+    assert type(gripper("--no-gripper").link).__name__ == "NoGripper"
+    # A file's Modbus link keeps its fields; --gripper-port then sets the bridge's port.
+    file = tmp_path / "modbus.yaml"
+    file.write_text("hardware: {gripper: {link: !RobotiqModbusLink {slave_id: 7}}}\n")
+    filed = build_parser().parse_args([
+        "hardware", "--robot-ip", "10.0.0.2", "--gripper-port", "54001", "--scenario", str(file)])
+    link = _hardware_scenario(filed).hardware.gripper.link
+    assert (link.slave_id, link.rs485_port) == (7, 54001)
     assert main(["hardware", "--robot-ip", "10.0.0.2", "--no-gripper", "--gripper-device",
                  "/dev/ttyUSB0"]) == 2
     assert "leave out --gripper-device" in capsys.readouterr().err

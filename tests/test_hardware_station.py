@@ -41,12 +41,13 @@ HAND_START = np.array([0.0, 1.2, 0.3])
 # and the stale-state limit allow 0.5 s.
 def _scenario(host: str, gripper: bool | str = True, condition: str = "baseline",
               rs485_port: int = 0):
-    """The robot at ``host``; ``gripper``: True (the URCap socket), False (none) or an
-    interface name."""
-    interface = {True: "socket", False: "none"}.get(gripper, gripper)
+    """The robot at ``host``; ``gripper``: True (the URCap socket), False (none) or
+    "modbus" (Modbus RTU over TCP at ``rs485_port``)."""
+    link = {True: "!RobotiqSocketLink {}", False: "!NoGripper {}",
+            "modbus": f"!RobotiqModbusLink {{rs485_port: {rs485_port}}}"}[gripper]
     return LoadScenario(data=f"hardware: {{ur5e: {{robot_ip: '{host}', "
                         "watchdog_min_frequency: 2.0, max_state_age: 0.5}, "
-                        f"gripper: {{interface: {interface}, rs485_port: {rs485_port}}}}}\n"
+                        f"gripper: {{link: {link}}}}}\n"
                         f"teleop: {{condition: {condition}}}")
 Q0 = [-1.5708, -1.5708, 1.5708, -1.5708, -1.5708, 0.0]  # The scenario's start pose.
 
@@ -271,7 +272,7 @@ def test_after_an_emergency_stop_nothing_moves_until_rearmed_and_then_no_jump(ro
 
 
 def test_the_gripper_over_modbus_rtu_drives_the_same_port(robot):
-    """interface: modbus (the tool's RS-485 over TCP, as the RS485 URCap forwards it)."""
+    """link: !RobotiqModbusLink (the tool's RS-485 over TCP, as the RS485 URCap forwards it)."""
     rig = HardwareRig(robot, _forward((0.3, 1.0)), gripper="modbus",
                       rs485_port=robot.rs485_port)
     try:
@@ -574,7 +575,7 @@ def test_a_configured_camera_feeds_camera_rgb_image_and_mmipn_needs_one(robot, t
         frame[100:140, 10 * k % 280:10 * k % 280 + 40] = 255
         writer.write(frame)
     writer.release()
-    scenario = LoadScenario(data=f"hardware: {{camera: '{video}', gripper: {{interface: none}}, "
+    scenario = LoadScenario(data=f"hardware: {{camera: '{video}', gripper: {{link: !NoGripper {{}}}}, "
                             f"ur5e: {{robot_ip: '{robot.host}'}}}}")
     station = MakeHardwareStation(scenario)
     try:

@@ -156,7 +156,7 @@ def _FakeFinishedStudy(folder: Path, scenario_text: str, **settings) -> None:
     simulation gives, so a reused row is told from a run one."""
     import json
 
-    from mirage_drake.station.teleop import MMIPN_CONDITIONS, VA_CONDITIONS
+    from mirage_drake.core.conditions import MMIPN_CONDITIONS, VA_CONDITIONS
     from mirage_drake.study.runner import _Settings
 
     (folder / "runs").mkdir(parents=True)

@@ -10,8 +10,8 @@ import contextlib
 import sys
 from pathlib import Path
 
+from mirage_drake.core.conditions import CONDITIONS
 from mirage_drake.core.errors import MirageError
-from mirage_drake.scenario import CONDITIONS
 
 
 def add_scenario_arguments(parser: argparse.ArgumentParser) -> None:

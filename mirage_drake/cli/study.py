@@ -10,7 +10,7 @@ import sys
 from pathlib import Path
 
 from mirage_drake.cli.common import add_execution_arguments, execution, load_scenario
-from mirage_drake.scenario import CONDITIONS
+from mirage_drake.core.conditions import CONDITIONS
 
 
 def _add_population_arguments(parser: argparse.ArgumentParser, *, participants: int,

@@ -181,16 +181,28 @@ def _hardware_scenario(args):
     if args.no_gripper and given:
         raise MirageError(f"--no-gripper runs without a gripper: leave out {', '.join(given)}.")
     gripper = {}
-    if args.gripper_interface is not None:
-        gripper["interface"] = args.gripper_interface
-    if args.gripper_device is not None:
-        gripper.update(interface="modbus", modbus_device=args.gripper_device)
-    if args.gripper_port is not None:
-        # The port is the Modbus bridge's where the gripper is on Modbus (by flag or file).
-        interface = gripper.get("interface") or load_scenario(args).hardware.gripper.interface
-        gripper["rs485_port" if interface == "modbus" else "port"] = args.gripper_port
-    if args.no_gripper:
-        gripper["interface"] = "none"
+    if given or args.no_gripper:
+        from dataclasses import asdict
+
+        from mirage_drake.core.yaml_schema import Tagged
+        from mirage_drake.scenario import NoGripper, RobotiqModbusLink, RobotiqSocketLink
+
+        link = load_scenario(args).hardware.gripper.link  # The file's, which the flags change.
+        if args.no_gripper:
+            link = NoGripper()
+        if args.gripper_device is not None or args.gripper_interface == "modbus":
+            link = link if isinstance(link, RobotiqModbusLink) else RobotiqModbusLink(
+                host=getattr(link, "host", ""))
+        elif args.gripper_interface == "socket" and not isinstance(link, RobotiqSocketLink):
+            link = RobotiqSocketLink(host=getattr(link, "host", ""))
+        fields = asdict(link)
+        if args.gripper_device is not None:
+            fields["modbus_device"] = args.gripper_device
+        if args.gripper_port is not None:
+            # The port is the Modbus bridge's where the gripper is on Modbus (by flag or file).
+            fields["rs485_port" if isinstance(link, RobotiqModbusLink) else "port"] = (
+                args.gripper_port)
+        gripper["link"] = Tagged(type(link).__name__, fields)
     hardware = {"ur5e": {"robot_ip": args.robot_ip}, "gripper": gripper}
     if args.camera is not None:
         hardware["camera"] = args.camera

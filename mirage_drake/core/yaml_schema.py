@@ -44,6 +44,21 @@ def LoadYamlKeepingTags(text: str):
     return yaml.load(text, Loader=_TagKeepingLoader)  # noqa: S506 (a safe loader's subclass)
 
 
+class _TagKeepingDumper(yaml.SafeDumper):
+    """PyYAML's safe dumper, writing ``Tagged`` values as ``!Name {...}``."""
+
+
+_TagKeepingDumper.add_representer(Tagged, lambda dumper, node: dumper.represent_mapping(
+    "!" + node.tag, dict(node.value), flow_style=True))
+
+
+def DumpYamlKeepingTags(document) -> str:
+    """YAML text of plain data in which ``Tagged`` values are written with their tags (the
+    inverse of ``LoadYamlKeepingTags`` for mappings), in the document's own order."""
+    return yaml.dump(document, Dumper=_TagKeepingDumper, sort_keys=False,
+                     default_flow_style=None, width=100)
+
+
 def _Fields(schema) -> dict | None:
     """A record type's fields and their types: a dataclass's, or a Drake config's
     (``__fields__``), or None for any other type."""

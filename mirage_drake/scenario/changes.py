@@ -2,19 +2,22 @@
 
 The scenario holds Drake's own configs where Drake has one (``plant``: MultibodyPlantConfig,
 ``simulator``: SimulatorConfig, ``camera.sensor``: CameraConfig, ``visualization``:
-VisualizationConfig). A file written before that names the fields Drake's configs replaced;
+VisualizationConfig), and a choice between kinds as a YAML tag (``hardware.gripper.link``).
+A file written before that names the fields these replaced;
 ``LoadScenario`` refuses it with a message that names each such field and where its value goes
 now (``OldFieldProblem``), and ``MigrateScenarioDocument`` rewrites one, for a stored study's
 settings or a user's file:
 
     python -m mirage_drake.scenario OLD.yaml > NEW.yaml
 
-Pure data and YAML mappings: nothing here needs the scenario's types.
+Plain YAML data: nothing here needs the scenario's types.
 """
 
 from __future__ import annotations
 
 import yaml  # PyYAML, a dependency of Drake's Python package.
+
+from mirage_drake.core.yaml_schema import DumpYamlKeepingTags, Tagged
 
 # (old path, new path): the value moves as it is.
 MOVED_FIELDS = (
@@ -34,7 +37,21 @@ CHANGED_FIELDS = {
     "camera.near": "camera.sensor.clipping_near (and the depth range camera.sensor.z_near, "
                    "which was near + 0.01)",
     "camera.far": "camera.sensor.clipping_far (and camera.sensor.z_far, which was far - 0.01)",
+    "hardware.gripper.interface": "hardware.gripper.link: !RobotiqSocketLink {host, port}, "
+                                  "!RobotiqModbusLink {modbus_device, host, rs485_port, "
+                                  "slave_id, baudrate} or !NoGripper {}",
+    **{f"hardware.gripper.{name}": f"hardware.gripper.link.{name} (in the link's tag)"
+       for name in ("host", "port", "modbus_device", "rs485_port", "slave_id", "baudrate")},
 }
+# The old gripper interface -> the link's tag and the fields it keeps.
+GRIPPER_LINKS = {
+    "socket": ("RobotiqSocketLink", ("host", "port")),
+    "modbus": ("RobotiqModbusLink", ("modbus_device", "host", "rs485_port", "slave_id",
+                                     "baudrate")),
+    "none": ("NoGripper", ()),
+}
+_OLD_GRIPPER_FIELDS = ("interface", "host", "port", "modbus_device", "rs485_port", "slave_id",
+                       "baudrate")
 # What the old camera derived from near and far: the depth range, 1 cm inside the clipping
 # (rounded to 1 nm here; only the colour image is used, which the depth range does not touch).
 DEPTH_MARGIN = 0.01
@@ -65,7 +82,8 @@ def OldFieldProblem(document) -> str | None:
     if not found:
         return None
     lines = "; ".join(f"{old} is now {new}" for old, new in found)
-    return (f"it uses fields that moved into Drake's own configs: {lines}. Rewrite the file "
+    return (f"it uses fields that moved (into Drake's own configs, or into a tagged choice): "
+            f"{lines}. Rewrite the file "
             "with `python -m mirage_drake.scenario FILE` (docs/scenario.md).")
 
 
@@ -88,22 +106,6 @@ def _Put(document: dict, path: str, value) -> None:
     node[last] = value
 
 
-class _TaggedMapping(dict):
-    """A mapping written with a YAML tag (``!FovDegrees``), as Drake's loader reads it."""
-
-    def __init__(self, tag: str, values: dict):
-        super().__init__(values)
-        self.tag = tag
-
-
-class _Dumper(yaml.SafeDumper):
-    pass
-
-
-_Dumper.add_representer(_TaggedMapping, lambda dumper, data: dumper.represent_mapping(
-    data.tag, dict(data), flow_style=True))
-
-
 def MigrateScenarioDocument(document: dict) -> dict:
     """The old-schema mapping ``document`` rewritten to today's fields (only those it sets).
 
@@ -124,7 +126,12 @@ def MigrateScenarioDocument(document: dict) -> dict:
         _Put(new, "camera.sensor.z_far", round(far - DEPTH_MARGIN, 9))
     fov = _Pop(new, "camera.fov_y_deg")
     if fov is not None:
-        _Put(new, "camera.sensor.focal", _TaggedMapping("!FovDegrees", {"y": float(fov)}))
+        _Put(new, "camera.sensor.focal", Tagged("FovDegrees", {"y": float(fov)}))
+    gripper = _Get(new, "hardware.gripper")
+    if isinstance(gripper, dict) and any(name in gripper for name in _OLD_GRIPPER_FIELDS):
+        tag, kept = GRIPPER_LINKS.get(gripper.pop("interface", "socket"), GRIPPER_LINKS["socket"])
+        old = {name: gripper.pop(name) for name in _OLD_GRIPPER_FIELDS[1:] if name in gripper}
+        gripper["link"] = Tagged(tag, {k: v for k, v in old.items() if k in kept})
     for section in ("physics", "camera", "visualization"):
         if new.get(section) == {}:
             del new[section]
@@ -133,5 +140,4 @@ def MigrateScenarioDocument(document: dict) -> dict:
 
 def MigrateScenarioText(text: str) -> str:
     """An old-schema scenario (YAML text) rewritten to today's fields, as YAML text."""
-    new = MigrateScenarioDocument(yaml.safe_load(text) or {})
-    return yaml.dump(new, Dumper=_Dumper, sort_keys=False, default_flow_style=None, width=100)
+    return DumpYamlKeepingTags(MigrateScenarioDocument(yaml.safe_load(text) or {}))

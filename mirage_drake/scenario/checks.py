@@ -12,10 +12,10 @@ from mirage_drake.scenario.types import (
     CONTACT_MODELS,
     CUBE_GEOMETRIES,
     DISCRETE_CONTACT_APPROXIMATIONS,
-    GRIPPER_INTERFACES,
     HYDROELASTIC_PARTS,
     PAD_GEOMETRIES,
     PERCEPTION_SOURCES,
+    RobotiqModbusLink,
     Scenario,
 )
 
@@ -143,10 +143,10 @@ def ValidateScenario(scenario: Scenario) -> None:
           "must be child or in_process", hw.ur5e.rtde_process)
     check(0.05 <= hw.gripper.reply_timeout <= 30, "hardware.gripper.reply_timeout",
           "must be in [0.05, 30] s", hw.gripper.reply_timeout)
-    check(hw.gripper.interface in GRIPPER_INTERFACES, "hardware.gripper.interface",
-          f"must be one of {GRIPPER_INTERFACES}", hw.gripper.interface)
-    check(1 <= hw.gripper.slave_id <= 247, "hardware.gripper.slave_id",
-          "must be a Modbus slave id, 1-247 (the 2F-85's default is 9)", hw.gripper.slave_id)
+    link = hw.gripper.link
+    if isinstance(link, RobotiqModbusLink):
+        check(1 <= link.slave_id <= 247, "hardware.gripper.link.slave_id",
+              "must be a Modbus slave id, 1-247 (the 2F-85's default is 9)", link.slave_id)
     for name in ("speed", "force"):
         check(0 <= getattr(hw.gripper, name) <= 255, f"hardware.gripper.{name}",
               "must be in [0, 255]", getattr(hw.gripper, name))

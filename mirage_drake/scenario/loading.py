@@ -9,7 +9,7 @@ import yaml  # PyYAML, a dependency of Drake's Python package.
 from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 
 from mirage_drake.core.errors import ScenarioError
-from mirage_drake.core.yaml_schema import LoadYamlKeepingTags, SchemaProblem
+from mirage_drake.core.yaml_schema import DumpYamlKeepingTags, LoadYamlKeepingTags, SchemaProblem
 from mirage_drake.scenario.changes import MigrateScenarioText, OldFieldProblem, OldFields
 from mirage_drake.scenario.checks import ValidateScenario
 from mirage_drake.scenario.types import Scenario
@@ -44,7 +44,9 @@ def LoadScenario(*, filename: str | Path | None = None, data: str | None = None,
             argument (nor ``data``), the default scenario of the package.
         data: YAML text (for tests and ``--scenario-text``). Applied after ``filename``.
         overrides: Nested fields, e.g. ``{"seed": 3, "teleop": {"condition": "va"}}``,
-            applied last and checked like the file's.
+            applied last and checked like the file's. A choice between kinds is a
+            ``Tagged`` value (``core.yaml_schema``): ``{"hardware": {"gripper": {"link":
+            Tagged("NoGripper", {})}}}``.
 
     Raises:
         ScenarioError: The file is missing or not YAML, a field is unknown or has the wrong
@@ -65,7 +67,7 @@ def LoadScenario(*, filename: str | Path | None = None, data: str | None = None,
     if data is not None:
         sources.append(("<data>", data))
     if overrides:
-        sources.append(("<overrides>", yaml.safe_dump(overrides)))
+        sources.append(("<overrides>", DumpYamlKeepingTags(overrides)))
     for name, text in sources:
         try:
             document = LoadYamlKeepingTags(text)

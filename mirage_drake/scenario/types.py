@@ -13,6 +13,8 @@ from pydrake.systems.analysis import SimulatorConfig
 from pydrake.systems.sensors import CameraConfig
 from pydrake.visualization import VisualizationConfig
 
+from mirage_drake.core.conditions import CONDITIONS
+
 
 @dataclass(kw_only=True)
 class ArmConfig:
@@ -308,8 +310,6 @@ class TeleopConfig:
     realtime_priority: int = 80
 
 
-CONDITIONS = ("baseline", "va", "mmipn", "mirage")
-GRIPPER_INTERFACES = ("socket", "modbus", "none")
 
 
 @dataclass(kw_only=True)
@@ -338,21 +338,40 @@ class UrRtdeConfig:
 
 
 @dataclass(kw_only=True)
-class RobotiqConfig:
-    """The Robotiq 2F-85: through its URCap socket on the controller, or over Modbus RTU."""
+class RobotiqSocketLink:
+    """The Robotiq URCap's socket on the controller (its ACT, GTO, POS, ... variables)."""
 
-    # socket (the Robotiq URCap's socket, port 63352), modbus (Modbus RTU: a serial device, or
-    # the tool's RS-485 forwarded over TCP by the RS485 URCap) or none (no gripper).
-    interface: str = "socket"
-    host: str = ""  # Default: the robot's address (the URCaps run on the controller).
-    port: int = 63352  # socket: the URCap socket's port.
-    # modbus: a serial device (a USB-RS485 adapter, e.g. /dev/ttyUSB0); empty: the tool's
-    # RS-485 over TCP at host:rs485_port (the RS485 URCap; stop the Robotiq URCap's own gripper
-    # service first: both would drive the same line).
+    host: str = ""  # Default: the robot's address (the URCap runs on the controller).
+    port: int = 63352  # The URCap socket's port.
+
+
+@dataclass(kw_only=True)
+class RobotiqModbusLink:
+    """Modbus RTU: over a serial device, or the tool's RS-485 forwarded over TCP."""
+
+    # A serial device (a USB-RS485 adapter, e.g. /dev/ttyUSB0); empty: the tool's RS-485 over
+    # TCP at host:rs485_port (the RS485 URCap; stop the Robotiq URCap's own gripper service
+    # first: both would drive the same line).
     modbus_device: str = ""
-    rs485_port: int = 54321  # modbus over TCP: the RS485 URCap's port.
-    slave_id: int = 9  # The gripper's Modbus id (Robotiq's default).
+    host: str = ""  # Default: the robot's address (the RS485 URCap runs on the controller).
+    rs485_port: int = 54321  # Over TCP: the RS485 URCap's port.
+    slave_id: int = 9  # The gripper's Modbus id (Robotiq's default), 1-247.
     baudrate: int = 115200  # Serial only (on the tool connector, set it in PolyScope's Tool I/O).
+
+
+@dataclass(kw_only=True)
+class NoGripper:
+    """No gripper: the command goes nowhere, the opening stays at gripper.initial_opening."""
+
+
+@dataclass(kw_only=True)
+class RobotiqConfig:
+    """The Robotiq 2F-85 on the real station, and how it is reached."""
+
+    # How the gripper is reached, a YAML tag: !RobotiqSocketLink (the URCap socket, the
+    # default), !RobotiqModbusLink (Modbus RTU) or !NoGripper.
+    link: RobotiqSocketLink | RobotiqModbusLink | NoGripper = field(
+        default_factory=RobotiqSocketLink)
     speed: int = 255  # 0-255 (20-150 mm/s).
     force: int = 100  # 0-255 (20-235 N).
     # s (0.05-30): connecting, and every reply of the gripper (URCap socket or Modbus); a
@@ -456,10 +475,11 @@ class Scenario:
 
 __all__ = [
     "ARUCO_DICTIONARY_SIZES", "COLLISION_FILTERS", "CONDITIONS", "CONTACT_MODELS",
-    "CUBE_GEOMETRIES", "DISCRETE_CONTACT_APPROXIMATIONS", "GRIPPER_INTERFACES",
+    "CUBE_GEOMETRIES", "DISCRETE_CONTACT_APPROXIMATIONS",
     "HYDROELASTIC_PARTS", "OPERATOR_CAMERA_RENDERER", "PAD_GEOMETRIES", "PERCEPTION_SOURCES",
     "AdmittanceConfig", "ArmConfig", "CubeConfig", "CubesConfig", "GripperConfig", "GuardConfig",
-    "HardwareConfig", "MappingConfig", "MmipnConfig", "OperatorCameraConfig", "PerceptionConfig",
+    "HardwareConfig", "MappingConfig", "MmipnConfig", "NoGripper", "OperatorCameraConfig",
+    "PerceptionConfig", "RobotiqModbusLink", "RobotiqSocketLink",
     "PhysicsConfig", "PlacementConfig", "RobotiqConfig", "Scenario", "SupervisedGraspConfig",
     "TableConfig", "TeleopConfig", "UrRtdeConfig",
 ]

@@ -55,7 +55,7 @@ from mirage_drake.models.ur5e import (
     UR5E_POSITION_UPPER,
     UR5E_VELOCITY_LIMIT,
 )
-from mirage_drake.scenario import Scenario, ValidateScenario
+from mirage_drake.scenario import NoGripper, RobotiqModbusLink, Scenario, ValidateScenario
 from mirage_drake.station.camera import ShowOperatorView
 from mirage_drake.station.perception import MakeArucoObjectPositions
 from mirage_drake.station.simulated import AddStationModels, AddStationVisualization
@@ -87,26 +87,27 @@ def ConnectUr5e(scenario: Scenario):
 
 def ConnectGripper(scenario: Scenario, *, activate_timeout: float = 10.0):
     """The activated Robotiq link (URCap socket or Modbus RTU), or None for
-    ``hardware.gripper.interface: none``. Connecting and every reply wait at most
+    ``hardware.gripper.link: !NoGripper {}``. Connecting and every reply wait at most
     ``hardware.gripper.reply_timeout``.
 
     Raises:
         ConnectionStepError: the gripper is unreachable, silent, garbled or did not activate.
     """
     config = scenario.hardware.gripper
-    if config.interface == "none":
+    link = config.link
+    if isinstance(link, NoGripper):
         return None
-    host = config.host or scenario.hardware.ur5e.robot_ip
-    if config.interface == "modbus":
-        where = ({"device": config.modbus_device} if config.modbus_device
-                 else {"host": host, "port": config.rs485_port})
-        address = config.modbus_device or f"{host}:{config.rs485_port}"
+    host = link.host or scenario.hardware.ur5e.robot_ip
+    if isinstance(link, RobotiqModbusLink):
+        where = ({"device": link.modbus_device} if link.modbus_device
+                 else {"host": host, "port": link.rs485_port})
+        address = link.modbus_device or f"{host}:{link.rs485_port}"
         step = "Robotiq gripper connection (Modbus RTU)"
-        gripper = RobotiqModbusGripper(**where, slave_id=config.slave_id,
-                                       baudrate=config.baudrate, timeout=config.reply_timeout)
+        gripper = RobotiqModbusGripper(**where, slave_id=link.slave_id,
+                                       baudrate=link.baudrate, timeout=config.reply_timeout)
     else:
-        address, step = f"{host}:{config.port}", "Robotiq gripper connection (URCap socket)"
-        gripper = RobotiqSocketGripper(host, config.port, timeout=config.reply_timeout)
+        address, step = f"{host}:{link.port}", "Robotiq gripper connection (URCap socket)"
+        gripper = RobotiqSocketGripper(host, link.port, timeout=config.reply_timeout)
     try:
         gripper.connect()
         gripper.activate(timeout=activate_timeout)

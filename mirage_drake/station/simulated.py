@@ -48,8 +48,7 @@ from pydrake.multibody.meshcat import ContactVisualizer, ContactVisualizerParams
 from pydrake.multibody.plant import AddMultibodyPlant, MultibodyPlant
 from pydrake.multibody.tree import BodyIndex, ModelInstanceIndex
 from pydrake.systems.controllers import InverseDynamics
-from pydrake.systems.framework import Context, Diagram, DiagramBuilder
-from pydrake.systems.lcm import LcmInterfaceSystem
+from pydrake.systems.framework import Context, Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Demultiplexer, MatrixGain
 from pydrake.systems.rendering import MultibodyPositionToGeometryPose
 from pydrake.systems.sensors import CameraConfig, RgbdSensor
@@ -338,13 +337,22 @@ def AddStationVisualization(builder: DiagramBuilder, plant: MultibodyPlant,
     """
     drake_part = copy.copy(config)
     drake_part.publish_contacts = False
-    lcm = builder.AddNamedSystem("visualization_lcm", LcmInterfaceSystem(DrakeLcm("memq://")))
+    owner = builder.AddNamedSystem("visualization_lcm", _InProcessLcm())
     ApplyVisualizationConfig(drake_part, builder, plant=plant, scene_graph=scene_graph,
-                             meshcat=meshcat, lcm=lcm)
+                             meshcat=meshcat, lcm=owner.lcm)
     if config.publish_contacts:
         ContactVisualizer.AddToBuilder(builder, plant, meshcat, ContactVisualizerParams(
             publish_period=config.publish_period,
             newtons_per_meter=CONTACT_FORCE_NEWTONS_PER_METER))
+
+
+class _InProcessLcm(LeafSystem):
+    """Holds the in-memory LCM that Drake's visualizers publish to, for as long as the diagram
+    lives (they keep only a pointer to it). No ports, no state: nothing else."""
+
+    def __init__(self):
+        super().__init__()
+        self.lcm = DrakeLcm("memq://")
 
 
 # N per metre of a contact-force arrow: the 40 N squeeze of a grasp is 10 cm, in view.

@@ -15,6 +15,7 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import Adder, Demultiplexer
 
+from mirage_drake.core.conditions import MMIPN_CONDITIONS, VA_CONDITIONS
 from mirage_drake.core.errors import MirageError, ScenarioError
 from mirage_drake.core.frames import HeadsetToRobot
 from mirage_drake.models.ur5e import UR5E_POSITION_LOWER, UR5E_POSITION_UPPER
@@ -32,9 +33,6 @@ from mirage_drake.systems.tcp_pose_from_joints import TcpPoseFromJoints
 from mirage_drake.systems.ur_analytic_ik import UrAnalyticIK
 from mirage_drake.systems.vertical_grasp_planner import VerticalGraspPlanner
 from mirage_drake.systems.virtual_admittance import VirtualAdmittance
-
-VA_CONDITIONS = ("va", "mirage")
-MMIPN_CONDITIONS = ("mmipn", "mirage")
 
 
 def HeadsetCalibration(scenario: Scenario) -> HeadsetToRobot:

@@ -9,8 +9,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mirage_drake.core.conditions import CONDITIONS
 from mirage_drake.core.errors import StudyError
-from mirage_drake.scenario import CONDITIONS
 from mirage_drake.study.latin_square import ConditionOrder
 
 __all__ = ["StudyRun", "PlanStudy", "STUDY_TABLE", "SETTINGS_FILE", "RUNS_FOLDER"]

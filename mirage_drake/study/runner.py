@@ -27,14 +27,14 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump_typed
 
+from mirage_drake.core.conditions import CONDITIONS, MMIPN_CONDITIONS, VA_CONDITIONS
 from mirage_drake.core.errors import StudyError
 from mirage_drake.core.execution import RunJobs
 from mirage_drake.core.provenance import CodeVersion
 from mirage_drake.mmipn.names import CheckpointRecord, DescribeCheckpoint
 from mirage_drake.operator_model.mechanics import MECHANICS_METRICS
 from mirage_drake.operator_model.profile import LoadOperatorProfile
-from mirage_drake.scenario import CONDITIONS, LoadScenario, Scenario, UpgradeStoredScenario
-from mirage_drake.station.teleop import MMIPN_CONDITIONS, VA_CONDITIONS
+from mirage_drake.scenario import LoadScenario, Scenario, UpgradeStoredScenario
 from mirage_drake.study.plan import RUNS_FOLDER, SETTINGS_FILE, STUDY_TABLE, PlanStudy, StudyRun
 from mirage_drake.study.reuse import ReusableRows
 from mirage_drake.task.runner import RunTask

@@ -31,12 +31,12 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from mirage_drake.core.conditions import CONDITIONS
 from mirage_drake.core.errors import StudyError
 from mirage_drake.operator_model.mechanics import MECHANICS_METRICS
 from mirage_drake.study.questionnaires import ITEM_COLUMNS, score_questionnaires
 
 STUDY_TABLE = "study.csv"
-CONDITIONS = ("baseline", "va", "mmipn", "mirage")
 # condition -> (va, mmipn), the paper's Table of conditions.
 CONDITION_FACTORS = {"baseline": (0, 0), "va": (1, 0), "mmipn": (0, 1), "mirage": (1, 1)}
 FACTORS = ("va", "mmipn")
