@@ -97,7 +97,8 @@ def main() -> int:
         ParticipantProfile(LoadOperatorProfile("expert"), 1),
         calibration=HeadsetCalibration(scenario), k_m=scenario.teleop.mapping.k_m,
         eye_position_R=np.asarray(scenario.camera.eye_position), seed=1,
-        grasp_height=scenario.teleop.grasp.grasp_height)
+        grasp_height=scenario.teleop.grasp.grasp_height,
+        headset_rate=scenario.teleop.headset_rate)
     diagram = MakeTeleopDiagram(scenario, meshcat, source=operator, grasp_planner=planner)
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()

@@ -67,7 +67,8 @@ def main() -> int:
     operator = SimulatedOperator(
         profile, calibration=HeadsetCalibration(scenario), k_m=scenario.teleop.mapping.k_m,
         eye_position_R=np.asarray(scenario.camera.eye_position), seed=args.seed,
-        grasp_height=scenario.teleop.grasp.grasp_height)
+        grasp_height=scenario.teleop.grasp.grasp_height,
+        headset_rate=scenario.teleop.headset_rate)
     diagram = MakeTeleopDiagram(scenario, meshcat, source=operator)
     simulator = Simulator(diagram)
     if meshcat is not None:

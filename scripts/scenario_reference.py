@@ -4,8 +4,8 @@
 Every field of ``Scenario``, section by section, with its type, its default and the comment
 that documents it in the source (its unit and range), and which Drake config each section
 corresponds to; for Drake's own configs, every field with the value the scenario gives it
-(set here, or Drake's default). ``tests/test_docs.py`` checks that the page holds what this prints, so the
-reference cannot drift from the code: after changing a field, run
+(set here, or Drake's default). ``tests/test_docs.py`` checks that the page holds what this
+prints, so the reference cannot drift from the code: after changing a field, run
 
     .venv/bin/python scripts/scenario_reference.py --write
 """
@@ -26,7 +26,8 @@ MARK = "<!-- The reference below is written by scripts/scenario_reference.py: do
 DRAKE = "https://drake.mit.edu/pydrake/"
 # Drake's own configs the scenario holds, and where Drake documents each.
 DRAKE_PAGES = {
-    "MultibodyPlantConfig": "pydrake.multibody.plant.html#pydrake.multibody.plant.MultibodyPlantConfig",
+    "MultibodyPlantConfig":
+        "pydrake.multibody.plant.html#pydrake.multibody.plant.MultibodyPlantConfig",
     "SimulatorConfig": "pydrake.systems.analysis.html#pydrake.systems.analysis.SimulatorConfig",
     "CameraConfig": "pydrake.systems.sensors.html#pydrake.systems.sensors.CameraConfig",
     "VisualizationConfig": "pydrake.visualization.html#pydrake.visualization.VisualizationConfig",

@@ -575,7 +575,8 @@ def test_a_configured_camera_feeds_camera_rgb_image_and_mmipn_needs_one(robot, t
         frame[100:140, 10 * k % 280:10 * k % 280 + 40] = 255
         writer.write(frame)
     writer.release()
-    scenario = LoadScenario(data=f"hardware: {{camera: '{video}', gripper: {{link: !NoGripper {{}}}}, "
+    scenario = LoadScenario(data=f"hardware: {{camera: '{video}', "
+                            "gripper: {link: !NoGripper {}}, "
                             f"ur5e: {{robot_ip: '{robot.host}'}}}}")
     station = MakeHardwareStation(scenario)
     try:

@@ -11,11 +11,12 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource
 
-from mirage_drake.core.errors import ScenarioError
+from mirage_drake.core.errors import MirageError, ScenarioError
 from mirage_drake.core.frames import HeadsetToRobot
 from mirage_drake.operator_model import (
     AvailableOperatorProfiles,
     LoadOperatorProfile,
+    LoadOperatorProfileFromText,
     OperatorProfile,
     ParticipantProfile,
 )
@@ -44,6 +45,7 @@ from mirage_drake.operator_model.reach import (
 from mirage_drake.scenario import LoadScenario
 from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
 from mirage_drake.systems.simulated_operator import Phase, SimulatedOperator
+from mirage_drake.task.runner import MakeSimulatedOperator
 
 EYE_R = np.array([-0.75, -0.15, 0.85])  # The default scenario's eye position (m, robot frame).
 UP_H = np.array([0.0, 1.0, 0.0])  # Unity's up.
@@ -222,7 +224,7 @@ def test_shipped_profiles_load_by_name_and_differ_where_the_design_says():
     assert novice.timing.reaction_time > expert.timing.reaction_time
     assert novice.timing.verification_time > expert.timing.verification_time
     assert novice.gaze.gripper_glance_probability > expert.gaze.gripper_glance_probability
-    assert 72 <= novice.headset_rate <= 90 and tuple(expert.hand.tremor_band) == (8.0, 12.0)
+    assert tuple(expert.hand.tremor_band) == (8.0, 12.0)
 
 
 def test_a_yaml_file_of_the_dataclass_loads(tmp_path):
@@ -273,7 +275,6 @@ def test_participant_variants_differ_per_seed_and_are_reproducible():
     a, a_again, b = (ParticipantProfile(expert, s) for s in (1, 1, 2))
     assert a == a_again and a != b and a.name == "expert_p1"
     assert a.timing.reaction_time != expert.timing.reaction_time
-    assert a.headset_rate == expert.headset_rate
     assert a.reach.max_corrections == expert.reach.max_corrections
     factors = (
         np.array(
@@ -309,8 +310,8 @@ def _standalone_operator(seed, profile="expert", target=0, seconds=3.0):
     operator.GetInputPort("gripper_position_measured").FixValue(context, [0.085])
     simulator.Initialize()
     messages, phases = [], []
-    for k in range(1, int(seconds * operator.profile().headset_rate)):
-        simulator.AdvanceTo(k / operator.profile().headset_rate)
+    for k in range(1, int(seconds * operator.headset_rate())):
+        simulator.AdvanceTo(k / operator.headset_rate())
         messages.append(operator.GetOutputPort("operator_input").Eval(context))
         phases.append(Phase(int(operator.GetOutputPort("phase").Eval(context)[0])))
     return operator, messages, phases
@@ -402,8 +403,9 @@ def test_the_hand_stays_in_its_comfortable_range_by_re_clutching():
     assert np.sum(np.diff(grip[:first_press].astype(int)) == 1) >= 2  # Re-engaged at least once.
     assert Phase.RETURN in phases[:first_press]
     verify = [i for i in range(first_press) if phases[i] == Phase.VERIFY]
-    held = (len(verify) + 1) / profile.headset_rate
-    assert held == pytest.approx(profile.timing.verification_time, abs=2.5 / profile.headset_rate)
+    held = (len(verify) + 1) / operator.headset_rate()
+    assert held == pytest.approx(profile.timing.verification_time,
+                                 abs=2.5 / operator.headset_rate())
 
 
 # In the teleoperation loop.
@@ -510,7 +512,7 @@ def _RunUntilThePress(operator, profile, tcp):
     simulator.Initialize()
     while Phase(int(operator.GetOutputPort("phase").Eval(context)[0])) != Phase.PRESS:
         assert context.get_time() < 30.0, "no press within 30 s"
-        simulator.AdvanceTo(context.get_time() + 1.0 / profile.headset_rate)
+        simulator.AdvanceTo(context.get_time() + 1.0 / operator.headset_rate())
     return context
 
 
@@ -580,8 +582,26 @@ def test_move_and_wait_looks_only_at_a_still_tcp():
         own = operator.GetMyContextFromRoot(context)
         while Phase(int(operator.GetOutputPort("phase").Eval(own)[0])) != Phase.PRESS:
             assert context.get_time() < 40.0, "no press within 40 s"
-            simulator.AdvanceTo(context.get_time() + 1.0 / profile.headset_rate)
+            simulator.AdvanceTo(context.get_time() + 1.0 / operator.headset_rate())
         looks[speed] = operator.GetOutputPort("mechanics").Eval(own)
     assert looks[0.0].judged_moving >= 1
     assert looks[0.005].judgments >= 1 and looks[0.005].judged_moving == 0
     assert all(c.time >= 6.0 for c in looks[0.005].corrections)
+
+
+def test_the_headset_rate_is_the_scenarios_and_a_profile_naming_it_is_refused():
+    """One source for the headset's rate: the scenario's teleop.headset_rate, passed to the
+    simulated operator; a profile file that still sets one is refused, naming where it went.
+    Its retired draw stays, so a participant is the person drawn before (the 2.0119 s is the
+    value that novice participant 7 drew while the profile held the rate)."""
+    scenario = LoadScenario(overrides={"teleop": {"headset_rate": 72.0}})
+    operator = MakeSimulatedOperator(scenario)
+    assert operator.headset_rate() == 72.0
+    with pytest.raises(ScenarioError, match="headset_rate moved to the scenario's "
+                       "teleop.headset_rate"):
+        LoadOperatorProfileFromText("base: novice\nheadset_rate: 72\n")
+    with pytest.raises(MirageError, match="headset_rate must be in"):
+        SimulatedOperator(LoadOperatorProfile("expert"), calibration=HeadsetToRobot(), k_m=0.3,
+                          eye_position_R=EYE_R, seed=1, headset_rate=0.0)
+    drawn = ParticipantProfile(LoadOperatorProfile("novice"), 7)
+    assert drawn.strategy.max_wait == pytest.approx(2.0119111915081986, rel=1e-15)

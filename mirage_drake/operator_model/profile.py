@@ -235,9 +235,7 @@ class OperatorProfile:
     timing: TimingProfile = field(default_factory=TimingProfile)
     gaze: GazeProfile = field(default_factory=GazeProfile)
     head: HeadProfile = field(default_factory=HeadProfile)
-    # Hz, 72-90: how often the headset samples the controllers and the eyes (the Quest Pro eye
-    # tracker runs at up to 90 Hz, Aziz et al., arXiv 2403.07210, 2024).
-    headset_rate: float = 90.0
+    # (The headset's rate is the cell's, not the person's: the scenario's teleop.headset_rate.)
     # Last, so that a participant's draws of the fields above stay what they were.
     strategy: StrategyProfile = field(default_factory=StrategyProfile)
 
@@ -284,6 +282,11 @@ def LoadOperatorProfileFromText(text: str, *, source_name: str = "<data>") -> Op
         document = yaml.safe_load(text)
     except yaml.YAMLError as e:
         raise ScenarioError(f"Operator profile {source_name} is not valid YAML: {e}") from e
+    moved = [f"{name} moved to {where}" for name, where in MOVED_PROFILE_FIELDS.items()
+             if isinstance(document, dict) and name in document]
+    if moved:
+        raise ScenarioError(f"Operator profile {source_name}: {'; '.join(moved)}. Remove it "
+                            "from the profile.")
     defaults = OperatorProfile()
     if isinstance(document, dict) and "base" in document:
         defaults = LoadOperatorProfile(str(document.pop("base")))
@@ -366,7 +369,6 @@ def ValidateOperatorProfile(profile: OperatorProfile, *, source_name: str = "pro
     check(0.03 <= head.ipd <= 0.09, "head.ipd", "must be in [0.03, 0.09] m")
     check(head.sway_rms >= 0, "head.sway_rms", "must be >= 0 m")
     check(head.sway_max_frequency > 0, "head.sway_max_frequency", "must be > 0 Hz")
-    check(1 <= profile.headset_rate <= 1000, "headset_rate", "must be in [1, 1000] Hz")
     strategy = profile.strategy
     check(strategy.wait_for_still_speed >= 0, "strategy.wait_for_still_speed",
           "must be >= 0 m/s (0: off)")
@@ -381,8 +383,14 @@ PARTICIPANT_SPREADS = {
     "head.eye_height": 0.04,  # The paper's participants: stature SD 6.66 cm of 169.33 cm.
     "hand.tremor_band": 0.05,  # A person's tremor peak moves by about half a hertz (assumed).
     "hand.tracking_noise": 0.0,  # The device's, not the person's.
-    "headset_rate": 0.0,  # The device's.
 }
+# Fields that left the profile, by the field that followed them: each keeps its draw, so a
+# participant drawn before they left is the same person. headset_rate (the device's, never
+# varied) moved to the scenario's teleop.headset_rate, the one rate of the cell's headset.
+_RETIRED_DRAWS_BEFORE = {"strategy": "headset_rate"}
+# Old profile fields and where they went (a file that names one is refused with this).
+MOVED_PROFILE_FIELDS = {"headset_rate": "the scenario's teleop.headset_rate (the headset is "
+                        "the cell's device, not the operator's)"}
 # Ranges a scaled value is clipped to (the valid ranges of ValidateOperatorProfile).
 _CLIPS = {
     "perception.depth_bias": (-0.85, np.inf),
@@ -422,6 +430,8 @@ def ParticipantProfile(
     def vary(node, path: str):
         values = {}
         for f in dataclasses.fields(node):
+            if not path and f.name in _RETIRED_DRAWS_BEFORE:
+                rng.standard_normal()  # A field that left the profile keeps its draw.
             value, key = getattr(node, f.name), join_field_path(path, f.name)
             if dataclasses.is_dataclass(value):
                 values[f.name] = vary(value, key)

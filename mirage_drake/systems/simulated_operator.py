@@ -50,6 +50,7 @@ seed at construction, so a run is reproducible from the seed and the state holds
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from enum import IntEnum
 
@@ -85,6 +86,7 @@ from mirage_drake.operator_model.reach import (
     MinJerkPosition,
     ScatterEndpoint,
 )
+from mirage_drake.scenario import TeleopConfig
 
 # m above the floor: the eye height the scenario's eye position is given for (the default
 # scenario camera, 0.85 m above a 0.75 m table); the profile's head.eye_height moves the eyes
@@ -201,6 +203,8 @@ class SimulatedOperator(LeafSystem):
             aligns the TCP straight above that point.
         look_at_R: Where the head looks (m, robot frame): the workspace centre (the scenario's
             ``camera.target_position``).
+        headset_rate: Hz, how often the headset samples (the scenario's
+            ``teleop.headset_rate``: the cell's device, not the person's).
 
     Ports:
         input ``target_index`` (1): index of the cube to grasp in ``objects_positions``, -1 =
@@ -209,8 +213,8 @@ class SimulatedOperator(LeafSystem):
         input ``X_RT_measured`` (RigidTransform): the TCP (pinch point), robot frame.
         input ``supervised`` (1): 1 while the robot runs a supervised grasp (unconnected: 0).
         input ``gripper_position_measured`` (1, m): the opening (unconnected: open).
-        output ``operator_input`` (OperatorInput, frame H): from state only, sampled at the
-            profile's headset rate.
+        output ``operator_input`` (OperatorInput, frame H): from state only, sampled at
+            ``headset_rate``.
         output ``phase`` (1): the ``Phase`` number; ``attempts`` (1); ``grasp_decisions`` (1):
             A presses that asked for a grasp; ``gaze_target`` (1): what the eyes fixate, the
             ``GazeTarget`` number (the eye tracker's rays in ``operator_input`` miss it by the
@@ -231,17 +235,22 @@ class SimulatedOperator(LeafSystem):
         seed: int,
         grasp_height: float = 0.013,
         look_at_R=(0.0, 0.45, 0.0),
+        headset_rate: float = TeleopConfig.headset_rate,
     ):
         super().__init__()
         ValidateOperatorProfile(profile, source_name=profile.name)
         if int(seed) < 0 or k_m <= 0:
             raise MirageError(f"SimulatedOperator needs seed >= 0 and k_m > 0, got {seed}, {k_m}.")
+        if not (math.isfinite(headset_rate) and 1 <= headset_rate <= 1000):
+            raise MirageError(f"SimulatedOperator: headset_rate must be in [1, 1000] Hz (the "
+                              f"scenario's teleop.headset_rate), got {headset_rate}.")
         self._profile = profile
         self._calibration = calibration
         self._k_m = float(k_m)
         self._seed = int(seed)
         self._grasp_height = float(grasp_height)
-        self._period = 1.0 / profile.headset_rate
+        self._headset_rate = float(headset_rate)
+        self._period = 1.0 / self._headset_rate
         A_T = calibration.A.T
 
         # The head (frame H): the eye position, moved to this operator's eye height.
@@ -332,6 +341,10 @@ class SimulatedOperator(LeafSystem):
 
     def profile(self) -> OperatorProfile:
         return self._profile
+
+    def headset_rate(self) -> float:
+        """Hz: how often it samples, as the cell's headset does (teleop.headset_rate)."""
+        return self._headset_rate
 
     def head_position_H(self) -> np.ndarray:
         """The head's (cyclopean eye's) position without sway (m, frame H)."""

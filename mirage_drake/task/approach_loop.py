@@ -72,10 +72,10 @@ def RunApproach(scenario: Scenario, profile: OperatorProfile, objects: np.ndarra
         profile, calibration=calibration, k_m=scenario.teleop.mapping.k_m,
         eye_position_R=scenario.camera.eye_position, seed=seed,
         grasp_height=scenario.teleop.grasp.grasp_height,
-        look_at_R=scenario.camera.target_position))
+        look_at_R=scenario.camera.target_position, headset_rate=scenario.teleop.headset_rate))
     mapping = builder.AddSystem(IncrementalMapping(
         k_m=scenario.teleop.mapping.k_m, calibration=calibration,
-        period=1.0 / profile.headset_rate))
+        period=1.0 / scenario.teleop.headset_rate))
     start = builder.AddSystem(ConstantValueSource(AbstractValue.Make(RigidTransform(START_TCP))))
     builder.Connect(start.get_output_port(), mapping.GetInputPort("X_RT_measured"))
     builder.Connect(start.get_output_port(), mapping.GetInputPort("X_RT_reanchor"))
@@ -94,7 +94,7 @@ def RunApproach(scenario: Scenario, profile: OperatorProfile, objects: np.ndarra
     context = operator.GetMyContextFromRoot(root)
     mapping_context = mapping.GetMyContextFromRoot(root)
     simulator.Initialize()
-    period = 1.0 / profile.headset_rate
+    period = 1.0 / scenario.teleop.headset_rate
     rows = []
     pressed = False
     while root.get_time() < max_seconds:

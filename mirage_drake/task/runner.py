@@ -111,7 +111,8 @@ def MakeSimulatedOperator(scenario: Scenario, operator: str = "expert",
         profile, calibration=HeadsetCalibration(scenario), k_m=scenario.teleop.mapping.k_m,
         eye_position_R=np.asarray(scenario.camera.eye_position),
         seed=int(operator_seed.generate_state(1)[0]),
-        grasp_height=scenario.teleop.grasp.grasp_height)
+        grasp_height=scenario.teleop.grasp.grasp_height,
+        headset_rate=scenario.teleop.headset_rate)
 
 
 def RunTask(
