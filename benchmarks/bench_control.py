@@ -84,17 +84,17 @@ def control_chain_ticks() -> tuple[list[float], list[float]]:
     admittance = builder.AddSystem(VirtualAdmittance())
     planner = builder.AddSystem(VerticalGraspPlanner(0.013))
     mode = builder.AddSystem(ModeSwitcher())
-    guard = builder.AddSystem(CommandGuard(workspace=[-0.55, 0.55, 0.15, 0.85, 0.005, 0.65]))
+    guard = builder.AddSystem(CommandGuard())  # The scenario's defaults.
     ik = builder.AddSystem(UrAnalyticIK())
     limiter = builder.AddSystem(PositionServo(
         initial_position=None, lower=UR5E_POSITION_LOWER, upper=UR5E_POSITION_UPPER,
         max_speed=np.full(6, 1.5), period=DT, feedthrough=True))
     builder.Connect(source.get_output_port(), mapping.GetInputPort("operator_input"))
     builder.Connect(measured.get_output_port(), mapping.GetInputPort("X_RT_measured"))
-    builder.Connect(zero.get_output_port(), mapping.GetInputPort("reanchor"))
+    builder.Connect(zero.get_output_port(), mapping.GetInputPort("paused"))
     builder.Connect(mapping.GetOutputPort("X_RT_desired"), admittance.GetInputPort("X_RT_desired"))
     builder.Connect(objects.get_output_port(), admittance.GetInputPort("objects_positions"))
-    builder.Connect(zero.get_output_port(), admittance.GetInputPort("suspended"))
+    builder.Connect(zero.get_output_port(), admittance.GetInputPort("paused"))
     builder.Connect(admittance.GetOutputPort("X_RT_commanded"),
                     mode.GetInputPort("X_RT_commanded"))
     builder.Connect(source.get_output_port(), mode.GetInputPort("operator_input"))

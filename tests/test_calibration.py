@@ -36,7 +36,7 @@ from mirage_drake.systems.aruco_object_positions import CameraMatrixFromFieldOfV
 # The station's camera at its default pose (the operator's eyes), rendering 1280 x 960; the
 # renderer in the plant's SceneGraph so that a board can be added to its context.
 WIDTH, HEIGHT = 1280, 960
-SCENARIO = f"camera: {{width: {WIDTH}, height: {HEIGHT}, own_scene_graph: false}}"
+SCENARIO = f"camera: {{sensor: {{width: {WIDTH}, height: {HEIGHT}}}, own_scene_graph: false}}"
 # An A3 board (350 x 250 mm): 7 x 5 squares of 5 cm.
 BOARD = CharucoBoardConfig(square_length=0.05, marker_length=0.037)
 THICKNESS = 0.002  # m, the board's plate.

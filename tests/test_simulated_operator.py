@@ -600,7 +600,7 @@ def test_the_headset_rate_is_the_scenarios_and_a_profile_naming_it_is_refused():
     with pytest.raises(ScenarioError, match="headset_rate moved to the scenario's "
                        "teleop.headset_rate"):
         LoadOperatorProfileFromText("base: novice\nheadset_rate: 72\n")
-    with pytest.raises(MirageError, match="headset_rate must be in"):
+    with pytest.raises(MirageError, match="headset_rate >= 1"):
         SimulatedOperator(LoadOperatorProfile("expert"), calibration=HeadsetToRobot(), k_m=0.3,
                           eye_position_R=EYE_R, seed=1, headset_rate=0.0)
     drawn = ParticipantProfile(LoadOperatorProfile("novice"), 7)

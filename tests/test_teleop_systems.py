@@ -13,6 +13,12 @@ from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.models.ur5e import UR5E_HOME_POSITIONS
 from mirage_drake.models.workspace import TcpWorkspace
+from mirage_drake.scenario import (
+    AdmittanceConfig,
+    GuardConfig,
+    MappingConfig,
+    SupervisedGraspConfig,
+)
 from mirage_drake.systems.command_guard import CommandGuard
 from mirage_drake.systems.grasp_planner_system import PLANNER_INPUTS, GraspPlannerSystem
 from mirage_drake.systems.incremental_mapping import IncrementalMapping
@@ -48,12 +54,13 @@ def _hand(position, grip=True, yaw=0.0, button_a=False) -> OperatorInput:
 class _MappingRig:
     """An IncrementalMapping with fixed inputs, advanced by a Simulator."""
 
-    def __init__(self, **kwargs):
-        self.dut = IncrementalMapping(k_m=0.3, **kwargs)
+    def __init__(self, follow_orientation=False, workspace=None):
+        self.dut = IncrementalMapping(
+            MappingConfig(k_m=0.3, follow_orientation=follow_orientation), workspace=workspace)
         self.simulator = Simulator(self.dut)
         self.context = self.simulator.get_mutable_context()
         _fix(self.dut.GetInputPort("X_RT_measured"), self.context, X_START)
-        self.dut.GetInputPort("reanchor").FixValue(self.context, [0.0])
+        self.dut.GetInputPort("paused").FixValue(self.context, [0.0])
         self.hand([0, 1.2, 0.3], grip=False)
         self.simulator.Initialize()
 
@@ -135,7 +142,7 @@ def test_mapping_keeps_the_gripper_vertical_by_default():
                                atol=1e-12)
     tilted = RigidTransform(DOWN @ RotationMatrix.MakeXRotation(0.05), [0.1, 0.5, 0.12])
     _fix(rig.dut.GetInputPort("X_RT_measured"), rig.context, tilted)
-    rig.dut.GetInputPort("reanchor").FixValue(rig.context, [1.0])
+    rig.dut.GetInputPort("paused").FixValue(rig.context, [1.0])
     X = rig.step()
     np.testing.assert_allclose(X.translation(), tilted.translation())
     np.testing.assert_allclose(X.rotation().matrix(), DOWN.matrix(), atol=1e-12)
@@ -146,7 +153,7 @@ def test_mapping_reanchors_on_the_measured_tcp():
     rig = _MappingRig()
     X_moved = RigidTransform(DOWN, [0.1, 0.5, 0.12])
     _fix(rig.dut.GetInputPort("X_RT_measured"), rig.context, X_moved)
-    rig.dut.GetInputPort("reanchor").FixValue(rig.context, [1.0])
+    rig.dut.GetInputPort("paused").FixValue(rig.context, [1.0])
     np.testing.assert_allclose(rig.step().translation(), X_moved.translation())
 
 
@@ -156,9 +163,9 @@ def test_mapping_reanchors_on_the_pose_the_robot_is_sent_to():
     rig = _MappingRig()
     X_sent = RigidTransform(DOWN, [0.1, 0.5, 0.22])
     _fix(rig.dut.GetInputPort("X_RT_reanchor"), rig.context, X_sent)
-    rig.dut.GetInputPort("reanchor").FixValue(rig.context, [1.0])
+    rig.dut.GetInputPort("paused").FixValue(rig.context, [1.0])
     np.testing.assert_allclose(rig.step().translation(), X_sent.translation())
-    rig.dut.GetInputPort("reanchor").FixValue(rig.context, [0.0])
+    rig.dut.GetInputPort("paused").FixValue(rig.context, [0.0])
     rig.hand([0, 1.2, 0.3], grip=True)
     np.testing.assert_allclose(rig.step().translation(), X_sent.translation())
 
@@ -207,13 +214,13 @@ def test_admittance_discretisation_is_stable_at_2_ms_for_default_and_extreme_gai
         assert max(abs(np.linalg.eigvals(Phi))) < 1.0
 
 
-def _admittance_rig(x_d, objects, suspended=0.0, **kwargs):
-    dut = VirtualAdmittance(**kwargs)
+def _admittance_rig(x_d, objects, suspended=0.0, **config):
+    dut = VirtualAdmittance(AdmittanceConfig(**config))
     simulator = Simulator(dut)
     context = simulator.get_mutable_context()
     _fix(dut.GetInputPort("X_RT_desired"), context, RigidTransform(DOWN, x_d))
     _fix(dut.GetInputPort("objects_positions"), context, np.asarray(objects, dtype=float))
-    dut.GetInputPort("suspended").FixValue(context, [suspended])
+    dut.GetInputPort("paused").FixValue(context, [suspended])
     return dut, simulator, context
 
 
@@ -280,8 +287,8 @@ def test_admittance_acts_only_while_the_operator_drives():
 
 
 def _guard_rig(X_in):
-    dut = CommandGuard(workspace=[-0.5, 0.5, 0.15, 0.85, 0.005, 0.65], max_speed=0.5,
-                       max_angular_speed=1.5)
+    dut = CommandGuard(GuardConfig(workspace=[-0.5, 0.5, 0.15, 0.85, 0.005, 0.65],
+                                   max_tcp_speed=0.5, max_tcp_angular_speed=1.5))
     simulator = Simulator(dut)
     context = simulator.get_mutable_context()
     _fix(dut.GetInputPort("X_RT_measured"), context, X_START)
@@ -430,7 +437,8 @@ def test_guard_keeps_the_target_within_the_arm_s_reach():
     """A target in the box but out of reach (far front, high up): the guarded target stops at
     the edge of reach, where the IK still solves, and comes back with the first step back."""
     workspace = [-0.55, 0.55, 0.15, 0.85, 0.005, 0.65]
-    dut = CommandGuard(workspace=workspace, max_speed=0.5, max_angular_speed=1.5)
+    dut = CommandGuard(GuardConfig(workspace=workspace, max_tcp_speed=0.5,
+                                   max_tcp_angular_speed=1.5))
     simulator = Simulator(dut)
     context = simulator.get_mutable_context()
     start = RigidTransform(DOWN, [0.0, 0.6, 0.33])
@@ -470,13 +478,13 @@ def _mode_rig(planner, gripper_opening=None):
     from pydrake.systems.sensors import ImageRgb8U
 
     builder = DiagramBuilder()
-    mode = builder.AddSystem(ModeSwitcher(speed=0.2, open_seconds=0.2, close_seconds=0.3,
-                                          lift_height=0.1))
+    mode = builder.AddSystem(ModeSwitcher(SupervisedGraspConfig(
+        speed=0.2, open_seconds=0.2, close_seconds=0.3, lift_height=0.1)))
     builder.AddSystem(planner)
     builder.Connect(planner.GetOutputPort("grasp_target"), mode.GetInputPort("grasp_target"))
     for name in ("tcp_history", "gaze_history"):
         builder.Connect(mode.GetOutputPort(name), planner.GetInputPort(name))
-    for name in ("operator_input", "X_RT_commanded", "X_RT_measured", "abort"):
+    for name in ("operator_input", "X_RT_commanded", "X_RT_measured", "halted"):
         builder.ExportInput(mode.GetInputPort(name), name)
     builder.ConnectInput("X_RT_measured", planner.GetInputPort("X_RT_measured"))
     for name in ("objects_positions", "camera_image"):
@@ -536,7 +544,7 @@ def test_grasp_starts_from_the_direct_target_and_ends_where_control_resumes():
     assert dut.GetOutputPort("supervised").Eval(context)[0] == 1
     X = dut.GetOutputPort("X_RT_desired").Eval(context)
     np.testing.assert_allclose(X.GetAsMatrix4(), X_commanded.GetAsMatrix4(), atol=1e-12)
-    dut.GetInputPort("abort").FixValue(context, [1.0])
+    dut.GetInputPort("halted").FixValue(context, [1.0])
     simulator.AdvanceTo(0.006)
     X = dut.GetOutputPort("X_RT_desired").Eval(context)
     np.testing.assert_allclose(X.GetAsMatrix4(), X_START.GetAsMatrix4(), atol=1e-12)
@@ -628,12 +636,13 @@ import hashlib, numpy as np
 from pydrake.math import RigidTransform
 from pydrake.systems.analysis import Simulator
 from mirage_drake.systems.virtual_admittance import VirtualAdmittance
-dut = VirtualAdmittance(attraction_gain=2.0)
+from mirage_drake.scenario import AdmittanceConfig
+dut = VirtualAdmittance(AdmittanceConfig(attraction_gain=2.0))
 simulator = Simulator(dut)
 context = simulator.get_mutable_context()
 dut.GetInputPort("objects_positions").FixValue(
     context, np.array([[0.05, 0.45, 0.025], [-0.07, 0.5, 0.025], [0.1, 0.6, 0.025]]))
-dut.GetInputPort("suspended").FixValue(context, [0.0])
+dut.GetInputPort("paused").FixValue(context, [0.0])
 dut.GetInputPort("clutch_engaged").FixValue(context, [1.0])
 states = []
 for k in range(1, 401):

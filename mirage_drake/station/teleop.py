@@ -113,42 +113,36 @@ def MakeTeleopDiagram(
     # edge without winding up, and for the guard, which holds every command inside it.
     workspace = TcpWorkspace(teleop.guard.workspace)
     mapping = builder.AddNamedSystem("mapping", IncrementalMapping(
-        k_m=teleop.mapping.k_m,
-        calibration=calibration,
-        follow_orientation=teleop.mapping.follow_orientation, workspace=workspace, period=dt))
+        teleop.mapping, calibration=calibration, workspace=workspace, period=dt))
     builder.Connect(operator, mapping.GetInputPort("operator_input"))
     builder.Connect(X_measured, mapping.GetInputPort("X_RT_measured"))
     direct_target = mapping.GetOutputPort("X_RT_desired")
 
     mode = builder.AddNamedSystem("mode_switcher", ModeSwitcher(
-        speed=teleop.grasp.speed, open_seconds=teleop.grasp.open_seconds,
-        close_seconds=teleop.grasp.close_seconds, lift_height=teleop.grasp.lift_height,
-        history_rate=teleop.headset_rate, period=dt))
-    # While a supervised grasp runs, or a real arm stands still (fault, stale operator), the
-    # mapping follows the mode switcher's target (the grasp's path; the measured pose while
+        teleop.grasp, history_rate=teleop.headset_rate, period=dt))
+    # "paused": the operator's input does not drive the arm now, because a supervised grasp
+    # runs or a real arm stands still (``ur5e.halted``: a fault, a stale operator). Meanwhile
+    # the mapping follows the mode switcher's target (the grasp's path; the measured pose while
     # halted) and the admittance holds its offset at zero, so control never resumes toward a
     # target set meanwhile and the hand-back does not jump.
-    assistance_paused = mode.GetOutputPort("supervised")
+    paused = mode.GetOutputPort("supervised")
     if station.HasOutputPort("ur5e.halted"):
-        paused = builder.AddNamedSystem("supervised_or_halted", Adder(2, 1))
-        builder.Connect(mode.GetOutputPort("supervised"), paused.get_input_port(0))
-        builder.Connect(station.GetOutputPort("ur5e.halted"), paused.get_input_port(1))
-        assistance_paused = paused.get_output_port()
-        builder.Connect(station.GetOutputPort("ur5e.halted"), mode.GetInputPort("abort"))
+        either = builder.AddNamedSystem("supervised_or_halted", Adder(2, 1))
+        builder.Connect(mode.GetOutputPort("supervised"), either.get_input_port(0))
+        builder.Connect(station.GetOutputPort("ur5e.halted"), either.get_input_port(1))
+        paused = either.get_output_port()
+        builder.Connect(station.GetOutputPort("ur5e.halted"), mode.GetInputPort("halted"))
     if teleop.condition in VA_CONDITIONS:
-        adm = teleop.admittance
         admittance = builder.AddNamedSystem("admittance", VirtualAdmittance(
-            mass=adm.mass, damping=adm.damping, stiffness=adm.stiffness,
-            attraction_gain=adm.attraction_gain, min_distance=adm.min_distance,
-            max_offset=adm.max_offset, period=dt))
+            teleop.admittance, period=dt))
         builder.Connect(direct_target, admittance.GetInputPort("X_RT_desired"))
         builder.Connect(station.GetOutputPort("objects.positions"),
                         admittance.GetInputPort("objects_positions"))
-        builder.Connect(assistance_paused, admittance.GetInputPort("suspended"))
+        builder.Connect(paused, admittance.GetInputPort("paused"))
         builder.Connect(mapping.GetOutputPort("clutch_engaged"),
                         admittance.GetInputPort("clutch_engaged"))
         direct_target = admittance.GetOutputPort("X_RT_commanded")
-    builder.Connect(assistance_paused, mapping.GetInputPort("reanchor"))
+    builder.Connect(paused, mapping.GetInputPort("paused"))
     builder.Connect(mode.GetOutputPort("X_RT_reanchor"), mapping.GetInputPort("X_RT_reanchor"))
     builder.Connect(operator, mode.GetInputPort("operator_input"))
     builder.Connect(direct_target, mode.GetInputPort("X_RT_commanded"))
@@ -161,20 +155,26 @@ def MakeTeleopDiagram(
                             f"{teleop.condition}) needs the operator's view, but the station "
                             "has no camera.rgb_image: set hardware.camera to an OpenCV "
                             "capture, or run baseline or va.")
-    planner_sources = {
+    # The diagram's signals, by the names Systems' inputs give them (a station signal
+    # ``<model>.<signal>`` is ``<model>_<signal>`` at a System's input; the arm's joints are
+    # ``position_measured``, as the IK names them): the planner and the operator source take
+    # what they name.
+    signals = {
         "X_RT_measured": X_measured,
         "objects_positions": station.GetOutputPort("objects.positions"),
+        "gripper_position_measured": station.GetOutputPort("gripper.position_measured"),
+        "position_measured": station.GetOutputPort("ur5e.position_measured"),
+        "supervised": mode.GetOutputPort("supervised"),
         "tcp_history": mode.GetOutputPort("tcp_history"),
         "gaze_history": mode.GetOutputPort("gaze_history"),
     }
     if station.HasOutputPort("camera.rgb_image"):
-        planner_sources["camera_image"] = station.GetOutputPort("camera.rgb_image")
-    assert set(planner_sources) <= set(PLANNER_INPUTS)
-    _ConnectInputsByName(builder, planner, planner_sources)
+        signals["camera_image"] = station.GetOutputPort("camera.rgb_image")
+    assert set(PLANNER_INPUTS) <= set(signals) | {"camera_image"}
+    _ConnectInputsByName(builder, planner, signals)
 
     guard = builder.AddNamedSystem("command_guard", CommandGuard(
-        workspace=workspace, max_speed=teleop.guard.max_tcp_speed,
-        max_angular_speed=teleop.guard.max_tcp_angular_speed, period=dt))
+        teleop.guard, workspace=workspace, period=dt))
     builder.Connect(mode.GetOutputPort("X_RT_desired"), guard.GetInputPort("X_RT_desired"))
     builder.Connect(X_measured, guard.GetInputPort("X_RT_measured"))
     ik = builder.AddNamedSystem("ik", UrAnalyticIK(period=dt))
@@ -195,14 +195,9 @@ def MakeTeleopDiagram(
     builder.Connect(split.get_output_port(0), station.GetInputPort("ur5e.position"))
     builder.Connect(mode.GetOutputPort("gripper_command"), station.GetInputPort("gripper.command"))
 
-    # A source that watches the scene (the simulated operator) sees what a person sees.
-    _ConnectInputsByName(builder, source, {
-        "objects_positions": station.GetOutputPort("objects.positions"),
-        "X_RT_measured": X_measured,
-        "supervised": mode.GetOutputPort("supervised"),
-        "gripper_position_measured": station.GetOutputPort("gripper.position_measured"),
-        "position_measured": station.GetOutputPort("ur5e.position_measured"),
-    })
+    # A source that watches the scene (the simulated operator, the headset's twin) sees what
+    # a person sees.
+    _ConnectInputsByName(builder, source, signals)
 
     # A stale operator stream stops a real arm at the station (servoStop), not only here.
     if station.HasInputPort("ur5e.hold") and source.HasOutputPort("stale"):

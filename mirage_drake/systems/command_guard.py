@@ -14,6 +14,7 @@ from pydrake.systems.framework import LeafSystem, ValueProducer
 from mirage_drake.core.immutable import Immutable
 from mirage_drake.core.poses import is_rigid_pose
 from mirage_drake.models.workspace import TcpWorkspace
+from mirage_drake.scenario import GuardConfig, Scenario
 
 
 @dataclass(frozen=True)
@@ -28,13 +29,15 @@ class CommandGuard(LeafSystem):
 
     Each period the incoming target is checked: a non-finite or non-rigid pose is ignored (the
     last guarded target holds); the position is clipped to the workspace box; the step from
-    the last guarded target is limited to ``max_speed * period`` in translation and
-    ``max_angular_speed * period`` in rotation; a step that would leave the arm's reach stops
+    the last guarded target is limited to ``max_tcp_speed * period`` in translation and
+    ``max_tcp_angular_speed * period`` in rotation; a step that would leave the arm's reach stops
     at its edge (``TcpWorkspace.Clamp``), so the IK can always follow. The guard starts at the
     measured TCP, so the first command equals where the robot is.
 
-    ``workspace`` is a ``TcpWorkspace``, or a box [x_min, x_max, y_min, y_max, z_min, z_max]
-    (m) with the UR5e's reach and the 2F-85's TCP.
+    ``config`` is the scenario's ``teleop.guard``: its ``workspace`` box [x_min, x_max, y_min,
+    y_max, z_min, z_max] (m, with the UR5e's reach and the 2F-85's TCP) and the TCP speed
+    limits; a ``workspace`` (a ``TcpWorkspace``) given as well is used instead of the box, so
+    that the mapping and the guard share one.
 
     The outputs are what this tick's update will store, from the last guarded target and the
     input now (direct feedthrough of ``X_RT_desired``, computed once per tick), so the guard
@@ -46,13 +49,13 @@ class CommandGuard(LeafSystem):
         output ``X_RT_guarded`` (RigidTransform), ``rejected`` (1), ``limited`` (1).
     """
 
-    def __init__(self, *, workspace: np.ndarray | TcpWorkspace, max_speed: float = 0.5,
-                 max_angular_speed: float = 1.5, period: float = 0.002):
+    def __init__(self, config: GuardConfig | None = None, *,
+                 workspace: TcpWorkspace | None = None, period: float = Scenario.time_step):
         super().__init__()
-        self._workspace = (workspace if isinstance(workspace, TcpWorkspace)
-                           else TcpWorkspace(workspace))
-        self._max_step = max_speed * period
-        self._max_turn = max_angular_speed * period
+        config = config or GuardConfig()
+        self._workspace = workspace or TcpWorkspace(config.workspace)
+        self._max_step = config.max_tcp_speed * period
+        self._max_turn = config.max_tcp_angular_speed * period
         self._desired_port = self.DeclareAbstractInputPort(
             "X_RT_desired", AbstractValue.Make(RigidTransform()))
         self._measured_port = self.DeclareAbstractInputPort(

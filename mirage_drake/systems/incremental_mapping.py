@@ -15,6 +15,7 @@ from mirage_drake.core.immutable import Immutable
 from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.core.poses import is_rigid_pose
 from mirage_drake.models.workspace import TcpWorkspace
+from mirage_drake.scenario import MappingConfig, Scenario
 
 
 @dataclass(frozen=True)
@@ -46,7 +47,7 @@ class IncrementalMapping(LeafSystem):
     hand pushes past it, the target stops at the edge (sliding along it) and the mapping
     re-anchors there, so moving the hand back moves the robot at once (no dead zone).
 
-    The target is anchored on the measured TCP at start. While ``reanchor`` is 1 (a supervised
+    The target is anchored on the measured TCP at start. While ``paused`` is 1 (a supervised
     grasp runs, or a real arm is halted) it follows ``X_RT_reanchor`` (the pose the robot is
     sent to meanwhile; the measured TCP when that port is not connected), so control returns
     to the operator exactly where the robot was sent, without a jump. Frames that are
@@ -58,25 +59,31 @@ class IncrementalMapping(LeafSystem):
 
     Ports:
         input ``operator_input`` (OperatorInput), ``X_RT_measured`` (RigidTransform),
-            ``reanchor`` (1), ``X_RT_reanchor`` (RigidTransform; optional).
+            ``paused`` (1), ``X_RT_reanchor`` (RigidTransform; optional).
         output ``X_RT_desired`` (RigidTransform), ``clutch_engaged`` (1), ``ignored_frames``
             (1); all direct feedthrough of the inputs (``X_RT_measured`` only when no
             ``X_RT_reanchor`` is connected).
     """
 
-    def __init__(self, *, k_m: float = 0.3, calibration: HeadsetToRobot | None = None,
-                 follow_orientation: bool = False, workspace: TcpWorkspace | None = None,
-                 period: float = 0.002):
+    def __init__(self, config: MappingConfig | None = None, *,
+                 calibration: HeadsetToRobot | None = None, workspace: TcpWorkspace | None = None,
+                 period: float = Scenario.time_step):
+        """``config``: k_m and whether the orientation follows (the scenario's
+        ``teleop.mapping``; None: its defaults); ``calibration``: the headset-to-robot frame
+        change, computed once from the scenario (``HeadsetCalibration``; None: the identity);
+        ``workspace``: where the target may go (None: anywhere); ``period``: the control
+        period."""
         super().__init__()
-        self._k_m = k_m
+        config = config or MappingConfig()
+        self._k_m = config.k_m
         self._calibration = calibration or HeadsetToRobot()
-        self._follow_orientation = follow_orientation
+        self._follow_orientation = config.follow_orientation
         self._workspace = workspace
         self._operator_port = self.DeclareAbstractInputPort(
             "operator_input", AbstractValue.Make(OperatorInput()))
         self._measured_port = self.DeclareAbstractInputPort(
             "X_RT_measured", AbstractValue.Make(RigidTransform()))
-        self._reanchor_port = self.DeclareVectorInputPort("reanchor", 1)
+        self._paused_port = self.DeclareVectorInputPort("paused", 1)
         self._reanchor_pose_port = self.DeclareAbstractInputPort(
             "X_RT_reanchor", AbstractValue.Make(RigidTransform()))
         self._state = self.DeclareAbstractState(
@@ -132,7 +139,7 @@ class IncrementalMapping(LeafSystem):
     def _Next(self, context) -> _MappingState:
         """The state after this tick (a pure function of the state and the inputs)."""
         current = self._get(context)
-        if self._reanchor_port.Eval(context)[0] > 0.5:
+        if self._paused_port.Eval(context)[0] > 0.5:
             return self._Reanchored(context, current)
         message: OperatorInput = self._operator_port.Eval(context)
         if message is current.last_input:

@@ -14,6 +14,7 @@ import numpy as np
 from mirage_drake.core.frames import HeadsetToRobot
 from mirage_drake.core.grasp_planning import GraspRequest, last_frames
 from mirage_drake.mmipn.names import DEFAULT_CHECKPOINT, ResolveCheckpoint
+from mirage_drake.scenario import GuardConfig, MmipnConfig, SupervisedGraspConfig
 from mirage_drake.systems.grasp_planner_system import GraspPlannerSystem
 
 
@@ -51,9 +52,16 @@ class MmipnGraspPlanner(GraspPlannerSystem):
         output ``grasp_target`` (3, m).
     """
 
-    def __init__(self, checkpoint: str | Path | None = None, *, grasp_height: float = 0.013,
-                 workspace: tuple[float, float, float, float] = (-0.55, 0.55, 0.15, 0.85),
-                 snap_radius: float = 0.0, headset_to_robot: HeadsetToRobot | None = None):
+    def __init__(self, checkpoint: str | Path | None = None, *,
+                 grasp_height: float = SupervisedGraspConfig.grasp_height,
+                 workspace: tuple[float, float, float, float] | None = None,
+                 snap_radius: float = MmipnConfig.snap_radius,
+                 headset_to_robot: HeadsetToRobot | None = None):
+        """``checkpoint``: a packaged name or a file (None: the packaged default, the
+        scenario's ``teleop.mmipn.checkpoint``); ``grasp_height``, ``snap_radius``: the
+        scenario's ``teleop.grasp.grasp_height`` and ``teleop.mmipn.snap_radius``;
+        ``workspace``: [x_min, x_max, y_min, y_max] where an estimate is followed (None: the
+        x, y of ``teleop.guard.workspace``'s default)."""
         # Lazy: torch (over a second to import) loads only when a diagram uses the network.
         from mirage_drake.mmipn.estimator import MmipnEstimator
 
@@ -65,6 +73,8 @@ class MmipnGraspPlanner(GraspPlannerSystem):
         self._estimator = estimator
         self._estimator.warmup()
         self._grasp_height = grasp_height
+        if workspace is None:
+            workspace = GuardConfig().workspace[:4]
         self._workspace = np.asarray(workspace, dtype=float)
         self.estimates: list[np.ndarray] = []  # Every estimate made, for logs and tests.
         self.fallbacks = 0  # Estimates not followed (outside the workspace or non-finite).

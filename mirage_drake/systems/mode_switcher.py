@@ -14,6 +14,7 @@ from mirage_drake.core.grasp_planning import TIME_WINDOW
 from mirage_drake.core.immutable import Immutable
 from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.models.robotiq_2f85 import GRIPPER_MAX_OPENING
+from mirage_drake.scenario import Scenario, SupervisedGraspConfig, TeleopConfig
 
 DIRECT, SUPERVISED = 0, 1
 HISTORY_LENGTH = TIME_WINDOW  # Frames of robot motion and gaze kept for the planner.
@@ -79,7 +80,7 @@ class ModeSwitcher(LeafSystem):
         input ``operator_input`` (OperatorInput), ``X_RT_commanded`` (RigidTransform, the
             direct-control target), ``X_RT_measured`` (RigidTransform), ``grasp_target`` (3,
             m: a planner's output; evaluated only at a grasp request; NaN: no grasp, the
-            operator keeps control), ``abort`` (1; optional): while 1 (a real
+            operator keeps control), ``halted`` (1; optional): while 1 (a real
             arm halted by a fault or a stale operator) no grasp starts, a running one ends
             where it is, the gripper as it was, so it never resumes along a stale trajectory,
             and the target is the measured TCP (where the halted arm stands).
@@ -93,12 +94,16 @@ class ModeSwitcher(LeafSystem):
             sampled at ``history_rate``, oldest first, up to now, for the planner.
     """
 
-    def __init__(self, *, speed: float = 0.12, open_seconds: float = 0.4,
-                 close_seconds: float = 1.0, lift_height: float = 0.10,
-                 history_rate: float = 90.0, period: float = 0.002):
+    def __init__(self, config: SupervisedGraspConfig | None = None, *,
+                 history_rate: float = TeleopConfig.headset_rate,
+                 period: float = Scenario.time_step):
+        """``config``: the supervised grasp's speed, open and close times and lift (the
+        scenario's ``teleop.grasp``; None: its defaults); ``history_rate``: Hz of the planner's
+        histories (the headset's, ``teleop.headset_rate``); ``period``: the control period."""
         super().__init__()
-        self._speed, self._open_seconds = speed, open_seconds
-        self._close_seconds, self._lift_height = close_seconds, lift_height
+        config = config or SupervisedGraspConfig()
+        self._speed, self._open_seconds = config.speed, config.open_seconds
+        self._close_seconds, self._lift_height = config.close_seconds, config.lift_height
         self._history_period = 1.0 / history_rate
         self._operator_port = self.DeclareAbstractInputPort(
             "operator_input", AbstractValue.Make(OperatorInput()))
@@ -107,13 +112,13 @@ class ModeSwitcher(LeafSystem):
         self._measured_port = self.DeclareAbstractInputPort(
             "X_RT_measured", AbstractValue.Make(RigidTransform()))
         self._planner_port = self.DeclareVectorInputPort("grasp_target", 3)
-        self._abort_port = self.DeclareVectorInputPort("abort", 1)
+        self._halted_port = self.DeclareVectorInputPort("halted", 1)
         self._state = self.DeclareAbstractState(AbstractValue.Make(_ModeState()))
         self.DeclarePeriodicUnrestrictedUpdateEvent(period, 0.0, self._Update)
         ticket = {self.abstract_state_ticket(self._state), self.time_ticket(),
                   self.input_port_ticket(self._commanded_port.get_index()),
                   self.input_port_ticket(self._measured_port.get_index()),
-                  self.input_port_ticket(self._abort_port.get_index())}
+                  self.input_port_ticket(self._halted_port.get_index())}
         # The target while the operator is not in control, computed once per tick for the
         # two outputs that show it (the supervised path is interpolated once).
         self._override = self.DeclareCacheEntry(
@@ -206,7 +211,7 @@ class ModeSwitcher(LeafSystem):
             state_out.get_mutable_abstract_state(int(self._state)).set_value(new)
 
     def _Aborted(self, context) -> bool:
-        return self._abort_port.HasValue(context) and self._abort_port.Eval(context)[0] > 0.5
+        return self._halted_port.HasValue(context) and self._halted_port.Eval(context)[0] > 0.5
 
     def _StartGrasp(self, context, state: _ModeState) -> _ModeState:
         if not self._planner_port.HasValue(context):

@@ -63,21 +63,14 @@ from mirage_drake.core.errors import MirageError
 from mirage_drake.core.frames import HeadsetToRobot
 from mirage_drake.core.immutable import Immutable
 from mirage_drake.core.operator_input import OperatorInput
-from mirage_drake.operator_model.gaze import (
-    EyeRays,
-    LookAtRotation,
-    QuaternionFromRotationMatrix,
-)
+from mirage_drake.operator_model.gaze import EyeRays, LookAtRotation, QuaternionFromRotationMatrix
 from mirage_drake.operator_model.mechanics import (
     AttemptMechanics,
     Correction,
     CorrectionKind,
     TimePart,
 )
-from mirage_drake.operator_model.perception import (
-    PerceivedAlignmentError,
-    SamplePerceptionDraw,
-)
+from mirage_drake.operator_model.perception import PerceivedAlignmentError, SamplePerceptionDraw
 from mirage_drake.operator_model.profile import OperatorProfile, ValidateOperatorProfile
 from mirage_drake.operator_model.reach import (
     BandLimitedSignal,
@@ -116,15 +109,8 @@ class Phase(IntEnum):
 
 
 # Phases of one approach: a new target_index abandons them.
-_APPROACH_PHASES = {
-    Phase.REACT,
-    Phase.ENGAGE,
-    Phase.STROKE,
-    Phase.RELEASE,
-    Phase.RETURN,
-    Phase.ASSESS,
-    Phase.VERIFY,
-}
+_APPROACH_PHASES = {Phase.REACT, Phase.ENGAGE, Phase.STROKE, Phase.RELEASE, Phase.RETURN,
+                    Phase.ASSESS, Phase.VERIFY}
 _GRIP_PHASES = {Phase.ENGAGE, Phase.STROKE, Phase.ASSESS, Phase.VERIFY, Phase.PRESS}
 _BUTTON_A_PHASES = {Phase.PRESS, Phase.RELEASE_PRESS}
 # Phases of the final alignment: the hand has stopped near the target and is checked.
@@ -239,11 +225,9 @@ class SimulatedOperator(LeafSystem):
     ):
         super().__init__()
         ValidateOperatorProfile(profile, source_name=profile.name)
-        if int(seed) < 0 or k_m <= 0:
-            raise MirageError(f"SimulatedOperator needs seed >= 0 and k_m > 0, got {seed}, {k_m}.")
-        if not (math.isfinite(headset_rate) and 1 <= headset_rate <= 1000):
-            raise MirageError(f"SimulatedOperator: headset_rate must be in [1, 1000] Hz (the "
-                              f"scenario's teleop.headset_rate), got {headset_rate}.")
+        if int(seed) < 0 or k_m <= 0 or not (math.isfinite(headset_rate) and headset_rate >= 1):
+            raise MirageError(f"SimulatedOperator needs seed >= 0, k_m > 0 and headset_rate >= 1 "
+                              f"Hz, got {seed}, {k_m}, {headset_rate}.")
         self._profile = profile
         self._calibration = calibration
         self._k_m = float(k_m)

@@ -9,6 +9,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from mirage_drake.scenario import AdmittanceConfig, Scenario
+
 
 def attraction_force(p_robot: np.ndarray, p_objects: np.ndarray, gain: float,
                      min_distance: float) -> np.ndarray:
@@ -86,30 +88,35 @@ class VirtualAdmittance(LeafSystem):
     paper activates the admittance "when the operator manipulates": it acts only while
     ``clutch_engaged`` is 1 (the operator drives). Released, e holds still and its rate is
     zeroed, so the commanded pose stands still (no pull at rest, no drift when the cubes are
-    re-placed) and engaging again continues from it without a jump. While ``suspended`` is 1
-    (a supervised grasp runs) e is held at zero, so x_r = x_d and control returns without a
-    jump. With VA off the diagram leaves this system out: x_r = x_d. The orientation passes
-    through.
+    re-placed) and engaging again continues from it without a jump. While ``paused`` is 1
+    (a supervised grasp runs, or a real arm is halted) e is held at zero, so x_r = x_d and
+    control returns without a jump. With VA off the diagram leaves this system out: x_r = x_d.
+    The orientation passes through.
 
     Ports:
         input ``X_RT_desired`` (RigidTransform, x_d), ``objects_positions`` ((n, 3) array, m),
-            ``suspended`` (1), ``clutch_engaged`` (1; optional: unconnected, the operator
+            ``paused`` (1), ``clutch_engaged`` (1; optional: unconnected, the operator
             counts as driving).
         output ``X_RT_commanded`` (RigidTransform, x_r; direct feedthrough of x_d plus the
             state e), ``force`` (3, N: the APF force at x_r), ``offset`` (3, m: e).
     """
 
-    def __init__(self, *, mass: float = 1.0, damping: float = 16.0, stiffness: float = 60.0,
-                 attraction_gain: float = 0.1, min_distance: float = 0.05,
-                 max_offset: float = 0.05, period: float = 0.002):
+    def __init__(self, config: AdmittanceConfig | None = None, *,
+                 period: float = Scenario.time_step):
+        """``config``: M, C, K, the gains k_i, the minimum distance and the cap (the
+        scenario's ``teleop.admittance``; None: its defaults); ``period``: the control period
+        (s, the scenario's ``time_step``)."""
         super().__init__()
-        self._gain, self._min_distance, self._max_offset = attraction_gain, min_distance, max_offset
-        self._Phi, self._Gamma = backward_euler_matrices(mass, damping, stiffness, period)
+        config = config or AdmittanceConfig()
+        self._gain, self._min_distance = config.attraction_gain, config.min_distance
+        self._max_offset = config.max_offset
+        self._Phi, self._Gamma = backward_euler_matrices(config.mass, config.damping,
+                                                         config.stiffness, period)
         self._desired_port = self.DeclareAbstractInputPort(
             "X_RT_desired", AbstractValue.Make(RigidTransform()))
         self._objects_port = self.DeclareAbstractInputPort(
             "objects_positions", AbstractValue.Make(np.zeros((0, 3))))
-        self._suspended_port = self.DeclareVectorInputPort("suspended", 1)
+        self._paused_port = self.DeclareVectorInputPort("paused", 1)
         self._clutch_port = self.DeclareVectorInputPort("clutch_engaged", 1)
         self._state = self.DeclareDiscreteState(6)  # [e (3), e' (3)]
         # Unrestricted, as every System of the chain (see PositionServo): one pass per tick.
@@ -135,7 +142,7 @@ class VirtualAdmittance(LeafSystem):
 
     def _Update(self, context, state) -> None:
         x = context.get_discrete_state(self._state).get_value()
-        if self._suspended_port.Eval(context)[0] > 0.5:
+        if self._paused_port.Eval(context)[0] > 0.5:
             state.get_mutable_discrete_state(self._state).SetZero()
             return
         e = x[:3]

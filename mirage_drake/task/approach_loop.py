@@ -74,13 +74,13 @@ def RunApproach(scenario: Scenario, profile: OperatorProfile, objects: np.ndarra
         grasp_height=scenario.teleop.grasp.grasp_height,
         look_at_R=scenario.camera.target_position, headset_rate=scenario.teleop.headset_rate))
     mapping = builder.AddSystem(IncrementalMapping(
-        k_m=scenario.teleop.mapping.k_m, calibration=calibration,
+        scenario.teleop.mapping, calibration=calibration,
         period=1.0 / scenario.teleop.headset_rate))
     start = builder.AddSystem(ConstantValueSource(AbstractValue.Make(RigidTransform(START_TCP))))
     builder.Connect(start.get_output_port(), mapping.GetInputPort("X_RT_measured"))
     builder.Connect(start.get_output_port(), mapping.GetInputPort("X_RT_reanchor"))
     builder.Connect(builder.AddSystem(ConstantVectorSource([0.0])).get_output_port(),
-                    mapping.GetInputPort("reanchor"))
+                    mapping.GetInputPort("paused"))
     builder.Connect(operator.get_operator_input_output_port(),
                     mapping.GetInputPort("operator_input"))
     builder.Connect(mapping.GetOutputPort("X_RT_desired"), operator.GetInputPort("X_RT_measured"))
