@@ -29,7 +29,8 @@ from mirage_drake import LoadScenario
 from mirage_drake.core.frames import HeadsetToRobot
 from mirage_drake.core.grasp_planning import GraspRequest
 from mirage_drake.core.operator_input import OperatorInput
-from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
+from mirage_drake.station.headset import HeadsetCalibration
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.grasp_planner_system import GraspPlannerSystem
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 

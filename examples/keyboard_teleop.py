@@ -34,7 +34,8 @@ from pydrake.geometry import Meshcat
 from pydrake.systems.analysis import Simulator
 
 from mirage_drake.scenario import CONDITIONS, LoadScenario
-from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
+from mirage_drake.station.headset import HeadsetCalibration
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
 
 REPORT_EVERY = 0.1  # s simulated between checks of the robot's state.

@@ -36,7 +36,8 @@ from mirage_drake.mmipn.dataset import SubsetArrays, load_dataset
 from mirage_drake.mmipn.evaluate import baselines, metrics
 from mirage_drake.mmipn.train import predict, save_checkpoint, train
 from mirage_drake.operator_model.profile import LoadOperatorProfile, ParticipantProfile
-from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
+from mirage_drake.station.headset import HeadsetCalibration
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.mmipn_grasp_planner import MmipnGraspPlanner
 from mirage_drake.systems.simulated_operator import SimulatedOperator
 from mirage_drake.task.dataset_generation import GenerateDataset

@@ -31,7 +31,8 @@ from pydrake.systems.analysis import Simulator
 
 from mirage_drake.operator_model.profile import LoadOperatorProfile, ParticipantProfile
 from mirage_drake.scenario import CONDITIONS, LoadScenario
-from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
+from mirage_drake.station.headset import HeadsetCalibration
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.simulated_operator import SimulatedOperator
 from mirage_drake.task.logic import TaskLogic
 from mirage_drake.task.metrics import HAND_SAMPLE_PERIOD, ComputeMetrics, HandSamples

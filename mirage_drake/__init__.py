@@ -10,6 +10,9 @@ first is here::
 - ``MakeHardwareStation``: the real one, with the same ports (``mirage_drake.station.hardware``).
 - ``MakeTeleopDiagram``: the operator source, the assistance and the IK around a station
   (``mirage_drake.station.teleop``).
+- ``MakeOperatorSource``: the operator source the scenario names (``scenario.operator``: the
+  Meshcat keyboard, a network headset, a recording, the simulated operator;
+  ``mirage_drake.station.operator_source``).
 
 The layers and what each may import are in ``docs/layout.md``.
 """
@@ -25,6 +28,7 @@ _EXPORTS = {
     "MakeStation": "mirage_drake.station.simulated",
     "MakeHardwareStation": "mirage_drake.station.hardware",
     "MakeTeleopDiagram": "mirage_drake.station.teleop",
+    "MakeOperatorSource": "mirage_drake.station.operator_source",
 }
 
 __all__ = ["__version__", *_EXPORTS]

@@ -127,6 +127,17 @@ def _Sections(cls, instance, path, comments):
             nested.append((name, kind, value, ""))
             rows.append((field.name, kind.__name__, "", f"see [`{name}`](#{_Anchor(name)})"))
             continue
+        choices = [arg for arg in typing.get_args(kind) if dataclasses.is_dataclass(arg)]
+        if typing.get_origin(kind) in (typing.Union, types.UnionType) and choices:
+            # A tagged choice: one section per kind, the default's values in it.
+            for choice in choices:
+                shown = value if isinstance(value, choice) else choice()
+                nested.append((f"{name} !{choice.__name__}", choice, shown, ""))
+            links = ", ".join(f"[`!{c.__name__}`](#{_Anchor(f'{name} !{c.__name__}')})"
+                              for c in choices)
+            rows.append((field.name, "one of " + links, f"!{type(value).__name__}",
+                         comments.get(cls.__name__, {}).get(field.name, "")))
+            continue
         inner = typing.get_args(kind)[0] if typing.get_origin(kind) is list else None
         if inner is not None and dataclasses.is_dataclass(inner):
             nested.append((name + "[]", inner, value[0] if value else inner(), ""))
@@ -159,7 +170,7 @@ def _Paragraphs(docstring: str) -> str:
 
 
 def _Anchor(path: str) -> str:
-    return path.replace(".", "").replace("[]", "").lower()
+    return path.replace(".", "").replace("[]", "").replace(" !", "-").lower()
 
 
 def Reference() -> str:

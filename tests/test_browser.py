@@ -73,7 +73,8 @@ def test_keyboard_in_a_real_browser_drives_the_robot():
 
     from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
     from mirage_drake.scenario import LoadScenario
-    from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
+    from mirage_drake.station.headset import HeadsetCalibration
+    from mirage_drake.station.teleop import MakeTeleopDiagram
     from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
 
     scenario = LoadScenario()

@@ -338,7 +338,7 @@ def test_fragments_load_as_scenarios_and_merge(tmp_path, intrinsics):
     """Each fragment is a valid scenario file; writing a second into it merges the keys; a
     file that mirage calibrate did not write is refused."""
     from mirage_drake.calibration.fit import CameraPoseFragment, HeadsetFragment, IntrinsicsFragment
-    from mirage_drake.station.teleop import HeadsetCalibration
+    from mirage_drake.station.headset import HeadsetCalibration
 
     path = tmp_path / "cell.yaml"
     WriteScenarioFragment(path, IntrinsicsFragment(intrinsics), ["camera: rms 0.1 px"])

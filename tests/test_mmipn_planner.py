@@ -7,7 +7,7 @@ import pytest
 from test_teleop_diagram import HAND_START, Rig, _reach_toward
 
 from mirage_drake.core.operator_input import OperatorInput
-from mirage_drake.station.teleop import HeadsetCalibration
+from mirage_drake.station.headset import HeadsetCalibration
 from mirage_drake.systems.mmipn_grasp_planner import DefaultCheckpoint, MmipnGraspPlanner
 
 
@@ -137,7 +137,8 @@ def test_a_cue_checkpoint_measures_gaze_in_the_scenarios_calibration():
     are on; measured with another mirror, or without the offset, the same rays do not."""
     from mirage_drake.mmipn.model import SetHeadsetToRobot
     from mirage_drake.scenario import LoadScenario
-    from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
+    from mirage_drake.station.headset import HeadsetCalibration
+    from mirage_drake.station.teleop import MakeTeleopDiagram
     from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 
     mirror = [-1.0, 0.0, 0.0, 0.0, 0.0, -1.0, 0.0, 1.0, 0.0]  # det -1, not the default

@@ -43,9 +43,10 @@ from mirage_drake.operator_model.reach import (
     ScatterEndpoint,
 )
 from mirage_drake.scenario import LoadScenario
-from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
+from mirage_drake.station.headset import HeadsetCalibration
+from mirage_drake.station.operator_source import MakeSimulatedOperator
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.simulated_operator import Phase, SimulatedOperator
-from mirage_drake.task.runner import MakeSimulatedOperator
 
 EYE_R = np.array([-0.75, -0.15, 0.85])  # The default scenario's eye position (m, robot frame).
 UP_H = np.array([0.0, 1.0, 0.0])  # Unity's up.

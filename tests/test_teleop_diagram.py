@@ -10,7 +10,8 @@ from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.models.ur5e import UR5E_POSITION_LOWER, UR5E_POSITION_UPPER
 from mirage_drake.scenario import LoadScenario
-from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
+from mirage_drake.station.headset import HeadsetCalibration
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 
 HAND_START = np.array([0.0, 1.2, 0.3])  # Unity: 1.2 m up, 0.3 m in front of the operator.
@@ -228,7 +229,7 @@ def test_the_task_diagram_has_the_ports_the_readme_lists():
     """The teleop diagram with the task's simulated operator (its target_index exported)."""
     from test_hardware_station import _assert_ports_as_the_readme_lists
 
-    from mirage_drake.task.runner import MakeSimulatedOperator
+    from mirage_drake.station.operator_source import MakeSimulatedOperator
 
     scenario = LoadScenario()
     diagram = MakeTeleopDiagram(scenario, source=MakeSimulatedOperator(scenario))

@@ -10,7 +10,8 @@ from pydrake.systems.primitives import VectorLogSink
 from mirage_drake.core.operator_input import OperatorInput
 from mirage_drake.models.robotiq_2f85 import X_FLANGE_TCP
 from mirage_drake.scenario import LoadScenario
-from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
+from mirage_drake.station.headset import HeadsetCalibration
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.scripted_operator_source import ScriptedOperatorSource
 from mirage_drake.systems.ur_analytic_ik import IK_UNREACHABLE
 

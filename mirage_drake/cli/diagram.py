@@ -21,35 +21,31 @@ PICTURE_FORMATS = {".dot": None, ".gv": None, ".svg": "svg", ".png": "png", ".pd
 def MakeDiagramForPicture(scenario, source: str, closing: contextlib.ExitStack, *,
                           replay: Path | None = None) -> Diagram:
     """The teleop diagram of ``scenario.teleop.condition`` with the operator source ``source``
-    (servers it opens are closed by ``closing``; nothing is run)."""
-    from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
+    (a name of ``OPERATOR_SOURCES``), built by ``MakeOperatorSource`` as every command builds
+    it (servers it opens are closed by ``closing``; nothing is run)."""
+    from dataclasses import replace
 
-    meshcat = None
-    if source == "simulated":
-        from mirage_drake.task.runner import MakeSimulatedOperator
+    from mirage_drake.scenario import OPERATOR_SOURCES
+    from mirage_drake.station.operator_source import MakeOperatorSource
+    from mirage_drake.station.teleop import MakeTeleopDiagram
 
-        system = MakeSimulatedOperator(scenario)
-    elif source == "meshcat":
-        from pydrake.geometry import Meshcat
-
-        from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
-
-        meshcat = Meshcat()
-        system = MeshcatTeleopSource(meshcat, calibration=HeadsetCalibration(scenario))
-    elif source == "network":
-        from mirage_drake.systems.network_operator_source import NetworkOperatorSource
-
-        system = NetworkOperatorSource("127.0.0.1", 0, token="picture-only")
-        closing.callback(system.Close)
-    elif source == "replay":
-        from mirage_drake.systems.replay_operator_source import ReplayOperatorSource
-
+    if source not in OPERATOR_SOURCES:
+        raise MirageError(f"Unknown operator source {source!r}; choose from {SOURCES}.")
+    config = OPERATOR_SOURCES[source]()
+    if source == "network":  # Only drawn: no headset will connect.
+        config = replace(config, token="picture-only")
+    if source == "replay":
         if replay is None:
             raise MirageError("--source replay needs --replay FILE.mcap (a mirage sim --record "
                               "or mirage teleop recording).")
-        system = ReplayOperatorSource(str(replay))
-    else:
-        raise MirageError(f"Unknown operator source {source!r}; choose from {SOURCES}.")
+        config = replace(config, recording=str(replay))
+    scenario = replace(scenario, operator=config)  # A copy: the caller's is not changed.
+    meshcat = None
+    if source == "meshcat":
+        from pydrake.geometry import Meshcat
+
+        meshcat = Meshcat()
+    system = MakeOperatorSource(scenario, meshcat, closing=closing)
     return MakeTeleopDiagram(scenario, meshcat, system)
 
 

@@ -24,79 +24,61 @@ from mirage_drake.cli.common import (
 from mirage_drake.core.errors import MirageError
 
 
-def _make_operator_source(args, scenario, meshcat, closing: contextlib.ExitStack):
-    """The operator source ``--source`` names (teleop and hardware share it).
+def _say(line: str) -> None:
+    print(line, flush=True)
 
-    Servers it starts are closed by ``closing``: explicitly, before the interpreter shuts down
-    (a connected headset would otherwise be closed by a finalizer at exit)."""
-    from mirage_drake.station.teleop import HeadsetCalibration
+# The network source's flags and the NetworkHeadsetSource field each sets.
+_HEADSET_FLAGS = {"token": "token", "host": "host", "headset_port": "headset_port",
+                  "page_port": "page_port", "control_lease": "control_lease_s",
+                  "https_cert": "https_cert", "https_key": "https_key",
+                  "https_address": "https_address", "https_port": "https_port"}
 
-    if args.source == "network":
-        from mirage_drake.network.server import WebXRPageServer
-        from mirage_drake.systems.network_operator_source import NetworkOperatorSource
 
-        if not args.token:
-            raise MirageError("--source network needs --token: the shared secret the headset "
-                              "app sends in its hello.")
-        source = NetworkOperatorSource(args.host, args.headset_port, token=args.token,
-                                       control_lease_s=args.control_lease)
-        closing.callback(source.Close)
-        page = WebXRPageServer(args.host, args.page_port)
-        closing.callback(page.Close)
-        print(f"Headset server: {source.url} (protocol: docs/headset_protocol.md)")
-        print("WebXR page (the scene in VR, and the stream): " + page.page_url(
-            source.url, args.token, meshcat_url=meshcat.web_url(),
-            eye=scenario.camera.eye_position, target=scenario.camera.target_position))
-        print("  a Quest over USB: " + "; ".join(
-            f"adb reverse tcp:{port} tcp:{port}" for port in (page.port, source.port,
-                                                              meshcat.port())))
-        https = (args.https_cert, args.https_key, args.https_address)
-        if any(v is not None for v in https):
-            if not all(v is not None for v in https):
-                raise MirageError("HTTPS needs --https-cert, --https-key and --https-address "
-                                  "together (README: the headset page over HTTPS).")
-            from mirage_drake.network.gateway import HttpsHeadsetGateway
+def _source_override(args) -> dict:
+    """``--source`` and its flags as a scenario override of ``operator`` (nothing when none is
+    given: the scenario's own source, by default the Meshcat keyboard). A flag changes the
+    file's source of that kind field by field; the flags of another kind are refused."""
+    from dataclasses import asdict
 
-            gateway = HttpsHeadsetGateway(source.url, meshcat.web_url(),
-                                          certfile=str(args.https_cert),
-                                          keyfile=str(args.https_key), port=args.https_port)
-            closing.callback(gateway.Close)
-            print("Headset page over HTTPS: " + gateway.page_url(
-                args.https_address, args.token, eye=scenario.camera.eye_position,
-                target=scenario.camera.target_position))
-        return source
-    if args.source == "replay":
-        from mirage_drake.systems.replay_operator_source import ReplayOperatorSource
+    from mirage_drake.core.yaml_schema import Tagged
+    from mirage_drake.scenario import OPERATOR_SOURCES
 
-        if not args.replay:
-            raise MirageError("--source replay needs --replay FILE.mcap (a mirage sim --record "
-                              "or mirage teleop recording).")
-        return ReplayOperatorSource(str(args.replay))
-    from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
-
-    source = MeshcatTeleopSource(meshcat, calibration=HeadsetCalibration(scenario))
-    print("Open the Meshcat page, click into it, and drive with the keys in its control panel:")
-    for name in source.button_names:
-        print(f"  {name}")
-    print("or a gamepad: left stick moves, right stick up/down and yaw, right bumper = "
-          "clutch, A = grasp.")
-    return source
+    headset = {field: getattr(args, flag) for flag, field in _HEADSET_FLAGS.items()
+               if getattr(args, flag) is not None}
+    if args.source is None and not headset and args.replay is None:
+        return {}
+    current = load_scenario(args).operator
+    kind = args.source or ("network" if headset else "replay")
+    wanted = OPERATOR_SOURCES[kind]
+    misplaced = [f"--{flag.replace('_', '-')}" for flag, field in _HEADSET_FLAGS.items()
+                 if field in headset] if kind != "network" else []
+    if args.replay is not None and kind != "replay":
+        misplaced.append("--replay")
+    if misplaced:
+        raise MirageError(f"{', '.join(misplaced)} belong to another operator source than "
+                          f"--source {kind}: leave them out.")
+    fields = asdict(current) if isinstance(current, wanted) else asdict(wanted())
+    fields.update(headset)
+    if args.replay is not None:
+        fields["recording"] = str(args.replay)
+    return {"operator": Tagged(wanted.__name__, fields)}
 
 
 def _add_source_arguments(parser: argparse.ArgumentParser) -> None:
-    from mirage_drake.network.server import DEFAULT_CONTROL_LEASE_S
+    from mirage_drake.core.operator_input import DEFAULT_CONTROL_LEASE_S
 
-    parser.add_argument("--source", choices=("meshcat", "network", "replay"), default="meshcat",
+    parser.add_argument("--source", choices=("meshcat", "network", "replay"),
                         help="keyboard/gamepad in the Meshcat page, a headset over the network "
-                        "protocol, or a recorded session (--replay)")
+                        "protocol, or a recorded session (--replay) (default: the scenario's "
+                        "operator, the Meshcat keyboard unless it says otherwise)")
     parser.add_argument("--replay", type=Path, metavar="FILE.mcap",
                         help="--source replay: the recording whose operator input to play")
     parser.add_argument("--token", help="--source network: the shared token")
-    parser.add_argument("--host", default="127.0.0.1",
+    parser.add_argument("--host",
                         help="--source network: interface to listen on (default: this machine)")
-    parser.add_argument("--headset-port", type=int, default=0,
+    parser.add_argument("--headset-port", type=int,
                         help="--source network: WebSocket port (default: a free one)")
-    parser.add_argument("--page-port", type=int, default=0,
+    parser.add_argument("--page-port", type=int,
                         help="--source network: the headset page's HTTP port (default: a free "
                         "one; fix it, --headset-port and --port to run adb reverse once)")
     parser.add_argument("--https-cert", type=Path, metavar="CERT.pem",
@@ -108,11 +90,10 @@ def _add_source_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--https-address",
                         help="--source network: this machine's address as the headset reaches "
                         "it (the name or IP address in the certificate)")
-    parser.add_argument("--https-port", type=int, default=8443,
+    parser.add_argument("--https-port", type=int,
                         help="--source network: the HTTPS port, on every interface "
                         "(default: 8443)")
-    parser.add_argument("--control-lease", type=float, default=DEFAULT_CONTROL_LEASE_S,
-                        metavar="SECONDS",
+    parser.add_argument("--control-lease", type=float, metavar="SECONDS",
                         help="--source network: a headset that sends no valid frame for this "
                         f"long loses control and is closed (default: {DEFAULT_CONTROL_LEASE_S:g})")
 
@@ -130,12 +111,14 @@ def run_teleop(args) -> int:
 
     from mirage_drake.core.simulation import MakeSimulator
     from mirage_drake.display.meshcat_status import MakeOperatorStatus, OperatorPrompt
+    from mirage_drake.station.operator_source import MakeOperatorSource
     from mirage_drake.station.teleop import MakeTeleopDiagram
 
-    scenario = load_scenario(args, teleop={"condition": args.condition}, **LIVE)
+    scenario = load_scenario(args, teleop={"condition": args.condition}, **LIVE,
+                             **_source_override(args))
     meshcat = make_meshcat(args)
     with contextlib.ExitStack() as closing:
-        source = _make_operator_source(args, scenario, meshcat, closing)
+        source = MakeOperatorSource(scenario, meshcat, closing=closing, say=_say)
         diagram = MakeTeleopDiagram(scenario, meshcat, source)
         simulator = MakeSimulator(diagram, scenario.simulator)
         if diagram.HasInputPort("prompt"):  # The headset's prompt (its state messages).
@@ -206,17 +189,20 @@ def _hardware_scenario(args):
     hardware = {"ur5e": {"robot_ip": args.robot_ip}, "gripper": gripper}
     if args.camera is not None:
         hardware["camera"] = args.camera
-    return load_scenario(args, teleop={"condition": args.condition}, hardware=hardware, **LIVE)
+    return load_scenario(args, teleop={"condition": args.condition}, hardware=hardware, **LIVE,
+                         **_source_override(args))
 
 
 def run_hardware(args) -> int:
     from mirage_drake.session.hardware import RunHardwareSession
+    from mirage_drake.station.operator_source import MakeOperatorSource
 
     scenario = _hardware_scenario(args)
     meshcat = make_meshcat(args)
     print(f"mirage hardware: UR5e at {args.robot_ip}, condition {args.condition}, source "
-          f"{args.source}", file=sys.stderr)
+          f"{type(scenario.operator).__name__}", file=sys.stderr)
     with contextlib.ExitStack() as closing:
         return RunHardwareSession(
-            scenario, meshcat, lambda: _make_operator_source(args, scenario, meshcat, closing),
+            scenario, meshcat, lambda: MakeOperatorSource(scenario, meshcat, closing=closing,
+                                                          say=_say),
             duration=args.duration)

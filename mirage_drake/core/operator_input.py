@@ -13,6 +13,10 @@ import numpy as np
 
 from mirage_drake.core.immutable import Immutable
 
+# s without a valid input frame after which a network source takes control away from its
+# headset (the scenario's operator.control_lease_s; the server's default).
+DEFAULT_CONTROL_LEASE_S = 3.0
+
 
 def _zeros3() -> np.ndarray:
     return np.zeros(3)

@@ -34,7 +34,7 @@ from websockets.exceptions import ConnectionClosed
 from websockets.sync.server import Server, ServerConnection, serve
 
 from mirage_drake.core.errors import NetworkError
-from mirage_drake.core.operator_input import OperatorInput
+from mirage_drake.core.operator_input import DEFAULT_CONTROL_LEASE_S, OperatorInput
 from mirage_drake.network.protocol import (
     CLIENT_TYPES,
     ProtocolError,
@@ -51,7 +51,6 @@ HELLO_TIMEOUT_S = 2.0  # A connection that sends no hello within this is closed.
 LOG_INTERVAL_S = 1.0  # At most one log line per drop reason per interval.
 RATE_BURST_S = 0.1  # The rate cap allows bursts of max_rate_hz * RATE_BURST_S messages.
 FRAME_LIMIT_FACTOR = 4  # WebSocket frames beyond this x max_message_bytes close the connection.
-DEFAULT_CONTROL_LEASE_S = 3.0  # s without a valid input frame after which control is revoked.
 DEFAULT_KEEPALIVE_INTERVAL_S = 2.0  # s between WebSocket keepalive pings.
 DEFAULT_KEEPALIVE_TIMEOUT_S = 5.0  # s to wait for the pong before the link is closed as dead.
 LEASE_STALL_S = 0.25  # s: a lease timer that fires this late means this process stalled (frames

@@ -15,6 +15,7 @@ from mirage_drake.scenario.types import (
     HYDROELASTIC_PARTS,
     PAD_GEOMETRIES,
     PERCEPTION_SOURCES,
+    NetworkHeadsetSource,
     RobotiqModbusLink,
     Scenario,
 )
@@ -126,6 +127,16 @@ def ValidateScenario(scenario: Scenario) -> None:
           "must be in [0, 0.2] m (0: grasp at the estimate as it is)", tele.mmipn.snap_radius)
     check(scenario.visualization.publish_period > 0, "visualization.publish_period",
           "must be > 0 s", scenario.visualization.publish_period)
+    source = scenario.operator
+    if isinstance(source, NetworkHeadsetSource):
+        check(source.control_lease_s > 0, "operator.control_lease_s", "must be > 0 s",
+              source.control_lease_s)
+        for name in ("headset_port", "page_port", "https_port"):
+            check(0 <= getattr(source, name) <= 65535, f"operator.{name}",
+                  "must be a TCP port, 0-65535 (0: a free one)", getattr(source, name))
+        https = (source.https_cert, source.https_key, source.https_address)
+        check(all(https) or not any(https), "operator.https_cert/https_key/https_address",
+              "go together: the page over HTTPS needs all three", https)
     check(scenario.simulator.target_realtime_rate >= 0, "simulator.target_realtime_rate",
           "must be >= 0 (0: as fast as it can)", scenario.simulator.target_realtime_rate)
     hw = scenario.hardware

@@ -14,6 +14,7 @@ from pydrake.systems.sensors import CameraConfig
 from pydrake.visualization import VisualizationConfig
 
 from mirage_drake.core.conditions import CONDITIONS
+from mirage_drake.core.operator_input import DEFAULT_CONTROL_LEASE_S
 
 
 @dataclass(kw_only=True)
@@ -444,6 +445,52 @@ class HardwareConfig:
 
 
 @dataclass(kw_only=True)
+class MeshcatKeyboardSource:
+    """The keyboard or a gamepad on the Meshcat page (MeshcatTeleopSource)."""
+
+
+@dataclass(kw_only=True)
+class NetworkHeadsetSource:
+    """A headset over the network protocol (NetworkOperatorSource), with the WebXR page that
+    shows it the scene (docs/headset_protocol.md)."""
+
+    token: str = ""  # The shared secret the headset sends in its hello (needed to start).
+    host: str = "127.0.0.1"  # The interface to listen on (127.0.0.1: this machine only).
+    headset_port: int = 0  # The WebSocket's port (0: a free one).
+    # The headset page's HTTP port (0: a free one; fix it, headset_port and Meshcat's port to
+    # run adb reverse once).
+    page_port: int = 0
+    # s, > 0: a headset that sends no valid frame for this long loses control and is closed.
+    control_lease_s: float = DEFAULT_CONTROL_LEASE_S
+    # With https_key and https_address: the page over HTTPS too, for a headset on the LAN
+    # without adb (a certificate naming https_address, e.g. from mkcert).
+    https_cert: str = ""
+    https_key: str = ""  # The certificate's private key.
+    https_address: str = ""  # This machine's address as the headset reaches it.
+    https_port: int = 8443  # The HTTPS port, on every interface.
+
+
+@dataclass(kw_only=True)
+class ReplaySource:
+    """The operator input of a recorded session, played again (ReplayOperatorSource)."""
+
+    recording: str = ""  # The MCAP file (mirage sim --record, mirage teleop --html's run).
+
+
+@dataclass(kw_only=True)
+class SimulatedOperatorSource:
+    """The simulated operator (SimulatedOperator): a participant of a profile, seeded from the
+    scenario's seed."""
+
+    profile: str = "expert"  # novice, expert, a variant (docs/simulated_operator.md) or a file.
+
+
+# The operator sources by the name `--source` gives them.
+OPERATOR_SOURCES = {"meshcat": MeshcatKeyboardSource, "network": NetworkHeadsetSource,
+                    "replay": ReplaySource, "simulated": SimulatedOperatorSource}
+
+
+@dataclass(kw_only=True)
 class Scenario:
     """Everything a station is built from."""
 
@@ -469,17 +516,24 @@ class Scenario:
     # collision shapes (hidden at first), publish_contacts arrows for contact forces (drawn by
     # the station at 400 N per metre, so a grasp's 40 N squeeze is 10 cm).
     visualization: VisualizationConfig = field(default_factory=_DefaultVisualization)
+    # Who drives, a YAML tag: !MeshcatKeyboardSource (the default), !NetworkHeadsetSource,
+    # !ReplaySource or !SimulatedOperatorSource; MakeOperatorSource builds it. The live
+    # commands and the diagrams take it; `mirage sim` and the studies drive with the simulated
+    # operator of their --operator.
+    operator: (MeshcatKeyboardSource | NetworkHeadsetSource | ReplaySource
+               | SimulatedOperatorSource) = field(default_factory=MeshcatKeyboardSource)
     teleop: TeleopConfig = field(default_factory=TeleopConfig)
     hardware: HardwareConfig = field(default_factory=HardwareConfig)
 
 
 __all__ = [
     "ARUCO_DICTIONARY_SIZES", "COLLISION_FILTERS", "CONDITIONS", "CONTACT_MODELS",
-    "CUBE_GEOMETRIES", "DISCRETE_CONTACT_APPROXIMATIONS",
-    "HYDROELASTIC_PARTS", "OPERATOR_CAMERA_RENDERER", "PAD_GEOMETRIES", "PERCEPTION_SOURCES",
+    "CUBE_GEOMETRIES", "DISCRETE_CONTACT_APPROXIMATIONS", "HYDROELASTIC_PARTS",
+    "OPERATOR_CAMERA_RENDERER", "OPERATOR_SOURCES", "PAD_GEOMETRIES", "PERCEPTION_SOURCES",
     "AdmittanceConfig", "ArmConfig", "CubeConfig", "CubesConfig", "GripperConfig", "GuardConfig",
-    "HardwareConfig", "MappingConfig", "MmipnConfig", "NoGripper", "OperatorCameraConfig",
-    "PerceptionConfig", "RobotiqModbusLink", "RobotiqSocketLink",
-    "PhysicsConfig", "PlacementConfig", "RobotiqConfig", "Scenario", "SupervisedGraspConfig",
+    "HardwareConfig", "MappingConfig", "MeshcatKeyboardSource", "MmipnConfig",
+    "NetworkHeadsetSource", "NoGripper", "OperatorCameraConfig", "PerceptionConfig",
+    "PhysicsConfig", "PlacementConfig", "ReplaySource", "RobotiqConfig", "RobotiqModbusLink",
+    "RobotiqSocketLink", "Scenario", "SimulatedOperatorSource", "SupervisedGraspConfig",
     "TableConfig", "TeleopConfig", "UrRtdeConfig",
 ]

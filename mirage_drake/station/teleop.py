@@ -17,15 +17,15 @@ from pydrake.systems.primitives import Adder, Demultiplexer
 
 from mirage_drake.core.conditions import MMIPN_CONDITIONS, VA_CONDITIONS
 from mirage_drake.core.errors import MirageError, ScenarioError
-from mirage_drake.core.frames import HeadsetToRobot
 from mirage_drake.models.ur5e import UR5E_POSITION_LOWER, UR5E_POSITION_UPPER
 from mirage_drake.models.workspace import TcpWorkspace
 from mirage_drake.scenario import Scenario
+from mirage_drake.station.headset import HeadsetCalibration
+from mirage_drake.station.operator_source import MakeOperatorSource
 from mirage_drake.station.simulated import MakeStation
 from mirage_drake.systems.command_guard import CommandGuard
 from mirage_drake.systems.grasp_planner_system import PLANNER_INPUTS
 from mirage_drake.systems.incremental_mapping import IncrementalMapping
-from mirage_drake.systems.meshcat_teleop_source import MeshcatTeleopSource
 from mirage_drake.systems.mmipn_grasp_planner import MmipnGraspPlanner
 from mirage_drake.systems.mode_switcher import ModeSwitcher
 from mirage_drake.systems.position_servo import PositionServo
@@ -33,14 +33,6 @@ from mirage_drake.systems.tcp_pose_from_joints import TcpPoseFromJoints
 from mirage_drake.systems.ur_analytic_ik import UrAnalyticIK
 from mirage_drake.systems.vertical_grasp_planner import VerticalGraspPlanner
 from mirage_drake.systems.virtual_admittance import VirtualAdmittance
-
-
-def HeadsetCalibration(scenario: Scenario) -> HeadsetToRobot:
-    """The scenario's headset-to-robot calibration (``teleop.mapping.headset_to_robot`` and
-    ``headset_to_robot_offset``)."""
-    mapping = scenario.teleop.mapping
-    return HeadsetToRobot(np.reshape(mapping.headset_to_robot, (3, 3)),
-                          mapping.headset_to_robot_offset)
 
 
 def MakeTeleopDiagram(
@@ -95,11 +87,8 @@ def MakeTeleopDiagram(
         raise MirageError(f"The grasp planner {grasp_planner.get_name()!r} has no "
                           "grasp_target output: a planner is a System whose grasp_target "
                           "output (3, m) gives the grasp position (see GraspPlannerSystem).")
-    if source is None:
-        if meshcat is None:
-            raise MirageError("MakeTeleopDiagram needs an operator source: pass source=... "
-                              "(e.g. a ScriptedOperatorSource) or a meshcat for the keyboard.")
-        source = MeshcatTeleopSource(meshcat, calibration=calibration)
+    if source is None:  # The scenario's (by default the Meshcat keyboard).
+        source = MakeOperatorSource(scenario, meshcat)
 
     builder = DiagramBuilder()
     station = builder.AddNamedSystem("station", station or MakeStation(scenario, meshcat))

@@ -30,7 +30,7 @@ from mirage_drake.operator_model.profile import (
     ParticipantProfile,
 )
 from mirage_drake.scenario import LoadScenario, Scenario
-from mirage_drake.station.teleop import HeadsetCalibration
+from mirage_drake.station.headset import HeadsetCalibration
 from mirage_drake.systems.incremental_mapping import IncrementalMapping
 from mirage_drake.systems.simulated_operator import GazeTarget, Phase, SimulatedOperator
 

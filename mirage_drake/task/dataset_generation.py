@@ -30,7 +30,7 @@ from mirage_drake.recording.encoding import (
 )
 from mirage_drake.recording.mcap import read_recording
 from mirage_drake.scenario import LoadScenario, Scenario, UpgradeStoredScenario
-from mirage_drake.station.teleop import HeadsetCalibration
+from mirage_drake.station.headset import HeadsetCalibration
 from mirage_drake.systems.grasp_planner_system import PLANNER_INPUTS
 from mirage_drake.systems.vertical_grasp_planner import VerticalGraspPlanner
 from mirage_drake.task.logic import TRIALS_PER_BLOCK

@@ -28,13 +28,12 @@ from mirage_drake.core.simulation import MakeSimulator
 from mirage_drake.core.version import __version__
 from mirage_drake.display.meshcat_status import MeshcatStatusBoard
 from mirage_drake.models.scene import sample_cube_poses
-from mirage_drake.operator_model.profile import LoadOperatorProfile, ParticipantProfile
 from mirage_drake.recording.encoding import encode_compressed_image
 from mirage_drake.recording.mcap import RecordingWriter, read_recording
 from mirage_drake.scenario import Scenario
-from mirage_drake.station.teleop import HeadsetCalibration, MakeTeleopDiagram
+from mirage_drake.station.operator_source import MakeSimulatedOperator
+from mirage_drake.station.teleop import MakeTeleopDiagram
 from mirage_drake.systems.mcap_recorder import AddTeleopRecorder
-from mirage_drake.systems.simulated_operator import SimulatedOperator
 from mirage_drake.task.logic import TaskLogic
 from mirage_drake.task.metrics import HAND_SAMPLE_PERIOD, ComputeMetrics, HandSamples
 
@@ -93,26 +92,6 @@ class _TaskCubes:
         near = np.linalg.norm(positions - tcp, axis=1) < 0.75 * self.size
         candidates = np.flatnonzero(lifted & near)
         return int(candidates[0]) if candidates.size else None
-
-
-def MakeSimulatedOperator(scenario: Scenario, operator: str = "expert",
-                          operator_seed: np.random.SeedSequence | None = None,
-                          participant_seed: int | None = None):
-    """The task's SimulatedOperator: a participant drawn from the ``operator`` profile (a name
-    or a YAML file), seeded by ``operator_seed`` (default: from ``scenario.seed``, as RunTask
-    seeds it); ``participant_seed`` draws the participant (default: from ``operator_seed``)."""
-
-    if operator_seed is None:
-        operator_seed = np.random.SeedSequence(scenario.seed).spawn(3)[1]
-    if participant_seed is None:
-        participant_seed = int(operator_seed.generate_state(1)[0])
-    profile = ParticipantProfile(LoadOperatorProfile(operator), int(participant_seed))
-    return SimulatedOperator(
-        profile, calibration=HeadsetCalibration(scenario), k_m=scenario.teleop.mapping.k_m,
-        eye_position_R=np.asarray(scenario.camera.eye_position),
-        seed=int(operator_seed.generate_state(1)[0]),
-        grasp_height=scenario.teleop.grasp.grasp_height,
-        headset_rate=scenario.teleop.headset_rate)
 
 
 def RunTask(
