@@ -49,7 +49,8 @@ def MakeTeleopDiagram(
         scenario: From ``LoadScenario``.
         meshcat: Drawn into by the station; also the default source's page.
         source: A system with an ``operator_input`` output (OperatorInput). Default: the
-            Meshcat keyboard/gamepad source when ``meshcat`` is given.
+            scenario's ``operator`` (``MakeOperatorSource``; by default the Meshcat keyboard,
+            which needs ``meshcat``).
         grasp_planner: Overrides the condition's planner (``VerticalGraspPlanner`` for
             baseline and va, ``MmipnGraspPlanner`` for mmipn and mirage): any System with a
             ``grasp_target`` output (3, m). Its inputs named in ``PLANNER_INPUTS``
