@@ -54,7 +54,8 @@ def main() -> None:
     parser.add_argument("--occlude-every", type=int, default=3,
                         help="every n-th layout has the gripper over a cube (0: none)")
     args = parser.parse_args()
-    text = f"cubes: {{aruco_markers: true}}\ncamera: {{width: {args.size}, height: {args.size}}}"
+    text = (f"cubes: {{aruco_markers: true}}\n"
+            f"camera: {{sensor: {{width: {args.size}, height: {args.size}}}}}")
     scenario = LoadScenario(data=text)
     station = MakeStation(scenario)
     context = station.CreateDefaultContext()

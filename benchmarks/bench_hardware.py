@@ -189,7 +189,7 @@ def _Scenario(where: str, realtime_priority: int | None = None):
     the run. ``realtime_priority`` None: the default."""
     priority = ("" if realtime_priority is None
                 else f"\nteleop: {{realtime_priority: {realtime_priority}}}")
-    return LoadScenario(data="hardware: {gripper: {interface: none}, ur5e: "
+    return LoadScenario(data="hardware: {gripper: {link: !NoGripper {}}, ur5e: "
                         "{watchdog_min_frequency: 1.0, max_state_age: 2.0, "
                         f"rtde_process: {where}}}}}{priority}")
 
