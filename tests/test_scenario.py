@@ -16,7 +16,7 @@ from pydrake.visualization import VisualizationConfig
 from mirage_drake.core.errors import PlacementError, ScenarioError
 from mirage_drake.core.yaml_schema import LoadYamlKeepingTags, Tagged
 from mirage_drake.models.scene import sample_cube_poses
-from mirage_drake.scenario import LoadScenario, PackagedScenarios, Scenario
+from mirage_drake.scenario import LoadScenario, PackagedScenarios, Scenario, UpgradeStoredScenario
 from mirage_drake.scenario.changes import MigrateScenarioText
 
 
@@ -327,3 +327,15 @@ def test_python_m_mirage_drake_scenario_prints_the_rewritten_file(tmp_path):
 def test_drake_config_values_the_station_cannot_use_are_refused(data, named):
     with pytest.raises(ScenarioError, match=named):
         LoadScenario(data=data)
+
+
+def test_a_stored_scenario_with_tags_and_old_fields_is_upgraded():
+    """A study folder written between the moves (Drake's camera config already, the gripper's
+    old interface fields still) reads in today's fields, the same scenario."""
+    half = MigrateScenarioText(OLD_SCENARIO.read_text())  # Drake's configs, tags and all.
+    half = half.replace("    link: !RobotiqSocketLink {host: '', port: 63352}\n",
+                        "    interface: socket\n    host: ''\n    port: 63352\n")
+    assert "!FovDegrees" in half and "interface: socket" in half
+    upgraded = UpgradeStoredScenario(half)
+    assert upgraded == yaml_dump_typed(LoadScenario())
+    assert UpgradeStoredScenario(upgraded) == upgraded  # Today's text comes back as it was.

@@ -15,9 +15,9 @@ Plain YAML data: nothing here needs the scenario's types.
 
 from __future__ import annotations
 
-import yaml  # PyYAML, a dependency of Drake's Python package.
+import copy
 
-from mirage_drake.core.yaml_schema import DumpYamlKeepingTags, Tagged
+from mirage_drake.core.yaml_schema import DumpYamlKeepingTags, LoadYamlKeepingTags, Tagged
 
 # (old path, new path): the value moves as it is.
 MOVED_FIELDS = (
@@ -111,8 +111,7 @@ def MigrateScenarioDocument(document: dict) -> dict:
 
     Empty sections left behind are removed; a mapping that uses no old field comes back equal.
     """
-    # A deep copy of plain YAML data, in its order.
-    new = yaml.safe_load(yaml.safe_dump(document, sort_keys=False)) or {}
+    new = copy.deepcopy(document) or {}  # Plain YAML data, tags kept (``Tagged``).
     for old, path in MOVED_FIELDS:
         value = _Pop(new, old)
         if value is not None:
@@ -140,4 +139,4 @@ def MigrateScenarioDocument(document: dict) -> dict:
 
 def MigrateScenarioText(text: str) -> str:
     """An old-schema scenario (YAML text) rewritten to today's fields, as YAML text."""
-    return DumpYamlKeepingTags(MigrateScenarioDocument(yaml.safe_load(text) or {}))
+    return DumpYamlKeepingTags(MigrateScenarioDocument(LoadYamlKeepingTags(text) or {}))

@@ -109,6 +109,7 @@ visualization:
   enable_meshcat_creation: true
   delete_on_initialization_event: true
   enable_alpha_sliders: false
+operator: {}
 teleop:
   condition: baseline
   headset_rate: 90.0
@@ -149,13 +150,9 @@ hardware:
     connect_timeout: 3.0
     rtde_process: child
   gripper:
-    interface: socket
-    host: ''
-    port: 63352
-    modbus_device: ''
-    rs485_port: 54321
-    slave_id: 9
-    baudrate: 115200
+    link:
+      host: ''
+      port: 63352
     speed: 255
     force: 100
     reply_timeout: 1.0
