@@ -192,8 +192,9 @@ def test_connect_gripper_names_a_silent_gripper_within_its_reply_timeout(silent_
     from mirage_drake.station.hardware import ConnectGripper
 
     host, (port,) = silent_listener(0)
-    scenario = LoadScenario(data=f"hardware: {{gripper: {{interface: {interface}, host: '{host}',"
-                            f" port: {port}, rs485_port: {port}, reply_timeout: 0.3}}}}")
+    link = {"socket": f"!RobotiqSocketLink {{host: '{host}', port: {port}}}",
+            "modbus": f"!RobotiqModbusLink {{host: '{host}', rs485_port: {port}}}"}[interface]
+    scenario = LoadScenario(data=f"hardware: {{gripper: {{link: {link}, reply_timeout: 0.3}}}}")
     start = time.monotonic()
     with pytest.raises(ConnectionStepError) as error:
         ConnectGripper(scenario)
