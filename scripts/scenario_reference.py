@@ -88,26 +88,18 @@ def _DrakeRows(value) -> list[tuple[str, str, str, str]]:
     sets it or keeps Drake's default."""
     from pydrake.common.yaml import yaml_dump_typed
 
-    here = yaml.safe_load(_Untagged(yaml_dump_typed(value)))
-    drake = yaml.safe_load(_Untagged(yaml_dump_typed(type(value)())))
+    from mirage_drake.core.yaml_schema import LoadYamlKeepingTags, Tagged
+
+    here = LoadYamlKeepingTags(yaml_dump_typed(value))
+    drake = LoadYamlKeepingTags(yaml_dump_typed(type(value)()))
     rows = []
     for field in type(value).__fields__:
-        value = here.get(field.name)
-        if isinstance(value, dict) and "_tag" in value:
-            rest = {k: v for k, v in value.items() if k != "_tag"}
-            shown = f"!{value['_tag']} {_Default(rest)}"
-        else:
-            shown = _Default(value)
-        origin = "set here" if here.get(field.name) != drake.get(field.name) else "Drake's default"
+        mine = here.get(field.name)
+        shown = (f"!{mine.tag} {_Default(mine.value)}" if isinstance(mine, Tagged)
+                 else _Default(mine))
+        origin = "set here" if mine != drake.get(field.name) else "Drake's default"
         rows.append((field.name, _TypeName(field.type), shown, origin))
     return rows
-
-
-def _Untagged(text: str) -> str:
-    """YAML text with ``!Tag`` written as a key, so that a safe loader reads it."""
-    import re
-
-    return re.sub(r"!(\w+)\s*\n(\s+)", r"\n\2_tag: \1\n\2", text)
 
 
 def _Sections(cls, instance, path, comments):

@@ -58,6 +58,19 @@ def load_scenario(args, **overrides):
     return LoadScenario(filename=args.scenario or None, overrides=_Merged(flags, overrides))
 
 
+def tagged_override(current, kind: type, **fields):
+    """A choice of ``kind`` for ``load_scenario``'s overrides (a ``Tagged``): the file's values
+    where the file already chose that kind (``current``), else the kind's defaults, then
+    ``fields``."""
+    from dataclasses import asdict
+
+    from mirage_drake.core.yaml_schema import Tagged
+
+    values = asdict(current) if isinstance(current, kind) else asdict(kind())
+    values.update(fields)
+    return Tagged(kind.__name__, values)
+
+
 def _Merged(base: dict, extra: dict) -> dict:
     """``extra`` over ``base``, nested mappings merged."""
     merged = dict(base)

@@ -20,6 +20,7 @@ from mirage_drake.cli.common import (
     make_meshcat,
     replay_to_html,
     run_live,
+    tagged_override,
 )
 from mirage_drake.core.errors import MirageError
 
@@ -34,22 +35,18 @@ _HEADSET_FLAGS = {"token": "token", "host": "host", "headset_port": "headset_por
                   "https_address": "https_address", "https_port": "https_port"}
 
 
-def _source_override(args) -> dict:
+def _source_override(args, base=None) -> dict:
     """``--source`` and its flags as a scenario override of ``operator`` (nothing when none is
     given: the scenario's own source, by default the Meshcat keyboard). A flag changes the
-    file's source of that kind field by field; the flags of another kind are refused."""
-    from dataclasses import asdict
-
-    from mirage_drake.core.yaml_schema import Tagged
+    file's source of that kind (``base``: the scenario loaded without the flags) field by
+    field; the flags of another kind are refused."""
     from mirage_drake.scenario import OPERATOR_SOURCES
 
     headset = {field: getattr(args, flag) for flag, field in _HEADSET_FLAGS.items()
                if getattr(args, flag) is not None}
     if args.source is None and not headset and args.replay is None:
         return {}
-    current = load_scenario(args).operator
     kind = args.source or ("network" if headset else "replay")
-    wanted = OPERATOR_SOURCES[kind]
     misplaced = [f"--{flag.replace('_', '-')}" for flag, field in _HEADSET_FLAGS.items()
                  if field in headset] if kind != "network" else []
     if args.replay is not None and kind != "replay":
@@ -57,11 +54,11 @@ def _source_override(args) -> dict:
     if misplaced:
         raise MirageError(f"{', '.join(misplaced)} belong to another operator source than "
                           f"--source {kind}: leave them out.")
-    fields = asdict(current) if isinstance(current, wanted) else asdict(wanted())
-    fields.update(headset)
+    fields = dict(headset)
     if args.replay is not None:
         fields["recording"] = str(args.replay)
-    return {"operator": Tagged(wanted.__name__, fields)}
+    current = (base or load_scenario(args)).operator
+    return {"operator": tagged_override(current, OPERATOR_SOURCES[kind], **fields)}
 
 
 def _add_source_arguments(parser: argparse.ArgumentParser) -> None:
@@ -163,34 +160,30 @@ def _hardware_scenario(args):
                                       ("--gripper-port", args.gripper_port)) if value is not None]
     if args.no_gripper and given:
         raise MirageError(f"--no-gripper runs without a gripper: leave out {', '.join(given)}.")
+    base = load_scenario(args)  # The file's, which the flags change.
     gripper = {}
     if given or args.no_gripper:
-        from dataclasses import asdict
-
-        from mirage_drake.core.yaml_schema import Tagged
         from mirage_drake.scenario import NoGripper, RobotiqModbusLink, RobotiqSocketLink
 
-        link = load_scenario(args).hardware.gripper.link  # The file's, which the flags change.
-        if args.no_gripper:
-            link = NoGripper()
-        if args.gripper_device is not None or args.gripper_interface == "modbus":
-            link = link if isinstance(link, RobotiqModbusLink) else RobotiqModbusLink(
-                host=getattr(link, "host", ""))
-        elif args.gripper_interface == "socket" and not isinstance(link, RobotiqSocketLink):
-            link = RobotiqSocketLink(host=getattr(link, "host", ""))
-        fields = asdict(link)
+        link = base.hardware.gripper.link
+        kind = (NoGripper if args.no_gripper
+                else RobotiqModbusLink if args.gripper_device is not None
+                or args.gripper_interface == "modbus"
+                else RobotiqSocketLink if args.gripper_interface == "socket" else type(link))
+        fields = {}
+        if not isinstance(link, kind) and hasattr(link, "host") and kind is not NoGripper:
+            fields["host"] = link.host  # Another kind of link to the same controller.
         if args.gripper_device is not None:
             fields["modbus_device"] = args.gripper_device
         if args.gripper_port is not None:
             # The port is the Modbus bridge's where the gripper is on Modbus (by flag or file).
-            fields["rs485_port" if isinstance(link, RobotiqModbusLink) else "port"] = (
-                args.gripper_port)
-        gripper["link"] = Tagged(type(link).__name__, fields)
+            fields["rs485_port" if kind is RobotiqModbusLink else "port"] = args.gripper_port
+        gripper["link"] = tagged_override(link, kind, **fields)
     hardware = {"ur5e": {"robot_ip": args.robot_ip}, "gripper": gripper}
     if args.camera is not None:
         hardware["camera"] = args.camera
     return load_scenario(args, teleop={"condition": args.condition}, hardware=hardware, **LIVE,
-                         **_source_override(args))
+                         **_source_override(args, base))
 
 
 def run_hardware(args) -> int:
